@@ -1,0 +1,28 @@
+cmake_minimum_required(VERSION 3.16)
+project(nbvs_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/SignalBlock.msg"
+  "msg/Waveform.msg"
+  "msg/TrajectorySpec.msg"
+  "msg/IterationReport.msg"
+  "msg/ComplianceSpectrum.msg"
+  "msg/PronySeries.msg"
+  "msg/RigParameters.msg"
+  "srv/GenerateTrajectory.srv"
+  "srv/GetTrajectory.srv"
+  "srv/SelectSurface.srv"
+  "srv/EstimateCompliance.srv"
+  "action/ExecuteWaveform.action"
+  "action/LearnTrajectory.action"
+  "action/MeasureCompliance.action"
+  DEPENDENCIES std_msgs builtin_interfaces
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

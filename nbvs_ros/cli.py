@@ -1,0 +1,46 @@
+"""The ``nbvs`` command line: one entry point, one subcommand per job.
+
+Subcommands register themselves through a ``register(subparsers)`` function in
+``nbvs_ros.commands.<name>`` and run through the ``func`` default they set; heavy imports
+(rclpy, scipy) happen inside the subcommand, so ``nbvs --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from . import __version__
+
+#: Subcommand modules under nbvs_ros.commands, in the order ``--help`` lists them.
+COMMANDS: tuple[str, ...] = ()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="nbvs",
+        description=(
+            "Nanoscale broadband viscoelastic spectroscopy on ROS 2: learn a band-limited "
+            "white-noise force by MIIC, replay it on a hard reference, identify the "
+            "complex compliance and its Prony series."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"nbvs_ros {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"nbvs_ros.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0 if args.command is None else 2
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

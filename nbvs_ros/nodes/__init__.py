@@ -1,0 +1,1 @@
+"""Thin rclpy nodes: parameters, publishers and callbacks that call nbvs_ros.core."""

@@ -1,0 +1,184 @@
+"""Child processes of a node graph: isolated DDS domains, log prefixing, guaranteed reaping.
+
+Used by the launcher (``nbvs launch``), the session commands and the tests.  ROS-free: it only
+sets the environment that rclpy reads (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE``).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+#: Domain ids handed out by ``allocate_domain_id``; 0 (the ROS default) is never used, so a
+#: test graph never talks to a real rig left on the default domain.
+DOMAIN_RANGE = range(101, 232)
+_LOCK_DIR = Path(tempfile.gettempdir()) / "nbvs-domains"
+
+
+class DomainLease:
+    """An exclusive claim on a DDS domain id on this machine (an flock on a file).
+
+    Held for the lifetime of the object (or until ``release``); other processes calling
+    ``allocate_domain_id`` skip it, so parallel test runs never share a domain.
+    """
+
+    def __init__(self, domain_id: int, handle: IO[str]) -> None:
+        self.domain_id = domain_id
+        self._handle: IO[str] | None = handle
+
+    def release(self) -> None:
+        if self._handle is not None:
+            fcntl.flock(self._handle, fcntl.LOCK_UN)
+            self._handle.close()
+            self._handle = None
+
+    def __enter__(self) -> DomainLease:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def allocate_domain_id(start: int | None = None) -> DomainLease:
+    """Claim a free domain id in ``DOMAIN_RANGE`` (starting near a pid-derived offset)."""
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    n = len(DOMAIN_RANGE)
+    first = (os.getpid() * 7 if start is None else start) % n
+    for k in range(n):
+        dom = DOMAIN_RANGE[(first + k) % n]
+        handle = open(_LOCK_DIR / f"{dom}.lock", "w")  # noqa: SIM115 - held by the lease
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        return DomainLease(dom, handle)
+    raise RuntimeError(
+        f"all DDS domain ids {DOMAIN_RANGE.start}-{DOMAIN_RANGE.stop - 1} are in use on this "
+        "machine; stop other nbvs graphs or test runs and retry"
+    )
+
+
+def ros_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment for a graph process: own domain, discovery limited to this host."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+@dataclass
+class Child:
+    """One started process and the thread that copies its output with a prefix."""
+
+    name: str
+    popen: subprocess.Popen[bytes]
+    pump: threading.Thread | None = None
+    lines: list[str] = field(default_factory=list)
+
+    @property
+    def returncode(self) -> int | None:
+        return self.popen.poll()
+
+
+class ProcessGroup:
+    """Start named processes, prefix their output, and always reap them.
+
+    Each child runs in its own session (process group), so ``stop`` can signal a node and
+    everything it spawned.  ``stop`` sends SIGINT (rclpy shuts down cleanly), then SIGTERM,
+    then SIGKILL after ``grace_s``; it is idempotent and also runs from ``__exit__``.
+    """
+
+    def __init__(self, env: dict[str, str] | None = None,
+                 sink: Callable[[str], None] | None = None, keep_lines: int = 2000) -> None:
+        self.env = env
+        self.children: list[Child] = []
+        self._sink = sink
+        self._keep = keep_lines
+
+    def start(self, name: str, argv: Sequence[str], env: dict[str, str] | None = None,
+              cwd: str | Path | None = None) -> Child:
+        popen = subprocess.Popen(
+            list(argv), env=env or self.env, cwd=cwd, stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
+        )
+        child = Child(name, popen)
+        child.pump = threading.Thread(target=self._pump, args=(child,), daemon=True,
+                                      name=f"pump-{name}")
+        child.pump.start()
+        self.children.append(child)
+        return child
+
+    def _pump(self, child: Child) -> None:
+        assert child.popen.stdout is not None
+        for raw in iter(child.popen.stdout.readline, b""):
+            line = raw.decode(errors="replace").rstrip("\n")
+            child.lines.append(line)
+            if len(child.lines) > self._keep:
+                del child.lines[: len(child.lines) - self._keep]
+            if self._sink is not None:
+                self._sink(f"[{child.name}] {line}")
+        child.popen.stdout.close()
+
+    def first_dead(self) -> Child | None:
+        """The first child that has exited, or None while all run."""
+        return next((c for c in self.children if c.returncode is not None), None)
+
+    def wait_any(self, timeout_s: float | None = None, poll_s: float = 0.1) -> Child | None:
+        """Block until a child exits (returned) or the timeout passes (None)."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while deadline is None or time.monotonic() < deadline:
+            dead = self.first_dead()
+            if dead is not None:
+                return dead
+            time.sleep(poll_s)
+        return None
+
+    def stop(self, grace_s: float = 5.0) -> dict[str, int]:
+        """Stop every child (SIGINT, SIGTERM, SIGKILL) and return their exit codes."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = [c for c in self.children if c.returncode is None]
+            if not alive:
+                break
+            for c in alive:
+                try:
+                    os.killpg(c.popen.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + (grace_s if sig != signal.SIGKILL else 10.0)
+            while time.monotonic() < deadline and any(c.returncode is None for c in alive):
+                time.sleep(0.05)
+        codes = {}
+        for c in self.children:
+            c.popen.wait()
+            # The group may hold grandchildren (e.g. the wheels' re-exec): make sure.
+            try:
+                os.killpg(c.popen.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            if c.pump is not None:
+                c.pump.join(timeout=2.0)
+            codes[c.name] = c.popen.returncode
+        return codes
+
+    def __enter__(self) -> ProcessGroup:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def python_module_argv(module: str, *args: str) -> list[str]:
+    """argv that runs ``python -m module args`` with this interpreter."""
+    return [sys.executable, "-m", module, *args]
