@@ -1,0 +1,770 @@
+"""Model-less inversion-based iterative control (MIIC, paper Eq. 1-5; DESIGN section 5).
+
+MIIC learns the feedforward input u (V, piezo drive) that makes the measured output z (here the
+force, N) track a desired periodic record z_d, without a plant model.  It works on the
+whole-record spectra (``np.fft.rfft`` of periodic records of n samples, bins at k fs / n):
+
+    u_0(jw) = alpha z_d(jw),                     alpha = 1 / static gain          (Eq. 1, k = 0)
+    u_k(jw) = u_{k-1}(jw) z_d(jw) / z_{k-1}(jw)  for 0 < f <= cutoff             (Eq. 1, k >= 1)
+    u_k(jw) = 0                                  for f > cutoff
+
+Theorem 1 (Eq. 2-5): on a stable LTI plant G with output noise z_n, if the noise-to-signal
+ratio |z_{k,n}/z_d| <= eps(w) < 1/2 (Eq. 5), the limit of u_k / u_d (u_d = z_d / G) lies in
+1 - eps <= |u_k/u_d| <= (1 - eps)/(1 - 2 eps) (Eq. 3) and |angle(u_k/u_d)| <= asin(eps/(1-eps))
+(Eq. 4).  On a noise-free LTI plant one unclipped step is exact; with fresh noise n_k in every
+run the tracking error settles at z_k - z_d ~ n_k - n_{k-1} in band plus the untouched noise
+out of band, i.e. an E2 floor of about sigma_n sqrt(2 f_in + (1 - f_in)) / rms(z_d), f_in the
+fraction of bins in band (reported as ``predicted_e2_floor_percent``).
+
+Practical guards (per in-band bin, counted in every :class:`IterationReport`):
+
+* **hold**: where |z_{k-1}| <= ``noise_floor_factor`` x the noise floor (estimated robustly from
+  the measured spectrum above the cutoff) the ratio is meaningless (NSR >~ 1/2 violates Eq. 5):
+  keep u_{k-1} at that bin instead of Eq. 1's "otherwise 0" or a blow-up.  A pure hold would
+  deadlock at bins that are small only because u_0 is too small there (plant roll-off above
+  its bandwidth), so a noise-dominated bin may first take up to ``max_noise_probes``
+  consecutive clipped ratio steps (growth <= ratio_max each, "probed"); if it still does not
+  rise out of the noise (a notch / zero of the plant) it is held from then on.  Bins with
+  |z_{k-1}| at round-off level (<= 1e-12 max |z|) are always held;
+* **clip**: |z_d / z_{k-1}| is clipped to [``ratio_min``, ``ratio_max``] (default [0.2, 5])
+  keeping its phase, so one bad measurement cannot move a bin by more than that factor;
+* **DC**: with the contact point far from piezo zero the plant is affine, z = g (u - u_c), and
+  the DC ratio step diverges when |u_c g / z_d| > 1; then DC takes a secant step
+  u_dc <- u_dc + (z_d,dc - z_dc) / slope (slope from the last two runs, else the static gain).
+
+Errors (Table I): E2 = ||z - z_d||_2 / ||z_d||_2 * 100 and Einf = ||z - z_d||_inf /
+||z_d||_inf * 100 on the whole signals, as the paper defines them; because z_d carries the
+preload these are diluted by the DC (about 6x for 0.5 nN rms on 3 nN).  ``e2_ac_percent`` and
+``einf_ac_percent`` use the same numerators over the fluctuating part z_d - mean(z_d) and are the
+honest measure of how well the excitation itself is tracked.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .rig import Sampling
+
+_SAMPLING = Sampling()
+
+__all__ = [
+    "IterationReport",
+    "LimitViolation",
+    "Limits",
+    "MIICConfig",
+    "MIICDivergedError",
+    "MIICLearner",
+    "TrackingErrors",
+    "check_force_limits",
+    "check_limits",
+    "hold_fit",
+    "initial_input",
+    "static_gain_from_hold",
+    "tracking_errors",
+]
+
+#: rms / median of a Rayleigh-distributed |bin| (complex Gaussian noise): 1 / sqrt(ln 2).
+_RAYLEIGH_RMS_PER_MEDIAN = 1.0 / math.sqrt(math.log(2.0))
+#: Bins below this fraction of the largest in-band |z_d| count as "desired zero".
+_ZERO_DESIRED_REL = 1e-12
+#: Absolute hold threshold relative to max |z_{k-1}| (catches exact zeros without noise).
+_HOLD_EPS_REL = 1e-12
+
+
+# --------------------------------------------------------------------------------------------
+# exceptions and limits
+# --------------------------------------------------------------------------------------------
+
+
+class MIICDivergedError(RuntimeError):
+    """MIIC error grew two iterations in a row; ``report`` and ``history`` tell the story."""
+
+    def __init__(self, message: str, report: IterationReport, history: list[IterationReport]):
+        super().__init__(message)
+        self.report = report
+        self.history = list(history)
+
+
+class LimitViolation(ValueError):
+    """A waveform (or a force) violates a safety limit.
+
+    ``limit`` names the limit (e.g. 'v_max_V', 'max_slew_V_per_s', 'force_min_N'), ``value`` is
+    the offending value, ``bound`` the limit's value and ``index`` the first offending sample.
+    """
+
+    def __init__(self, limit: str, value: float, bound: float, index: int | None, message: str):
+        super().__init__(message)
+        self.limit = limit
+        self.value = value
+        self.bound = bound
+        self.index = index
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Safety limits checked before a learned waveform is released.
+
+    Voltages in V, slew rate in V/s, forces in N.  ``force_min_N`` is exclusive (the force must
+    stay strictly above it: contact must not be lost), ``force_max_N`` inclusive.
+    """
+
+    v_min_V: float = -10.0
+    v_max_V: float = 10.0
+    max_slew_V_per_s: float = math.inf
+    force_min_N: float = 0.0
+    force_max_N: float = math.inf
+
+    def __post_init__(self) -> None:
+        if not self.v_min_V < self.v_max_V:
+            raise ValueError(
+                f"v_min_V = {self.v_min_V:g} V must be < v_max_V = {self.v_max_V:g} V; swap them"
+            )
+        if not self.max_slew_V_per_s > 0:
+            raise ValueError(
+                f"max_slew_V_per_s = {self.max_slew_V_per_s:g} V/s is out of range (0, inf]; "
+                "pass a positive slew limit"
+            )
+        if not self.force_min_N < self.force_max_N:
+            raise ValueError(
+                f"force_min_N = {self.force_min_N:g} N must be < force_max_N = "
+                f"{self.force_max_N:g} N; swap them"
+            )
+
+
+def _first(mask: NDArray[np.bool_]) -> int:
+    return int(np.flatnonzero(mask)[0])
+
+
+def check_limits(
+    u_V: ArrayLike,
+    v_min_V: float,
+    v_max_V: float,
+    max_slew_V_per_s: float,
+    sample_rate_Hz: float,
+    *,
+    periodic: bool = True,
+) -> None:
+    """Raise :class:`LimitViolation` unless every sample of ``u_V`` is finite, within
+    [v_min_V, v_max_V] and every step |u[i] - u[i-1]| * sample_rate_Hz <= max_slew_V_per_s.
+
+    With ``periodic`` (the record is played cyclically) the wrap-around step u[0] - u[-1] is
+    checked too and reported at index 0.  The message names the limit, the value and the index.
+    """
+    u = np.asarray(u_V, dtype=np.float64).ravel()
+    if u.size == 0:
+        raise ValueError("u_V is empty; pass the waveform samples in V")
+    bad = ~np.isfinite(u)
+    if bad.any():
+        i = _first(bad)
+        raise LimitViolation(
+            "finite", float(u[i]), math.nan, i,
+            f"u_V[{i}] = {u[i]} V is not finite; the learned input is corrupt, do not play it",
+        )
+    lo = u < v_min_V
+    if lo.any():
+        i = _first(lo)
+        raise LimitViolation(
+            "v_min_V", float(u[i]), v_min_V, i,
+            f"u_V[{i}] = {u[i]:.6g} V is below v_min_V = {v_min_V:g} V (min {u.min():.6g} V); "
+            "lower the preload/rms of the trajectory or move the contact point",
+        )
+    hi = u > v_max_V
+    if hi.any():
+        i = _first(hi)
+        raise LimitViolation(
+            "v_max_V", float(u[i]), v_max_V, i,
+            f"u_V[{i}] = {u[i]:.6g} V exceeds v_max_V = {v_max_V:g} V (max {u.max():.6g} V); "
+            "lower the preload/rms of the trajectory or move the contact point",
+        )
+    if math.isfinite(max_slew_V_per_s) and u.size > 1:
+        if not sample_rate_Hz > 0:
+            raise ValueError(f"sample_rate_Hz = {sample_rate_Hz:g} Hz must be > 0")
+        steps = np.diff(u, prepend=u[-1]) if periodic else np.concatenate(([0.0], np.diff(u)))
+        slew = np.abs(steps) * sample_rate_Hz
+        fast = slew > max_slew_V_per_s
+        if fast.any():
+            i = _first(fast)
+            raise LimitViolation(
+                "max_slew_V_per_s", float(slew[i]), max_slew_V_per_s, i,
+                f"slew |u_V[{i}] - u_V[{i - 1 if i else u.size - 1}]| * rate = {slew[i]:.6g} V/s "
+                f"exceeds max_slew_V_per_s = {max_slew_V_per_s:g} V/s; lower the trajectory "
+                "cutoff/rms or raise the limit",
+            )
+
+
+def check_force_limits(
+    force_N: ArrayLike,
+    force_min_N: float = 0.0,
+    force_max_N: float = math.inf,
+    *,
+    what: str = "force",
+) -> None:
+    """Raise :class:`LimitViolation` unless ``force_min_N < force_N <= force_max_N`` everywhere.
+
+    Use it on the predicted force of a candidate input (:meth:`MIICLearner.predict_output`)
+    before playing it and on every measured force record.  ``what`` labels the message.
+    """
+    f = np.asarray(force_N, dtype=np.float64).ravel()
+    bad = ~np.isfinite(f)
+    if bad.any():
+        i = _first(bad)
+        raise LimitViolation("finite", float(f[i]), math.nan, i, f"{what}[{i}] is not finite")
+    lo = f <= force_min_N
+    if lo.any():
+        i = _first(lo)
+        raise LimitViolation(
+            "force_min_N", float(f[i]), force_min_N, i,
+            f"{what}[{i}] = {f[i]:.6g} N is not above force_min_N = {force_min_N:g} N (contact "
+            "would be lost); raise the preload or lower the rms",
+        )
+    hi = f > force_max_N
+    if hi.any():
+        i = _first(hi)
+        raise LimitViolation(
+            "force_max_N", float(f[i]), force_max_N, i,
+            f"{what}[{i}] = {f[i]:.6g} N exceeds force_max_N = {force_max_N:g} N; lower the "
+            "preload/rms or raise the limit",
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# static gain and the initial input (Eq. 1, k = 0)
+# --------------------------------------------------------------------------------------------
+
+
+def hold_fit(u_levels_V: ArrayLike, z_levels: ArrayLike) -> tuple[float, float]:
+    """Least-squares line through a short multi-level hold: returns (gain, contact_offset_V).
+
+    ``u_levels_V`` are the held drive levels (V) and ``z_levels`` the measured outputs (e.g.
+    force, N): either one mean per level or matching per-sample arrays.  The model is
+    z = gain (u - contact_offset_V), gain in output units per volt (N/V for force).
+    """
+    u = np.asarray(u_levels_V, dtype=np.float64).ravel()
+    z = np.asarray(z_levels, dtype=np.float64).ravel()
+    if u.shape != z.shape:
+        raise ValueError(
+            f"u_levels_V has {u.size} values but z_levels has {z.size}; pass matching arrays"
+        )
+    if not (np.isfinite(u).all() and np.isfinite(z).all()):
+        raise ValueError("u_levels_V / z_levels contain non-finite values; drop those samples")
+    if np.unique(u).size < 2:
+        raise ValueError(
+            f"u_levels_V holds {np.unique(u).size} distinct level(s); a static gain needs at "
+            "least 2 different drive levels"
+        )
+    du = u - u.mean()
+    gain = float(np.dot(du, z - z.mean()) / np.dot(du, du))
+    if gain == 0.0 or not math.isfinite(gain):
+        raise ValueError(
+            f"static gain = {gain:g} per V from the hold; the output did not respond to the "
+            "drive (no contact?), check the approach before learning"
+        )
+    offset_V = float(u.mean() - z.mean() / gain)
+    return gain, offset_V
+
+
+def static_gain_from_hold(u_levels_V: ArrayLike, z_levels: ArrayLike) -> float:
+    """Static gain (output per volt, N/V for force) from a short two-level (or more) hold.
+
+    The slope of z against u by least squares; see :func:`hold_fit` for the contact offset.
+    """
+    return hold_fit(u_levels_V, z_levels)[0]
+
+
+def initial_input(
+    z_d: ArrayLike, static_gain: float, contact_offset_V: float = 0.0
+) -> NDArray[np.float64]:
+    """First MIIC input u_0 (V), Eq. 1 with k = 0: u_0 = alpha z_d, alpha = 1 / static_gain.
+
+    With the contact point at ``contact_offset_V`` (plant z = g (u - u_c)) the DC is handled
+    separately: u_0 = contact_offset_V + z_d / static_gain, i.e. the fluctuating part is
+    alpha (z_d - mean z_d) and the DC is u_c + mean(z_d) / g.
+    """
+    g = float(static_gain)
+    if g == 0.0 or not math.isfinite(g):
+        raise ValueError(f"static_gain = {g:g} per V must be finite and non-zero")
+    return np.asarray(z_d, dtype=np.float64) / g + float(contact_offset_V)
+
+
+# --------------------------------------------------------------------------------------------
+# errors (Table I)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrackingErrors:
+    """Relative tracking errors in percent (Table I definitions, plus AC-referenced ones).
+
+    e2_percent = ||z - z_d||_2 / ||z_d||_2 * 100, einf_percent = ||z - z_d||_inf / ||z_d||_inf
+    * 100 (whole signals, as in the paper); e2_ac_percent and einf_ac_percent divide the same
+    numerators by the norms of z_d - mean(z_d).
+    """
+
+    e2_percent: float
+    einf_percent: float
+    e2_ac_percent: float
+    einf_ac_percent: float
+
+
+def _desired_norms(z_d: NDArray[np.float64]) -> tuple[float, float, float, float]:
+    """(||z_d||_2, ||z_d||_inf, ||z_d - mean||_2, ||z_d - mean||_inf)."""
+    ac = z_d - z_d.mean()
+    return (
+        float(np.linalg.norm(z_d)),
+        float(np.max(np.abs(z_d))),
+        float(np.linalg.norm(ac)),
+        float(np.max(np.abs(ac))),
+    )
+
+
+def tracking_errors(
+    z: ArrayLike, z_d: ArrayLike, _norms: tuple[float, float, float, float] | None = None
+) -> TrackingErrors:
+    """Tracking errors of the output ``z`` against the desired ``z_d`` (same units, length)."""
+    z = np.asarray(z, dtype=np.float64)
+    z_d = np.asarray(z_d, dtype=np.float64)
+    if z.shape != z_d.shape:
+        raise ValueError(f"z has shape {z.shape} but z_d has {z_d.shape}; pass matching records")
+    d2, dinf, a2, ainf = _norms if _norms is not None else _desired_norms(z_d)
+    e = z - z_d
+
+    def ratio(num: float, den: float) -> float:
+        return 100.0 * num / den if den > 0 else math.inf
+
+    e2 = float(np.linalg.norm(e))
+    einf = float(np.max(np.abs(e)))
+    return TrackingErrors(
+        e2_percent=ratio(e2, d2),
+        einf_percent=ratio(einf, dinf),
+        e2_ac_percent=ratio(e2, a2),
+        einf_ac_percent=ratio(einf, ainf),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# the learner
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MIICConfig:
+    """Settings of :class:`MIICLearner`.
+
+    cutoff_Hz, sample_rate_Hz: band limit of the update and record rate (Hz).
+    ratio_min, ratio_max: clip of |z_d / z_{k-1}| per bin (phase kept), default [0.2, 5].
+    noise_floor_factor: hold a bin where |z_{k-1}| <= factor x out-of-band noise floor.
+    max_noise_probes: consecutive clipped steps a noise-dominated bin may take before it is
+        held (0 = always hold, as in DESIGN section 5).
+    max_iterations: number of updates after which the learner stops (stop_reason
+        'max_iterations').
+    target_e2_percent: converged when the convergence metric falls to or below this (%).
+    min_relative_improvement: converged ('stalled') when the metric improves by less than this
+        fraction from one iteration to the next (noise / hysteresis plateau).
+    convergence_metric: 'e2' (paper's whole-signal E2) or 'e2_ac' (relative to z_d - mean).
+    divergence_growth: a relative increase larger than this counts as "growing"; growing two
+        iterations in a row is divergence.
+    divergence_floor_percent: growth below this metric level (%) is round-off, never divergence.
+    raise_on_divergence: raise :class:`MIICDivergedError` (else only flag the report).
+    dc_mode: 'ratio' (Eq. 1 at DC), 'secant', or 'auto' (secant when a static gain is known and
+        the implied contact offset |u_dc - z_dc / g| exceeds dc_offset_threshold x |u_dc|).
+    dc_offset_threshold: see dc_mode.
+    limits: if set, every released u_k is checked (voltage, slew) and its predicted force too.
+    """
+
+    cutoff_Hz: float = _SAMPLING.cutoff_Hz
+    sample_rate_Hz: float = _SAMPLING.sample_rate_Hz
+    ratio_min: float = 0.2
+    ratio_max: float = 5.0
+    noise_floor_factor: float = 3.0
+    max_noise_probes: int = 2
+    max_iterations: int = 10
+    target_e2_percent: float = 0.5
+    min_relative_improvement: float = 0.05
+    convergence_metric: str = "e2"
+    divergence_growth: float = 0.01
+    divergence_floor_percent: float = 1e-6
+    raise_on_divergence: bool = True
+    dc_mode: str = "auto"
+    dc_offset_threshold: float = 0.05
+    limits: Limits | None = None
+
+    def __post_init__(self) -> None:
+        if not self.sample_rate_Hz > 0:
+            raise ValueError(f"sample_rate_Hz = {self.sample_rate_Hz:g} Hz must be > 0")
+        if not 0 < self.cutoff_Hz < self.sample_rate_Hz / 2:
+            nyquist = self.sample_rate_Hz / 2
+            raise ValueError(
+                f"cutoff_Hz = {self.cutoff_Hz:g} Hz is out of range (0, {nyquist:g}) Hz "
+                "(Nyquist); lower cutoff_Hz or raise sample_rate_Hz"
+            )
+        if not 0 < self.ratio_min <= 1 <= self.ratio_max:
+            raise ValueError(
+                f"ratio clip [{self.ratio_min:g}, {self.ratio_max:g}] must satisfy 0 < ratio_min "
+                "<= 1 <= ratio_max; e.g. [0.2, 5]"
+            )
+        if not self.noise_floor_factor >= 0:
+            raise ValueError(f"noise_floor_factor = {self.noise_floor_factor:g} must be >= 0")
+        if self.max_noise_probes < 0:
+            raise ValueError(f"max_noise_probes = {self.max_noise_probes} must be >= 0")
+        if self.max_iterations < 1:
+            raise ValueError(f"max_iterations = {self.max_iterations} must be >= 1")
+        if self.convergence_metric not in ("e2", "e2_ac"):
+            raise ValueError(
+                f"convergence_metric = {self.convergence_metric!r} is not one of 'e2', 'e2_ac'"
+            )
+        if self.dc_mode not in ("ratio", "secant", "auto"):
+            raise ValueError(f"dc_mode = {self.dc_mode!r} is not one of 'ratio', 'secant', 'auto'")
+        if not self.divergence_growth >= 0:
+            raise ValueError(f"divergence_growth = {self.divergence_growth:g} must be >= 0")
+
+
+@dataclass(frozen=True)
+class IterationReport:
+    """What one MIIC update saw and did.
+
+    iteration: index k-1 of the measured run whose output z_{k-1} was scored (0 = the run of
+        u_0); the update produced u_k.
+    e2_percent, einf_percent, e2_ac_percent, einf_ac_percent: errors of z_{k-1} (%), see
+        :class:`TrackingErrors`.
+    in_band_bins: rfft bins in (0, cutoff].
+    held_bins: in-band bins held at u_{k-1} (|z_{k-1}| within the noise floor).
+    probed_bins: noise-dominated bins that took a clipped ratio step instead (see module doc).
+    clipped_high_bins, clipped_low_bins: bins whose |z_d / z_{k-1}| was clipped to ratio_max /
+        ratio_min (phase kept).
+    zero_desired_bins: in-band bins where z_d is zero (u set to 0, the exact inverse).
+    dc_step: 'ratio' or 'secant' (how DC was updated).
+    noise_rms: noise rms estimated from the out-of-band spectrum (output units, e.g. N).
+    predicted_e2_floor_percent: Theorem-1-based E2 plateau for that noise (whole-signal E2).
+    converged, diverged: flags; stop_reason: '', 'target', 'stalled', 'max_iterations',
+        'diverged'.
+    """
+
+    iteration: int
+    e2_percent: float
+    einf_percent: float
+    e2_ac_percent: float
+    einf_ac_percent: float
+    in_band_bins: int
+    held_bins: int
+    probed_bins: int
+    clipped_high_bins: int
+    clipped_low_bins: int
+    zero_desired_bins: int
+    dc_step: str
+    noise_rms: float
+    predicted_e2_floor_percent: float
+    converged: bool = False
+    diverged: bool = False
+    stop_reason: str = ""
+
+    @property
+    def guarded_bins(self) -> int:
+        """Held plus clipped bins."""
+        return self.held_bins + self.clipped_high_bins + self.clipped_low_bins
+
+    @property
+    def stop(self) -> bool:
+        """True when the learning loop should end."""
+        return bool(self.stop_reason)
+
+
+@dataclass
+class _Memory:
+    U: NDArray[np.complex128] | None = None
+    Z: NDArray[np.complex128] | None = None
+    dc: list[tuple[float, float]] = field(default_factory=list)  # (mean u, mean z) per run
+    best_u: NDArray[np.float64] | None = None
+    best_metric: float = math.inf
+    probes: NDArray[np.int64] | None = None  # consecutive noise-dominated steps per bin
+
+
+class MIICLearner:
+    """Whole-record MIIC learner (Eq. 1) with guards, error history and stop rules.
+
+    ``z_d`` is the desired output record (e.g. force, N; one period, length n), ``config`` a
+    :class:`MIICConfig`; ``static_gain`` (output per V) and ``contact_offset_V`` (V) come from a
+    hold (:func:`hold_fit`) and define u_0 and the DC secant.  Typical loop::
+
+        u = learner.initial_input()
+        while True:
+            z = run_plant(u)
+            u_next, report = learner.update(u, z)
+            if report.stop:
+                break
+            u = u_next
+        u_best = learner.best_input
+    """
+
+    def __init__(
+        self,
+        z_d: ArrayLike,
+        config: MIICConfig | None = None,
+        static_gain: float | None = None,
+        contact_offset_V: float = 0.0,
+    ) -> None:
+        self.config = config or MIICConfig()
+        zd = np.asarray(z_d, dtype=np.float64).ravel()
+        if zd.size < 4 or not np.isfinite(zd).all():
+            raise ValueError(f"z_d must be a finite record of >= 4 samples, got {zd.size}")
+        self.z_d = zd
+        self.n_samples = zd.size
+        if static_gain is not None and (static_gain == 0 or not math.isfinite(static_gain)):
+            raise ValueError(f"static_gain = {static_gain:g} per V must be finite and non-zero")
+        if self.config.dc_mode == "secant" and static_gain is None:
+            raise ValueError("dc_mode = 'secant' needs static_gain; measure it with hold_fit()")
+        self.static_gain = static_gain
+        self.contact_offset_V = float(contact_offset_V)
+        f = np.fft.rfftfreq(self.n_samples, d=1.0 / self.config.sample_rate_Hz)
+        self._band = (f > 0) & (f <= self.config.cutoff_Hz)
+        self._out = f > self.config.cutoff_Hz
+        if not self._band.any():
+            raise ValueError(
+                f"no rfft bin in (0, cutoff_Hz = {self.config.cutoff_Hz:g}] Hz for a "
+                f"{self.n_samples}-sample record; lengthen the record or raise the cutoff"
+            )
+        self.Z_d = np.fft.rfft(zd)
+        self._norms = _desired_norms(zd)
+        self._zd_rms = float(np.sqrt(np.mean(zd**2)))
+        zd_band = np.abs(self.Z_d[self._band])
+        self._zero_desired = np.zeros_like(self._band)
+        self._zero_desired[self._band] = zd_band <= _ZERO_DESIRED_REL * zd_band.max()
+        self.history: list[IterationReport] = []
+        self._mem = _Memory()
+
+    # ---------------------------------------------------------------------------- properties
+    @property
+    def frequencies_Hz(self) -> NDArray[np.float64]:
+        return np.fft.rfftfreq(self.n_samples, d=1.0 / self.config.sample_rate_Hz)
+
+    @property
+    def band_mask(self) -> NDArray[np.bool_]:
+        """rfft bins in (0, cutoff]."""
+        return self._band.copy()
+
+    @property
+    def best_input(self) -> NDArray[np.float64] | None:
+        """The input (V) whose measured output scored the lowest convergence metric so far."""
+        return None if self._mem.best_u is None else self._mem.best_u.copy()
+
+    @property
+    def converged(self) -> bool:
+        return bool(self.history and self.history[-1].converged)
+
+    @property
+    def diverged(self) -> bool:
+        return any(r.diverged for r in self.history)
+
+    def initial_input(self) -> NDArray[np.float64]:
+        """u_0 (V) from the static gain and contact offset (Eq. 1, k = 0)."""
+        if self.static_gain is None:
+            raise ValueError("initial_input needs static_gain; measure it with hold_fit()")
+        return initial_input(self.z_d, self.static_gain, self.contact_offset_V)
+
+    def reset(self) -> None:
+        """Forget the history (keep z_d, config, gain)."""
+        self.history = []
+        self._mem = _Memory()
+
+    # ---------------------------------------------------------------------------- the update
+    def _check_record(self, name: str, x: ArrayLike) -> NDArray[np.float64]:
+        a = np.asarray(x, dtype=np.float64).ravel()
+        if a.size != self.n_samples:
+            raise ValueError(
+                f"{name} has {a.size} samples but z_d has {self.n_samples}; pass whole records"
+            )
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} contains non-finite samples; the run is corrupt")
+        return a
+
+    def noise_floor(self, Z: NDArray[np.complex128]) -> float:
+        """Robust rms |bin| of the out-of-band spectrum ``Z`` (rfft units), 0 if no such bins.
+
+        median(|Z|) / sqrt(ln 2): the rms of a Rayleigh (complex Gaussian) bin, insensitive to a
+        minority of hysteresis harmonics above the cutoff.
+        """
+        out = np.abs(Z[self._out])
+        return float(np.median(out) * _RAYLEIGH_RMS_PER_MEDIAN) if out.size else 0.0
+
+    def _dc_step(self, u_dc: float, z_dc: float) -> tuple[float, str]:
+        """Next mean input (V) and the rule used; mean values, not rfft DC bins."""
+        cfg = self.config
+        zd_dc = float(self.z_d.mean())
+        g = self.static_gain
+        mode = cfg.dc_mode
+        if mode == "auto":
+            if g is None:
+                mode = "ratio"
+            else:
+                implied_offset_V = u_dc - z_dc / g
+                big = abs(implied_offset_V) > cfg.dc_offset_threshold * max(abs(u_dc), 1e-300)
+                mode = "secant" if big else "ratio"
+        if mode == "ratio":
+            if z_dc == 0.0:
+                return u_dc, "ratio"
+            r = zd_dc / z_dc
+            mag = min(max(abs(r), cfg.ratio_min), cfg.ratio_max)
+            return u_dc * math.copysign(mag, r), "ratio"
+        slope = g
+        if self._mem.dc:
+            u_old, z_old = self._mem.dc[-1]
+            du = u_dc - u_old
+            if abs(du) > 1e-9 * max(abs(u_dc), abs(u_old), 1e-300):
+                s = (z_dc - z_old) / du
+                if s != 0 and math.isfinite(s) and (g is None or s * g > 0):
+                    slope = s
+        assert slope is not None
+        return u_dc + (zd_dc - z_dc) / slope, "secant"
+
+    def update(
+        self, u_prev: ArrayLike, z_prev: ArrayLike
+    ) -> tuple[NDArray[np.float64], IterationReport]:
+        """One MIIC step (Eq. 1): from the input u_{k-1} (V) and its measured output z_{k-1},
+        return u_k (V) and the :class:`IterationReport` of z_{k-1}.
+
+        Raises :class:`MIICDivergedError` when the error grew two iterations in a row (if
+        ``config.raise_on_divergence``) and :class:`LimitViolation` if ``config.limits`` is set
+        and u_k or its predicted output violates them.
+        """
+        cfg = self.config
+        u = self._check_record("u_prev", u_prev)
+        z = self._check_record("z_prev", z_prev)
+        err = tracking_errors(z, self.z_d, self._norms)
+        n = self.n_samples
+
+        U = np.fft.rfft(u)
+        Z = np.fft.rfft(z)
+        floor = self.noise_floor(Z)
+
+        band = self._band
+        absZ = np.abs(Z)
+        eps_abs = _HOLD_EPS_REL * float(absZ.max())  # |z| at round-off level: "zero"
+        threshold = max(cfg.noise_floor_factor * floor, eps_abs)
+        noisy = band & (absZ <= threshold) & ~self._zero_desired
+        if self._mem.probes is None:
+            self._mem.probes = np.zeros(band.size, dtype=np.int64)
+        probes = self._mem.probes
+        probes[~noisy] = 0
+        probe = noisy & (probes < cfg.max_noise_probes) & (absZ > eps_abs)
+        probes[probe] += 1
+        hold = noisy & ~probe
+        active = band & ~hold & ~self._zero_desired
+        r = np.zeros_like(Z)
+        r[active] = self.Z_d[active] / Z[active]
+        mag = np.abs(r)
+        high = active & (mag > cfg.ratio_max)
+        low = active & (mag < cfg.ratio_min)
+        clip = high | low
+        r[clip] *= np.clip(mag[clip], cfg.ratio_min, cfg.ratio_max) / mag[clip]
+
+        U_next = np.zeros_like(U)
+        U_next[active] = U[active] * r[active]
+        U_next[hold] = U[hold]
+        u_dc_next, dc_rule = self._dc_step(U[0].real / n, Z[0].real / n)
+        U_next[0] = u_dc_next * n
+        u_next = np.fft.irfft(U_next, n=n)
+
+        # noise rms per sample from the per-bin floor: E|X_k|^2 = n sigma^2 for white noise.
+        # Plateau (Theorem 1 regime): in band z_k - z_d ~ n_k - n_{k-1} (variance 2 f_in
+        # sigma^2), out of band the noise stays (variance (1 - f_in) sigma^2).
+        noise_rms = floor / math.sqrt(n)
+        f_in = float(band.sum()) / (n / 2.0)
+        floor_pct = 100.0 * noise_rms * math.sqrt(1.0 + f_in) / self._zd_rms
+
+        # bookkeeping: memory for the DC secant and the output prediction
+        self._mem.U, self._mem.Z = U, Z
+        self._mem.dc.append((U[0].real / n, Z[0].real / n))
+
+        metric = err.e2_percent if cfg.convergence_metric == "e2" else err.e2_ac_percent
+        if metric < self._mem.best_metric:
+            self._mem.best_metric = metric
+            self._mem.best_u = u.copy()
+        k = len(self.history)
+        prev = [
+            (h.e2_percent if cfg.convergence_metric == "e2" else h.e2_ac_percent)
+            for h in self.history[-2:]
+        ]
+        grow = 1.0 + cfg.divergence_growth
+        diverged = (
+            len(prev) == 2
+            and metric > cfg.divergence_floor_percent
+            and metric > prev[1] * grow
+            and prev[1] > prev[0] * grow
+        )
+        converged = False
+        reason = ""
+        if diverged:
+            reason = "diverged"
+        elif metric <= cfg.target_e2_percent:
+            converged, reason = True, "target"
+        elif prev and metric <= prev[-1] * grow and (
+            (prev[-1] - metric) < cfg.min_relative_improvement * prev[-1]
+        ):
+            converged, reason = True, "stalled"
+        elif k + 1 >= cfg.max_iterations:
+            reason = "max_iterations"
+
+        report = IterationReport(
+            iteration=k,
+            e2_percent=err.e2_percent,
+            einf_percent=err.einf_percent,
+            e2_ac_percent=err.e2_ac_percent,
+            einf_ac_percent=err.einf_ac_percent,
+            in_band_bins=int(band.sum()),
+            held_bins=int(hold.sum()),
+            probed_bins=int(probe.sum()),
+            clipped_high_bins=int(high.sum()),
+            clipped_low_bins=int(low.sum()),
+            zero_desired_bins=int(self._zero_desired.sum()),
+            dc_step=dc_rule,
+            noise_rms=noise_rms,
+            predicted_e2_floor_percent=floor_pct,
+            converged=converged,
+            diverged=diverged,
+            stop_reason=reason,
+        )
+        self.history.append(report)
+        if diverged and cfg.raise_on_divergence:
+            raise MIICDivergedError(
+                f"MIIC diverged: {cfg.convergence_metric} grew two iterations in a row "
+                f"({prev[0]:.4g} -> {prev[1]:.4g} -> {metric:.4g} %) at iteration {k}; stop, ramp "
+                "down and check the static gain sign, the contact point and the noise level",
+                report,
+                self.history,
+            )
+        if cfg.limits is not None:
+            lim = cfg.limits
+            check_limits(u_next, lim.v_min_V, lim.v_max_V, lim.max_slew_V_per_s,
+                         cfg.sample_rate_Hz)
+            check_force_limits(self.predict_output(u_next), lim.force_min_N, lim.force_max_N,
+                               what="predicted force")
+        return u_next, report
+
+    def predict_output(self, u_next: ArrayLike) -> NDArray[np.float64]:
+        """Predicted output of a candidate input from the last measured run (linear model).
+
+        Per in-band bin z_pred = z_{k-1} u_next / u_{k-1} (the local frequency response), zero
+        above the cutoff, DC along the secant/static-gain slope.  Call after :meth:`update`.
+        """
+        mem = self._mem
+        if mem.U is None or mem.Z is None:
+            raise ValueError("predict_output needs a measured run; call update() first")
+        n = self.n_samples
+        Un = np.fft.rfft(self._check_record("u_next", u_next))
+        U, Z = mem.U, mem.Z
+        P = np.zeros_like(Z)
+        ok = self._band & (np.abs(U) > 0)
+        P[ok] = Z[ok] * (Un[ok] / U[ok])
+        u_dc, z_dc = U[0].real / n, Z[0].real / n
+        slope = self.static_gain
+        if len(mem.dc) >= 2:
+            (u0, z0), (u1, z1) = mem.dc[-2], mem.dc[-1]
+            if u1 != u0 and (z1 - z0) / (u1 - u0) != 0:
+                slope = (z1 - z0) / (u1 - u0)
+        if slope is None:
+            slope = z_dc / u_dc if u_dc != 0 else 0.0
+        P[0] = (z_dc + slope * (Un[0].real / n - u_dc)) * n
+        return np.fft.irfft(P, n=n)
