@@ -99,7 +99,8 @@ def creep_compliance(
     t = np.asarray(t_s, dtype=float)
     Ji = np.asarray(J, dtype=float)
     ti = np.asarray(tau_s, dtype=float)
-    val = J0 + np.sum(Ji[:, None] * np.exp(-np.maximum(t, 0.0).ravel()[None, :] / ti[:, None]), axis=0)
+    tt = np.maximum(t, 0.0).ravel()
+    val = J0 + np.sum(Ji[:, None] * np.exp(-tt[None, :] / ti[:, None]), axis=0)
     return np.where(t >= 0, val.reshape(t.shape), 0.0)
 
 

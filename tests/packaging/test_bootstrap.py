@@ -17,7 +17,7 @@ HOST_PY = getattr(sys, "_base_executable", None) or shutil.which("python3")
 
 def run_bootstrap(*args: str, env: dict[str, str] | None = None):
     return subprocess.run([HOST_PY, str(BOOTSTRAP), *args], env=env or dict(os.environ),
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          capture_output=True, text=True,
                           timeout=600)
 
 

@@ -1,0 +1,1 @@
+"""Sub-commands of the ``nbvs`` CLI (each module has ``register(subparsers)`` and ``run(args)``)."""

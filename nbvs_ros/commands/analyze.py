@@ -1,0 +1,165 @@
+"""``nbvs analyze INPUT``: Prony creep compliance from a CSV record (paper Eq. 6-12, Table II).
+
+INPUT is a CSV with ``time_s,force_N,indentation_m`` or ``time_s,deflection_soft_V,
+deflection_hard_V`` (then ``--spring-constant`` and ``--sensitivity`` are required).  Bag
+directories are recognised but not supported yet (hook: ``_load_bag``).  Bad input prints one
+``error: ...`` line on stderr and returns exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..core.analysis import (
+    AnalysisInputError,
+    AnalysisResult,
+    analyze_deflections,
+    analyze_records,
+    make_calibration,
+    make_tip,
+)
+from ..io.csv_input import read_csv_record
+
+EXIT_INPUT_ERROR = 2
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``analyze`` (shared by ``register`` and ``main``)."""
+    parser.add_argument("input", metavar="INPUT", help="CSV record (or, later, a bag directory)")
+    parser.add_argument("--order", type=int, default=None,
+                        help="Prony order n (default: chosen by BIC over 1..6)")
+    parser.add_argument("--method", choices=("joint", "paper"), default="joint",
+                        help="joint real+imag fit (default) or the paper's separate fits")
+    parser.add_argument("--tip-radius", type=float, default=57e-9, metavar="M",
+                        help="tip radius R in m (default 57e-9)")
+    parser.add_argument("--poisson", type=float, default=0.5, metavar="NU",
+                        help="sample Poisson ratio (default 0.5)")
+    parser.add_argument("--spring-constant", type=float, default=None, metavar="N_PER_M",
+                        help="cantilever spring constant K_t (required for deflection CSVs)")
+    parser.add_argument("--sensitivity", type=float, default=None, metavar="M_PER_V",
+                        help="deflection sensitivity C_t (required for deflection CSVs)")
+    parser.add_argument("--cutoff", type=float, default=4500.0, metavar="HZ",
+                        help="upper end of the fitted band (default 4500 Hz)")
+    parser.add_argument("--self-consistent-static", action="store_true",
+                        help="find the static indentation from the DC identity "
+                             "(contact points unknown)")
+    parser.add_argument("--json", metavar="OUT", default=None, help="write the result as JSON")
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``analyze`` sub-command to an argparse ``subparsers`` object."""
+    p = subparsers.add_parser("analyze", help="fit a Prony series to a force/indentation record",
+                              description=__doc__.split("\n\n")[0])
+    add_arguments(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def _load_bag(path: Path):
+    """Hook for bag input (rosbag2 directory); not implemented yet."""
+    raise AnalysisInputError(f"{path} is a directory: bag input is not supported yet, "
+                             "export the record to CSV")
+
+
+def _analyze(args: argparse.Namespace) -> AnalysisResult:
+    path = Path(args.input)
+    if path.is_dir():
+        _load_bag(path)
+    rec = read_csv_record(path)
+    tip = make_tip(args.tip_radius, args.poisson)
+    kw = dict(order=args.order, method=args.method, cutoff_Hz=args.cutoff,
+              static="self_consistent" if args.self_consistent_static else "given")
+    if rec.kind == "deflections":
+        missing = [n for n, v in (("--spring-constant", args.spring_constant),
+                                  ("--sensitivity", args.sensitivity)) if v is None]
+        if missing:
+            raise AnalysisInputError(f"{path} holds deflections: pass {' and '.join(missing)} "
+                                     "(e.g. --spring-constant 0.065 --sensitivity 85e-9)")
+        cal = make_calibration(args.spring_constant, args.sensitivity)
+        return analyze_deflections(rec.deflection_soft_V, rec.deflection_hard_V,
+                                   rec.sample_rate_Hz, cal, tip, **kw)
+    return analyze_records(rec.force_N, rec.indentation_m, rec.sample_rate_Hz, tip, **kw)
+
+
+def _fmt(v: float | None) -> str:
+    return "NA" if v is None or not np.isfinite(v) else f"{v:.4g}"
+
+
+def format_table(result: AnalysisResult) -> str:
+    """Table II-style text: parameter, value, stderr, then the paper-method columns."""
+    s = result.fit.series
+    j = result.joint_fit
+    pf = result.paper_fit
+    lines = [f"Prony series, order {result.fit.order} "
+             f"({'given' if len(j.criterion_values) == 1 else 'chosen by BIC'}), "
+             f"method {result.fit.method}"]
+    head = f"{'param':<14}{'value':>12}{'stderr':>12}"
+    if pf is not None:
+        head += f"  |{'Real Part':>12}{'Imag. Part':>12}{'Average':>12}"
+    lines.append(head)
+    lines.append("-" * len(head))
+    rows = [("J0 (1/Pa)", s.J0_per_Pa, s.J0_stderr,
+             *((pf.real.J0_per_Pa, None, pf.average.J0_per_Pa) if pf else ()))]
+    for i in range(s.order):
+        rows.append((f"J{i + 1} (1/Pa)", s.J_per_Pa[i], (s.J_stderr or [None] * s.order)[i],
+                     *((pf.real.J_per_Pa[i], pf.imag.J_per_Pa[i], pf.average.J_per_Pa[i])
+                       if pf else ())))
+    for i in range(s.order):
+        rows.append((f"tau{i + 1} (s)", s.tau_s[i], (s.tau_stderr or [None] * s.order)[i],
+                     *((pf.real.tau_s[i], pf.imag.tau_s[i], pf.average.tau_s[i])
+                       if pf else ())))
+    for r in rows:
+        line = f"{r[0]:<14}{_fmt(r[1]):>12}{_fmt(r[2]):>12}"
+        if pf is not None:
+            line += f"  |{_fmt(r[3]):>12}{_fmt(r[4]):>12}{_fmt(r[5]):>12}"
+        lines.append(line)
+    e0, e0s = result.instantaneous_modulus_Pa, result.instantaneous_modulus_stderr_Pa
+    ei, eis = result.relaxed_modulus_Pa, result.relaxed_modulus_stderr_Pa
+    lines.append("")
+    lines.append(f"instantaneous modulus 1/J(0):   {e0 / 1e6:.4g} MPa"
+                 + (f" +- {e0s / 1e6:.2g}" if e0s is not None else ""))
+    lines.append(f"relaxed modulus 1/J(inf):       {ei / 1e6:.4g} MPa"
+                 + (f" +- {eis / 1e6:.2g}" if eis is not None else ""))
+    sp = result.spectrum
+    lines.append(f"spectrum: {len(sp)} points, {sp.band_Hz[0]:.3g}-{sp.band_Hz[1]:.4g} Hz, "
+                 f"{sp.n_spikes} spikes down-weighted; weighted rms residual "
+                 f"{result.fit.rms_residual:.3g}")
+    if result.static is not None:
+        lines.append(f"static indentation (self-consistent): {result.static_offset_m:.4g} m "
+                     f"in {result.static.n_iterations} iterations")
+    for w in result.warnings:
+        lines.append(f"warning: {w}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``analyze``; returns the exit status (0 ok, 2 bad input)."""
+    try:
+        result = _analyze(args)
+    except AnalysisInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
+    print(format_table(result))
+    if args.json:
+        try:
+            Path(args.json).write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+        except OSError as exc:
+            print(f"error: cannot write {args.json}: {exc.strerror}", file=sys.stderr)
+            return EXIT_INPUT_ERROR
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point: ``python -m nbvs_ros.commands.analyze INPUT ...``."""
+    parser = argparse.ArgumentParser(prog="nbvs analyze", description=__doc__.split("\n\n")[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,344 @@
+"""From force/indentation records to the creep compliance and moduli (paper Eq. 6-12).
+
+``analyze_records`` takes P(t) (N) and h(t) (m); ``analyze_deflections`` takes the soft and
+hard photodiode deflections (V) and the calibration (Eq. 6-7).  Both validate their inputs and
+raise ``AnalysisInputError`` with one line naming the problem and the fix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .compliance import (
+    ComplianceSpectrum,
+    NegativeIndentationError,
+    StaticSolution,
+    compliance_spectrum,
+    default_band,
+    force_from_deflection,
+    indentation_from_deflections,
+    self_consistent_static,
+    three_halves_power,
+)
+from .prony import PronySeries
+from .prony_fit import METHODS, WEIGHTINGS, PronyFit, fit_prony
+from .rig import Calibration, Tip
+
+#: Fewest samples accepted for one record.
+MIN_SAMPLES = 256
+#: The band must span at least this many decades (from 3 record bins up to the cutoff).
+MIN_BAND_DECADES = 1.0
+STATIC_MODES = ("given", "self_consistent")
+
+
+class AnalysisInputError(ValueError):
+    """Bad analysis input; the message is one line naming the problem and the fix."""
+
+
+@dataclass(frozen=True)
+class AnalysisResult:
+    """Everything ``analyze_records`` found.
+
+    ``fit`` is the fit of the requested method; ``joint_fit`` and ``paper_fit`` are both kept
+    (the paper fit uses the joint fit's order).  Moduli in Pa: instantaneous 1/J(0), relaxed
+    1/J(inf) = 1/J0 (Eq. 10), with delta-method stderrs from the joint fit.  ``creep_time_s`` /
+    ``creep_J_per_Pa``: J(t) of ``fit.series`` (Eq. 10).  ``static_offset_m``: h0 added to the
+    indentation (0 when the indentation was given as absolute).
+    """
+
+    spectrum: ComplianceSpectrum
+    fit: PronyFit
+    joint_fit: PronyFit
+    paper_fit: PronyFit | None
+    instantaneous_modulus_Pa: float
+    relaxed_modulus_Pa: float
+    instantaneous_modulus_stderr_Pa: float | None
+    relaxed_modulus_stderr_Pa: float | None
+    creep_time_s: NDArray[np.float64]
+    creep_J_per_Pa: NDArray[np.float64]
+    static_offset_m: float
+    static: StaticSolution | None
+    C1_per_sqrt_m: float
+    sample_rate_Hz: float
+    n_samples: int
+    cutoff_Hz: float
+    n_clipped: int
+    warnings: tuple[str, ...] = ()
+    extra: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def series(self) -> PronySeries:
+        return self.fit.series
+
+    def to_dict(self) -> dict:
+        """JSON-friendly summary (the ``nbvs analyze --json`` layout)."""
+        out = {
+            "order": self.fit.order,
+            "method": self.fit.method,
+            "prony": self.fit.series.to_dict(),
+            "instantaneous_modulus_Pa": self.instantaneous_modulus_Pa,
+            "relaxed_modulus_Pa": self.relaxed_modulus_Pa,
+            "instantaneous_modulus_stderr_Pa": self.instantaneous_modulus_stderr_Pa,
+            "relaxed_modulus_stderr_Pa": self.relaxed_modulus_stderr_Pa,
+            "joint": self.joint_fit.series.to_dict(),
+            "criterion": self.joint_fit.criterion,
+            "criterion_values": {str(k): v for k, v in self.joint_fit.criterion_values.items()},
+            "rms_residual": self.fit.rms_residual,
+            "relative_rms": self.fit.relative_rms,
+            "spectrum": {
+                "n_points": len(self.spectrum),
+                "n_spikes": self.spectrum.n_spikes,
+                "band_Hz": list(self.spectrum.band_Hz),
+                "spike_freq_Hz": self.spectrum.freq_Hz[self.spectrum.spike].tolist(),
+            },
+            "static_offset_m": self.static_offset_m,
+            "C1_per_sqrt_m": self.C1_per_sqrt_m,
+            "sample_rate_Hz": self.sample_rate_Hz,
+            "n_samples": self.n_samples,
+            "cutoff_Hz": self.cutoff_Hz,
+            "n_clipped": self.n_clipped,
+            "warnings": list(self.warnings),
+        }
+        if self.paper_fit is not None:
+            pf = self.paper_fit
+            out["paper"] = {
+                "real": _nan_to_none(pf.real.to_dict()),
+                "imag": _nan_to_none(pf.imag.to_dict()),
+                "average": pf.average.to_dict(),
+            }
+        return out
+
+
+def _nan_to_none(d: dict) -> dict:
+    return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in d.items()}
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def make_tip(radius_m: float, poisson_ratio: float) -> Tip:
+    """``Tip`` with ``AnalysisInputError`` instead of ValueError for bad constants."""
+    try:
+        return Tip(radius_m=float(radius_m), poisson_ratio=float(poisson_ratio))
+    except ValueError as exc:
+        raise AnalysisInputError(f"{exc}: pass a positive tip radius in metres "
+                                 "(e.g. 57e-9) and a Poisson ratio in (-1, 0.5]") from None
+
+
+def make_calibration(spring_constant_N_per_m: float, sensitivity_m_per_V: float) -> Calibration:
+    """``Calibration`` with ``AnalysisInputError`` instead of ValueError for bad constants."""
+    try:
+        return Calibration(float(spring_constant_N_per_m), float(sensitivity_m_per_V))
+    except ValueError as exc:
+        raise AnalysisInputError(f"{exc}: pass the calibrated cantilever constants "
+                                 "(e.g. 0.065 N/m and 85e-9 m/V)") from None
+
+
+def _record(name: str, x: ArrayLike) -> NDArray[np.float64]:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise AnalysisInputError(f"{name} is not numeric: pass an array of numbers") from None
+    if a.ndim != 1:
+        raise AnalysisInputError(f"{name} must be a 1-D record, got shape {a.shape}: "
+                                 "pass one channel as a flat array")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise AnalysisInputError(
+            f"{name} has {int(bad.sum())} non-finite samples (first at index {i}, value {a[i]}): "
+            "remove or interpolate them before the analysis"
+        )
+    return a
+
+
+def _check_common(n: int, sample_rate_Hz: float, cutoff_Hz: float) -> None:
+    if not (np.isfinite(sample_rate_Hz) and sample_rate_Hz > 0):
+        raise AnalysisInputError(f"sample rate must be a positive number of Hz, got "
+                                 f"{sample_rate_Hz}: pass the record's sampling rate")
+    nyq = sample_rate_Hz / 2.0
+    if not (np.isfinite(cutoff_Hz) and cutoff_Hz > 0):
+        raise AnalysisInputError(f"cutoff must be a positive frequency, got {cutoff_Hz} Hz: "
+                                 "pass the trajectory's cutoff (e.g. 4500)")
+    if cutoff_Hz >= nyq:
+        raise AnalysisInputError(
+            f"cutoff {cutoff_Hz:g} Hz is not below the Nyquist frequency {nyq:g} Hz: "
+            "lower the cutoff or record at a higher sample rate"
+        )
+    if n < MIN_SAMPLES:
+        raise AnalysisInputError(
+            f"record has only {n} samples: at least {MIN_SAMPLES} are needed "
+            "(record one full period of the excitation)"
+        )
+    f_lo, _ = default_band(n, sample_rate_Hz, cutoff_Hz)
+    if np.log10(cutoff_Hz / f_lo) < MIN_BAND_DECADES:
+        need = 3.0 * 10**MIN_BAND_DECADES / cutoff_Hz
+        raise AnalysisInputError(
+            f"record of {n / sample_rate_Hz:.3g} s is too short for the band up to "
+            f"{cutoff_Hz:g} Hz: record at least {need:.3g} s or raise the cutoff"
+        )
+
+
+# --------------------------------------------------------------------------- analysis
+
+
+def analyze_records(
+    force_N: ArrayLike,
+    indentation_m: ArrayLike,
+    sample_rate_Hz: float,
+    tip: Tip | None = None,
+    *,
+    order: int | None = None,
+    method: str = "joint",
+    cutoff_Hz: float = 4500.0,
+    f_min_Hz: float | None = None,
+    bins_per_decade: float = 20.0,
+    weighting: str = "auto",
+    static: str = "given",
+    negative: str = "raise",
+    paper: bool = True,
+    max_order: int = 6,
+    spike_k: float = 5.0,
+    spike_rel_floor: float = 0.01,
+    n_creep_points: int = 200,
+) -> AnalysisResult:
+    """Creep compliance from one period of force P(t) (N) and indentation h(t) (m).
+
+    ``static='given'``: ``indentation_m`` is the absolute indentation (both runs referenced to
+    their contact points).  ``static='self_consistent'``: it is known up to a constant, found
+    from the DC identity mean(h^{3/2}) = C1 J0 mean(P) iterated with the fitted J0.
+    ``order=None`` selects the Prony order by BIC; ``method`` is 'joint' or 'paper' (both are
+    computed when ``paper`` is True).  ``negative``: 'raise' or 'clip' for negative h.
+    Spectrum options as in ``compliance_spectrum``; fit options as in ``fit_prony``.
+    """
+    tip = tip if tip is not None else Tip()
+    p = _record("force", force_N)
+    h = _record("indentation", indentation_m)
+    if p.size != h.size:
+        raise AnalysisInputError(
+            f"force has {p.size} samples but indentation has {h.size}: pass records of the "
+            "same run, sample by sample"
+        )
+    _check_common(p.size, float(sample_rate_Hz), float(cutoff_Hz))
+    if method not in METHODS:
+        raise AnalysisInputError(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
+    if weighting not in WEIGHTINGS:
+        raise AnalysisInputError(f"unknown weighting {weighting!r}: use one of "
+                                 f"{', '.join(WEIGHTINGS)}")
+    if static not in STATIC_MODES:
+        raise AnalysisInputError(f"unknown static mode {static!r}: use one of "
+                                 f"{', '.join(STATIC_MODES)}")
+    if negative not in ("raise", "clip"):
+        raise AnalysisInputError(f"negative must be 'raise' or 'clip', got {negative!r}")
+    if order is not None and not (isinstance(order, (int, np.integer)) and 1 <= order <= 12):
+        raise AnalysisInputError(f"order must be an integer in 1..12, got {order!r}: "
+                                 "omit it to choose the order by BIC")
+    if not np.any(p > 0):
+        raise AnalysisInputError(
+            "force is never positive: check the sign of the deflection, the calibration and "
+            "that the tip was in contact"
+        )
+    if not p.mean() > 0:
+        raise AnalysisInputError(
+            f"mean force {p.mean():.3g} N is not positive: the tip must be pressed on the "
+            "sample (use a preload larger than the force amplitude)"
+        )
+    warnings: list[str] = []
+    n_nonpos = int(np.count_nonzero(p <= 0))
+    if n_nonpos:
+        warnings.append(f"force <= 0 in {n_nonpos} samples (possible loss of contact)")
+
+    C1 = tip.C1_per_sqrt_m
+    spec_kw = dict(f_min_Hz=f_min_Hz, f_max_Hz=float(cutoff_Hz),
+                   bins_per_decade=bins_per_decade, spike_k=spike_k,
+                   spike_rel_floor=spike_rel_floor)
+    fit_kw = dict(weighting=weighting, max_order=max_order)
+    static_sol = None
+    offset = 0.0
+    if static == "self_consistent":
+        def fit_J0(spec: ComplianceSpectrum) -> float:
+            return fit_prony(spec, order=order, **fit_kw).series.J0_per_Pa
+
+        try:
+            static_sol = self_consistent_static(h, p, float(sample_rate_Hz), C1, fit_J0,
+                                                spectrum_kwargs=spec_kw)
+        except ValueError as exc:
+            raise AnalysisInputError(f"self-consistent static indentation failed: {exc}; "
+                                     "check that force and indentation are in phase") from None
+        offset = static_sol.offset_m
+        if not static_sol.converged:
+            warnings.append("self-consistent static indentation did not converge")
+        h = np.maximum(h + offset, 0.0)
+    try:
+        h32, n_clipped = three_halves_power(h, negative=negative)
+    except NegativeIndentationError as exc:
+        raise AnalysisInputError(str(exc)) from None
+    if n_clipped:
+        warnings.append(f"{n_clipped} negative indentation samples clipped to 0")
+    try:
+        spectrum = compliance_spectrum(p, h32, float(sample_rate_Hz), C1, **spec_kw)
+    except ValueError as exc:
+        raise AnalysisInputError(f"{exc}: use a longer record or a wider band") from None
+    try:
+        joint = fit_prony(spectrum, order=order, method="joint", **fit_kw)
+        paper_fit = (fit_prony(spectrum, order=joint.order, method="paper", **fit_kw)
+                     if (paper or method == "paper") else None)
+    except ValueError as exc:
+        raise AnalysisInputError(f"{exc}: lower the order or use a longer record") from None
+    if spectrum.n_spikes:
+        warnings.append(f"{spectrum.n_spikes} spectrum points flagged as spikes and "
+                        "down-weighted")
+    fit = joint if method == "joint" else paper_fit
+    s = fit.series
+    t_lo, t_hi = min(s.tau_s) / 10.0, max(s.tau_s) * 10.0
+    t = np.r_[0.0, np.geomspace(t_lo, t_hi, max(2, n_creep_points - 1))]
+    return AnalysisResult(
+        spectrum=spectrum,
+        fit=fit,
+        joint_fit=joint,
+        paper_fit=paper_fit,
+        instantaneous_modulus_Pa=s.instantaneous_modulus_Pa,
+        relaxed_modulus_Pa=s.relaxed_modulus_Pa,
+        instantaneous_modulus_stderr_Pa=joint.instantaneous_modulus_stderr_Pa,
+        relaxed_modulus_stderr_Pa=joint.relaxed_modulus_stderr_Pa,
+        creep_time_s=t,
+        creep_J_per_Pa=s.creep(t),
+        static_offset_m=float(offset),
+        static=static_sol,
+        C1_per_sqrt_m=C1,
+        sample_rate_Hz=float(sample_rate_Hz),
+        n_samples=int(p.size),
+        cutoff_Hz=float(cutoff_Hz),
+        n_clipped=n_clipped,
+        warnings=tuple(warnings),
+    )
+
+
+def analyze_deflections(
+    defl_soft_V: ArrayLike,
+    defl_hard_V: ArrayLike,
+    sample_rate_Hz: float,
+    calibration: Calibration | None = None,
+    tip: Tip | None = None,
+    **kwargs,
+) -> AnalysisResult:
+    """``analyze_records`` on F = K_t C_t d_S (Eq. 6) and Z_I = C_t (d_H - d_S) (Eq. 7).
+
+    ``defl_soft_V`` / ``defl_hard_V``: photodiode deflections (V) on the soft sample and the
+    hard reference under the same input, each referenced to its own contact point (otherwise
+    pass ``static='self_consistent'``).  Other keywords as in ``analyze_records``.
+    """
+    calibration = calibration if calibration is not None else Calibration()
+    ds = _record("soft deflection", defl_soft_V)
+    dh = _record("hard deflection", defl_hard_V)
+    if ds.size != dh.size:
+        raise AnalysisInputError(
+            f"soft deflection has {ds.size} samples but hard deflection has {dh.size}: "
+            "both runs must use the same input and length"
+        )
+    F = force_from_deflection(ds, calibration)
+    Z = indentation_from_deflections(ds, dh, calibration)
+    return analyze_records(F, Z, sample_rate_Hz, tip, **kwargs)

@@ -1,0 +1,150 @@
+"""The NBVS measurement sequence, independent of how a run is played.
+
+``learn_input`` runs the static hold and the MIIC iterations (paper Sec. II-C, Eq. 1) against
+any ``play`` function that plays a drive waveform (V) on a surface and returns the measured
+force record (N): the simulated plant here, the z-piezo driver action in the ROS graph.
+``simulate_measurement`` is the whole session on the simulated plant in one process, the
+reference the node graph is tested against.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .approach import HoldPlan, HoldResult, evaluate_hold, hold_plan
+from .miic import IterationReport, MIICConfig, MIICLearner
+
+#: play(drive_V, surface, label) -> measured force record (N), same length as drive_V.
+PlayFn = Callable[[NDArray[np.float64], str, str], NDArray[np.float64]]
+
+
+class MeasurementCancelled(RuntimeError):
+    """The caller asked the sequence to stop (e.g. an action goal was cancelled)."""
+
+
+@dataclass
+class LearnResult:
+    """Outcome of MIIC learning: the input to replay and what each iteration measured."""
+
+    learned_input_V: NDArray[np.float64]
+    learned_force_N: NDArray[np.float64]
+    history: list[IterationReport]
+    hold: HoldResult
+    run_labels: list[str] = field(default_factory=list)
+    stop_reason: str = ""
+
+
+def learn_input(
+    play: PlayFn,
+    desired_force_N: NDArray[np.float64],
+    config: MIICConfig,
+    *,
+    surface: str = "soft",
+    plan: HoldPlan | None = None,
+    on_report: Callable[[IterationReport], None] | None = None,
+    cancelled: Callable[[], bool] | None = None,
+) -> LearnResult:
+    """Hold, then iterate MIIC until the learner stops; return the best input and its force.
+
+    Iteration k (1-based, as in Table I) is the k-th played input; the report of iteration k
+    scores its measured force.  The input returned is the one with the lowest E2 among the
+    played ones, together with the force it produced (so nothing is replayed twice).
+    """
+    zd = np.asarray(desired_force_N, dtype=float)
+    plan = plan or hold_plan(sample_rate_Hz=config.sample_rate_Hz)
+    hold = evaluate_hold(plan, play(plan.waveform_V, surface, "hold"), float(zd.mean()))
+    learner = MIICLearner(zd, config, static_gain=hold.static_gain_N_per_V,
+                          contact_offset_V=hold.contact_offset_V)
+    u = learner.initial_input()
+    played: list[tuple[float, NDArray[np.float64], NDArray[np.float64]]] = []
+    labels: list[str] = []
+    history: list[IterationReport] = []
+    stop_reason = ""
+    for k in range(1, config.max_iterations + 1):
+        if cancelled is not None and cancelled():
+            raise MeasurementCancelled(f"cancelled before iteration {k}")
+        label = f"it{k:02d}"
+        z = play(u, surface, label)
+        u_next, report = learner.update(u, z)
+        report = _renumber(report, k)
+        history.append(report)
+        labels.append(label)
+        played.append((report.e2_percent, u, z))
+        if on_report is not None:
+            on_report(report)
+        if report.stop:
+            stop_reason = report.stop_reason
+            break
+        u = u_next
+    else:
+        stop_reason = "max_iterations"
+    best = min(range(len(played)), key=lambda i: played[i][0])
+    return LearnResult(played[best][1], played[best][2], history, hold, labels, stop_reason)
+
+
+def _renumber(report: IterationReport, k: int) -> IterationReport:
+    """Table I numbering: iteration k is the k-th played input (the learner counts from 0)."""
+    from dataclasses import replace
+
+    return replace(report, iteration=k)
+
+
+@dataclass
+class SimulatedMeasurement:
+    """A whole session on the simulated plant: trajectory, learning, hard replay, analysis."""
+
+    desired_force_N: NDArray[np.float64]
+    learn: LearnResult
+    soft_photodiode_V: NDArray[np.float64]
+    hard_photodiode_V: NDArray[np.float64]
+    analysis: object  # nbvs_ros.core.analysis.AnalysisResult
+
+
+def simulate_measurement(
+    plant=None,
+    trajectory=None,
+    miic: MIICConfig | None = None,
+    *,
+    order: int | None = 4,
+    method: str = "joint",
+    preroll_s: float = 1.0,
+    on_report: Callable[[IterationReport], None] | None = None,
+) -> SimulatedMeasurement:
+    """Run the paper's session on a simulated rig in this process (no ROS).
+
+    ``plant``: a :class:`~nbvs_ros.core.plant.PlantConfig` (default: the paper's rig with seed 0);
+    ``trajectory``: the desired force (N), default ideal band-limited white noise (4.5 kHz,
+    6 s, 50 kHz).  Returns the learned input's soft record, the hard replay and the analysis of
+    the pair (Eq. 6-12).
+    """
+    from .analysis import analyze_deflections
+    from .plant import PlantConfig, simulate_run
+    from .trajectory import band_limited_white_noise
+
+    cfg = plant if plant is not None else PlantConfig(seed=0)
+    zd = band_limited_white_noise() if trajectory is None else np.asarray(trajectory, float)
+    miic = miic or MIICConfig(sample_rate_Hz=cfg.sample_rate_Hz, max_iterations=6,
+                              target_e2_percent=0.0)
+    cal = cfg.calibration
+    kc = cal.spring_constant_N_per_m * cal.sensitivity_m_per_V
+    photodiode: dict[str, NDArray[np.float64]] = {}
+
+    def play(u: NDArray[np.float64], surface: str, label: str) -> NDArray[np.float64]:
+        run_index = 0 if label == "hold" else int(label[2:]) if label.startswith("it") else 99
+        pre = 0.0 if label == "hold" else preroll_s
+        rec = simulate_run(cfg, surface, u, preroll_s=pre, run_index=run_index)
+        photodiode[label] = rec.photodiode_V
+        return kc * rec.photodiode_V
+
+    learned = learn_input(play, zd, miic, on_report=on_report)
+    best_label = learned.run_labels[int(np.argmin([r.e2_percent for r in learned.history]))]
+    hard = simulate_run(cfg, "hard", learned.learned_input_V, preroll_s=preroll_s,
+                        run_index=1000).photodiode_V
+    soft = photodiode[best_label]
+    result = analyze_deflections(soft, hard, cfg.sample_rate_Hz, cal, cfg.tip, order=order,
+                                 method=method)
+    return SimulatedMeasurement(zd, learned, soft, hard, result)

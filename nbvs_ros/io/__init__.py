@@ -1,0 +1,1 @@
+"""File input for the offline analysis (CSV; bags live in nbvs_ros.bag)."""

@@ -1,0 +1,99 @@
+"""``nbvs analyze`` command: table, JSON, and one-line errors with exit status 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nbvs_ros.commands import analyze
+from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration
+from tests.core.test_compliance import FS, make_deflections, make_record
+
+REPO = Path(__file__).resolve().parents[2]
+T2 = TABLE_II_AVERAGE
+
+
+@pytest.fixture(scope="module")
+def csv_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("csv")
+    p, h = make_record(duration_s=2.0, seed=5)
+    t = np.arange(p.size) / FS
+    np.savetxt(d / "force.csv", np.c_[t, p, h], delimiter=",", fmt="%.9e",
+               header="time_s,force_N,indentation_m", comments="")
+    ds, dh = make_deflections(p, h, Calibration(), seed=6)
+    np.savetxt(d / "defl.csv", np.c_[t, ds, dh], delimiter=",", fmt="%.9e",
+               header="time_s,deflection_soft_V,deflection_hard_V", comments="")
+    return d
+
+
+def test_register_builds_subcommand(csv_dir, tmp_path, capsys):
+    parser = argparse.ArgumentParser(prog="nbvs")
+    sub = parser.add_subparsers(dest="command")
+    analyze.register(sub)
+    out = tmp_path / "r.json"
+    args = parser.parse_args(["analyze", str(csv_dir / "force.csv"), "--json", str(out)])
+    assert args.func is analyze.run
+    assert args.func(args) == 0
+    text = capsys.readouterr().out
+    assert "Real Part" in text and "Imag. Part" in text and "Average" in text
+    assert "tau4 (s)" in text and "instantaneous modulus" in text and "relaxed modulus" in text
+    d = json.loads(out.read_text())
+    assert d["order"] == 4
+    pr = d["prony"]
+    assert set(pr) >= {"J0", "J", "tau", "J_stderr", "tau_stderr"}
+    assert pr["tau"] == sorted(pr["tau"])
+    np.testing.assert_allclose(pr["tau"], T2.tau_s, rtol=1e-3)
+    assert d["instantaneous_modulus_Pa"] == pytest.approx(T2.instantaneous_modulus_Pa, rel=1e-3)
+    assert d["relaxed_modulus_Pa"] == pytest.approx(T2.relaxed_modulus_Pa, rel=1e-3)
+
+
+def test_deflection_csv_with_calibration(csv_dir, capsys):
+    rc = analyze.main([str(csv_dir / "defl.csv"), "--spring-constant", "0.065",
+                       "--sensitivity", "85e-9", "--order", "4", "--method", "paper"])
+    assert rc == 0
+    assert "method paper" in capsys.readouterr().out
+
+
+def test_deflection_csv_needs_calibration(csv_dir, capsys):
+    rc = analyze.main([str(csv_dir / "defl.csv"), "--sensitivity", "85e-9"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "--spring-constant" in err[0]
+
+
+@pytest.mark.parametrize(
+    ("extra", "pattern"),
+    [
+        (["--tip-radius", "-1"], "tip radius must be > 0"),
+        (["--order", "0"], "order must be an integer"),
+        (["--cutoff", "40000"], "Nyquist"),
+    ],
+)
+def test_bad_options(csv_dir, capsys, extra, pattern):
+    assert analyze.main([str(csv_dir / "force.csv"), *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and pattern in err[0]
+
+
+def test_directory_is_bag_hook(tmp_path, capsys):
+    assert analyze.main([str(tmp_path)]) == 2
+    assert "bag input is not supported yet" in capsys.readouterr().err
+
+
+def test_module_entry_point_bad_file(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time_s,force\n0,1\n")
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.run([sys.executable, "-m", "nbvs_ros.commands.analyze", str(bad)],
+                          capture_output=True, text=True, env=env, cwd=REPO, timeout=120)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "columns found" in lines[0]
