@@ -7,7 +7,17 @@ from setuptools import find_packages, setup
 PACKAGE = "nbvs_ros"
 
 # One executable per node: `ros2 run nbvs_ros <name>` on a ROS PC, `.venv/bin/<name>` here.
-NODES: dict[str, str] = {}
+NODES = {
+    name: f"nbvs_ros.nodes.{name}:main"
+    for name in (
+        "trajectory_server",
+        "miic_learner",
+        "z_piezo_driver",
+        "deflection_sensor",
+        "sim_plant",
+        "compliance_estimator",
+    )
+}
 
 setup(
     name=PACKAGE,

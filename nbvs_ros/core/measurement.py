@@ -102,6 +102,9 @@ class SimulatedMeasurement:
     soft_photodiode_V: NDArray[np.float64]
     hard_photodiode_V: NDArray[np.float64]
     analysis: object  # nbvs_ros.core.analysis.AnalysisResult
+    config: object = None  # the PlantConfig used
+    #: iteration (1-based) -> (drive record V, photodiode record V) of every MIIC run
+    runs: dict = field(default_factory=dict)
 
 
 def simulate_measurement(
@@ -132,12 +135,15 @@ def simulate_measurement(
     cal = cfg.calibration
     kc = cal.spring_constant_N_per_m * cal.sensitivity_m_per_V
     photodiode: dict[str, NDArray[np.float64]] = {}
+    runs: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
 
     def play(u: NDArray[np.float64], surface: str, label: str) -> NDArray[np.float64]:
         run_index = 0 if label == "hold" else int(label[2:]) if label.startswith("it") else 99
         pre = 0.0 if label == "hold" else preroll_s
         rec = simulate_run(cfg, surface, u, preroll_s=pre, run_index=run_index)
         photodiode[label] = rec.photodiode_V
+        if label.startswith("it"):
+            runs[int(label[2:])] = (rec.drive_V, rec.photodiode_V)
         return kc * rec.photodiode_V
 
     learned = learn_input(play, zd, miic, on_report=on_report)
@@ -147,4 +153,4 @@ def simulate_measurement(
     soft = photodiode[best_label]
     result = analyze_deflections(soft, hard, cfg.sample_rate_Hz, cal, cfg.tip, order=order,
                                  method=method)
-    return SimulatedMeasurement(zd, learned, soft, hard, result)
+    return SimulatedMeasurement(zd, learned, soft, hard, result, cfg, runs)

@@ -1,0 +1,10 @@
+# compliance_estimator parameters, SI units; defaults are the paper's rig.
+compliance_estimator:
+  ros__parameters:
+    tip_radius_m: 5.7e-08  # tip radius R (Eq. 9); [1e-10, 0.001] m
+    poisson_ratio: 0.5  # sample Poisson ratio nu (Eq. 9); [-0.99, 0.5]
+    cutoff_hz: 4500.0  # upper end of the fitted band; [1, 1e+07] Hz
+    bins_per_decade: 20.0  # log bins of the spectrum; [1, 1000]
+    max_order: 6  # largest Prony order tried by BIC; [1, 12]
+    static_indentation: given  # absolute indentation ('given') or solve the static offset from the DC identity; one of 'given', 'self_consistent'
+    keep_runs: 24  # runs kept in memory; [2, 1000]

@@ -1,0 +1,101 @@
+"""``sim`` backend: command blocks to the sim_plant node over DDS, its photodiode blocks as acks.
+
+Flow control: at most ``window_blocks`` blocks are in flight; ``write`` waits until the
+plant has answered block ``i - window``.  If the plant stops answering for ``timeout_s``,
+``write``/``finish_run`` raise :class:`BackendError` naming the sim_plant.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from nbvs_msgs.msg import SignalBlock
+from numpy.typing import NDArray
+
+from ..nodes.blocks import BLOCK_QOS, Topics, make_block
+from .base import Backend, BackendError, RunInfo
+
+
+class SimBackend(Backend):
+    name = "sim"
+
+    def __init__(self, node, window_blocks: int = 8) -> None:
+        self.node = node
+        self.window = int(window_blocks)
+        self.pub = node.create_publisher(SignalBlock, Topics.COMMAND, BLOCK_QOS)
+        self.sub = node.create_subscription(SignalBlock, Topics.PHOTODIODE, self._on_ack,
+                                            BLOCK_QOS)
+        self.cond = threading.Condition()
+        self.info: RunInfo | None = None
+        self.sent_blocks = 0
+        self.acked_blocks = 0
+        self.acked_last = False
+        self.surface_seen = ""
+        self._last_V = 0.0
+
+    @property
+    def last_output_V(self) -> float:
+        return self._last_V
+
+    def plant_connected(self) -> bool:
+        return self.pub.get_subscription_count() > 0
+
+    def begin_run(self, info: RunInfo) -> None:
+        if not self.plant_connected():
+            raise BackendError(
+                f"no sim_plant subscribes {Topics.COMMAND}: start it (`sim_plant` or "
+                "`nbvs launch --sim`)")
+        with self.cond:
+            self.info = info
+            self.sent_blocks = self.acked_blocks = 0
+            self.acked_last = False
+            self.surface_seen = ""
+
+    def _on_ack(self, msg: SignalBlock) -> None:
+        with self.cond:
+            if self.info is None or msg.run_id != self.info.run_id:
+                return
+            self.acked_blocks = max(self.acked_blocks, msg.block_index + 1)
+            self.acked_last = self.acked_last or msg.last
+            self.surface_seen = msg.surface
+            self.cond.notify_all()
+
+    def _wait(self, pred, timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            while not pred():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise BackendError(
+                        f"sim_plant stopped answering: {what} not acknowledged within "
+                        f"{timeout_s:g} s (run {self.info.run_id if self.info else '?'}, "
+                        f"{self.acked_blocks}/{self.sent_blocks} blocks acknowledged)")
+                self.cond.wait(min(left, 0.1))
+
+    def write(self, samples_V: NDArray[np.float64], first_index: int, last: bool,
+              timeout_s: float) -> None:
+        info = self.info
+        if info is None:
+            raise BackendError("write() before begin_run()")
+        k = self.sent_blocks
+        self._wait(lambda: self.acked_blocks >= k - self.window + 1, timeout_s,
+                   f"block {k - self.window}")
+        self.pub.publish(make_block(
+            info.run_id, "command", "V", samples_V, first_sample_index=first_index,
+            sample_rate_hz=info.sample_rate_hz, block_index=k, last=last,
+            record_start_index=info.record_start_index, record_length=info.record_length,
+            surface=info.surface, stamp=self.node.get_clock().now().to_msg()))
+        with self.cond:
+            self.sent_blocks = k + 1
+        if samples_V.size:
+            self._last_V = float(samples_V[-1])
+
+    def finish_run(self, timeout_s: float) -> str:
+        self._wait(lambda: self.acked_last, timeout_s, "the last block")
+        return self.surface_seen
+
+    def close(self) -> None:
+        self.node.destroy_publisher(self.pub)
+        self.node.destroy_subscription(self.sub)

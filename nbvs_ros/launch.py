@@ -1,0 +1,80 @@
+"""The node graph as separate processes (``ros2 launch`` is not on PyPI, so this is ours).
+
+``start_graph`` starts every node executable with ``--ros-args --params-file
+<config_dir>/<node>.yaml`` on one DDS domain, prefixes their output with the node name and
+returns the :class:`~nbvs_ros.procs.ProcessGroup` that stops and reaps them all.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from .procs import ProcessGroup, ros_env
+
+#: Hardware-facing and processing nodes, in start order.
+HARDWARE_NODES = ("trajectory_server", "deflection_sensor", "z_piezo_driver", "miic_learner",
+                  "compliance_estimator")
+SIM_NODES = ("sim_plant",)
+GRAPH_NODES = SIM_NODES + HARDWARE_NODES
+
+
+def default_config_dir() -> Path:
+    """``config/`` of the source tree, else ``share/nbvs_ros/config`` of the install."""
+    src = Path(__file__).resolve().parent.parent / "config"
+    if src.is_dir():
+        return src
+    return Path(sys.prefix) / "share" / "nbvs_ros" / "config"
+
+
+def node_executable(name: str) -> str:
+    """The node's console script next to this interpreter (``.venv/bin/<name>``)."""
+    exe = Path(sys.executable).parent / name
+    if exe.exists():
+        return str(exe)
+    found = shutil.which(name)
+    if found is None:
+        raise FileNotFoundError(f"node executable {name!r} not found next to {sys.executable} "
+                                "or on PATH; run scripts/bootstrap.py")
+    return found
+
+
+def node_argv(name: str, config_dir: Path) -> list[str]:
+    argv = [node_executable(name), "--ros-args"]
+    params = config_dir / f"{name}.yaml"
+    if params.is_file():
+        argv += ["--params-file", str(params)]
+    return argv
+
+
+def start_graph(domain_id: int, *, sim: bool = True, config_dir: Path | None = None,
+                sink: Callable[[str], None] | None = None,
+                extra: tuple[str, ...] = ()) -> ProcessGroup:
+    """Start the graph (with ``sim_plant`` when ``sim``) plus ``extra`` nodes."""
+    cdir = Path(config_dir) if config_dir is not None else default_config_dir()
+    if not cdir.is_dir():
+        raise FileNotFoundError(f"config directory {cdir} does not exist; pass --config-dir")
+    group = ProcessGroup(env=ros_env(domain_id), sink=sink)
+    names = (SIM_NODES if sim else ()) + HARDWARE_NODES + tuple(extra)
+    try:
+        for name in names:
+            group.start(name, node_argv(name, cdir))
+    except BaseException:
+        group.stop()
+        raise
+    return group
+
+
+def supervise(group: ProcessGroup, poll_s: float = 0.2) -> str:
+    """Block until a child exits (returns its description) or Ctrl-C (returns 'interrupted')."""
+    try:
+        while True:
+            dead = group.first_dead()
+            if dead is not None:
+                return f"node {dead.name} exited with status {dead.returncode}"
+            time.sleep(poll_s)
+    except KeyboardInterrupt:
+        return "interrupted"

@@ -1,0 +1,220 @@
+"""miic_learner: learns the piezo input that makes the measured force track a trajectory (Eq. 1).
+
+Action ``/nbvs/learn_trajectory`` (LearnTrajectory).  The sequence is
+:func:`nbvs_ros.core.measurement.learn_input` (static hold, then MIIC iterations); each run is
+played through the driver's ``/nbvs/execute_waveform`` action and its force is assembled from
+``/nbvs/force`` blocks (gaps fail the run).  Feedback and ``/nbvs/miic/iteration`` carry one
+IterationReport per iteration; a cancel stops between or inside runs (the driver ramps down).
+The result carries the learned input (also latched on ``/nbvs/miic/learned_input``), the
+history and the run ids.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
+from nbvs_msgs.msg import IterationReport, Waveform
+from nbvs_msgs.srv import GetTrajectory
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+
+from ..core.approach import hold_plan
+from ..core.measurement import MeasurementCancelled, learn_input
+from ..core.miic import IterationReport as CoreReport
+from ..core.miic import MIICConfig, MIICDivergedError
+from .blocks import EVENT_QOS, LATCHED_QOS, RunCollector, StreamError, Topics
+from .blocks import to_float_array as f64
+from .params import Param, declare
+from .runner import run_node
+
+_M = MIICConfig()
+PARAMS = (
+    Param("ratio_min", _M.ratio_min, "lower clip of |z_d/z_{k-1}| per bin", "", 1e-3, 1.0),
+    Param("ratio_max", _M.ratio_max, "upper clip of |z_d/z_{k-1}| per bin", "", 1.0, 1e3),
+    Param("noise_floor_factor", _M.noise_floor_factor,
+          "hold bins within this factor of the out-of-band noise floor", "", 0.0, 1e3),
+    Param("max_noise_probes", _M.max_noise_probes, "clipped steps before a noise bin is held",
+          min=0, max=100),
+    Param("min_relative_improvement", _M.min_relative_improvement,
+          "stalled when E2 improves by less than this fraction", "", 0.0, 1.0),
+    Param("preroll_s", 1.0, "cyclic pre-roll before each record", "s", 0.0, 60.0),
+    Param("ramp_s", 0.1, "ramp from 0 V to the first pre-roll sample", "s", 0.0, 10.0),
+    Param("hold_max_v", 40.0, "highest level of the static hold staircase", "V", 0.1, 1000.0),
+    Param("hold_levels", 21, "levels of the static hold staircase", min=3, max=1000),
+    Param("hold_step_s", 0.1, "duration of each hold level", "s", 0.001, 10.0),
+    Param("run_timeout_s", 60.0, "longest a single run may take end to end", "s", 1.0, 3600.0),
+)
+
+
+def report_message(r: CoreReport, run_id: str, max_abs_u: float) -> IterationReport:
+    return IterationReport(
+        iteration=r.iteration, run_id=run_id, e2_percent=r.e2_percent,
+        einf_percent=r.einf_percent, e2_ac_percent=r.e2_ac_percent,
+        einf_ac_percent=r.einf_ac_percent, guarded_noise_bins=r.held_bins,
+        guarded_clipped_bins=r.clipped_high_bins + r.clipped_low_bins,
+        max_abs_input_v=max_abs_u, converged=r.converged)
+
+
+class RunFailed(RuntimeError):
+    """A run could not be played or measured; the message says which and why."""
+
+
+class MIICLearner(Node):
+    def __init__(self) -> None:
+        super().__init__("miic_learner")
+        self.p = declare(self, PARAMS)
+        self.group = ReentrantCallbackGroup()
+        # Blocks must be handled one at a time, in order: their own exclusive group.
+        self.force = RunCollector(self, Topics.FORCE, keep=4, only_expected=True,
+                                  callback_group=MutuallyExclusiveCallbackGroup())
+        self.driver = ActionClient(self, ExecuteWaveform, Topics.EXECUTE,
+                                   callback_group=self.group)
+        self.trajectories = self.create_client(GetTrajectory, Topics.GET_TRAJECTORY,
+                                               callback_group=self.group)
+        self.pub_iter = self.create_publisher(IterationReport, Topics.ITERATION, EVENT_QOS)
+        self.pub_input = self.create_publisher(Waveform, Topics.LEARNED_INPUT, LATCHED_QOS)
+        self.server = ActionServer(
+            self, LearnTrajectory, Topics.LEARN, self.execute,
+            goal_callback=lambda _g: GoalResponse.ACCEPT,
+            cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=self.group)
+        self.get_logger().info("ready: /nbvs/learn_trajectory")
+
+    # -- helpers that block the calling (action) thread; the executor runs the callbacks --
+    def _await(self, future, timeout_s: float, what: str):
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout_s):
+            raise RunFailed(f"{what}: no answer within {timeout_s:g} s")
+        return future.result()
+
+    def get_trajectory(self, traj_id: str) -> Waveform:
+        if not self.trajectories.wait_for_service(timeout_sec=5.0):
+            raise RunFailed("trajectory_server is not running (/nbvs/get_trajectory)")
+        resp = self._await(self.trajectories.call_async(GetTrajectory.Request(
+            waveform_id=traj_id)), 10.0, "get_trajectory")
+        if not resp.success:
+            raise RunFailed(resp.message)
+        return resp.trajectory
+
+    def play(self, u: np.ndarray, surface: str, run_id: str, preroll_s: float,
+             handle) -> np.ndarray:
+        """Play ``u`` through the driver and return the force record (N) of the run."""
+        if not self.driver.wait_for_server(timeout_sec=5.0):
+            raise RunFailed("z_piezo_driver is not running (/nbvs/execute_waveform)")
+        wf = Waveform(waveform_id=run_id, kind="miic_input", unit="V",
+                      sample_rate_hz=self.rate, cutoff_hz=self.cutoff)
+        wf.samples = f64(u)
+        goal = ExecuteWaveform.Goal(run_id=run_id, surface=surface, waveform=wf,
+                                    preroll_s=preroll_s, ramp_s=self.p["ramp_s"])
+        self.force.expect(run_id)
+        timeout = self.p["run_timeout_s"]
+        gh = self._await(self.driver.send_goal_async(goal), 10.0, f"run {run_id} goal")
+        if not gh.accepted:
+            raise RunFailed(f"z_piezo_driver refused run {run_id}: is it configured and "
+                            "active (lifecycle)?")
+        res_future = gh.get_result_async()
+        done = threading.Event()
+        res_future.add_done_callback(lambda _f: done.set())
+        waited = 0.0
+        while not done.wait(0.1):
+            waited += 0.1
+            if handle.is_cancel_requested:
+                gh.cancel_goal_async()
+                done.wait(10.0)
+                raise MeasurementCancelled(f"cancelled during run {run_id}")
+            if waited > timeout:
+                gh.cancel_goal_async()
+                raise RunFailed(f"run {run_id} did not finish within {timeout:g} s")
+        result = res_future.result().result
+        if not result.success:
+            raise RunFailed(f"run {run_id} failed in z_piezo_driver: {result.message}")
+        try:
+            return self.force.wait(run_id, 10.0).record()
+        except StreamError as exc:
+            raise RunFailed(f"force stream of run {run_id} from deflection_sensor: {exc}") from None
+
+    # -- the action ------------------------------------------------------------------------
+    def execute(self, handle):
+        goal = handle.request
+        result = LearnTrajectory.Result()
+        session = goal.session_id or "session"
+        try:
+            traj = self.get_trajectory(goal.trajectory_id)
+            zd = np.frombuffer(traj.samples, dtype=np.float64).copy()
+            self.rate, self.cutoff = traj.sample_rate_hz, traj.cutoff_hz
+            config = MIICConfig(
+                cutoff_Hz=traj.cutoff_hz, sample_rate_Hz=traj.sample_rate_hz,
+                ratio_min=self.p["ratio_min"], ratio_max=self.p["ratio_max"],
+                noise_floor_factor=self.p["noise_floor_factor"],
+                max_noise_probes=self.p["max_noise_probes"],
+                max_iterations=max(1, goal.max_iterations),
+                target_e2_percent=goal.target_e2_percent,
+                min_relative_improvement=self.p["min_relative_improvement"])
+            surface = goal.surface or "soft"
+            run_ids: dict[str, str] = {}
+            last_u: dict[str, np.ndarray] = {}
+
+            def play(u, surf, label):
+                run_id = f"{session}-{label}-{surf}"
+                run_ids[label] = run_id
+                last_u[label] = u
+                pre = 0.0 if label == "hold" else self.p["preroll_s"]
+                return self.play(u, surf, run_id, pre, handle)
+
+            def on_report(r: CoreReport) -> None:
+                label = f"it{r.iteration:02d}"
+                msg = report_message(r, run_ids.get(label, ""),
+                                     float(np.abs(last_u[label]).max()))
+                result.history.append(msg)
+                self.pub_iter.publish(msg)
+                handle.publish_feedback(LearnTrajectory.Feedback(report=msg))
+                self.get_logger().info(
+                    f"iteration {r.iteration}: E2 {r.e2_percent:.3f} %, Einf "
+                    f"{r.einf_percent:.3f} % (AC: {r.e2_ac_percent:.2f} / "
+                    f"{r.einf_ac_percent:.2f} %), guarded {r.guarded_bins} bins")
+
+            plan = hold_plan(self.p["hold_max_v"], self.p["hold_levels"],
+                             self.p["hold_step_s"], traj.sample_rate_hz)
+            learned = learn_input(play, zd, config, surface=surface, plan=plan,
+                                  on_report=on_report,
+                                  cancelled=lambda: handle.is_cancel_requested)
+        except MeasurementCancelled as exc:
+            result.success, result.message = False, str(exc)
+            self.get_logger().warning(result.message)
+            handle.canceled()
+            return result
+        except (RunFailed, MIICDivergedError, ValueError) as exc:
+            result.success, result.message = False, f"learning failed: {exc}"
+            self.get_logger().error(result.message)
+            handle.abort()
+            return result
+        best = int(np.argmin([r.e2_percent for r in learned.history]))
+        best_label = learned.run_labels[best]
+        wf = Waveform(waveform_id=f"{session}-learned", kind="miic_input", unit="V",
+                      sample_rate_hz=traj.sample_rate_hz, cutoff_hz=traj.cutoff_hz,
+                      parameters_json=f'{{"trajectory_id": "{traj.waveform_id}", '
+                                      f'"best_iteration": {best + 1}}}')
+        wf.samples = f64(learned.learned_input_V)
+        self.pub_input.publish(wf)
+        result.success = True
+        result.learned_input = wf
+        result.run_ids = [run_ids[k] for k in learned.run_labels]
+        result.best_run_id = run_ids[best_label]
+        h = learned.history[best]
+        result.message = (f"learned in {len(learned.history)} iterations ({learned.stop_reason}); "
+                          f"best iteration {best + 1}: E2 {h.e2_percent:.3f} %, Einf "
+                          f"{h.einf_percent:.3f} %")
+        self.get_logger().info(result.message)
+        handle.succeed()
+        return result
+
+
+def main() -> int:
+    return run_node(MIICLearner)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

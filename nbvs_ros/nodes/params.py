@@ -1,0 +1,140 @@
+"""Declarative node parameters: descriptors with units and ranges, validated on every change.
+
+Each node lists its parameters as :class:`Param` rows (defaults taken from the core
+dataclasses, i.e. the paper's rig) and calls :func:`declare`.  A value outside its range, of
+the wrong type or not among the allowed choices is refused with one message naming the node,
+the parameter, the value and what is allowed - at start-up (from ``--params-file``) and at
+run time (``ros2 param set``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+BIG = 1.0e300  # "unbounded" side of a FloatingPointRange (inf is not portable over DDS)
+
+
+class ParameterError(ValueError):
+    """An invalid parameter value; the message names node, parameter, value and range."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: name, default (its type is the parameter's type), unit, range."""
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ""
+    min: float | None = None
+    max: float | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+
+    def allowed(self) -> str:
+        if isinstance(self.default, bool):
+            return "true or false"
+        if isinstance(self.default, list):
+            return "a list" + (f" in {self.unit}" if self.unit else "")
+        if self.choices is not None:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        lo = "-inf" if self.min is None else f"{self.min:g}"
+        hi = "inf" if self.max is None else f"{self.max:g}"
+        return f"[{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
+
+    def check(self, value: Any) -> str | None:
+        """None if ``value`` is allowed, else the reason."""
+        if self.choices is not None and value not in self.choices:
+            return f"not {self.allowed()}"
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            if isinstance(value, float) and not math.isfinite(value):
+                return "not finite"
+            if (self.min is not None and value < self.min) or (
+                self.max is not None and value > self.max
+            ):
+                return f"outside {self.allowed()}"
+        return None
+
+    def descriptor(self) -> ParameterDescriptor:
+        unit = f" [{self.unit}]" if self.unit else ""
+        extra = f" ({self.allowed()})" if self.choices else ""
+        d = ParameterDescriptor(name=self.name, description=f"{self.description}{unit}{extra}",
+                                read_only=self.read_only)
+        if isinstance(self.default, bool) or self.choices is not None:
+            return d
+        if isinstance(self.default, int) and (self.min is not None or self.max is not None):
+            d.integer_range = [IntegerRange(
+                from_value=int(self.min if self.min is not None else -(2**62)),
+                to_value=int(self.max if self.max is not None else 2**62), step=1)]
+        elif isinstance(self.default, float) and (self.min is not None or self.max is not None):
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(self.min if self.min is not None else -BIG),
+                to_value=float(self.max if self.max is not None else BIG), step=0.0)]
+        return d
+
+
+def declare(node, params: Sequence[Param]) -> dict[str, Any]:
+    """Declare ``params`` on ``node`` and return their values; raise ParameterError if bad.
+
+    Also installs a set-parameters callback that refuses invalid changes with the same
+    message, so a running node never holds an invalid value.
+    """
+    table = {p.name: p for p in params}
+    values: dict[str, Any] = {}
+    for p in params:
+        override = getattr(node, "_parameter_overrides", {}).get(p.name)
+        given = override.value if override is not None else p.default
+        try:
+            values[p.name] = node.declare_parameter(p.name, p.default, p.descriptor()).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            kind = type(p.default).__name__
+            reason = (f"expected a {kind}" if isinstance(exc, InvalidParameterTypeException)
+                      else f"outside {p.allowed()}")
+            raise ParameterError(_message(node, p, given, reason)) from None
+        reason = p.check(values[p.name])
+        if reason:
+            raise ParameterError(_message(node, p, values[p.name], reason))
+
+    def on_set(changes) -> SetParametersResult:
+        for change in changes:
+            p = table.get(change.name)
+            if p is None:
+                continue
+            reason = p.check(change.value)
+            if reason:
+                return SetParametersResult(successful=False,
+                                           reason=_message(node, p, change.value, reason))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    return values
+
+
+def _message(node, p: Param, value: Any, reason: str) -> str:
+    return (f"parameter {node.get_name()}.{p.name} = {value!r} is invalid ({reason}); allowed: "
+            f"{p.allowed()}. Fix it in the node's params file (config/{node.get_name()}.yaml) "
+            "or on the command line")
+
+
+def params_yaml(node_name: str, params: Sequence[Param]) -> str:
+    """The ``config/<node>.yaml`` text for ``params`` (defaults, with units and ranges)."""
+    import json
+
+    lines = [f"# {node_name} parameters, SI units; defaults are the paper's rig.",
+             f"{node_name}:", "  ros__parameters:"]
+    for p in params:
+        value = "true" if p.default is True else "false" if p.default is False else (
+            p.default if isinstance(p.default, str) else json.dumps(p.default))
+        lines.append(f"    {p.name}: {value}  # {p.description}; {p.allowed()}")
+    return "\n".join(lines) + "\n"

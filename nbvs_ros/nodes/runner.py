@@ -1,0 +1,66 @@
+"""``main()`` plumbing shared by every node executable.
+
+``run_node(NodeClass)`` initialises rclpy from ``sys.argv`` (so ``--ros-args --params-file``
+works as with ``ros2 run``), builds the node, spins it on a MultiThreadedExecutor and on
+SIGINT/SIGTERM calls the node's ``before_shutdown()`` (e.g. the driver ramps its output to 0 V)
+*before* the context goes away.  A :class:`~nbvs_ros.nodes.params.ParameterError` at start-up
+is printed as one line and the process exits with status 2.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from .params import ParameterError
+
+
+def run_node(factory: Callable[[], object], argv: list[str] | None = None,
+             num_threads: int = 4) -> int:
+    args = sys.argv if argv is None else argv
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def on_signal(signum, _frame) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        node = factory()
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    executor = MultiThreadedExecutor(num_threads=num_threads)
+    executor.add_node(node)
+    spin = threading.Thread(target=_spin, args=(executor,), daemon=True)
+    spin.start()
+    try:
+        while not stop.wait(0.2):
+            if not spin.is_alive():
+                break
+    finally:
+        hook = getattr(node, "before_shutdown", None)
+        if hook is not None:
+            try:
+                hook()
+            except Exception as exc:  # noqa: BLE001 - shutdown must go on
+                node.get_logger().error(f"shutdown hook failed: {exc}")
+        executor.shutdown(timeout_sec=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _spin(executor: MultiThreadedExecutor) -> None:
+    try:
+        executor.spin()
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass

@@ -1,0 +1,150 @@
+"""sim_plant: the simulated rig (piezo hysteresis, z dynamics, cantilever, contact, photodiode).
+
+Subscribes command blocks (V) on ``/nbvs/piezo/command``, runs
+:class:`nbvs_ros.core.plant.PlantSimulator` block by block and publishes the photodiode
+blocks (V) on ``/nbvs/raw/photodiode``, sample for sample with the same run id and indices.
+Block 0 of a run starts from rest (retract and re-approach).  ``/nbvs/select_surface``
+moves the tip to the soft sample or the hard reference.  Runs as fast as blocks arrive, or
+paced at real time (``realtime: true``).  A watchdog ramps the simulated piezo to 0 V when
+the command stream stops mid-run (the driver died), as a DAQ output watchdog would.
+"""
+
+from __future__ import annotations
+
+import time
+
+from nbvs_msgs.msg import SignalBlock
+from nbvs_msgs.srv import SelectSurface
+from rclpy.node import Node
+
+from ..core.plant import SURFACES, PlantConfig, PlantSimulator
+from ..core.prony import PronySeries
+from ..core.rig import TABLE_II_AVERAGE, Calibration, Tip
+from ..core.waveform import ramp_down
+from .blocks import BLOCK_QOS, Topics, block_data, make_block
+from .params import Param, declare
+from .runner import run_node
+
+_D = PlantConfig()
+PARAMS = (
+    Param("sample_rate_hz", _D.sample_rate_Hz, "DAC/ADC sample rate", "Hz", 1.0, 1e8),
+    Param("oversampling", _D.oversampling, "internal substeps M per sample (>= 8 advised)",
+          min=1, max=1024),
+    Param("noise_v_rms", _D.noise_V_rms, "photodiode noise", "V", 0.0, 1.0),
+    Param("seed", 0, "noise seed", min=0, max=2**31 - 1),
+    Param("spring_constant_n_per_m", _D.calibration.spring_constant_N_per_m,
+          "cantilever stiffness K_t of the simulated rig", "N/m", 1e-4, 1e3),
+    Param("sensitivity_m_per_v", _D.calibration.sensitivity_m_per_V,
+          "photodiode sensitivity C_t of the simulated rig", "m/V", 1e-12, 1e-3),
+    Param("tip_radius_m", _D.tip.radius_m, "tip radius R", "m", 1e-10, 1e-3),
+    Param("poisson_ratio", _D.tip.poisson_ratio, "sample Poisson ratio", "", -0.99, 0.5),
+    Param("prony_j0_per_pa", TABLE_II_AVERAGE.J0_per_Pa, "sample's relaxed compliance J0",
+          "1/Pa", 1e-15, 1.0),
+    Param("prony_j_per_pa", list(TABLE_II_AVERAGE.J_per_Pa), "sample's Prony J_i", "1/Pa"),
+    Param("prony_tau_s", list(TABLE_II_AVERAGE.tau_s), "sample's retardation times", "s"),
+    Param("surface_position_m", _D.surface_position_m, "piezo travel at first contact", "m",
+          -1e-3, 1e-3),
+    Param("initial_surface", "soft", "surface at start-up", choices=SURFACES),
+    Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
+    Param("watchdog_s", 2.0, "ramp to 0 V when a run's commands stop this long", "s",
+          0.05, 600.0),
+)
+
+
+def plant_config(p: dict) -> PlantConfig:
+    return PlantConfig(
+        sample_rate_Hz=p["sample_rate_hz"], oversampling=p["oversampling"],
+        calibration=Calibration(p["spring_constant_n_per_m"], p["sensitivity_m_per_v"]),
+        tip=Tip(p["tip_radius_m"], p["poisson_ratio"]),
+        prony=PronySeries(p["prony_j0_per_pa"], tuple(p["prony_j_per_pa"]),
+                          tuple(p["prony_tau_s"])),
+        noise_V_rms=p["noise_v_rms"], surface_position_m=p["surface_position_m"],
+        seed=p["seed"],
+    )
+
+
+class SimPlant(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_plant")
+        self.p = declare(self, PARAMS)
+        try:
+            self.config = plant_config(self.p)
+        except ValueError as exc:
+            from .params import ParameterError
+
+            raise ParameterError(f"sim_plant parameters are inconsistent: {exc}") from None
+        self.plant = PlantSimulator(self.config, self.p["initial_surface"])
+        self.run_id = ""
+        self.next_index = 0
+        self.in_run = False
+        self.last_command_t = 0.0
+        self.last_u = 0.0
+        self.t0 = 0.0
+        self.pub = self.create_publisher(SignalBlock, Topics.PHOTODIODE, BLOCK_QOS)
+        self.create_subscription(SignalBlock, Topics.COMMAND, self.on_command, BLOCK_QOS)
+        self.create_service(SelectSurface, Topics.SELECT_SURFACE, self.on_select)
+        self.create_timer(0.1, self.watchdog)
+        self.get_logger().info(
+            f"ready on surface {self.plant.surface!r}, M = {self.config.oversampling}, "
+            f"noise {self.config.noise_V_rms * 1e3:g} mV rms, realtime={self.p['realtime']}")
+
+    def on_command(self, msg: SignalBlock) -> None:
+        if msg.block_index == 0:
+            self.plant.reset()
+            self.run_id, self.next_index, self.in_run = msg.run_id, 0, True
+            self.t0 = time.monotonic()
+        if msg.run_id != self.run_id or msg.first_sample_index != self.next_index:
+            self.get_logger().error(
+                f"command gap: expected {self.run_id} sample {self.next_index}, got "
+                f"{msg.run_id} sample {msg.first_sample_index}; dropping the run")
+            self.in_run = False
+            return
+        u = block_data(msg)
+        volts = self.plant.process(u)
+        self.next_index += u.size
+        self.last_command_t = time.monotonic()
+        self.last_u = float(u[-1]) if u.size else self.last_u
+        if self.p["realtime"]:
+            due = self.t0 + self.next_index / msg.sample_rate_hz
+            time.sleep(max(0.0, due - time.monotonic()))
+        self.pub.publish(make_block(
+            msg.run_id, "photodiode", "V", volts, first_sample_index=msg.first_sample_index,
+            sample_rate_hz=msg.sample_rate_hz, block_index=msg.block_index, last=msg.last,
+            record_start_index=msg.record_start_index, record_length=msg.record_length,
+            surface=self.plant.surface, stamp=self.get_clock().now().to_msg()))
+        if msg.last:
+            self.in_run = False
+
+    def watchdog(self) -> None:
+        if not self.in_run or time.monotonic() - self.last_command_t < self.p["watchdog_s"]:
+            return
+        self.in_run = False
+        self.plant.process(ramp_down(self.last_u, self.config.sample_rate_Hz))
+        self.get_logger().error(
+            f"command stream of run {self.run_id} stopped for > {self.p['watchdog_s']:g} s at "
+            f"sample {self.next_index} (driver gone?): piezo ramped from {self.last_u:.3g} V "
+            "to 0 V")
+        self.last_u = 0.0
+
+    def on_select(self, req, resp):
+        if req.surface not in SURFACES:
+            resp.success = False
+            resp.message = f"unknown surface {req.surface!r}; use one of {', '.join(SURFACES)}"
+        elif self.in_run:
+            resp.success = False
+            resp.message = f"run {self.run_id} in progress; select the surface between runs"
+        else:
+            self.plant.select_surface(req.surface)
+            resp.success, resp.message = True, f"tip on the {req.surface} surface"
+            self.get_logger().info(resp.message)
+        resp.surface = self.plant.surface
+        return resp
+
+
+def main() -> int:
+    return run_node(SimPlant)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+

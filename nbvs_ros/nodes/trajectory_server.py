@@ -1,0 +1,106 @@
+"""trajectory_server: makes desired force trajectories and serves them by id.
+
+Services ``/nbvs/generate_trajectory`` (GenerateTrajectory) and ``/nbvs/get_trajectory``
+(GetTrajectory); the current trajectory is latched on ``/nbvs/trajectory`` (Waveform, N).
+Numerics: :func:`nbvs_ros.core.trajectory.make_trajectory`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import OrderedDict
+
+from nbvs_msgs.msg import Waveform
+from nbvs_msgs.srv import GenerateTrajectory, GetTrajectory
+from rclpy.node import Node
+
+from ..core.trajectory import Trajectory, make_trajectory
+from .blocks import LATCHED_QOS, Topics, to_float_array
+from .params import Param, declare
+from .runner import run_node
+
+PARAMS = (
+    Param("max_stored", 16, "trajectories kept for get_trajectory", min=1, max=1000),
+)
+
+
+def trajectory_message(traj_id: str, traj: Trajectory) -> Waveform:
+    msg = Waveform()
+    msg.waveform_id = traj_id
+    msg.kind = traj.kind
+    msg.unit = "N"
+    msg.sample_rate_hz = traj.sample_rate_Hz
+    msg.cutoff_hz = traj.cutoff_Hz
+    msg.parameters_json = json.dumps(traj.parameters, sort_keys=True)
+    msg.samples = to_float_array(traj.samples)
+    return msg
+
+
+def spec_to_params(spec) -> tuple[str, dict]:
+    """(kind, generator keyword arguments) from a TrajectorySpec; 0 / '' mean the default."""
+    kind = spec.kind or "white_noise"
+    params = {
+        "cutoff_Hz": spec.cutoff_hz or None,
+        "duration_s": spec.duration_s or None,
+        "sample_rate_Hz": spec.sample_rate_hz or None,
+        "rms_N": spec.rms_n or None,
+        "preload_N": spec.preload_n or None,
+    }
+    if kind in ("white_noise", "band_limited_white_noise", "blwn", "noise"):
+        params["seed"] = int(spec.seed)
+    elif kind == "multisine":
+        params["f_min_Hz"] = spec.f_start_hz or None
+    elif kind in ("log_chirp", "chirp"):
+        params["f0_Hz"] = spec.f_start_hz or None
+    return kind, params
+
+
+class TrajectoryServer(Node):
+    def __init__(self) -> None:
+        super().__init__("trajectory_server")
+        self.p = declare(self, PARAMS)
+        self.store: OrderedDict[str, Waveform] = OrderedDict()
+        self.current_id = ""
+        self.counter = 0
+        self.pub = self.create_publisher(Waveform, Topics.TRAJECTORY, LATCHED_QOS)
+        self.create_service(GenerateTrajectory, Topics.GENERATE_TRAJECTORY, self.on_generate)
+        self.create_service(GetTrajectory, Topics.GET_TRAJECTORY, self.on_get)
+        self.get_logger().info("ready: /nbvs/generate_trajectory, /nbvs/get_trajectory")
+
+    def on_generate(self, req, resp):
+        kind, params = spec_to_params(req.spec)
+        try:
+            traj = make_trajectory(kind, **params)
+        except ValueError as exc:
+            resp.success, resp.message = False, f"trajectory refused: {exc}"
+            self.get_logger().warning(resp.message)
+            return resp
+        self.counter += 1
+        traj_id = f"traj-{self.counter:04d}-{traj.kind}"
+        msg = trajectory_message(traj_id, traj)
+        self.store[traj_id] = msg
+        while len(self.store) > self.p["max_stored"]:
+            self.store.popitem(last=False)
+        self.current_id = traj_id
+        self.pub.publish(msg)
+        resp.success, resp.trajectory = True, msg
+        resp.message = (f"{traj_id}: {traj.n_samples} samples at {traj.sample_rate_Hz:g} Hz, "
+                        f"cutoff {traj.cutoff_Hz:g} Hz, rms {traj.rms_N:.3g} N, preload "
+                        f"{traj.preload_N:.3g} N")
+        self.get_logger().info(resp.message)
+        return resp
+
+    def on_get(self, req, resp):
+        traj_id = req.waveform_id or self.current_id
+        if traj_id not in self.store:
+            known = ", ".join(self.store) or "none yet"
+            resp.success = False
+            resp.message = (f"no trajectory {traj_id!r} (known: {known}); call "
+                            "/nbvs/generate_trajectory first")
+            return resp
+        resp.success, resp.message, resp.trajectory = True, traj_id, self.store[traj_id]
+        return resp
+
+
+def main() -> int:
+    return run_node(TrajectoryServer)

@@ -1,0 +1,180 @@
+"""z_piezo_driver: plays piezo waveforms (V) through a hardware backend; a lifecycle node.
+
+configure: builds the backend (``backend`` parameter; ``sim`` = the sim_plant over topics).
+activate: output enabled, goals accepted.  deactivate / shutdown / cancel: the output is
+ramped to 0 V.  Action ``/nbvs/execute_waveform`` (ExecuteWaveform): checks voltage and
+slew limits *before* anything is played (:func:`nbvs_ros.core.miic.check_limits`), composes
+ramp + cyclic pre-roll + waveform + ramp-down (:mod:`nbvs_ros.core.waveform`) and streams it
+in blocks, with feedback.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+from nbvs_msgs.action import ExecuteWaveform
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.lifecycle import Node as LifecycleNode
+from rclpy.lifecycle import TransitionCallbackReturn
+
+from ..backends import BACKENDS, Backend, BackendError, make_backend
+from ..backends.base import RunInfo
+from ..core.miic import LimitViolation, check_limits
+from ..core.waveform import compose_run, ramp_down
+from .blocks import Topics, split_blocks
+from .params import Param, declare
+from .runner import run_node
+
+PARAMS = (
+    Param("backend", "sim", "hardware backend", choices=BACKENDS),
+    Param("sample_rate_hz", 50_000.0, "output sample rate", "Hz", 1.0, 1e8),
+    Param("v_min", -10.0, "lowest drive voltage allowed", "V", -1000.0, 1000.0),
+    Param("v_max", 150.0, "highest drive voltage allowed", "V", -1000.0, 1000.0),
+    Param("max_slew_v_per_s", 5.0e6, "largest drive slew rate allowed", "V/s", 1.0, 1e12),
+    Param("block_samples", 5000, "samples per command block", min=16, max=1_000_000),
+    Param("window_blocks", 8, "blocks in flight before waiting for the rig", min=1, max=1000),
+    Param("ack_timeout_s", 5.0, "rig silence after which a run fails", "s", 0.1, 600.0),
+    Param("ramp_down_s", 0.05, "ramp to 0 V after each run and on abort", "s", 0.0, 10.0),
+)
+
+
+class ZPiezoDriver(LifecycleNode):
+    def __init__(self) -> None:
+        super().__init__("z_piezo_driver")
+        self.p = declare(self, PARAMS)
+        self.backend: Backend | None = None
+        self.active = False
+        self.busy = threading.Lock()
+        self.abort = threading.Event()
+        self.group = ReentrantCallbackGroup()
+        self.server = ActionServer(
+            self, ExecuteWaveform, Topics.EXECUTE, self.execute,
+            goal_callback=self.on_goal, cancel_callback=lambda _g: CancelResponse.ACCEPT,
+            callback_group=self.group)
+        self.get_logger().info("unconfigured; configure + activate to enable the output")
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        try:
+            self.backend = make_backend(self.p["backend"], self,
+                                        window_blocks=self.p["window_blocks"])
+        except BackendError as exc:
+            self.get_logger().error(str(exc))
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(f"configured with backend {self.p['backend']!r}")
+        return super().on_configure(state)
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        self.active = True
+        self.abort.clear()
+        self.get_logger().info("output enabled")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self.active = False
+        self.stop_output("deactivated")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        if self.backend is not None:
+            self.backend.close()
+            self.backend = None
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self.before_shutdown()
+        return super().on_shutdown(state)
+
+    def before_shutdown(self) -> None:
+        """SIGINT/SIGTERM (runner) or the lifecycle shutdown transition: output to 0 V."""
+        self.active = False
+        self.stop_output("shutting down")
+
+    def stop_output(self, why: str) -> None:
+        """Abort a run in progress (it ramps down to 0 V itself) and wait for it to end."""
+        self.abort.set()
+        if self.busy.acquire(timeout=2 * self.p["ack_timeout_s"] + 2.0):
+            self.busy.release()
+        last = self.backend.last_output_V if self.backend is not None else 0.0
+        self.get_logger().info(f"{why}: output idle at {last:.3g} V")
+
+    # -- action ----------------------------------------------------------------------------
+    def on_goal(self, goal) -> GoalResponse:
+        if not self.active or self.backend is None:
+            self.get_logger().warning(f"refusing run {goal.run_id!r}: driver is not active")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def execute(self, handle):
+        goal = handle.request
+        result = ExecuteWaveform.Result(run_id=goal.run_id)
+        with self.busy:
+            self.abort.clear()
+            try:
+                self.play(handle, goal, result)
+            except (BackendError, LimitViolation, ValueError) as exc:
+                result.success, result.message = False, str(exc)
+                self.get_logger().error(f"run {goal.run_id}: {exc}")
+                handle.abort()
+                return result
+        if result.message == "canceled":
+            handle.canceled()
+        else:
+            result.success = True
+            handle.succeed()
+        return result
+
+    def play(self, handle, goal, result) -> None:
+        rate = self.p["sample_rate_hz"]
+        wf = goal.waveform
+        if abs(wf.sample_rate_hz - rate) > 1e-9 * rate:
+            raise ValueError(f"waveform {wf.waveform_id!r} is sampled at {wf.sample_rate_hz:g} "
+                             f"Hz, the driver runs at {rate:g} Hz; resample it")
+        u = np.frombuffer(wf.samples, dtype=np.float64).copy()
+        check_limits(u, self.p["v_min"], self.p["v_max"], self.p["max_slew_v_per_s"], rate)
+        run = compose_run(u, rate, preroll_s=goal.preroll_s, ramp_s=goal.ramp_s)
+        tail = ramp_down(float(run.samples_V[-1]), rate, self.p["ramp_down_s"])
+        samples = np.concatenate([run.samples_V, tail])
+        check_limits(samples, self.p["v_min"], self.p["v_max"], self.p["max_slew_v_per_s"],
+                     rate, periodic=False)
+        start = run.n_ramp + run.n_preroll
+        info = RunInfo(goal.run_id, rate, samples.size, start, run.n_record, goal.surface)
+        backend = self.backend
+        backend.begin_run(info)
+        blocks = split_blocks(samples.size, self.p["block_samples"])
+        timeout = self.p["ack_timeout_s"]
+        fb = ExecuteWaveform.Feedback()
+        for i, (a, b) in enumerate(blocks):
+            stop = handle.is_cancel_requested or self.abort.is_set()
+            if stop:
+                # Finish the run with a ramp from the last played sample to 0 V.
+                down = ramp_down(backend.last_output_V, rate, self.p["ramp_down_s"])
+                backend.write(down, a, True, timeout)
+                backend.finish_run(timeout)
+                result.message = "canceled"
+                result.samples_played = a + down.size
+                self.get_logger().warning(f"run {goal.run_id} stopped at sample {a}: ramped "
+                                          "to 0 V")
+                return
+            backend.write(samples[a:b], a, i == len(blocks) - 1, timeout)
+            if i % 10 == 0:
+                fb.samples_played, fb.fraction_done = b, b / samples.size
+                handle.publish_feedback(fb)
+        surface = backend.finish_run(timeout)
+        if goal.surface and surface != goal.surface:
+            raise BackendError(f"run {goal.run_id} was meant for the {goal.surface} surface "
+                               f"but the rig is on {surface!r}; call /nbvs/select_surface")
+        result.record_start_index, result.record_length = start, run.n_record
+        result.samples_played = samples.size
+        result.message = (f"played {samples.size} samples ({samples.size / rate:.2f} s), "
+                          f"record {run.n_record} from sample {start}")
+
+
+def main() -> int:
+    return run_node(ZPiezoDriver)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

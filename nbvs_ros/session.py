@@ -1,0 +1,293 @@
+"""The session orchestrator: one NBVS measurement as ordinary service and action calls.
+
+generate trajectory -> activate driver and sensor -> select soft -> learn (MIIC) -> select hard
+-> replay the learned input -> estimate.  Every step is a call a lab script could make too.
+While waiting, ``check_alive`` is polled (a dead node process, a node gone from the graph):
+the session then fails within about a second with a message naming the node.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
+from nbvs_msgs.msg import IterationReport, TrajectorySpec
+from nbvs_msgs.srv import EstimateCompliance, GenerateTrajectory, SelectSurface
+from rclpy.action import ActionClient
+from rclpy.node import Node
+
+from .nodes.blocks import EVENT_QOS, Topics
+
+LIFECYCLE_NODES = ("deflection_sensor", "z_piezo_driver")
+#: Block streams that must be connected end to end before the first run: topic ->
+#: (publishing nodes, subscribing nodes).  The rig side of /nbvs/piezo/command and
+#: /nbvs/raw/photodiode is the sim_plant here and the DAQ backend's node on a real rig.
+STREAM_LINKS = {
+    Topics.PHOTODIODE: ({"sim_plant"}, {"deflection_sensor", "z_piezo_driver"}),
+    Topics.COMMAND: ({"z_piezo_driver"}, {"sim_plant"}),
+    Topics.FORCE: ({"deflection_sensor"}, {"miic_learner", "compliance_estimator"}),
+    Topics.DEFLECTION: ({"deflection_sensor"}, {"compliance_estimator"}),
+}
+REQUIRED_NODES = ("trajectory_server", "miic_learner", "z_piezo_driver", "deflection_sensor",
+                  "compliance_estimator")
+
+
+class SessionError(RuntimeError):
+    """The session cannot go on; the message names the step and the node."""
+
+
+@dataclass
+class SessionOptions:
+    session_id: str
+    spec: TrajectorySpec = field(default_factory=TrajectorySpec)
+    max_iterations: int = 6
+    target_e2_percent: float = 0.0
+    order: int = 4
+    method: str = "joint"
+    preroll_s: float = 1.0
+    step_timeout_s: float = 300.0
+
+
+class SessionClient:
+    """Drives a running graph through one session from a node spun elsewhere."""
+
+    def __init__(self, node: Node, check_alive: Callable[[], None],
+                 say: Callable[[str], None] = print) -> None:
+        self.node = node
+        self.check_alive = check_alive
+        self.say = say
+        self.learn_client = ActionClient(node, LearnTrajectory, Topics.LEARN)
+        self.exec_client = ActionClient(node, ExecuteWaveform, Topics.EXECUTE)
+        self.gen = node.create_client(GenerateTrajectory, Topics.GENERATE_TRAJECTORY)
+        self.select_srv = node.create_client(SelectSurface, Topics.SELECT_SURFACE)
+        self.estimate_srv = node.create_client(EstimateCompliance, Topics.ESTIMATE)
+
+    # -- waiting with liveness checks ---------------------------------------------------------
+    def wait(self, future, timeout_s: float, what: str):
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        deadline = time.monotonic() + timeout_s
+        while not done.wait(0.2):
+            self.check_alive()
+            if time.monotonic() > deadline:
+                raise SessionError(f"{what}: no answer within {timeout_s:g} s")
+        return future.result()
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        """Wait until every service and action server of the graph is discoverable."""
+        deadline = time.monotonic() + timeout_s
+        pending = {
+            "trajectory_server (/nbvs/generate_trajectory)": self.gen.service_is_ready,
+            "sim_plant or rig (/nbvs/select_surface)": self.select_srv.service_is_ready,
+            "compliance_estimator (/nbvs/estimate_compliance)": self.estimate_srv.service_is_ready,
+            "miic_learner (/nbvs/learn_trajectory)": self.learn_client.server_is_ready,
+            "z_piezo_driver (/nbvs/execute_waveform)": self.exec_client.server_is_ready,
+        }
+        self._wait_all(pending, deadline, timeout_s)
+
+    def wait_streams(self, timeout_s: float = 30.0) -> None:
+        """Wait until every block stream is connected end to end (after activation)."""
+        pending = {
+            f"{topic} ({', '.join(sorted(pubs))} -> {', '.join(sorted(subs))})":
+                (lambda t=topic, p=pubs, s=subs: self._linked(t, p, s))
+            for topic, (pubs, subs) in STREAM_LINKS.items()}
+        self._wait_all(pending, time.monotonic() + timeout_s, timeout_s)
+        # Endpoint discovery reaches every participant at slightly different times: a short
+        # settle keeps the first blocks of the first run from racing the last matches.
+        time.sleep(0.5)
+
+    def _wait_all(self, pending: dict, deadline: float, timeout_s: float) -> None:
+        while pending:
+            self.check_alive()
+            pending = {k: v for k, v in pending.items() if not v()}
+            if pending and time.monotonic() > deadline:
+                raise SessionError("graph not ready after "
+                                   f"{timeout_s:g} s; missing: {', '.join(pending)}")
+            time.sleep(0.1)
+
+    def _linked(self, topic: str, pubs: set[str], subs: set[str]) -> bool:
+        have_p = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
+        have_s = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
+        if "sim_plant" in pubs | subs and "sim_plant" not in have_p | have_s:
+            # A real rig: whatever node drives the DAQ stands in for the simulated plant.
+            pubs, subs = pubs - {"sim_plant"}, subs - {"sim_plant"}
+            return (subs <= have_s) and (pubs <= have_p) and bool(have_p) and bool(have_s)
+        return pubs <= have_p and subs <= have_s
+
+    def activate(self, name: str) -> None:
+        """Bring lifecycle node ``name`` to ACTIVE (configure first if needed)."""
+        get = self.node.create_client(GetState, f"/{name}/get_state")
+        change = self.node.create_client(ChangeState, f"/{name}/change_state")
+        try:
+            deadline = time.monotonic() + 30.0
+            while not (get.service_is_ready() and change.service_is_ready()):
+                self.check_alive()
+                if time.monotonic() > deadline:
+                    raise SessionError(f"{name}: lifecycle services not available")
+                time.sleep(0.1)
+            state = self.wait(get.call_async(GetState.Request()), 10.0, f"{name} get_state")
+            sid = state.current_state.id
+            steps = {State.PRIMARY_STATE_UNCONFIGURED: (Transition.TRANSITION_CONFIGURE,
+                                                        Transition.TRANSITION_ACTIVATE),
+                     State.PRIMARY_STATE_INACTIVE: (Transition.TRANSITION_ACTIVATE,),
+                     State.PRIMARY_STATE_ACTIVE: ()}.get(sid)
+            if steps is None:
+                raise SessionError(f"{name} is in lifecycle state "
+                                   f"{state.current_state.label!r}; restart it")
+            for t in steps:
+                req = ChangeState.Request()
+                req.transition.id = t
+                ok = self.wait(change.call_async(req), 30.0, f"{name} transition {t}")
+                if not ok.success:
+                    raise SessionError(f"{name} refused lifecycle transition {t} (see its log)")
+        finally:
+            self.node.destroy_client(get)
+            self.node.destroy_client(change)
+
+    # -- steps --------------------------------------------------------------------------------
+    def generate(self, spec: TrajectorySpec):
+        resp = self.wait(self.gen.call_async(GenerateTrajectory.Request(spec=spec)), 30.0,
+                         "trajectory_server generate_trajectory")
+        if not resp.success:
+            raise SessionError(f"trajectory_server: {resp.message}")
+        self.say(f"trajectory: {resp.message}")
+        return resp.trajectory
+
+    def select(self, surface: str) -> None:
+        resp = self.wait(self.select_srv.call_async(SelectSurface.Request(surface=surface)),
+                         30.0, "select_surface")
+        if not resp.success:
+            raise SessionError(f"select_surface {surface}: {resp.message}")
+        self.say(f"surface: {resp.message}")
+
+    def learn(self, opts: SessionOptions, trajectory_id: str, on_report):
+        """LearnTrajectory; progress comes from /nbvs/miic/iteration (reliable, depth 100).
+
+        The action's feedback carries the same reports, but rclpy 7.1's action client was
+        seen to drop the last feedback messages of a goal, so the topic is what we print.
+        """
+        goal = LearnTrajectory.Goal(session_id=opts.session_id, trajectory_id=trajectory_id,
+                                    surface="soft", max_iterations=opts.max_iterations,
+                                    target_e2_percent=opts.target_e2_percent)
+        shown: set[int] = set()
+
+        def on_iteration(msg) -> None:
+            if msg.run_id.startswith(f"{opts.session_id}-") and msg.iteration not in shown:
+                shown.add(msg.iteration)
+                on_report(msg)
+
+        sub = self.node.create_subscription(IterationReport, Topics.ITERATION, on_iteration,
+                                            EVENT_QOS)
+        try:
+            return self._learn(goal, opts)
+        finally:
+            self.node.destroy_subscription(sub)
+
+    def _learn(self, goal, opts: SessionOptions):
+        gh = self.wait(self.learn_client.send_goal_async(goal), 30.0, "miic_learner goal")
+        if not gh.accepted:
+            raise SessionError("miic_learner refused the learning goal")
+        res = self.wait(gh.get_result_async(), opts.step_timeout_s, "miic_learner learning")
+        if not res.result.success:
+            raise SessionError(f"miic_learner: {res.result.message}")
+        self.say(f"learning: {res.result.message}")
+        return res.result
+
+    def execute(self, run_id: str, surface: str, waveform, opts: SessionOptions):
+        goal = ExecuteWaveform.Goal(run_id=run_id, surface=surface, waveform=waveform,
+                                    preroll_s=opts.preroll_s, ramp_s=0.1)
+        gh = self.wait(self.exec_client.send_goal_async(goal), 30.0, "z_piezo_driver goal")
+        if not gh.accepted:
+            raise SessionError("z_piezo_driver refused the replay (not active?)")
+        res = self.wait(gh.get_result_async(), opts.step_timeout_s, "hard-reference replay")
+        if not res.result.success:
+            raise SessionError(f"z_piezo_driver: {res.result.message}")
+        self.say(f"hard reference: {res.result.message}")
+        return res.result
+
+    def estimate(self, opts: SessionOptions, soft: str, hard: str):
+        req = EstimateCompliance.Request(session_id=opts.session_id, soft_run_id=soft,
+                                         hard_run_id=hard, order=opts.order, method=opts.method)
+        resp = self.wait(self.estimate_srv.call_async(req), 120.0, "compliance_estimator")
+        if not resp.success:
+            raise SessionError(f"compliance_estimator: {resp.message}")
+        self.say(f"estimate: {resp.message}")
+        return resp
+
+    def run(self, opts: SessionOptions, on_report) -> dict:
+        """The whole session; returns the JSON-ready summary."""
+        t0 = time.monotonic()
+        self.wait_ready()
+        for name in LIFECYCLE_NODES:
+            self.activate(name)
+        self.wait_streams()
+        traj = self.generate(opts.spec)
+        self.select("soft")
+        learned = self.learn(opts, traj.waveform_id, on_report)
+        self.select("hard")
+        hard_id = f"{opts.session_id}-replay-hard"
+        self.execute(hard_id, "hard", learned.learned_input, opts)
+        est = self.estimate(opts, learned.best_run_id, hard_id)
+        return summary(opts, learned, est, hard_id, time.monotonic() - t0)
+
+
+def _prony_dict(p) -> dict:
+    return {"J0": p.j0_per_pa, "J": list(p.j_per_pa), "tau": list(p.tau_s),
+            "J0_stderr": p.j0_stderr_per_pa, "J_stderr": list(p.j_stderr_per_pa),
+            "tau_stderr": list(p.tau_stderr_s)}
+
+
+def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> dict:
+    its = [{"iteration": r.iteration, "e2_percent": r.e2_percent,
+            "einf_percent": r.einf_percent, "e2_ac_percent": r.e2_ac_percent,
+            "einf_ac_percent": r.einf_ac_percent, "run_id": r.run_id,
+            "guarded_bins": r.guarded_noise_bins + r.guarded_clipped_bins}
+           for r in learned.history]
+    p = est.prony
+    return {
+        "session_id": opts.session_id,
+        "miic": {"iterations": its, "best_run_id": learned.best_run_id},
+        "hard_run_id": hard_id,
+        "order": p.order,
+        "method": p.method,
+        "prony": _prony_dict(p),
+        "paper": _prony_dict(est.prony_paper) if est.prony_paper.order else None,
+        "instantaneous_modulus_Pa": p.instantaneous_modulus_pa,
+        "relaxed_modulus_Pa": p.relaxed_modulus_pa,
+        "spectrum": {"n_points": len(est.spectrum.frequency_hz),
+                     "n_spikes": int(sum(est.spectrum.spike))},
+        "wall_time_s": wall_s,
+    }
+
+
+def format_tables(result: dict) -> str:
+    """Table I (errors per iteration) and Table II (Prony parameters) as text."""
+    its = result["miic"]["iterations"]
+    lines = ["", "TABLE I  Tracking performance of MIIC (whole signal; AC part in brackets)",
+             "Iter. No. " + "".join(f"{r['iteration']:>16d}" for r in its),
+             "Einf (%)  " + "".join(f"{r['einf_percent']:>8.2f} ({r['einf_ac_percent']:5.2f})"
+                                    for r in its),
+             "E2 (%)    " + "".join(f"{r['e2_percent']:>8.2f} ({r['e2_ac_percent']:5.2f})"
+                                    for r in its), ""]
+    p, q = result["prony"], result.get("paper")
+    lines += [f"TABLE II  Prony series, order {result['order']} "
+              f"(joint fit +- standard error; paper method: real/imag averaged)",
+              f"{'Param.':<12}{'joint fit':>12}{'stderr':>11}{'paper avg':>12}"]
+    rows = [("J0 (1/Pa)", p["J0"], p["J0_stderr"], q["J0"] if q else None)]
+    for i in range(len(p["J"])):
+        rows.append((f"J{i + 1} (1/Pa)", p["J"][i], p["J_stderr"][i] if p["J_stderr"] else 0,
+                     q["J"][i] if q and i < len(q["J"]) else None))
+    for i in range(len(p["tau"])):
+        rows.append((f"tau{i + 1} (s)", p["tau"][i], p["tau_stderr"][i] if p["tau_stderr"]
+                     else 0, q["tau"][i] if q and i < len(q["tau"]) else None))
+    for name, v, e, a in rows:
+        lines.append(f"{name:<12}{v:>12.4g}{e:>11.2g}{'' if a is None else f'{a:.4g}':>12}")
+    lines += ["", f"instantaneous modulus 1/J(0):   {result['instantaneous_modulus_Pa'] / 1e6:.4f} "
+              "MPa", f"relaxed modulus 1/J(inf):       {result['relaxed_modulus_Pa'] / 1e6:.4f} "
+              "MPa"]
+    return "\n".join(lines)

@@ -1,0 +1,96 @@
+"""Everything one NBVS session produced, as plain arrays: the input of reports and re-analysis.
+
+Built from a recorded bag (:mod:`nbvs_ros.bag`) or from an in-process simulated measurement
+(:func:`from_simulated`).  ROS-free.  All arrays are the *record* part of a run (after ramp and
+pre-roll), sampled at ``sample_rate_Hz``; SI units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .core.rig import Calibration, Tip
+
+
+@dataclass
+class RunData:
+    """One played waveform and what was measured (record part)."""
+
+    run_id: str
+    surface: str                       # "soft" or "hard"
+    sample_rate_Hz: float
+    drive_V: NDArray[np.float64]       # piezo input u(t)
+    deflection_m: NDArray[np.float64]  # cantilever deflection d(t) = C_t V
+    force_N: NDArray[np.float64]       # F = K_t C_t V (Eq. 6)
+
+    @property
+    def time_s(self) -> NDArray[np.float64]:
+        return np.arange(self.drive_V.size) / self.sample_rate_Hz
+
+
+@dataclass
+class IterationData:
+    """One MIIC iteration (Table I numbering: 1 = the run of u_0)."""
+
+    iteration: int
+    e2_percent: float
+    einf_percent: float
+    e2_ac_percent: float
+    einf_ac_percent: float
+    run: RunData | None = None
+
+
+@dataclass
+class SessionData:
+    session_id: str
+    sample_rate_Hz: float
+    cutoff_Hz: float
+    desired_force_N: NDArray[np.float64]
+    iterations: list[IterationData]
+    soft_run: RunData                  # the learned input on the soft sample
+    hard_run: RunData                  # the same input replayed on the hard reference
+    calibration: Calibration
+    tip: Tip
+    analysis: object | None = None     # nbvs_ros.core.analysis.AnalysisResult
+    rig_parameters: dict = field(default_factory=dict)
+    software_versions: dict = field(default_factory=dict)
+    bag_path: str = ""
+
+    @property
+    def indentation_m(self) -> NDArray[np.float64]:
+        """Z_I = d_H - d_S (Eq. 7, deflections already in metres)."""
+        return self.hard_run.deflection_m - self.soft_run.deflection_m
+
+
+def from_simulated(m, session_id: str = "simulated") -> SessionData:
+    """SessionData of a :class:`nbvs_ros.core.measurement.SimulatedMeasurement`."""
+    from .core.plant import PlantConfig
+
+    cfg = m.config if hasattr(m, "config") else PlantConfig()
+    cal, tip, fs = cfg.calibration, cfg.tip, cfg.sample_rate_Hz
+    ct, kt = cal.sensitivity_m_per_V, cal.spring_constant_N_per_m
+
+    def run(run_id: str, surface: str, u, v) -> RunData:
+        return RunData(run_id, surface, fs, np.asarray(u), ct * np.asarray(v),
+                       kt * ct * np.asarray(v))
+
+    iters = []
+    for rep in m.learn.history:
+        rd = None
+        if rep.iteration in m.runs:
+            u, v = m.runs[rep.iteration]
+            rd = run(f"{session_id}-it{rep.iteration:02d}-soft", "soft", u, v)
+        iters.append(IterationData(rep.iteration, rep.e2_percent, rep.einf_percent,
+                                   rep.e2_ac_percent, rep.einf_ac_percent, rd))
+    u = m.learn.learned_input_V
+    return SessionData(
+        session_id=session_id, sample_rate_Hz=fs, cutoff_Hz=4500.0,
+        desired_force_N=np.asarray(m.desired_force_N),
+        iterations=iters,
+        soft_run=run(f"{session_id}-soft", "soft", u, m.soft_photodiode_V),
+        hard_run=run(f"{session_id}-hard", "hard", u, m.hard_photodiode_V),
+        calibration=cal, tip=tip, analysis=m.analysis,
+    )
