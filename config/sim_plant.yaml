@@ -15,4 +15,4 @@ sim_plant:
     surface_position_m: 0.0  # piezo travel at first contact; [-0.001, 0.001] m
     initial_surface: soft  # surface at start-up; one of 'soft', 'hard'
     realtime: false  # pace output at the sample rate instead of as fast as possible; true or false
-    watchdog_s: 2.0  # ramp to 0 V when a run's commands stop this long; [0.05, 600] s
+    watchdog_s: 3.0  # ramp to 0 V when a run's commands stop this long; [0.05, 600] s

@@ -53,5 +53,16 @@ class Backend(ABC):
     @abstractmethod
     def last_output_V(self) -> float: ...
 
+    @abstractmethod
+    def cancel(self) -> None:
+        """Make a blocked ``write``/``finish_run`` raise BackendError now (driver stopping)."""
+
+    @abstractmethod
+    def emergency_ramp(self, samples_V: NDArray[np.float64]) -> None:
+        """Play a ramp to 0 V *now*, without flow control, after a run failed mid-way.
+
+        Must not block on the rig (it may be the part that failed); best effort.
+        """
+
     def close(self) -> None:  # noqa: B027 - optional hook, most backends hold nothing
         """Release resources (publishers, device handles)."""

@@ -34,6 +34,8 @@ class SimBackend(Backend):
         self.acked_last = False
         self.surface_seen = ""
         self._last_V = 0.0
+        self._next_index = 0
+        self._cancelled = False
 
     @property
     def last_output_V(self) -> float:
@@ -43,13 +45,18 @@ class SimBackend(Backend):
         return self.pub.get_subscription_count() > 0
 
     def begin_run(self, info: RunInfo) -> None:
-        if not self.plant_connected():
-            raise BackendError(
-                f"no sim_plant subscribes {Topics.COMMAND}: start it (`sim_plant` or "
-                "`nbvs launch --sim`)")
+        deadline = time.monotonic() + 5.0
+        while not (self.plant_connected() and self.sub.get_publisher_count() > 0):
+            if time.monotonic() > deadline:
+                raise BackendError(
+                    f"no sim_plant matched on {Topics.COMMAND} / {Topics.PHOTODIODE}: start it "
+                    "(`sim_plant` or `nbvs launch --sim`)")
+            time.sleep(0.02)
         with self.cond:
             self.info = info
             self.sent_blocks = self.acked_blocks = 0
+            self._next_index = 0
+            self._cancelled = False
             self.acked_last = False
             self.surface_seen = ""
 
@@ -66,6 +73,9 @@ class SimBackend(Backend):
         deadline = time.monotonic() + timeout_s
         with self.cond:
             while not pred():
+                if self._cancelled:
+                    raise BackendError(f"run {self.info.run_id if self.info else '?'} "
+                                       "cancelled while waiting for the sim_plant")
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise BackendError(
@@ -89,6 +99,30 @@ class SimBackend(Backend):
             surface=info.surface, stamp=self.node.get_clock().now().to_msg()))
         with self.cond:
             self.sent_blocks = k + 1
+            self._next_index = first_index + samples_V.size
+        if samples_V.size:
+            self._last_V = float(samples_V[-1])
+
+    def cancel(self) -> None:
+        with self.cond:
+            self._cancelled = True
+            self.cond.notify_all()
+
+    def emergency_ramp(self, samples_V: NDArray[np.float64]) -> None:
+        info = self.info
+        if info is None:
+            return
+        with self.cond:
+            k = self.sent_blocks
+            first = self._next_index
+        self.pub.publish(make_block(
+            info.run_id, "command", "V", samples_V, first_sample_index=first,
+            sample_rate_hz=info.sample_rate_hz, block_index=k, last=True,
+            record_start_index=info.record_start_index, record_length=info.record_length,
+            surface=info.surface, stamp=self.node.get_clock().now().to_msg()))
+        with self.cond:
+            self.sent_blocks = k + 1
+            self._next_index = first + samples_V.size
         if samples_V.size:
             self._last_V = float(samples_V[-1])
 

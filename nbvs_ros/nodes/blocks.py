@@ -14,11 +14,17 @@ import numpy as np
 from numpy.typing import NDArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Blocks: reliable and keep-all, so a slow subscriber delays the writer instead of losing data.
+#: Blocks: reliable, a deep history (500 blocks = 50 s at 5 000 samples/block, 50 kHz) and
+#: transient-local durability.  Volatile keep-all loses the first blocks of a run whenever a
+#: subscriber matches a few hundred ms late (DDS discovery is per participant pair, and the
+#: graph the session sees is not the match state inside the other nodes): transient-local
+#: hands a late reader what it missed.  Keep-all cannot be combined with it (unbounded
+#: history), and 500 blocks of lag would need a reader stalled for ~50 s of data.
 BLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL,
+    depth=500,
+    history=HistoryPolicy.KEEP_LAST,
     reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 #: Latched state (current trajectory, last result): late joiners get the last message.
 LATCHED_QOS = QoSProfile(

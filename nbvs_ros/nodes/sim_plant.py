@@ -46,7 +46,7 @@ PARAMS = (
           -1e-3, 1e-3),
     Param("initial_surface", "soft", "surface at start-up", choices=SURFACES),
     Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
-    Param("watchdog_s", 2.0, "ramp to 0 V when a run's commands stop this long", "s",
+    Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s",
           0.05, 600.0),
 )
 
@@ -75,6 +75,7 @@ class SimPlant(Node):
             raise ParameterError(f"sim_plant parameters are inconsistent: {exc}") from None
         self.plant = PlantSimulator(self.config, self.p["initial_surface"])
         self.run_id = ""
+        self.broken_run = ""  # a run the watchdog ended: its late blocks are refused
         self.next_index = 0
         self.in_run = False
         self.last_command_t = 0.0
@@ -89,6 +90,8 @@ class SimPlant(Node):
             f"noise {self.config.noise_V_rms * 1e3:g} mV rms, realtime={self.p['realtime']}")
 
     def on_command(self, msg: SignalBlock) -> None:
+        if msg.run_id == self.broken_run:
+            return
         if msg.block_index == 0:
             self.plant.reset()
             self.run_id, self.next_index, self.in_run = msg.run_id, 0, True
@@ -118,12 +121,20 @@ class SimPlant(Node):
     def watchdog(self) -> None:
         if not self.in_run or time.monotonic() - self.last_command_t < self.p["watchdog_s"]:
             return
+        self.end_run(f"command stream of run {self.run_id} stopped for > "
+                     f"{self.p['watchdog_s']:g} s at sample {self.next_index} (driver gone?)")
+
+    def before_shutdown(self) -> None:
+        if self.in_run:
+            self.end_run(f"shutting down during run {self.run_id}")
+
+    def end_run(self, why: str) -> None:
+        """Ramp the simulated piezo to 0 V and refuse the rest of the current run."""
         self.in_run = False
+        self.broken_run = self.run_id
         self.plant.process(ramp_down(self.last_u, self.config.sample_rate_Hz))
-        self.get_logger().error(
-            f"command stream of run {self.run_id} stopped for > {self.p['watchdog_s']:g} s at "
-            f"sample {self.next_index} (driver gone?): piezo ramped from {self.last_u:.3g} V "
-            "to 0 V")
+        self.get_logger().error(f"{why}: piezo ramped from {self.last_u:.3g} V to 0 V; the "
+                                "rest of this run is refused")
         self.last_u = 0.0
 
     def on_select(self, req, resp):

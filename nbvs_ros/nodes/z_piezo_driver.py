@@ -95,10 +95,26 @@ class ZPiezoDriver(LifecycleNode):
     def stop_output(self, why: str) -> None:
         """Abort a run in progress (it ramps down to 0 V itself) and wait for it to end."""
         self.abort.set()
+        if self.backend is not None:
+            self.backend.cancel()
         if self.busy.acquire(timeout=2 * self.p["ack_timeout_s"] + 2.0):
             self.busy.release()
         last = self.backend.last_output_V if self.backend is not None else 0.0
         self.get_logger().info(f"{why}: output idle at {last:.3g} V")
+
+    def ramp_after_failure(self) -> None:
+        """A run broke off mid-way: ramp the output from where it is to 0 V, unpaced."""
+        backend = self.backend
+        if backend is None or backend.last_output_V == 0.0:
+            return
+        last = backend.last_output_V
+        try:
+            backend.emergency_ramp(ramp_down(last, self.p["sample_rate_hz"],
+                                             self.p["ramp_down_s"]))
+        except Exception as exc:  # noqa: BLE001 - report, the output state is what matters
+            self.get_logger().error(f"ramp to 0 V after the failure failed: {exc}")
+            return
+        self.get_logger().warning(f"run aborted at {last:.3g} V: output ramped to 0 V")
 
     # -- action ----------------------------------------------------------------------------
     def on_goal(self, goal) -> GoalResponse:
@@ -117,6 +133,7 @@ class ZPiezoDriver(LifecycleNode):
             except (BackendError, LimitViolation, ValueError) as exc:
                 result.success, result.message = False, str(exc)
                 self.get_logger().error(f"run {goal.run_id}: {exc}")
+                self.ramp_after_failure()
                 handle.abort()
                 return result
         if result.message == "canceled":

@@ -1,0 +1,103 @@
+"""Driver lifecycle and the actions' cancel paths, against the real sim_plant over DDS."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+
+from nbvs_ros.launch import default_config_dir, node_argv
+from nbvs_ros.nodes.blocks import to_float_array
+from nbvs_ros.session import SessionClient, SessionError, SessionOptions
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def wait_future(fut, timeout=30.0):
+    done = threading.Event()
+    fut.add_done_callback(lambda _f: done.set())
+    assert done.wait(timeout), "no answer"
+    return fut.result()
+
+
+@pytest.fixture
+def rig(ros_context, executor, processes):
+    for name in ("sim_plant", "deflection_sensor", "z_piezo_driver", "trajectory_server",
+                 "miic_learner", "compliance_estimator"):
+        processes.start(name, node_argv(name, default_config_dir()))
+    node = Node("action_probe", context=ros_context)
+    executor.add_node(node)
+
+    def alive() -> None:
+        dead = processes.first_dead()
+        if dead is not None:
+            raise SessionError(f"{dead.name} died: {dead.lines[-5:]}")
+
+    client = SessionClient(node, alive, say=lambda s: None)
+    client.wait_ready()
+    return node, client, processes
+
+
+def waveform(volts: np.ndarray):
+    from nbvs_msgs.msg import Waveform
+
+    wf = Waveform(waveform_id="t", kind="miic_input", unit="V", sample_rate_hz=50e3)
+    wf.samples = to_float_array(volts)
+    return wf
+
+
+def test_inactive_driver_refuses_goals(rig):
+    from nbvs_msgs.action import ExecuteWaveform
+
+    node, client, _ = rig
+    goal = ExecuteWaveform.Goal(run_id="x", surface="soft",
+                                waveform=waveform(np.full(5000, 10.0)), preroll_s=0.0)
+    gh = wait_future(client.exec_client.send_goal_async(goal))
+    assert not gh.accepted  # unconfigured: output disabled
+
+
+def test_limits_are_checked_before_playing(rig):
+    from nbvs_msgs.action import ExecuteWaveform
+
+    node, client, procs = rig
+    client.activate("z_piezo_driver")
+    client.activate("deflection_sensor")
+    client.wait_streams()
+    goal = ExecuteWaveform.Goal(run_id="too-high", surface="soft",
+                                waveform=waveform(np.full(5000, 400.0)), preroll_s=0.0)
+    gh = wait_future(client.exec_client.send_goal_async(goal))
+    res = wait_future(gh.get_result_async()).result
+    assert not res.success and "v_max" in res.message and "400" in res.message
+    assert "too-high" not in "\n".join(c for p in procs.children if p.name == "sim_plant"
+                                       for c in p.lines)
+
+
+def test_cancel_learning_ramps_down(rig):
+    from nbvs_msgs.action import LearnTrajectory
+
+    node, client, procs = rig
+    client.activate("z_piezo_driver")
+    client.activate("deflection_sensor")
+    client.wait_streams()
+    traj = client.generate(SessionOptions(session_id="c").spec)
+    from nbvs_msgs.msg import IterationReport
+
+    from nbvs_ros.nodes.blocks import EVENT_QOS, Topics
+
+    first = threading.Event()
+    node.create_subscription(IterationReport, Topics.ITERATION, lambda _m: first.set(),
+                             EVENT_QOS)
+    goal = LearnTrajectory.Goal(session_id="cancel", trajectory_id=traj.waveform_id,
+                                surface="soft", max_iterations=6, target_e2_percent=0.0)
+    gh = wait_future(client.learn_client.send_goal_async(goal))
+    assert gh.accepted
+    assert first.wait(60.0), "no iteration report"
+    time.sleep(0.1)  # now inside the second run
+    wait_future(gh.cancel_goal_async())
+    res = wait_future(gh.get_result_async(), 60.0)
+    assert res.status == 5, res.result.message  # GoalStatus.STATUS_CANCELED
+    driver = "\n".join(next(p for p in procs.children if p.name == "z_piezo_driver").lines)
+    assert "ramped to 0 V" in driver, driver[-1500:]
