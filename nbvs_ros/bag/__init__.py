@@ -1,0 +1,25 @@
+"""rosbag2 (Jazzy, MCAP) bags: write, read (also damaged ones), recover.
+
+ROS-free except for :func:`deserialize` (rclpy.serialization) and the installed interface
+packages whose ``.msg``/``.json`` files give the schemas and type hashes.
+"""
+
+from .errors import BagError, BagWarning
+from .reader import (
+    BagReader,
+    FileInfo,
+    RawMessage,
+    SignalBlockInfo,
+    TopicInfo,
+    deserialize,
+    signal_block_info,
+)
+from .recover import RecoveryReport, recover
+from .schema import message_definition, type_hash
+from .writer import BagWriter, qos_to_dict, serialize
+
+__all__ = [
+    "BagError", "BagReader", "BagWarning", "BagWriter", "FileInfo", "RawMessage",
+    "RecoveryReport", "SignalBlockInfo", "TopicInfo", "deserialize", "message_definition",
+    "qos_to_dict", "recover", "serialize", "signal_block_info", "type_hash",
+]

@@ -1,0 +1,555 @@
+"""Read rosbag2 MCAP bags, also damaged ones: no metadata.yaml, no footer, bad chunks.
+
+``BagReader(bag_dir)`` reads metadata.yaml (if any) and each MCAP file's summary; a file without
+a valid footer (an interrupted recording) is scanned chunk by chunk instead, keeping every
+complete chunk whose CRC checks.  Degraded reads are listed in ``warnings`` (and issued as
+:class:`BagWarning`); anything unreadable raises :class:`BagError` with one line naming the file,
+the problem and the fix.
+"""
+
+from __future__ import annotations
+
+import importlib
+import struct
+import warnings
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
+
+from .errors import BagError, BagWarning, recover_hint
+from .writer import ACCEPTED_KEY, PROGRESS_SUFFIX, STATE_KEY
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: Largest single record the scanner believes (a damaged length field must not exhaust memory).
+RECORD_LIMIT = 1 << 31
+
+
+class RawMessage(NamedTuple):
+    """One serialized message as stored."""
+
+    topic: str
+    type: str
+    log_time_ns: int
+    data: bytes
+    publish_time_ns: int
+    sequence: int
+
+
+@dataclass
+class TopicInfo:
+    """A topic of the bag (from the MCAP channel, completed from metadata.yaml)."""
+
+    name: str
+    type: str
+    count: int = 0
+    serialization_format: str = "cdr"
+    offered_qos_profiles: list[dict[str, Any]] = field(default_factory=list)
+    type_hash: str = ""
+    definition: str = ""
+    channel_metadata: dict[str, str] = field(default_factory=dict)
+    in_file: bool = True          # False: declared in metadata.yaml only
+
+
+@dataclass
+class FileInfo:
+    """One MCAP file of the bag and how it could be read."""
+
+    path: Path
+    size: int
+    complete: bool                # valid footer and summary
+    problem: str = ""             # why not complete
+    message_count: int = 0
+    chunks: int = 0
+    bad_chunks: int = 0
+    readable_bytes: int = 0       # bytes up to the end of the last good record
+    start_ns: int = 0
+    end_ns: int = 0
+    library: str = ""
+    profile: str = ""
+
+
+@dataclass
+class _ScanState:
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    metadata: list[Metadata] = field(default_factory=list)
+    chunks: int = 0
+    bad_chunks: int = 0
+    readable_bytes: int = 0
+    start_ns: int | None = None
+    end_ns: int = 0
+    footer: bool = False
+    stop: str = ""                # why the scan stopped before a footer
+    header: Header | None = None
+
+
+def message_class(type_name: str) -> Any:
+    """The Python class of ``pkg/msg/Type`` (what rosidl_runtime_py's get_message returns)."""
+    from .schema import split_type_name
+
+    pkg, kind, name = split_type_name(type_name)
+    try:
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ImportError, AttributeError):
+        raise BagError(None, f"message type {type_name} is not installed",
+                       f"install/source the {pkg} interface package") from None
+
+
+def deserialize(type_name: str, data: bytes) -> Any:
+    """A ROS message object from its CDR bytes (rclpy.serialization)."""
+    from rclpy.serialization import deserialize_message
+
+    cls = message_class(type_name)
+    try:
+        return deserialize_message(data, cls)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises bare RuntimeErrors/TypeErrors
+        raise BagError(None, f"cannot deserialize a {type_name} message ({exc})",
+                       "the bag was recorded with a different definition of this type") from None
+
+
+def _probe(path: Path) -> str:
+    """'' if the file starts like an MCAP file, else the problem."""
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            head = f.read(MAGIC_SIZE)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if size == 0:
+        return "is empty (the recorder stopped before writing anything)"
+    if head != MCAP_MAGIC[: len(head)] or len(head) < MAGIC_SIZE:
+        return "is not an MCAP file (bad magic bytes)"
+    return ""
+
+
+def _has_footer(path: Path) -> bool:
+    size = path.stat().st_size
+    if size < 2 * MAGIC_SIZE + 29:
+        return False
+    with path.open("rb") as f:
+        f.seek(size - MAGIC_SIZE)
+        return f.read(MAGIC_SIZE) == MCAP_MAGIC
+
+
+def _scan(path: Path, st: _ScanState, topics: set[str] | None,
+          want_messages: bool) -> Iterator[tuple[Channel, Message]]:
+    """Stream the records of ``path``; stop quietly (``st.stop``) at the first damage."""
+    with path.open("rb") as f:
+        reader = StreamReader(f, emit_chunks=True, record_size_limit=RECORD_LIMIT)
+        records = reader.records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                if not st.footer:
+                    st.stop = "ends without a footer"
+                return
+            except Exception as exc:  # noqa: BLE001 - any parse failure means damage here
+                name = type(exc).__name__
+                st.stop = ("ends inside a record (truncated)" if name == "EndOfFile"
+                           else f"is unreadable after byte {st.readable_bytes} ({name})")
+                return
+            st.readable_bytes = f.tell()
+            if isinstance(record, Header):
+                st.header = record
+                continue
+            if isinstance(record, Footer):
+                st.footer = True
+                continue
+            if isinstance(record, Metadata):
+                st.metadata.append(record)
+                continue
+            if isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception:  # noqa: BLE001 - CRC mismatch or a broken chunk body
+                    st.bad_chunks += 1
+                    continue
+                st.chunks += 1
+            else:
+                inner = [record]
+            for rec in inner:
+                if isinstance(rec, Schema):
+                    st.schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    st.channels[rec.id] = rec
+                elif isinstance(rec, Message):
+                    chan = st.channels.get(rec.channel_id)
+                    if chan is None:
+                        continue
+                    st.counts[rec.channel_id] = st.counts.get(rec.channel_id, 0) + 1
+                    if st.start_ns is None or rec.log_time < st.start_ns:
+                        st.start_ns = rec.log_time
+                    st.end_ns = max(st.end_ns, rec.log_time)
+                    if want_messages and (topics is None or chan.topic in topics):
+                        yield chan, rec
+
+
+def _load_yaml(text: str) -> Any:
+    import yaml
+
+    return yaml.safe_load(text)
+
+
+def parse_qos_text(text: str) -> list[dict[str, Any]]:
+    """The ``offered_qos_profiles`` channel metadata (a YAML list) as a list of dicts."""
+    if not text or not text.strip():
+        return []
+    try:
+        value = _load_yaml(text)
+    except Exception:  # noqa: BLE001 - foreign writers; QoS is informative only
+        return []
+    return value if isinstance(value, list) else []
+
+
+class BagReader:
+    """A rosbag2 bag directory (or a single ``.mcap`` file) opened for reading."""
+
+    def __init__(self, bag_dir: str | Path, *, warn: bool = True) -> None:
+        self.path = Path(bag_dir)
+        self.warnings: list[str] = []
+        self.metadata: dict[str, Any] | None = None
+        self.files: list[FileInfo] = []
+        self.topics: dict[str, TopicInfo] = {}
+        self._warn = warn
+        self._open()
+
+    # -- opening ---------------------------------------------------------------------------
+
+    def _warning(self, text: str) -> None:
+        self.warnings.append(text)
+        if self._warn:
+            warnings.warn(text, BagWarning, stacklevel=3)
+
+    def _open(self) -> None:
+        p = self.path
+        if not p.exists():
+            raise BagError(p, "does not exist", "give the path of a bag directory")
+        if p.is_file():
+            if ".mcap" not in p.name:
+                raise BagError(p, "is a file, not a bag directory",
+                               "give the directory that holds metadata.yaml and the .mcap file")
+            self.bag_dir = p.parent
+            paths = [p]
+        else:
+            self.bag_dir = p
+            paths = self._paths_from_dir(p)
+        for path in paths:
+            self.files.append(self._open_file(path))
+        self._merge_metadata_topics()
+
+    def _paths_from_dir(self, d: Path) -> list[Path]:
+        meta = d / "metadata.yaml"
+        mcaps = sorted(d.glob("*.mcap"))
+        if meta.is_file():
+            info = self._read_metadata(meta)
+            if info is not None:
+                self.metadata = info
+                storage = str(info.get("storage_identifier", "mcap"))
+                if storage != "mcap":
+                    raise BagError(meta, f"storage {storage!r} is not supported, only mcap",
+                                   f"convert it: ros2 bag convert -i {d} -o out.yaml "
+                                   "(storage_id: mcap)")
+                rel = [str(x) for x in info.get("relative_file_paths") or []]
+                if rel:
+                    paths = [d / r for r in rel]
+                    missing = [x for x in paths if not x.is_file()]
+                    if missing and len(missing) == len(paths) and mcaps:
+                        self._warning(f"{meta}: lists {', '.join(rel)} but the directory holds "
+                                      f"{', '.join(x.name for x in mcaps)}; reading those")
+                        return mcaps
+                    for x in missing:
+                        raise BagError(x, "is listed in metadata.yaml but missing",
+                                       "restore the file, or delete metadata.yaml and run "
+                                       f"`nbvs bag recover {d}`")
+                    return paths
+        if not mcaps:
+            if not any(d.iterdir()):
+                raise BagError(d, "is an empty directory, not a bag",
+                               "the recorder wrote nothing; give the path of a recorded bag")
+            raise BagError(d, "is not a rosbag2 bag (no metadata.yaml and no .mcap file)",
+                           "give the directory created by the recorder")
+        if self.metadata is None:
+            why = "has no metadata.yaml" if not meta.exists() else "has an unreadable metadata.yaml"
+            self._warning(f"{d}: {why}; reading the MCAP file(s) directly "
+                          f"({recover_hint(d)} to rebuild it)")
+        return mcaps
+
+    def _read_metadata(self, meta: Path) -> dict[str, Any] | None:
+        try:
+            doc = _load_yaml(meta.read_text(encoding="utf-8"))
+        except Exception as exc:  # noqa: BLE001 - YAML errors of all kinds
+            self._warning(f"{meta}: not valid YAML ({type(exc).__name__}); ignoring it")
+            return None
+        info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+        if not isinstance(info, dict):
+            self._warning(f"{meta}: no rosbag2_bagfile_information; ignoring it")
+            return None
+        return info
+
+    def _open_file(self, path: Path) -> FileInfo:
+        problem = _probe(path)
+        if problem:
+            raise BagError(path, problem, "nothing was recorded in it; record again"
+                           if "empty" in problem else "this is not a recorded bag file")
+        size = path.stat().st_size
+        if _has_footer(path):
+            info = self._from_summary(path, size)
+            if info is not None:
+                return info
+        st = _ScanState()
+        for _ in _scan(path, st, None, want_messages=False):
+            pass
+        if st.header is None:
+            raise BagError(path, "has no readable MCAP header", "this is not a recorded bag file")
+        problem = st.stop if not st.footer else "has a damaged summary"
+        if st.bad_chunks:
+            problem += f"; {st.bad_chunks} chunk(s) failed their CRC check"
+        self._warning(f"{path}: {problem}; read {sum(st.counts.values())} messages from "
+                      f"{st.chunks} complete chunk(s) — {recover_hint(self.bag_dir)}")
+        fi = FileInfo(path, size, False, problem, sum(st.counts.values()), st.chunks,
+                      st.bad_chunks, st.readable_bytes, st.start_ns or 0, st.end_ns,
+                      st.header.library, st.header.profile)
+        self._add_channels(st.schemas, st.channels, st.counts)
+        return fi
+
+    def _from_summary(self, path: Path, size: int) -> FileInfo | None:
+        from mcap.reader import make_reader
+
+        try:
+            with path.open("rb") as f:
+                reader = make_reader(f)
+                header = reader.get_header()
+                summary = reader.get_summary()
+        except Exception:  # noqa: BLE001 - a damaged footer/summary: fall back to a scan
+            return None
+        if summary is None or summary.statistics is None:
+            return None
+        stats = summary.statistics
+        counts = dict(stats.channel_message_counts)
+        self._add_channels(summary.schemas, summary.channels, counts)
+        return FileInfo(path, size, True, "", stats.message_count, stats.chunk_count, 0, size,
+                        stats.message_start_time, stats.message_end_time,
+                        header.library, header.profile)
+
+    def _add_channels(self, schemas: dict[int, Schema], channels: dict[int, Channel],
+                      counts: dict[int, int]) -> None:
+        for cid, chan in channels.items():
+            schema = schemas.get(chan.schema_id)
+            t = self.topics.get(chan.topic)
+            if t is None:
+                t = self.topics[chan.topic] = TopicInfo(
+                    name=chan.topic, type=schema.name if schema else "",
+                    serialization_format=chan.message_encoding,
+                    offered_qos_profiles=parse_qos_text(
+                        chan.metadata.get("offered_qos_profiles", "")),
+                    type_hash=chan.metadata.get("topic_type_hash", ""),
+                    definition=schema.data.decode("utf-8", "replace") if schema else "",
+                    channel_metadata=dict(chan.metadata))
+            t.count += counts.get(cid, 0)
+
+    def _merge_metadata_topics(self) -> None:
+        if self.metadata is None:
+            return
+        for entry in self.metadata.get("topics_with_message_count") or []:
+            tm = (entry or {}).get("topic_metadata") or {}
+            name = tm.get("name")
+            if not name:
+                continue
+            t = self.topics.get(name)
+            qos = tm.get("offered_qos_profiles")
+            if isinstance(qos, str):
+                qos = parse_qos_text(qos)
+            if t is None:
+                self.topics[name] = TopicInfo(
+                    name=name, type=str(tm.get("type", "")), count=0,
+                    serialization_format=str(tm.get("serialization_format", "cdr")),
+                    offered_qos_profiles=qos or [],
+                    type_hash=str(tm.get("type_description_hash", "")), in_file=False)
+            else:
+                if not t.offered_qos_profiles and qos:
+                    t.offered_qos_profiles = qos
+                if not t.type_hash:
+                    t.type_hash = str(tm.get("type_description_hash", ""))
+        if self.state == "recording" and self.complete_files:
+            self._warning(f"{self.bag_dir / 'metadata.yaml'}: says the recording is still in "
+                          "progress but the MCAP file is complete")
+
+    # -- properties ----------------------------------------------------------------------------
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        """metadata.yaml ``custom_data`` (empty without metadata)."""
+        cd = (self.metadata or {}).get("custom_data") or {}
+        return {str(k): str(v) for k, v in cd.items()} if isinstance(cd, dict) else {}
+
+    @property
+    def state(self) -> str:
+        """'complete', 'recording' (the writer never closed) or 'unknown' (foreign writer)."""
+        return self.custom_data.get(STATE_KEY, "unknown")
+
+    @property
+    def accepted_counts(self) -> dict[str, int] | None:
+        """Messages the writer had accepted per topic when it last left a hint, if known.
+
+        The larger of metadata.yaml's ``nbvs.accepted_counts`` and the ``.progress`` sidecar.
+        """
+        import json
+
+        hints: list[str] = []
+        if self.custom_data.get(ACCEPTED_KEY):
+            hints.append(self.custom_data[ACCEPTED_KEY])
+        for fi in self.files:
+            side = fi.path.with_name(fi.path.name.split(".mcap")[0] + ".mcap" + PROGRESS_SUFFIX)
+            try:
+                hints.append(side.read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError):
+                pass
+        out: dict[str, int] | None = None
+        for raw in hints:
+            try:
+                counts = {str(k): int(v) for k, v in json.loads(raw).items()}
+            except (ValueError, AttributeError, TypeError):
+                continue
+            out = out or {}
+            for k, v in counts.items():
+                out[k] = max(out.get(k, 0), v)
+        return out
+
+    @property
+    def complete_files(self) -> bool:
+        return all(f.complete for f in self.files)
+
+    @property
+    def complete(self) -> bool:
+        """Every file has its footer and metadata.yaml exists and is final."""
+        return self.complete_files and self.metadata is not None and self.state != "recording"
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Readable messages per topic."""
+        return {name: t.count for name, t in self.topics.items()}
+
+    @property
+    def message_count(self) -> int:
+        return sum(f.message_count for f in self.files)
+
+    @property
+    def start_ns(self) -> int:
+        starts = [f.start_ns for f in self.files if f.message_count]
+        return min(starts) if starts else 0
+
+    @property
+    def end_ns(self) -> int:
+        ends = [f.end_ns for f in self.files if f.message_count]
+        return max(ends) if ends else 0
+
+    @property
+    def duration_ns(self) -> int:
+        return max(0, self.end_ns - self.start_ns)
+
+    # -- messages ------------------------------------------------------------------------------
+
+    def _check_topics(self, topics: Iterable[str] | str | None) -> set[str] | None:
+        if topics is None:
+            return None
+        wanted = {topics} if isinstance(topics, str) else set(topics)
+        unknown = sorted(wanted - set(self.topics))
+        if unknown:
+            raise BagError(self.bag_dir, f"no topic {', '.join(unknown)} in this bag",
+                           f"topics are: {', '.join(sorted(self.topics)) or '(none)'}")
+        return wanted
+
+    def records(self, topics: Iterable[str] | str | None = None) -> Iterator[RawMessage]:
+        """Every readable message in file order, with publish time and sequence."""
+        wanted = self._check_topics(topics)
+        for fi in self.files:
+            st = _ScanState()
+            for chan, msg in _scan(fi.path, st, wanted, want_messages=True):
+                schema = st.schemas.get(chan.schema_id)
+                yield RawMessage(chan.topic, schema.name if schema else "", msg.log_time,
+                                 msg.data, msg.publish_time, msg.sequence)
+            if fi.complete and (st.bad_chunks or not st.footer):
+                fi.bad_chunks = max(fi.bad_chunks, st.bad_chunks)
+                why = (f"{st.bad_chunks} chunk(s) failed their CRC check and were skipped"
+                       if st.bad_chunks else st.stop)
+                self._warning(f"{fi.path}: {why} — {recover_hint(self.bag_dir)}")
+
+    def messages(self, topics: Iterable[str] | str | None = None
+                 ) -> Iterator[tuple[str, str, int, bytes]]:
+        """(topic, type, log_time_ns, serialized bytes) of every readable message, file order."""
+        for r in self.records(topics):
+            yield r.topic, r.type, r.log_time_ns, r.data
+
+    def deserialized(self, topics: Iterable[str] | str | None = None
+                     ) -> Iterator[tuple[str, int, Any]]:
+        """(topic, log_time_ns, message object) of every readable message."""
+        for topic, typ, t, data in self.messages(topics):
+            yield topic, t, deserialize(typ, data)
+
+    deserialize = staticmethod(deserialize)
+
+
+# ------------------------------------------------------------------------- SignalBlock peek
+
+
+class SignalBlockInfo(NamedTuple):
+    """The fixed fields of a serialized ``nbvs_msgs/SignalBlock`` (data not copied)."""
+
+    run_id: str
+    signal: str
+    unit: str
+    surface: str
+    first_sample_index: int
+    record_start_index: int
+    record_length: int
+    sample_rate_hz: float
+    block_index: int
+    last: bool
+    n_samples: int
+
+
+def signal_block_info(data: bytes) -> SignalBlockInfo:
+    """Parse a SignalBlock's fields from little-endian CDR without deserializing ``data``."""
+    if len(data) < 4 or data[1] != 0x01:
+        msg = deserialize("nbvs_msgs/msg/SignalBlock", data)
+        return SignalBlockInfo(msg.run_id, msg.signal, msg.unit, msg.surface,
+                               msg.first_sample_index, msg.record_start_index,
+                               msg.record_length, msg.sample_rate_hz, msg.block_index,
+                               msg.last, len(msg.data))
+    buf = memoryview(data)[4:]
+    pos = 8  # header.stamp (int32 sec, uint32 nanosec)
+
+    def align(n: int) -> None:
+        nonlocal pos
+        pos += (-pos) % n
+
+    def string() -> str:
+        nonlocal pos
+        align(4)
+        (n,) = struct.unpack_from("<I", buf, pos)
+        s = bytes(buf[pos + 4: pos + 4 + max(n - 1, 0)]).decode("utf-8", "replace")
+        pos += 4 + n
+        return s
+
+    try:
+        string()  # header.frame_id
+        run_id, signal, unit, surface = string(), string(), string(), string()
+        align(8)
+        first, rstart, rlen, rate = struct.unpack_from("<QQQd", buf, pos)
+        pos += 32
+        (block,) = struct.unpack_from("<I", buf, pos)
+        last = bool(buf[pos + 4])
+        pos += 5
+        align(4)
+        (n,) = struct.unpack_from("<I", buf, pos)
+    except (struct.error, IndexError):
+        raise BagError(None, "truncated SignalBlock message",
+                       "the bag is damaged; run `nbvs bag recover`") from None
+    return SignalBlockInfo(run_id, signal, unit, surface, first, rstart, rlen, rate, block,
+                           last, n)

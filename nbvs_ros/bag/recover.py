@@ -1,0 +1,205 @@
+"""Rebuild a readable bag from what an interrupted recorder left on disk.
+
+``recover(bag_dir)`` keeps recorded data: a damaged ``<name>.mcap`` is renamed to
+``<name>.mcap.damaged`` (never deleted) and every message of its complete chunks is copied into
+a new, complete ``<name>.mcap`` with the original schemas, channels and timestamps; then
+``metadata.yaml`` is rewritten.  A complete MCAP without (valid) metadata.yaml only gets a new
+metadata.yaml.  Lost messages are counted from the writer's progress hint
+(``custom_data['nbvs.accepted_counts']`` of the in-progress metadata.yaml): a lower bound, since
+messages accepted after the last metadata update are not in the hint.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import BagError, BagWarning
+from .reader import BagReader, TopicInfo
+from .schema import message_definition, type_hash
+from .writer import PROGRESS_KEYS, PROGRESS_SUFFIX, BagWriter
+
+RECOVERED_KEY = "nbvs.recovered_from"
+
+
+@dataclass
+class RecoveryReport:
+    """What ``recover`` did."""
+
+    bag_dir: Path
+    action: str                                   # "none", "metadata", "rewritten"
+    recovered: dict[str, int] = field(default_factory=dict)
+    lost: dict[str, int] | None = None            # None: no count hint was left
+    damaged_files: list[Path] = field(default_factory=list)
+    new_files: list[Path] = field(default_factory=list)
+    discarded_bytes: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def recovered_total(self) -> int:
+        return sum(self.recovered.values())
+
+    @property
+    def lost_total(self) -> int | None:
+        return None if self.lost is None else sum(self.lost.values())
+
+    def lines(self) -> list[str]:
+        """Human-readable summary."""
+        out = [f"bag {self.bag_dir}: " + {
+            "none": "complete, nothing to recover",
+            "metadata": "MCAP complete; metadata.yaml rebuilt",
+            "rewritten": "rebuilt from the complete chunks of the damaged file",
+        }[self.action]]
+        for p in self.damaged_files:
+            out.append(f"  kept damaged file as {p.name}")
+        if self.discarded_bytes:
+            out.append(f"  {self.discarded_bytes} bytes after the last complete chunk were "
+                       "unreadable")
+        width = max((len(t) for t in self.recovered), default=0)
+        for topic, n in sorted(self.recovered.items()):
+            lost = "" if self.lost is None else f"  lost >= {self.lost.get(topic, 0)}"
+            out.append(f"  {topic:<{width}}  {n:>8} recovered{lost}")
+        total = f"  total: {self.recovered_total} messages recovered"
+        if self.lost is not None:
+            total += f", at least {self.lost_total} lost"
+        elif self.action == "rewritten":
+            total += " (no progress hint: lost count unknown)"
+        out.append(total)
+        out.extend(f"  note: {n}" for n in self.notes)
+        return out
+
+
+def _free_name(path: Path) -> Path:
+    cand = path.with_name(path.name + ".damaged")
+    k = 1
+    while cand.exists():
+        cand = path.with_name(f"{path.name}.damaged.{k}")
+        k += 1
+    return cand
+
+
+def _retire_progress(mcap_path: Path) -> None:
+    side = mcap_path.with_name(mcap_path.name + PROGRESS_SUFFIX)
+    if side.exists():
+        side.rename(_free_name(side))
+
+
+def _add(writer: BagWriter, t: TopicInfo) -> bool:
+    """Declare ``t`` on ``writer`` with its original channel; False if no schema exists."""
+    if t.in_file:
+        writer.add_topic(t.name, t.type, t.offered_qos_profiles, definition=t.definition,
+                         type_description_hash=t.type_hash, metadata=t.channel_metadata)
+        return True
+    try:  # declared in metadata.yaml only: the channel was in the lost chunk
+        writer.add_topic(t.name, t.type, t.offered_qos_profiles,
+                         definition=message_definition(t.type),
+                         type_description_hash=t.type_hash or type_hash(t.type))
+    except BagError:
+        return False
+    return True
+
+
+def recover(bag_dir: str | Path) -> RecoveryReport:
+    """Make ``bag_dir`` a complete bag again (see the module docstring)."""
+    bag_dir = Path(bag_dir)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BagWarning)
+        reader = BagReader(bag_dir, warn=False)
+    if reader.path.is_file():
+        raise BagError(bag_dir, "recover needs the bag directory, not a file",
+                       f"run `nbvs bag recover {reader.bag_dir}`")
+    hint = reader.accepted_counts
+    custom = {k: v for k, v in reader.custom_data.items() if k not in PROGRESS_KEYS}
+    report = RecoveryReport(bag_dir, "none")
+
+    if reader.complete:
+        report.recovered = reader.counts
+        return report
+    if len(reader.files) != 1:
+        raise BagError(bag_dir, f"has {len(reader.files)} MCAP files; recover handles "
+                       "single-file bags only", "recover each file in its own directory")
+    fi = reader.files[0]
+
+    if fi.complete:
+        report.action = "metadata"
+        _retire_progress(fi.path)
+        _rewrite_metadata_only(reader, custom)
+        report.recovered = reader.counts
+        report.new_files.append(bag_dir / "metadata.yaml")
+        if hint is not None:
+            report.lost = {t: max(0, n - reader.counts.get(t, 0)) for t, n in hint.items()}
+        return report
+
+    report.action = "rewritten"
+    damaged = _free_name(fi.path)
+    fi.path.rename(damaged)
+    report.damaged_files.append(damaged)
+    report.discarded_bytes = max(0, fi.size - fi.readable_bytes)
+    original_name = fi.path.name
+    fi.path = damaged
+    meta = bag_dir / "metadata.yaml"
+    if meta.exists():
+        meta.rename(_free_name(meta))
+    _retire_progress(bag_dir / original_name)
+    writer = BagWriter(bag_dir, file_name=original_name, exist_ok=True, progress_file=False)
+    try:
+        skipped: set[str] = set()
+        for t in reader.topics.values():
+            if not _add(writer, t):
+                skipped.add(t.name)
+                report.notes.append(f"{t.name}: no schema of {t.type} available; not declared")
+        for k, v in custom.items():
+            writer.set_custom_data(k, v)
+        writer.set_custom_data(RECOVERED_KEY, damaged.name)
+        for r in reader.records():
+            writer.write(r.topic, r.data, r.log_time_ns, r.publish_time_ns, r.sequence)
+    finally:
+        writer.close()
+    report.new_files.append(writer.file_path)
+    report.recovered = {name: n for name, n in writer.counts.items() if name not in skipped}
+    if hint is not None:
+        report.lost = {t: max(0, n - report.recovered.get(t, 0)) for t, n in hint.items()}
+    if fi.bad_chunks:
+        report.notes.append(f"{fi.bad_chunks} chunk(s) failed their CRC check and "
+                            "were skipped")
+    return report
+
+
+def _rewrite_metadata_only(reader: BagReader, custom: dict[str, str]) -> None:
+    """metadata.yaml for a complete MCAP file (from its summary)."""
+    from .writer import METADATA_VERSION, ROS_DISTRO, STATE_KEY, dump_yaml
+
+    fi = reader.files[0]
+    start, duration = fi.start_ns, max(0, fi.end_ns - fi.start_ns)
+    name = fi.path.name
+    custom = dict(custom)
+    custom[STATE_KEY] = "complete"
+    info = {
+        "version": METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": fi.message_count,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": t.name, "type": t.type,
+                                "serialization_format": t.serialization_format,
+                                "offered_qos_profiles": t.offered_qos_profiles,
+                                "type_description_hash": t.type_hash},
+             "message_count": t.count}
+            for t in reader.topics.values() if t.in_file
+        ],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [name],
+        "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": {"nanoseconds": duration}, "message_count": fi.message_count}],
+        "custom_data": custom,
+        "ros_distro": ROS_DISTRO,
+    }
+    meta = reader.bag_dir / "metadata.yaml"
+    if meta.exists():
+        meta.rename(_free_name(meta))
+    tmp = meta.with_name(".metadata.yaml.tmp")
+    tmp.write_text(dump_yaml({"rosbag2_bagfile_information": info}), encoding="utf-8")
+    tmp.replace(meta)

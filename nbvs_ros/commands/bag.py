@@ -1,0 +1,255 @@
+"""``nbvs bag info BAG_DIR`` and ``nbvs bag recover BAG_DIR``: inspect and repair recorded bags.
+
+``info`` lists files, topics and message counts, the sessions, the runs of the SignalBlock topics
+(blocks and samples per run and signal, gaps, missing last blocks) and the MIIC iterations; for a
+half-written bag it says what is missing.  ``recover`` rebuilds an interrupted recording (see
+:mod:`nbvs_ros.bag.recover`).  Errors print one ``error: ...`` line on stderr, exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+
+from ..bag.errors import BagError, BagWarning, recover_hint
+from ..bag.reader import BagReader, deserialize, signal_block_info
+
+EXIT_INPUT_ERROR = 2
+SIGNAL_BLOCK = "nbvs_msgs/msg/SignalBlock"
+ITERATION = "nbvs_msgs/msg/IterationReport"
+SESSION_TYPES = ("nbvs_msgs/msg/PronySeries", "nbvs_msgs/msg/RigParameters",
+                 "nbvs_msgs/msg/ComplianceSpectrum")
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add ``bag info`` and ``bag recover`` to an argparse ``subparsers`` object."""
+    p = subparsers.add_parser("bag", help="inspect or recover recorded bags",
+                              description=__doc__.split("\n\n")[0])
+    add_arguments(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="bag_command", metavar="ACTION", required=True)
+    info = sub.add_parser("info", help="topics, counts, sessions, runs and iterations of a bag")
+    info.add_argument("bag_dir", metavar="BAG_DIR", help="rosbag2 bag directory")
+    info.add_argument("--no-runs", action="store_true",
+                      help="skip the per-run scan of SignalBlock topics (faster)")
+    rec = sub.add_parser("recover", help="rebuild a bag whose recorder was interrupted")
+    rec.add_argument("bag_dir", metavar="BAG_DIR", help="rosbag2 bag directory")
+
+
+# --------------------------------------------------------------------------- info
+
+
+@dataclass
+class _Signal:
+    blocks: int = 0
+    samples: int = 0
+    next_index: int = 0
+    gaps: int = 0
+    last: bool = False
+    rate: float = 0.0
+    unit: str = ""
+
+
+@dataclass
+class _Run:
+    run_id: str
+    surface: str = ""
+    record_length: int = 0
+    signals: dict[str, _Signal] = field(default_factory=dict)
+
+
+def _fmt_time(ns: int) -> str:
+    return datetime.fromtimestamp(ns / 1e9, tz=UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def _fmt_bytes(n: int) -> str:
+    for unit in ("B", "kB", "MB", "GB"):
+        if n < 1000 or unit == "GB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n} B"
+
+
+def _scan_content(reader: BagReader, with_runs: bool) -> tuple[dict[str, _Run], list, set[str],
+                                                                int, list[str]]:
+    runs: dict[str, _Run] = {}
+    iterations: list = []
+    sessions: set[str] = set()
+    events = 0
+    notes: list[str] = []
+    wanted = [t.name for t in reader.topics.values() if t.in_file and t.count and (
+        (with_runs and t.type == SIGNAL_BLOCK) or t.type in (ITERATION, *SESSION_TYPES)
+        or t.name == "/nbvs/session")]
+    if not wanted:
+        return runs, iterations, sessions, events, notes
+    for topic, typ, _, data in reader.messages(wanted):
+        try:
+            if typ == SIGNAL_BLOCK:
+                b = signal_block_info(data)
+                run = runs.setdefault(b.run_id, _Run(b.run_id))
+                run.surface = run.surface or b.surface
+                run.record_length = run.record_length or b.record_length
+                sig = run.signals.setdefault(b.signal or topic, _Signal(rate=b.sample_rate_hz,
+                                                                        unit=b.unit))
+                if b.first_sample_index != sig.next_index:
+                    sig.gaps += 1
+                sig.next_index = b.first_sample_index + b.n_samples
+                sig.blocks += 1
+                sig.samples += b.n_samples
+                sig.last = sig.last or b.last
+            elif typ == ITERATION:
+                iterations.append(deserialize(typ, data))
+            elif typ in SESSION_TYPES:
+                sid = deserialize(typ, data).session_id
+                if sid:
+                    sessions.add(sid)
+            elif topic == "/nbvs/session":
+                events += 1
+                try:
+                    ev = json.loads(deserialize(typ, data).data)
+                    if isinstance(ev, dict) and ev.get("session_id"):
+                        sessions.add(str(ev["session_id"]))
+                except ValueError:
+                    pass
+        except BagError as exc:
+            note = f"{topic}: {exc}"
+            if note not in notes:
+                notes.append(note)
+    return runs, iterations, sessions, events, notes
+
+
+def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
+    """The text of ``bag info``."""
+    status = "complete" if reader.complete else "INCOMPLETE"
+    out = [f"bag:        {reader.bag_dir}  ({status})"]
+    for fi in reader.files:
+        state = "ok" if fi.complete else f"DAMAGED: {fi.problem}"
+        out.append(f"file:       {fi.path.name}  {_fmt_bytes(fi.size)}, {fi.chunks} chunks, "
+                   f"{state}")
+    if reader.message_count:
+        out.append(f"start:      {_fmt_time(reader.start_ns)}")
+        out.append(f"duration:   {reader.duration_ns / 1e9:.3f} s")
+    out.append(f"messages:   {reader.message_count}")
+    meta = reader.metadata
+    if meta is not None:
+        out.append(f"metadata:   version {meta.get('version')}, ros_distro "
+                   f"{meta.get('ros_distro', '?')}, writer state {reader.state}")
+
+    runs, iterations, sessions, events, notes = _scan_content(reader, with_runs)
+    custom = reader.custom_data
+    for key in ("session_id", "session"):
+        if custom.get(key):
+            sessions.add(custom[key])
+    if sessions or events:
+        out.append(f"sessions:   {', '.join(sorted(sessions)) or '(unnamed)'}"
+                   + (f"  ({events} session events)" if events else ""))
+    shown = {k: v for k, v in custom.items() if not k.startswith("nbvs.")}
+    if shown:
+        out.append("custom data:")
+        out.extend(f"  {k}: {v}" for k, v in sorted(shown.items()))
+
+    out.append(f"topics ({len(reader.topics)}):")
+    width = max((len(t) for t in reader.topics), default=0)
+    twidth = max((len(t.type) for t in reader.topics.values()), default=0)
+    for t in sorted(reader.topics.values(), key=lambda x: x.name):
+        flag = "" if t.in_file else "  (declared in metadata.yaml, no data on disk)"
+        out.append(f"  {t.name:<{width}}  {t.type:<{twidth}}  {t.count:>8}{flag}")
+
+    incomplete_runs: list[str] = []
+    if runs:
+        out.append(f"runs ({len(runs)}):")
+        for run in runs.values():
+            head = f"  {run.run_id}" + (f"  [{run.surface}]" if run.surface else "")
+            if run.record_length:
+                head += f"  record {run.record_length} samples"
+            out.append(head)
+            for name, s in sorted(run.signals.items()):
+                flags = []
+                if s.gaps:
+                    flags.append(f"{s.gaps} GAP(S)")
+                if not s.last:
+                    flags.append("no last block")
+                    incomplete_runs.append(f"{run.run_id}/{name}")
+                dur = f", {s.samples / s.rate:.3f} s" if s.rate else ""
+                out.append(f"    {name:<12} {s.blocks:>5} blocks {s.samples:>10} samples "
+                           f"({s.unit}{dur})" + (f"  {'; '.join(flags)}" if flags else ""))
+    if iterations:
+        out.append(f"iterations ({len(iterations)}):")
+        for it in iterations:
+            out.append(f"  {it.iteration:>3}  e2 {it.e2_percent:8.3f} %  einf "
+                       f"{it.einf_percent:8.3f} %  run {it.run_id}"
+                       + ("  converged" if it.converged else ""))
+
+    missing: list[str] = []
+    for fi in reader.files:
+        if not fi.complete:
+            missing.append(f"{fi.path.name}: footer and summary ({fi.problem}); "
+                           f"{fi.message_count} messages in {fi.chunks} complete chunks are "
+                           "readable")
+    if meta is None:
+        missing.append("metadata.yaml")
+    elif reader.state == "recording":
+        missing.append("final metadata.yaml (the writer never closed the bag)")
+    hint = reader.accepted_counts
+    if hint and not reader.complete:
+        lost = {k: v - reader.counts.get(k, 0) for k, v in hint.items()
+                if v > reader.counts.get(k, 0)}
+        if lost:
+            missing.append("messages the writer accepted but that are not on disk: "
+                           + ", ".join(f"{k} {v}" for k, v in sorted(lost.items())))
+    if incomplete_runs and not reader.complete:
+        missing.append("last block of " + ", ".join(incomplete_runs))
+    for name, t in reader.topics.items():
+        if not t.in_file:
+            missing.append(f"data of {name} (declared only)")
+    if missing:
+        out.append("missing:")
+        out.extend(f"  - {m}" for m in missing)
+        if not reader.complete:
+            out.append(f"  fix: {recover_hint(reader.bag_dir)}")
+    out.extend(f"note: {n}" for n in notes)
+    return out
+
+
+# --------------------------------------------------------------------------- run
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``bag info`` / ``bag recover``; BagError and OSError -> one ``error:`` line, 2."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", BagWarning)
+            if args.bag_command == "info":
+                reader = BagReader(args.bag_dir, warn=False)
+                for w in reader.warnings:
+                    print(f"warning: {w}", file=sys.stderr)
+                print("\n".join(info_lines(reader, with_runs=not args.no_runs)))
+                return 0
+            from ..bag.recover import recover
+
+            report = recover(args.bag_dir)
+            print("\n".join(report.lines()))
+            return 0
+    except BagError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+    except OSError as exc:
+        print(f"error: {exc.filename or args.bag_dir}: {exc.strerror or exc}", file=sys.stderr)
+    return EXIT_INPUT_ERROR
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="nbvs bag", description=__doc__.split("\n\n")[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
