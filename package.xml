@@ -14,6 +14,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- pip-only on most distros: numba (plant kernel), mcap, rosbags; see requirements.lock -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,0 +1,195 @@
+"""Report figures render, are labelled and show data; helpers behave."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import sys
+
+import numpy as np
+import pytest
+from matplotlib.collections import Collection
+from matplotlib.figure import Figure
+from scipy import signal
+
+from nbvs_ros.report import figures as F
+
+from . import example_session
+
+SESSION_FIGURES = [
+    F.fig_tracking,
+    F.fig_iteration_errors,
+    F.fig_frequency_response,
+    F.fig_force_spectra,
+    F.fig_deflections,
+    F.fig_input_output_spectra,
+    F.fig_compliance,
+    F.fig_prony_fit,
+    F.fig_creep,
+]
+COMPARISON_FIGURES = [F.fig_compare_compliance, F.fig_compare_creep]
+
+
+def _has_data(ax) -> bool:
+    for line in ax.get_lines():
+        y = np.asarray(line.get_ydata(), dtype=float)
+        if line.get_label() and y.size and np.isfinite(y).any():
+            return True
+    return any(isinstance(c, Collection) and len(c.get_paths()) for c in ax.collections)
+
+
+def _check_figure(fig: Figure) -> None:
+    assert isinstance(fig, Figure)
+    axes = fig.get_axes()
+    assert axes
+    assert any(ax.get_xlabel() for ax in axes), "no x label at all"
+    for ax in axes:
+        ylabel = ax.get_ylabel()
+        assert ylabel, "unlabelled y axis"
+        assert "(" in ylabel and ")" in ylabel, f"no unit in y label {ylabel!r}"
+        assert _has_data(ax), f"axes {ylabel!r} has no data"
+    for ax in axes:
+        if ax.get_xlabel():
+            assert "(" in ax.get_xlabel(), f"no unit in x label {ax.get_xlabel()!r}"
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=40)
+    assert buf.getvalue()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("func", SESSION_FIGURES, ids=lambda f: f.__name__)
+def test_session_figure_renders(func) -> None:
+    _check_figure(func(example_session()))
+
+
+@pytest.mark.parametrize("func", COMPARISON_FIGURES, ids=lambda f: f.__name__)
+def test_comparison_figure_renders(func) -> None:
+    s = example_session()
+    other = dataclasses.replace(s, session_id="copy")
+    fig = func([s, other])
+    _check_figure(fig)
+    labels = [t.get_text() for t in fig.get_axes()[0].get_legend().get_texts()]
+    assert any("test-1s" in x for x in labels) and any("copy" in x for x in labels)
+
+
+def test_no_pyplot_imported() -> None:
+    had = "matplotlib.pyplot" in sys.modules
+    F.fig_creep(example_session())
+    if not had:
+        assert "matplotlib.pyplot" not in sys.modules
+
+
+def test_tracking_selects_iteration() -> None:
+    s = example_session()
+    best = F.select_iteration(s)
+    assert best is not None
+    assert best.e2_percent == min(it.e2_percent for it in s.iterations if it.run is not None)
+    first = s.iterations[0].iteration
+    fig = F.fig_tracking(s, iteration=first)
+    assert f"iteration {first}" in fig.get_axes()[0].get_title(loc="left")
+    with pytest.raises(ValueError, match="no iteration"):
+        F.fig_tracking(s, iteration=999)
+
+
+def test_tracking_falls_back_to_soft_run() -> None:
+    s = example_session()
+    bare = dataclasses.replace(s, iterations=[dataclasses.replace(it, run=None)
+                                              for it in s.iterations])
+    fig = F.fig_tracking(bare)
+    assert "learned input" in fig.get_axes()[0].get_title(loc="left")
+
+
+def test_compliance_marks_spikes() -> None:
+    s = example_session()
+    a = s.analysis
+    spike = np.zeros(len(a.spectrum), bool)
+    spike[[5, 20]] = True
+    sp = dataclasses.replace(a.spectrum, spike=spike)
+    s2 = dataclasses.replace(s, analysis=dataclasses.replace(a, spectrum=sp))
+    for func in (F.fig_compliance, F.fig_prony_fit):
+        fig = func(s2)
+        labels = [ln.get_label() for ax in fig.get_axes() for ln in ax.get_lines()]
+        assert any(lab.startswith("flagged spikes") for lab in labels)
+
+
+def test_zoom_window() -> None:
+    assert F.zoom_window(6.0) == (2.0, 2.01)
+    t0, t1 = F.zoom_window(1.0)
+    assert t1 - t0 == pytest.approx(0.01)
+    assert 0.0 <= t0 < t1 <= 1.0
+
+
+def test_envelope_keeps_extremes() -> None:
+    rng = np.random.default_rng(1)
+    x = np.arange(100_000) / 1e3
+    y = rng.standard_normal(x.size)
+    idx = F.envelope_indices(x, y, n_points=1000)
+    assert idx.size <= 1000
+    assert np.all(np.diff(idx) > 0)
+    assert np.argmax(y) in idx and np.argmin(y) in idx
+    # every bin of the decimation keeps its own extremes
+    bins = np.array_split(np.arange(x.size), 500)
+    kept = set(idx.tolist())
+    assert all(int(b[np.argmax(y[b])]) in kept for b in bins[1:-1])
+    assert np.array_equal(F.envelope_indices(x[:50], y[:50], 1000), np.arange(50))
+    fl = np.geomspace(0.1, 1e4, 50_000)
+    il = F.envelope_indices(fl, y[:50_000], n_points=800, log=True)
+    assert il.size <= 800 and np.argmax(y[:50_000]) in il
+
+
+def test_si_prefixes() -> None:
+    assert F.si_prefix([3e-9, -1e-9]) == (pytest.approx(1e9), "n")
+    assert F.si_prefix([4.2e-12]) == (pytest.approx(1e12), "p")
+    assert F.si_prefix([617e3]) == (pytest.approx(1e-3), "k")
+    assert F.si_prefix([]) == (1.0, "")
+    assert F.inverse_prefix([9.1e-6, 2e-6]) == (1e6, "M")
+    assert F.inverse_prefix(np.array([1e-6 + 1e-7j])) == (1e6, "M")
+    assert F.inverse_prefix([5e-4]) == (1e6, "M")
+    assert F.inverse_prefix([2e-3]) == (1e3, "k")
+
+
+def test_frequency_response_of_known_filter() -> None:
+    fs, fc = 50_000.0, 1_000.0
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal(200_000)
+    b, a = signal.butter(2, fc, fs=fs)
+    y = 3e-9 * signal.lfilter(b, a, u)
+    fr = F.frequency_response(u, y, fs)
+    assert fr.dc_gain == pytest.approx(3e-9, rel=0.01)
+    assert fr.bandwidth_Hz == pytest.approx(fc, rel=0.02)
+    assert np.median(fr.coherence[fr.freq_Hz < 5e3]) > 0.99
+    with pytest.raises(ValueError):
+        F.frequency_response(u, y[:-1], fs)
+
+
+def test_session_frequency_response_bandwidth() -> None:
+    fr = F.session_frequency_response(example_session())
+    # simulated rig: 10 nm/V, first -3 dB crossing 1.27 kHz (the dip only just reaches -3 dB,
+    # so estimation noise moves the crossing by a few %)
+    assert fr.dc_gain == pytest.approx(10e-9, rel=0.05)
+    assert fr.bandwidth_Hz is not None and 1.1e3 < fr.bandwidth_Hz < 1.35e3
+
+
+def test_creep_band_matches_finite_differences() -> None:
+    a = example_session().analysis
+    ser, cov = a.joint_fit.series, a.joint_fit.covariance
+    t = np.array([1e-5, 1e-3, 1e-1])
+    sd = F.creep_band(ser, cov, t)
+    assert sd is not None and np.all(sd > 0)
+    # gradient check of J(t) against the analytic one used in creep_band
+    n = ser.order
+    p0 = np.r_[ser.J0_per_Pa, ser.J_per_Pa, ser.tau_s]
+
+    def J(p: np.ndarray) -> np.ndarray:
+        from nbvs_ros.core.prony import creep_compliance
+
+        return creep_compliance(t, p[0], p[1:n + 1], p[n + 1:])
+
+    g = np.empty((t.size, p0.size))
+    for k in range(p0.size):
+        h = 1e-6 * abs(p0[k])
+        dp = np.zeros_like(p0)
+        dp[k] = h
+        g[:, k] = (J(p0 + dp) - J(p0 - dp)) / (2 * h)
+    sd_fd = np.sqrt(np.einsum("ij,jk,ik->i", g, cov, g))
+    np.testing.assert_allclose(sd, sd_fd, rtol=1e-4)
+    assert F.creep_band(ser, None, t) is None
