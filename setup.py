@@ -16,6 +16,8 @@ NODES = {
         "deflection_sensor",
         "sim_plant",
         "compliance_estimator",
+        "recorder",
+        "bag_analysis",
     )
 }
 

@@ -16,8 +16,8 @@ from pathlib import Path
 from .procs import ProcessGroup, ros_env
 
 #: Hardware-facing and processing nodes, in start order.
-HARDWARE_NODES = ("trajectory_server", "deflection_sensor", "z_piezo_driver", "miic_learner",
-                  "compliance_estimator")
+HARDWARE_NODES = ("recorder", "trajectory_server", "deflection_sensor", "z_piezo_driver",
+                  "miic_learner", "compliance_estimator")
 SIM_NODES = ("sim_plant",)
 GRAPH_NODES = SIM_NODES + HARDWARE_NODES
 

@@ -1,9 +1,11 @@
 """``nbvs analyze INPUT``: Prony creep compliance from a CSV record (paper Eq. 6-12, Table II).
 
 INPUT is a CSV with ``time_s,force_N,indentation_m`` or ``time_s,deflection_soft_V,
-deflection_hard_V`` (then ``--spring-constant`` and ``--sensitivity`` are required).  Bag
-directories are recognised but not supported yet (hook: ``_load_bag``).  Bad input prints one
-``error: ...`` line on stderr and returns exit status 2.
+deflection_hard_V`` (then ``--spring-constant`` and ``--sensitivity`` are required), or a
+session bag directory recorded by the graph: its runs are rebuilt and the estimation rerun,
+by default with the settings used live (which reproduces the live result exactly); options
+given on the command line override them.  Bad input prints one ``error: ...`` line on stderr
+and returns exit status 2.
 """
 
 from __future__ import annotations
@@ -30,25 +32,29 @@ EXIT_INPUT_ERROR = 2
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``analyze`` (shared by ``register`` and ``main``)."""
-    parser.add_argument("input", metavar="INPUT", help="CSV record (or, later, a bag directory)")
+    parser.add_argument("input", metavar="INPUT", help="CSV record or session bag directory")
     parser.add_argument("--order", type=int, default=None,
-                        help="Prony order n (default: chosen by BIC over 1..6)")
-    parser.add_argument("--method", choices=("joint", "paper"), default="joint",
+                        help="Prony order n (default: chosen by BIC over 1..6; bags: as live)")
+    parser.add_argument("--method", choices=("joint", "paper"), default=None,
                         help="joint real+imag fit (default) or the paper's separate fits")
-    parser.add_argument("--tip-radius", type=float, default=57e-9, metavar="M",
-                        help="tip radius R in m (default 57e-9)")
-    parser.add_argument("--poisson", type=float, default=0.5, metavar="NU",
-                        help="sample Poisson ratio (default 0.5)")
+    parser.add_argument("--tip-radius", type=float, default=None, metavar="M",
+                        help="tip radius R in m (default 57e-9; bags: as recorded)")
+    parser.add_argument("--poisson", type=float, default=None, metavar="NU",
+                        help="sample Poisson ratio (default 0.5; bags: as recorded)")
     parser.add_argument("--spring-constant", type=float, default=None, metavar="N_PER_M",
                         help="cantilever spring constant K_t (required for deflection CSVs)")
     parser.add_argument("--sensitivity", type=float, default=None, metavar="M_PER_V",
                         help="deflection sensitivity C_t (required for deflection CSVs)")
-    parser.add_argument("--cutoff", type=float, default=4500.0, metavar="HZ",
-                        help="upper end of the fitted band (default 4500 Hz)")
+    parser.add_argument("--cutoff", type=float, default=None, metavar="HZ",
+                        help="upper end of the fitted band (default 4500 Hz; bags: as live)")
     parser.add_argument("--self-consistent-static", action="store_true",
                         help="find the static indentation from the DC identity "
                              "(contact points unknown)")
     parser.add_argument("--json", metavar="OUT", default=None, help="write the result as JSON")
+    parser.add_argument("--report", metavar="DIR", type=Path, default=None,
+                        help="report folder for bag input (default reports/<session id>)")
+    parser.add_argument("--no-report", action="store_true",
+                        help="bag input: do not write the HTML report")
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -60,19 +66,38 @@ def register(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _load_bag(path: Path):
-    """Hook for bag input (rosbag2 directory); not implemented yet."""
-    raise AnalysisInputError(f"{path} is a directory: bag input is not supported yet, "
-                             "export the record to CSV")
+def _analyze_bag(path: Path, args: argparse.Namespace):
+    """(AnalysisResult, LoadedSession) of a session bag; recorded settings unless overridden."""
+    from ..bag import BagError
+    from ..bag.session import load_session, reanalyze
+
+    try:
+        loaded = load_session(path)
+    except BagError as exc:
+        raise AnalysisInputError(str(exc)) from None
+    tip = loaded.session.tip
+    if args.tip_radius is not None or args.poisson is not None:
+        tip = make_tip(args.tip_radius if args.tip_radius is not None else tip.radius_m,
+                       args.poisson if args.poisson is not None else tip.poisson_ratio)
+    if args.cutoff is not None:
+        loaded.settings["cutoff_hz"] = args.cutoff
+    if args.self_consistent_static:
+        loaded.settings["static_indentation"] = "self_consistent"
+    order = -1 if args.order is None else (args.order or None)
+    return reanalyze(loaded, order=order, method=args.method, tip=tip), loaded
 
 
 def _analyze(args: argparse.Namespace) -> AnalysisResult:
     path = Path(args.input)
     if path.is_dir():
-        _load_bag(path)
+        result, loaded = _analyze_bag(path, args)
+        args._loaded = loaded
+        return result
     rec = read_csv_record(path)
-    tip = make_tip(args.tip_radius, args.poisson)
-    kw = dict(order=args.order, method=args.method, cutoff_Hz=args.cutoff,
+    tip = make_tip(57e-9 if args.tip_radius is None else args.tip_radius,
+                   0.5 if args.poisson is None else args.poisson)
+    kw = dict(order=args.order, method=args.method or "joint",
+              cutoff_Hz=4500.0 if args.cutoff is None else args.cutoff,
               static="self_consistent" if args.self_consistent_static else "given")
     if rec.kind == "deflections":
         missing = [n for n, v in (("--spring-constant", args.spring_constant),
@@ -145,9 +170,30 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT_ERROR
     print(format_table(result))
+    out = result.to_dict()
+    loaded = getattr(args, "_loaded", None)
+    if loaded is not None:
+        out.update(bag=str(Path(args.input)), session_id=loaded.session.session_id)
+        for w in loaded.warnings:
+            print(f"warning: {w}")
+        live = loaded.live_prony
+        if live is not None:
+            same = (live.order == result.fit.order and live.j0_per_pa == result.series.J0_per_Pa
+                    and list(live.tau_s) == list(result.series.tau_s))
+            print(f"live result recorded in the bag: order {live.order}, E(0) = "
+                  f"{live.instantaneous_modulus_pa / 1e6:.4g} MPa, E(inf) = "
+                  f"{live.relaxed_modulus_pa / 1e6:.4g} MPa -> "
+                  + ("reproduced exactly" if same else "differs (settings changed)"))
+            out["live_reproduced"] = bool(same)
+        if not args.no_report:
+            from .report import session_report
+
+            page = session_report(Path(args.input), args.report, analysis=result)
+            out["report"] = str(page)
+            print(f"report: {page}")
     if args.json:
         try:
-            Path(args.json).write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+            Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
         except OSError as exc:
             print(f"error: cannot write {args.json}: {exc.strerror}", file=sys.stderr)
             return EXIT_INPUT_ERROR

@@ -60,6 +60,22 @@ class Topics:
     LEARN = "/nbvs/learn_trajectory"                 # action LearnTrajectory
 
 
+#: Message type of every graph topic (the recorder subscribes to these at start-up).
+TOPIC_TYPES = {
+    Topics.TRAJECTORY: "nbvs_msgs/msg/Waveform",
+    Topics.COMMAND: "nbvs_msgs/msg/SignalBlock",
+    Topics.PHOTODIODE: "nbvs_msgs/msg/SignalBlock",
+    Topics.DEFLECTION: "nbvs_msgs/msg/SignalBlock",
+    Topics.FORCE: "nbvs_msgs/msg/SignalBlock",
+    Topics.ITERATION: "nbvs_msgs/msg/IterationReport",
+    Topics.LEARNED_INPUT: "nbvs_msgs/msg/Waveform",
+    Topics.SPECTRUM: "nbvs_msgs/msg/ComplianceSpectrum",
+    Topics.PRONY: "nbvs_msgs/msg/PronySeries",
+    Topics.RIG: "nbvs_msgs/msg/RigParameters",
+    Topics.SESSION: "std_msgs/msg/String",
+}
+
+
 def to_float_array(x: NDArray[np.float64]) -> array.array:
     """float64 samples as the array.array rclpy assigns without a per-element copy loop."""
     return array.array("d", np.ascontiguousarray(x, dtype=np.float64).tobytes())

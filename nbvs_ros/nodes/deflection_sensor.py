@@ -76,7 +76,7 @@ class DeflectionSensor(LifecycleNode):
 
 
 def main() -> int:
-    return run_node(DeflectionSensor)
+    return run_node(DeflectionSensor, num_threads=1)
 
 
 if __name__ == "__main__":

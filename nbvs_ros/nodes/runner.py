@@ -15,14 +15,26 @@ import threading
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.signals import SignalHandlerOptions
 
 from .params import ParameterError
 
 
 def run_node(factory: Callable[[], object], argv: list[str] | None = None,
-             num_threads: int = 4) -> int:
+             num_threads: int = 4, until: Callable[[object], bool] | None = None,
+             status: Callable[[object], int] | None = None) -> int:
+    """Spin ``factory()`` until a signal (or ``until(node)`` turns true); exit status.
+
+    ``num_threads=1`` spins a SingleThreadedExecutor: for nodes whose callbacks never block
+    it is much faster (rclpy 7.1's MultiThreadedExecutor delivered only ~150 blocks/s of
+    80 kB, the single-threaded one every block at 200/s).  ``status(node)`` gives the exit
+    status after a normal stop (default 0).
+    """
     args = sys.argv if argv is None else argv
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
@@ -38,13 +50,14 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None,
         print(f"error: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
-    executor = MultiThreadedExecutor(num_threads=num_threads)
+    executor = (SingleThreadedExecutor() if num_threads == 1
+                else MultiThreadedExecutor(num_threads=num_threads))
     executor.add_node(node)
     spin = threading.Thread(target=_spin, args=(executor,), daemon=True)
     spin.start()
     try:
-        while not stop.wait(0.2):
-            if not spin.is_alive():
+        while not stop.wait(0.05 if until is not None else 0.2):
+            if not spin.is_alive() or (until is not None and until(node)):
                 break
     finally:
         hook = getattr(node, "before_shutdown", None)
@@ -54,9 +67,10 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None,
             except Exception as exc:  # noqa: BLE001 - shutdown must go on
                 node.get_logger().error(f"shutdown hook failed: {exc}")
         executor.shutdown(timeout_sec=2.0)
+        code = status(node) if status is not None else 0
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 def _spin(executor: MultiThreadedExecutor) -> None:

@@ -153,7 +153,7 @@ class SimPlant(Node):
 
 
 def main() -> int:
-    return run_node(SimPlant)
+    return run_node(SimPlant, num_threads=1)
 
 
 if __name__ == "__main__":

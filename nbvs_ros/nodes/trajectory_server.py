@@ -103,4 +103,4 @@ class TrajectoryServer(Node):
 
 
 def main() -> int:
-    return run_node(TrajectoryServer)
+    return run_node(TrajectoryServer, num_threads=1)

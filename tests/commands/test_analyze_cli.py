@@ -82,9 +82,10 @@ def test_bad_options(csv_dir, capsys, extra, pattern):
     assert len(err) == 1 and err[0].startswith("error: ") and pattern in err[0]
 
 
-def test_directory_is_bag_hook(tmp_path, capsys):
+def test_directory_that_is_not_a_bag(tmp_path, capsys):
     assert analyze.main([str(tmp_path)]) == 2
-    assert "bag input is not supported yet" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ") and str(tmp_path) in err
 
 
 def test_module_entry_point_bad_file(tmp_path):

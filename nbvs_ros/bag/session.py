@@ -1,0 +1,190 @@
+"""Rebuild a recorded session from its bag: runs, iterations, calibration, the live result.
+
+:func:`load_session` reads a bag written by the recorder node and returns a
+:class:`LoadedSession`: the :class:`~nbvs_ros.session_data.SessionData` (desired force, every
+iteration's drive/deflection/force records, the soft and hard runs of the learned input,
+calibration, tip), the estimator's settings and the live estimation result as recorded.
+:func:`reanalyze` reruns the estimation (Eq. 6-12) on the recorded runs; with the recorded
+settings it reproduces the live result exactly (same code, same samples).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..core.rig import Calibration, Tip
+from ..nodes.blocks import RunAssembler, StreamError, Topics
+from ..session_data import IterationData, RunData, SessionData
+from .errors import BagError
+from .reader import BagReader, deserialize
+
+SIGNAL_TOPICS = (Topics.COMMAND, Topics.DEFLECTION, Topics.FORCE)
+
+
+@dataclass
+class LoadedSession:
+    session: SessionData
+    settings: dict                       # compliance_estimator parameters used live
+    live: dict | None                    # the session summary of the 'end' event
+    live_prony: object | None            # nbvs_msgs/PronySeries as published live
+    runs: dict[str, dict[str, RunAssembler]] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+def _assemble(reader: BagReader, bag_dir: Path) -> tuple[dict, dict]:
+    """run_id -> {topic -> RunAssembler}, and the other topics' messages in order."""
+    runs: dict[str, dict[str, RunAssembler]] = {}
+    other: dict[str, list] = {}
+    for topic, typ, _t, data in reader.messages():
+        msg = deserialize(typ, data)
+        if topic in SIGNAL_TOPICS:
+            asm = runs.setdefault(msg.run_id, {}).setdefault(topic, RunAssembler(msg.run_id))
+            if not asm.error:
+                try:
+                    asm.add(msg)
+                except StreamError:
+                    pass  # kept in asm.error, reported if the run is needed
+        else:
+            other.setdefault(topic, []).append(msg)
+    return runs, other
+
+
+def _record(runs: dict, run_id: str, topic: str, bag_dir: Path) -> np.ndarray:
+    asm = runs.get(run_id, {}).get(topic)
+    if asm is None:
+        raise BagError(bag_dir, f"run {run_id!r} has no {topic} blocks in the bag",
+                       "was the recorder started before the session?")
+    try:
+        return asm.record()
+    except StreamError as exc:
+        raise BagError(bag_dir, f"run {run_id!r} on {topic} is unusable: {exc}",
+                       "run `nbvs bag recover` if the recorder crashed, or repeat the session"
+                       ) from None
+
+
+def _events(other: dict) -> dict[str, dict]:
+    out = {}
+    for msg in other.get(Topics.SESSION, []):
+        try:
+            ev = json.loads(msg.data)
+        except json.JSONDecodeError:
+            continue
+        out[ev.get("event", "")] = ev
+    return out
+
+
+def load_session(bag_dir: str | Path) -> LoadedSession:
+    """Read a session bag; BagError (one line, with the fix) when something needed is missing."""
+    bag_dir = Path(bag_dir)
+    reader = BagReader(bag_dir)
+    warnings = list(getattr(reader, "warnings", []))
+    runs, other = _assemble(reader, bag_dir)
+    events = _events(other)
+    start, end = events.get("start"), events.get("end")
+    sid = (start or end or {}).get("session_id") or bag_dir.name
+    summary = (end or {}).get("summary")
+    if summary is None:
+        warnings.append("no session 'end' event: the session did not finish; using the runs "
+                        "found in the bag")
+
+    rig = other.get(Topics.RIG, [])
+    if not rig:
+        raise BagError(bag_dir, "no /nbvs/rig_parameters message (calibration unknown)",
+                       "record with the recorder started by `nbvs demo`/`nbvs launch`")
+    rigmsg = rig[-1]
+    params = json.loads(rigmsg.parameters_json or "{}")
+    cal = Calibration(rigmsg.spring_constant_n_per_m, rigmsg.sensitivity_m_per_v)
+    tip = Tip(rigmsg.tip_radius_m, rigmsg.poisson_ratio)
+    settings = params.get("compliance_estimator", {})
+
+    hard_ids = [r for r, t in runs.items() if _surface(t) == "hard" and _complete(t)]
+    hard_id = (summary or {}).get("hard_run_id") or (hard_ids[-1] if hard_ids else None)
+    if not hard_id or hard_id not in runs:
+        raise BagError(bag_dir, "the bag has no hard-reference run, so there is no indentation",
+                       "the session ended before the replay on the hard reference; repeat it")
+    soft_id = ((summary or {}).get("miic") or {}).get("best_run_id") or _matching_soft(
+        runs, hard_id)
+    if not soft_id:
+        raise BagError(bag_dir, "no soft run played the input that was replayed on the hard "
+                       "reference", "repeat the session")
+
+    trajs = other.get(Topics.TRAJECTORY, [])
+    if not trajs:
+        raise BagError(bag_dir, "no /nbvs/trajectory message (desired force unknown)",
+                       "record with the recorder started before the trajectory is generated")
+    traj = trajs[-1]
+    fs = traj.sample_rate_hz
+
+    def run_data(run_id: str) -> RunData:
+        surface = _surface(runs[run_id])
+        return RunData(run_id, surface, fs, _record(runs, run_id, Topics.COMMAND, bag_dir),
+                       _record(runs, run_id, Topics.DEFLECTION, bag_dir),
+                       _record(runs, run_id, Topics.FORCE, bag_dir))
+
+    iterations = []
+    for rep in other.get(Topics.ITERATION, []):
+        if not rep.run_id.startswith(f"{sid}-"):
+            continue
+        rd = run_data(rep.run_id) if rep.run_id in runs and _complete(runs[rep.run_id]) else None
+        iterations.append(IterationData(rep.iteration, rep.e2_percent, rep.einf_percent,
+                                        rep.e2_ac_percent, rep.einf_ac_percent, rd))
+    session = SessionData(
+        session_id=sid, sample_rate_Hz=fs, cutoff_Hz=traj.cutoff_hz,
+        desired_force_N=np.frombuffer(traj.samples, dtype=np.float64).copy(),
+        iterations=iterations, soft_run=run_data(soft_id), hard_run=run_data(hard_id),
+        calibration=cal, tip=tip, rig_parameters=params,
+        software_versions=json.loads(reader.custom_data.get("software_versions", "{}") or "{}"),
+        bag_path=str(bag_dir))
+    pr = other.get(Topics.PRONY, [])
+    return LoadedSession(session, settings, summary, pr[-1] if pr else None, runs, warnings)
+
+
+def _surface(topics: dict[str, RunAssembler]) -> str:
+    return next((a.surface for a in topics.values() if a.surface), "")
+
+
+def _complete(topics: dict[str, RunAssembler]) -> bool:
+    return all(topics.get(t) is not None and topics[t].complete and not topics[t].error
+               for t in SIGNAL_TOPICS)
+
+
+def _matching_soft(runs: dict, hard_id: str) -> str | None:
+    """The soft run whose drive record equals the hard run's (the replayed input)."""
+    try:
+        u_hard = runs[hard_id][Topics.COMMAND].record()
+    except (KeyError, StreamError):
+        return None
+    for run_id, topics in runs.items():
+        if run_id == hard_id or _surface(topics) != "soft" or not _complete(topics):
+            continue
+        u = topics[Topics.COMMAND].record()
+        if u.shape == u_hard.shape and np.array_equal(u, u_hard):
+            return run_id
+    return None
+
+
+def reanalyze(loaded: LoadedSession, *, order: int | None = -1, method: str | None = None,
+              tip: Tip | None = None):
+    """Rerun the estimation on the recorded runs; defaults = the settings used live.
+
+    ``order=-1`` means "as live" (the session's requested order; 0 there = BIC).
+    """
+    from ..core.analysis import analyze_records
+
+    s, st = loaded.session, loaded.settings
+    live_opts = ((loaded.live or {}).get("options") or {})
+    if order == -1:
+        live_order = (loaded.live or {}).get("requested_order", live_opts.get("order", 0))
+        order = int(live_order) or None
+    method = method or (loaded.live or {}).get("method", "joint")
+    kw = {}
+    for key, name in (("cutoff_hz", "cutoff_Hz"), ("bins_per_decade", "bins_per_decade"),
+                      ("max_order", "max_order"), ("static_indentation", "static")):
+        if key in st:
+            kw[name] = st[key]
+    return analyze_records(s.soft_run.force_N, s.hard_run.deflection_m - s.soft_run.deflection_m,
+                           s.sample_rate_Hz, tip or s.tip, order=order, method=method, **kw)

@@ -1,0 +1,91 @@
+"""bag_analysis: offline re-analysis of a recorded session bag, as a node.
+
+Reads ``bag_path`` (:func:`nbvs_ros.bag.session.load_session`), reruns the estimation with
+the recorded settings unless ``order`` / ``method`` / ``tip_radius_m`` / ``poisson_ratio``
+override them (:func:`nbvs_ros.bag.session.reanalyze`), latches the result on
+``/nbvs/offline/prony`` and ``/nbvs/offline/spectrum`` and, with ``report_dir`` set, writes
+the report there.  Exits when done unless ``keep_alive`` (so late subscribers get the
+latched result).  ``nbvs analyze BAG_DIR`` is the same analysis from the command line.
+"""
+
+from __future__ import annotations
+
+from nbvs_msgs.msg import ComplianceSpectrum, PronySeries
+from rclpy.node import Node
+
+from ..bag import BagError
+from ..core.analysis import AnalysisInputError
+from ..core.rig import Tip
+from .blocks import LATCHED_QOS
+from .compliance_estimator import prony_message, spectrum_message
+from .params import Param, ParameterError, declare
+from .runner import run_node
+
+PARAMS = (
+    Param("bag_path", "", "session bag directory to re-analyse"),
+    Param("order", -1, "Prony order: -1 = as recorded, 0 = choose by BIC", min=-1, max=12),
+    Param("method", "", "'' = as recorded, or 'joint' / 'paper'",
+          choices=("", "joint", "paper")),
+    Param("tip_radius_m", 0.0, "tip radius R; 0 = as recorded", "m", 0.0, 1e-3),
+    Param("poisson_ratio", -1.0, "Poisson ratio; -1 = as recorded", "", -1.0, 0.5),
+    Param("report_dir", "", "write the report here ('' = no report)"),
+    Param("keep_alive", False, "stay up after publishing the result"),
+)
+PRONY_TOPIC = "/nbvs/offline/prony"
+SPECTRUM_TOPIC = "/nbvs/offline/spectrum"
+
+
+class BagAnalysis(Node):
+    def __init__(self) -> None:
+        super().__init__("bag_analysis")
+        self.p = declare(self, PARAMS)
+        if not self.p["bag_path"]:
+            raise ParameterError("parameter bag_analysis.bag_path is empty; pass "
+                                 "--ros-args -p bag_path:=bags/<session id>")
+        self.pub_prony = self.create_publisher(PronySeries, PRONY_TOPIC, LATCHED_QOS)
+        self.pub_spec = self.create_publisher(ComplianceSpectrum, SPECTRUM_TOPIC, LATCHED_QOS)
+        self.done = False
+        self.failed = False
+        self.timer = self.create_timer(0.01, self.run_once)
+
+    def run_once(self) -> None:
+        self.timer.cancel()
+        from ..bag.session import load_session, reanalyze
+
+        try:
+            loaded = load_session(self.p["bag_path"])
+            tip = loaded.session.tip
+            if self.p["tip_radius_m"] > 0 or self.p["poisson_ratio"] >= -0.99:
+                tip = Tip(self.p["tip_radius_m"] or tip.radius_m,
+                          tip.poisson_ratio if self.p["poisson_ratio"] < -0.99
+                          else self.p["poisson_ratio"])
+            order = self.p["order"] if self.p["order"] != 0 else None
+            result = reanalyze(loaded, order=order, method=self.p["method"] or None, tip=tip)
+        except (BagError, AnalysisInputError, ValueError) as exc:
+            self.get_logger().error(f"re-analysis failed: {exc}")
+            self.failed = self.done = True
+            return
+        sid = loaded.session.session_id
+        self.pub_prony.publish(prony_message(result.fit.series, result.fit.method, result, sid,
+                                             result.fit.rms_residual))
+        self.pub_spec.publish(spectrum_message(result.spectrum, sid))
+        self.get_logger().info(
+            f"{sid}: order {result.fit.order} ({result.fit.method}), E(0) = "
+            f"{result.instantaneous_modulus_Pa / 1e6:.4g} MPa, E(inf) = "
+            f"{result.relaxed_modulus_Pa / 1e6:.4g} MPa")
+        if self.p["report_dir"]:
+            from ..report import build_report
+
+            loaded.session.analysis = result
+            path = build_report(loaded.session, self.p["report_dir"])
+            self.get_logger().info(f"report written to {path}")
+        self.done = not self.p["keep_alive"]
+
+
+def main() -> int:
+    return run_node(BagAnalysis, until=lambda node: node.done,
+                    status=lambda node: 1 if node.failed else 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

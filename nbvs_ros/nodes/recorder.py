@@ -1,0 +1,221 @@
+"""recorder: every /nbvs topic, serialized, into one rosbag2 MCAP bag per session.
+
+Subscribes with ``raw=True`` (no deserialization in the hot path) to the graph's known
+topics at start-up and to any other ``/nbvs/...`` topic it discovers later, each with the
+durability its publishers offer.  A session opens with a ``start`` event on ``/nbvs/session``
+(std_msgs/String, JSON) and closes with ``end``: the bag is ``<bag_root>/<session_id>/``
+(:class:`nbvs_ros.bag.BagWriter`; metadata.yaml from the first chunk on, crash-safe to the
+last chunk).  ``/nbvs/recorder/status`` (latched JSON) says which bag is open and, after
+``end``, how many messages it holds.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import re
+import threading
+import time
+from pathlib import Path
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from std_msgs.msg import String
+
+from ..bag import BagError, BagWriter
+from .blocks import BLOCK_QOS, EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
+from .params import Param, ParameterError, declare
+from .runner import run_node
+
+PARAMS = (
+    Param("bag_root", "bags", "directory that receives one bag directory per session"),
+    Param("topic_regex", r"^/nbvs/", "topics to record (Python regex on the full name)"),
+    Param("chunk_size_bytes", 2 * 1024 * 1024, "MCAP chunk size: a crash loses at most one",
+          "B", 4096, 1 << 30),
+    Param("discovery_period_s", 1.0, "how often to look for new topics", "s", 0.05, 60.0),
+    Param("flush_period_s", 0.1, "close an open chunk after this long without new data", "s",
+          0.05, 60.0),
+    Param("drain_s", 10.0, "after a session's end event, keep recording queued blocks up to "
+          "this long", "s", 0.0, 600.0),
+)
+QUIET_S = 0.3  # block topics silent this long after 'end': the bag is closed
+STATUS = "/nbvs/recorder/status"
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Type`` -> the generated Python class."""
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+class Recorder(Node):
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.p = declare(self, PARAMS)
+        try:
+            self.topic_re = re.compile(self.p["topic_regex"])
+        except re.error as exc:
+            raise ParameterError(f"parameter recorder.topic_regex = {self.p['topic_regex']!r} "
+                                 f"is not a valid regex ({exc})") from None
+        self.root = Path(self.p["bag_root"]).resolve()
+        self.lock = threading.Lock()
+        self.writer: BagWriter | None = None
+        self.session_id = ""
+        self.subs: dict[str, object] = {}
+        self.closing: tuple[dict, float] | None = None
+        self.last_data_t = 0.0
+        self.types: dict[str, str] = {}
+        self.qos: dict[str, QoSProfile] = {}
+        self.group = MutuallyExclusiveCallbackGroup()
+        self.pub_status = self.create_publisher(String, STATUS, LATCHED_QOS)
+        for topic, type_name in TOPIC_TYPES.items():
+            if topic != Topics.SESSION:
+                self.subscribe(topic, type_name, self.known_qos(topic))
+        # Session events open/close bags; they are written into the bag by on_session.
+        self.types[Topics.SESSION], self.qos[Topics.SESSION] = "std_msgs/msg/String", EVENT_QOS
+        self.create_subscription(String, Topics.SESSION, self.on_session, EVENT_QOS,
+                                 callback_group=self.group)
+        self.create_timer(self.p["discovery_period_s"], self.discover)
+        self.create_timer(self.p["flush_period_s"], self.flush)
+        self.publish_status("idle")
+        self.get_logger().info(f"recording /nbvs topics into {self.root}/<session_id>/")
+
+    @staticmethod
+    def known_qos(topic: str) -> QoSProfile:
+        if topic in (Topics.COMMAND, Topics.PHOTODIODE, Topics.DEFLECTION, Topics.FORCE):
+            return BLOCK_QOS
+        if topic in (Topics.ITERATION, Topics.SESSION):
+            return EVENT_QOS
+        return LATCHED_QOS
+
+    def subscribe(self, topic: str, type_name: str, qos: QoSProfile) -> None:
+        if topic in self.subs or topic in (STATUS, Topics.SESSION):
+            return
+        cls = message_class(type_name)
+        self.types[topic], self.qos[topic] = type_name, qos
+        self.subs[topic] = self.create_subscription(
+            cls, topic, lambda data, t=topic: self.on_message(t, data), qos, raw=True,
+            callback_group=self.group)
+        with self.lock:
+            if self.writer is not None:
+                self.writer.add_topic(topic, type_name, [qos])
+
+    def discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subs or topic in (STATUS, Topics.SESSION) or \
+                    not self.topic_re.search(topic):
+                continue
+            offered = self.get_publishers_info_by_topic(topic)
+            transient = any(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                            for i in offered)
+            qos = QoSProfile(depth=1000, reliability=LATCHED_QOS.reliability,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL if transient
+                             else DurabilityPolicy.VOLATILE)
+            try:
+                self.subscribe(topic, types[0], qos)
+                self.get_logger().info(f"recording {topic} ({types[0]})")
+            except (ImportError, AttributeError, ValueError):
+                self.get_logger().warning(f"cannot record {topic}: type {types[0]} unknown")
+
+    # -- hot path ---------------------------------------------------------------------------
+    def on_message(self, topic: str, data: bytes) -> None:
+        with self.lock:
+            if self.writer is None:
+                return
+            self.writer.write(topic, data, time.time_ns())
+            self.last_data_t = time.monotonic()
+
+    def flush(self) -> None:
+        with self.lock:
+            if self.writer is not None:
+                self.writer.maybe_flush()
+        if self.closing is not None:
+            event, deadline = self.closing
+            now = time.monotonic()
+            if now - self.last_data_t > QUIET_S or now > deadline:
+                self.closing = None
+                self.close(event)
+
+    # -- sessions ---------------------------------------------------------------------------
+    def on_session(self, msg: String) -> None:
+        try:
+            event = json.loads(msg.data)
+        except json.JSONDecodeError:
+            self.get_logger().warning(f"ignoring a non-JSON session event: {msg.data[:80]!r}")
+            return
+        kind, sid = event.get("event"), str(event.get("session_id", ""))
+        if kind == "start" and sid:
+            self.open(sid)
+        self.on_message(Topics.SESSION, _serialized_string(msg.data))
+        if kind == "end" and sid == self.session_id:
+            # Blocks travel on other topics and may still be queued behind this event: close
+            # once the block topics have been quiet for a moment (at most drain_s).
+            self.closing = (event, time.monotonic() + self.p["drain_s"])
+
+    def open(self, session_id: str) -> None:
+        self.closing = None
+        self.close({"event": "superseded"})
+        bag_dir = self.root / session_id
+        try:
+            writer = BagWriter(bag_dir, chunk_size_bytes=self.p["chunk_size_bytes"])
+        except BagError as exc:
+            self.get_logger().error(f"cannot open bag for session {session_id}: {exc}")
+            self.publish_status("error", error=str(exc), session_id=session_id)
+            return
+        writer.set_custom_data("session_id", session_id)
+        writer.set_custom_data("software_versions", json.dumps(software_versions()))
+        for topic, type_name in self.types.items():
+            writer.add_topic(topic, type_name, [self.qos[topic]])
+        with self.lock:
+            self.writer, self.session_id, self.bag_dir = writer, session_id, bag_dir
+        self.get_logger().info(f"session {session_id}: recording to {bag_dir}")
+        self.publish_status("recording", session_id=session_id)
+
+    def close(self, event: dict) -> None:
+        with self.lock:
+            writer, self.writer = self.writer, None
+        if writer is None:
+            return
+        writer.set_custom_data("session_end", event.get("event", ""))
+        counts = writer.counts
+        writer.close()
+        total = sum(counts.values())
+        self.get_logger().info(f"session {self.session_id}: bag closed, {total} messages")
+        self.publish_status("closed", session_id=self.session_id, messages=total,
+                            counts=counts)
+
+    def publish_status(self, state: str, **extra) -> None:
+        info = {"state": state, "bag": str(getattr(self, "bag_dir", "")), **extra}
+        self.pub_status.publish(String(data=json.dumps(info)))
+
+    def before_shutdown(self) -> None:
+        self.close({"event": "shutdown"})
+
+
+def software_versions() -> dict[str, str]:
+    import importlib.metadata as md
+    import platform
+
+    out = {"python": platform.python_version()}
+    for dist in ("nbvs_ros", "ros-rclpy", "ros-rmw-fastrtps-cpp", "numpy", "scipy", "numba",
+                 "mcap", "rosbags", "matplotlib"):
+        try:
+            out[dist] = md.version(dist)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+def _serialized_string(text: str) -> bytes:
+    from ..bag import serialize
+
+    return serialize(String(data=text))
+
+
+def main() -> int:
+    return run_node(Recorder, num_threads=1)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
