@@ -8,6 +8,7 @@ the session then fails within about a second with a message naming the node.
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections.abc import Callable
@@ -16,12 +17,15 @@ from dataclasses import dataclass, field
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
-from nbvs_msgs.msg import IterationReport, TrajectorySpec
+from nbvs_msgs.msg import IterationReport, RigParameters, TrajectorySpec
 from nbvs_msgs.srv import EstimateCompliance, GenerateTrajectory, SelectSurface
+from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.action import ActionClient
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from std_msgs.msg import String
 
-from .nodes.blocks import EVENT_QOS, Topics
+from .nodes.blocks import EVENT_QOS, LATCHED_QOS, Topics
 
 LIFECYCLE_NODES = ("deflection_sensor", "z_piezo_driver")
 #: Block streams that must be connected end to end before the first run: topic ->
@@ -33,6 +37,11 @@ STREAM_LINKS = {
     Topics.FORCE: ({"deflection_sensor"}, {"miic_learner", "compliance_estimator"}),
     Topics.DEFLECTION: ({"deflection_sensor"}, {"compliance_estimator"}),
 }
+RECORDER_STATUS = "/nbvs/recorder/status"
+#: Nodes whose parameters are stored with every session (rig parameters, calibration).
+PARAMETER_NODES = ("sim_plant", "trajectory_server", "deflection_sensor", "z_piezo_driver",
+                   "miic_learner", "compliance_estimator", "recorder")
+ROS_INTERNAL_PARAMETERS = ("use_sim_time", "start_type_description_service")
 REQUIRED_NODES = ("trajectory_server", "miic_learner", "z_piezo_driver", "deflection_sensor",
                   "compliance_estimator")
 
@@ -66,6 +75,94 @@ class SessionClient:
         self.gen = node.create_client(GenerateTrajectory, Topics.GENERATE_TRAJECTORY)
         self.select_srv = node.create_client(SelectSurface, Topics.SELECT_SURFACE)
         self.estimate_srv = node.create_client(EstimateCompliance, Topics.ESTIMATE)
+        self.pub_session = node.create_publisher(String, Topics.SESSION, EVENT_QOS)
+        self.pub_rig = node.create_publisher(RigParameters, Topics.RIG, LATCHED_QOS)
+        self.recorder_status: dict = {}
+        self._status_cond = threading.Condition()
+        node.create_subscription(String, RECORDER_STATUS, self._on_status, LATCHED_QOS)
+
+    # -- recorder -----------------------------------------------------------------------------
+    def _on_status(self, msg) -> None:
+        with self._status_cond:
+            self.recorder_status = json.loads(msg.data)
+            self._status_cond.notify_all()
+
+    def has_recorder(self) -> bool:
+        return "recorder" in self.node.get_node_names()
+
+    def _wait_status(self, session_id: str, state: str, timeout_s: float) -> dict:
+        deadline = time.monotonic() + timeout_s
+        with self._status_cond:
+            while True:
+                st = self.recorder_status
+                if st.get("session_id") == session_id and st.get("state") in (state, "error"):
+                    if st["state"] == "error":
+                        raise SessionError(f"recorder: {st.get('error')}")
+                    return st
+                self.check_alive()
+                if time.monotonic() > deadline:
+                    raise SessionError(f"recorder did not report {state!r} for session "
+                                       f"{session_id} within {timeout_s:g} s")
+                self._status_cond.wait(0.2)
+
+    def start_recording(self, session_id: str, options: dict) -> str:
+        """Open the session's bag (if a recorder runs); returns the bag path or ''."""
+        if not self.has_recorder():
+            self.say("no recorder in the graph: this session is not recorded")
+            return ""
+        deadline = time.monotonic() + 15.0
+        while self.pub_session.get_subscription_count() < 1:
+            self.check_alive()
+            if time.monotonic() > deadline:
+                raise SessionError("recorder does not subscribe /nbvs/session")
+            time.sleep(0.05)
+        self.event("start", session_id, options=options)
+        st = self._wait_status(session_id, "recording", 15.0)
+        self.say(f"recording to {st['bag']}")
+        return st["bag"]
+
+    def stop_recording(self, session_id: str, summary: dict) -> dict:
+        self.event("end", session_id, summary=summary)
+        return self._wait_status(session_id, "closed", 30.0)
+
+    def event(self, kind: str, session_id: str, **data) -> None:
+        self.pub_session.publish(String(data=json.dumps(
+            {"event": kind, "session_id": session_id, **data})))
+
+    def publish_rig_parameters(self, session_id: str, cutoff_hz: float) -> dict:
+        """Read every node's parameters and latch them (with the calibration) on /nbvs/rig."""
+        params = {name: self.node_parameters(name) for name in PARAMETER_NODES
+                  if name in self.node.get_node_names()}
+        sensor = params.get("deflection_sensor", {})
+        est = params.get("compliance_estimator", {})
+        drv = params.get("z_piezo_driver", {})
+        msg = RigParameters(
+            session_id=session_id,
+            spring_constant_n_per_m=float(sensor.get("spring_constant_n_per_m", 0.0)),
+            sensitivity_m_per_v=float(sensor.get("sensitivity_m_per_v", 0.0)),
+            tip_radius_m=float(est.get("tip_radius_m", 0.0)),
+            poisson_ratio=float(est.get("poisson_ratio", 0.0)),
+            sample_rate_hz=float(drv.get("sample_rate_hz", 0.0)), cutoff_hz=cutoff_hz,
+            backend=str(drv.get("backend", "")), parameters_json=json.dumps(params))
+        self.pub_rig.publish(msg)
+        return params
+
+    def node_parameters(self, name: str) -> dict:
+        lst = self.node.create_client(ListParameters, f"/{name}/list_parameters")
+        get = self.node.create_client(GetParameters, f"/{name}/get_parameters")
+        try:
+            if not (lst.wait_for_service(timeout_sec=10.0) and get.wait_for_service(
+                    timeout_sec=10.0)):
+                raise SessionError(f"{name}: parameter services not available")
+            names = self.wait(lst.call_async(ListParameters.Request()), 10.0,
+                              f"{name} list_parameters").result.names
+            names = [n for n in names if n not in ROS_INTERNAL_PARAMETERS]
+            vals = self.wait(get.call_async(GetParameters.Request(names=names)), 10.0,
+                             f"{name} get_parameters").values
+            return {n: parameter_value_to_python(v) for n, v in zip(names, vals, strict=True)}
+        finally:
+            self.node.destroy_client(lst)
+            self.node.destroy_client(get)
 
     # -- waiting with liveness checks ---------------------------------------------------------
     def wait(self, future, timeout_s: float, what: str):
@@ -111,6 +208,8 @@ class SessionClient:
             time.sleep(0.1)
 
     def _linked(self, topic: str, pubs: set[str], subs: set[str]) -> bool:
+        if self.has_recorder():
+            subs = subs | {"recorder"}
         have_p = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
         have_s = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
         if "sim_plant" in pubs | subs and "sim_plant" not in have_p | have_s:
@@ -226,6 +325,10 @@ class SessionClient:
         for name in LIFECYCLE_NODES:
             self.activate(name)
         self.wait_streams()
+        bag = self.start_recording(opts.session_id, {
+            "max_iterations": opts.max_iterations, "target_e2_percent": opts.target_e2_percent,
+            "order": opts.order, "method": opts.method, "preroll_s": opts.preroll_s})
+        self.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
         traj = self.generate(opts.spec)
         self.select("soft")
         learned = self.learn(opts, traj.waveform_id, on_report)
@@ -233,7 +336,12 @@ class SessionClient:
         hard_id = f"{opts.session_id}-replay-hard"
         self.execute(hard_id, "hard", learned.learned_input, opts)
         est = self.estimate(opts, learned.best_run_id, hard_id)
-        return summary(opts, learned, est, hard_id, time.monotonic() - t0)
+        result = summary(opts, learned, est, hard_id, time.monotonic() - t0)
+        result["bag"] = bag
+        if bag:
+            st = self.stop_recording(opts.session_id, result)
+            result["bag_messages"] = st.get("messages", 0)
+        return result
 
 
 def _prony_dict(p) -> dict:
@@ -254,6 +362,7 @@ def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> 
         "miic": {"iterations": its, "best_run_id": learned.best_run_id},
         "hard_run_id": hard_id,
         "order": p.order,
+        "requested_order": opts.order,
         "method": p.method,
         "prony": _prony_dict(p),
         "paper": _prony_dict(est.prony_paper) if est.prony_paper.order else None,

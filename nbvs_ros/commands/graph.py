@@ -42,6 +42,8 @@ def register(sub) -> None:
         p.add_argument("--method", choices=("joint", "paper"), default="joint")
         p.add_argument("--seed", type=int, default=0, help="trajectory seed")
         p.add_argument("--session-id", default=None)
+        p.add_argument("--no-report", action="store_true",
+                       help="skip the HTML report at the end")
         if name == "demo":
             p.add_argument("--config-dir", type=Path, default=None,
                            help="params YAML directory (default: config/)")
@@ -118,11 +120,23 @@ def _client_session(domain_id: int, check_alive, opts, holder: dict | None = Non
         rclpy.shutdown(context=ctx)
 
 
-def _finish(result: dict, json_path: Path | None) -> None:
+def _finish(result: dict, json_path: Path | None, report: bool = True) -> None:
     from ..session import format_tables
 
     print(format_tables(result))
-    print(f"\nsession {result['session_id']} done in {result['wall_time_s']:.1f} s")
+    print(f"\nsession {result['session_id']} done in {result['wall_time_s']:.1f} s"
+          + (f"; bag {result['bag']}" if result.get("bag") else ""))
+    if report and result.get("bag"):
+        from .report import session_report
+
+        t0 = time.monotonic()
+        try:
+            page = session_report(Path(result["bag"]))
+            result["report"] = str(page)
+            print(f"report: {page} ({time.monotonic() - t0:.1f} s)")
+        except Exception as exc:  # noqa: BLE001 - the measurement is done; say why no report
+            print(f"warning: no report ({exc}); run `nbvs report {result['bag']}`",
+                  file=sys.stderr)
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(result, indent=2) + "\n")
@@ -162,7 +176,7 @@ def run_demo(args: argparse.Namespace) -> int:
             group.stop()
             log.close()
     result["wall_time_s"] = time.monotonic() - t0
-    _finish(result, args.json)
+    _finish(result, args.json, not args.no_report)
     return 0
 
 
@@ -206,5 +220,5 @@ def run_measure(args: argparse.Namespace) -> int:
         print(f"error: session failed: {exc}", file=sys.stderr, flush=True)
         return 1
     result["wall_time_s"] = time.monotonic() - t0
-    _finish(result, args.json)
+    _finish(result, args.json, not args.no_report)
     return 0
