@@ -1,0 +1,61 @@
+"""``nbvs report BAG_DIR [BAG_DIR ...] [--out DIR]``: the measurement report of recorded sessions.
+
+One bag: the session is rebuilt from the bag, re-analysed with the recorded settings (the live
+result, exactly) and written as ``report.html`` + PNG figures + ``results.json`` (default
+``reports/<session id>/``).  Several bags: a comparison report overlaying their compliance
+spectra and creep curves (default ``reports/compare-<ids>/``).  Errors: one ``error:`` line,
+exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+REPORTS = Path("reports")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("report", help="HTML report (figures, tables) of one or more session bags",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("bags", nargs="+", type=Path, metavar="BAG_DIR")
+    p.add_argument("--out", type=Path, default=None, help="report folder")
+    p.set_defaults(func=run)
+
+
+def session_report(bag: Path, out: Path | None = None, analysis=None) -> Path:
+    """Build the report of one bag (``analysis``: a result to show instead of the re-run)."""
+    from ..bag.session import load_session, reanalyze
+    from ..report import build_report
+
+    loaded = load_session(bag)
+    loaded.session.analysis = analysis if analysis is not None else reanalyze(loaded)
+    return build_report(loaded.session, out or REPORTS / loaded.session.session_id)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bag import BagError
+    from ..core.analysis import AnalysisInputError
+
+    t0 = time.monotonic()
+    try:
+        if len(args.bags) == 1:
+            page = session_report(args.bags[0], args.out)
+        else:
+            from ..bag.session import load_session, reanalyze
+            from ..report import build_comparison
+
+            sessions = []
+            for bag in args.bags:
+                loaded = load_session(bag)
+                loaded.session.analysis = reanalyze(loaded)
+                sessions.append(loaded.session)
+            ids = "-".join(s.session_id for s in sessions)
+            page = build_comparison(sessions, args.out or REPORTS / f"compare-{ids}"[:120])
+    except (BagError, AnalysisInputError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"report: {page} ({time.monotonic() - t0:.1f} s)")
+    return 0
