@@ -52,8 +52,11 @@ def node_argv(name: str, config_dir: Path) -> list[str]:
 
 def start_graph(domain_id: int, *, sim: bool = True, config_dir: Path | None = None,
                 sink: Callable[[str], None] | None = None,
-                extra: tuple[str, ...] = ()) -> ProcessGroup:
-    """Start the graph (with ``sim_plant`` when ``sim``) plus ``extra`` nodes."""
+                extra: tuple[str, ...] = (), cwd: Path | None = None) -> ProcessGroup:
+    """Start the graph (with ``sim_plant`` when ``sim``) plus ``extra`` nodes.
+
+    ``cwd``: working directory of the nodes (the recorder's relative ``bags/`` lives there).
+    """
     cdir = Path(config_dir) if config_dir is not None else default_config_dir()
     if not cdir.is_dir():
         raise FileNotFoundError(f"config directory {cdir} does not exist; pass --config-dir")
@@ -61,7 +64,7 @@ def start_graph(domain_id: int, *, sim: bool = True, config_dir: Path | None = N
     names = (SIM_NODES if sim else ()) + HARDWARE_NODES + tuple(extra)
     try:
         for name in names:
-            group.start(name, node_argv(name, cdir))
+            group.start(name, node_argv(name, cdir), cwd=cwd)
     except BaseException:
         group.stop()
         raise

@@ -274,16 +274,28 @@ class SessionClient:
                                     surface="soft", max_iterations=opts.max_iterations,
                                     target_e2_percent=opts.target_e2_percent)
         shown: set[int] = set()
+        lock = threading.Lock()
 
         def on_iteration(msg) -> None:
-            if msg.run_id.startswith(f"{opts.session_id}-") and msg.iteration not in shown:
+            with lock:
+                if not msg.run_id.startswith(f"{opts.session_id}-") or msg.iteration in shown:
+                    return
                 shown.add(msg.iteration)
-                on_report(msg)
+            on_report(msg)
 
         sub = self.node.create_subscription(IterationReport, Topics.ITERATION, on_iteration,
                                             EVENT_QOS)
         try:
-            return self._learn(goal, opts)
+            result = self._learn(goal, opts)
+            # The result can overtake the last report on the other topic: wait for it briefly,
+            # then show any report still missing from the result's history.
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline and any(r.iteration not in shown
+                                                      for r in result.history):
+                time.sleep(0.02)
+            for r in result.history:
+                on_iteration(r)
+            return result
         finally:
             self.node.destroy_subscription(sub)
 

@@ -116,14 +116,7 @@ def test_sigkill_recorder_then_recover(tmp_path, ros_context, executor, domain_i
 
     node = Node("kill_recorder", context=ros_context)
     executor.add_node(node)
-    import os
-
-    cwd = os.getcwd()
-    os.chdir(tmp_path)  # the recorder writes ./bags/<session>
-    try:
-        graph = Graph(domain_id, node)
-    finally:
-        os.chdir(cwd)
+    graph = Graph(domain_id, node, workdir=tmp_path)  # the recorder writes ./bags/<session>
     try:
         th, box = run_session_in_thread(graph, SessionOptions(session_id="killrec"))
         deadline = time.monotonic() + 60

@@ -8,6 +8,7 @@ import re
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -87,7 +88,8 @@ def launch(domain_id: int) -> subprocess.Popen:
     return subprocess.Popen(
         [str(Path(sys.executable).parent / "nbvs"), "launch", "--sim", "--domain-id",
          str(domain_id)], env=ros_env(domain_id), stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        stderr=subprocess.STDOUT, text=True, start_new_session=True,
+        cwd=tempfile.mkdtemp(prefix="nbvs-launch-"))
 
 
 def wait_children(proc: subprocess.Popen, n: int, timeout: float = 60.0) -> list[int]:
