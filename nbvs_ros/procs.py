@@ -10,7 +10,6 @@ import fcntl
 import os
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -135,18 +134,11 @@ class ProcessGroup:
         """The first child that has exited, or None while all run."""
         return next((c for c in self.children if c.returncode is not None), None)
 
-    def wait_any(self, timeout_s: float | None = None, poll_s: float = 0.1) -> Child | None:
-        """Block until a child exits (returned) or the timeout passes (None)."""
-        deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        while deadline is None or time.monotonic() < deadline:
-            dead = self.first_dead()
-            if dead is not None:
-                return dead
-            time.sleep(poll_s)
-        return None
+    def stop(self, grace_s: float = 15.0) -> dict[str, int]:
+        """Stop every child (SIGINT, SIGTERM, SIGKILL) and return their exit codes.
 
-    def stop(self, grace_s: float = 5.0) -> dict[str, int]:
-        """Stop every child (SIGINT, SIGTERM, SIGKILL) and return their exit codes."""
+    ``grace_s`` per step is generous: a driver stopping mid-run ramps its output down first.
+    """
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             alive = [c for c in self.children if c.returncode is None]
             if not alive:
@@ -179,6 +171,28 @@ class ProcessGroup:
         self.stop()
 
 
-def python_module_argv(module: str, *args: str) -> list[str]:
-    """argv that runs ``python -m module args`` with this interpreter."""
-    return [sys.executable, "-m", module, *args]
+def die_with_parent() -> None:
+    """Ask the kernel to SIGTERM this process when its parent dies (Linux prctl).
+
+    Called by every node at start-up: the launcher starts nodes in their own sessions (so
+    stop() can signal each group), so a launcher killed without its clean-up would otherwise
+    leave them running.
+    """
+    parent = os.getppid()
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before the request: go now
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def interrupt_on_termination() -> None:
+    """Turn SIGTERM and SIGHUP into KeyboardInterrupt, so ``finally`` blocks stop the graph."""
+    def handler(signum, _frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, handler)

@@ -37,7 +37,6 @@ STREAM_LINKS = {
     Topics.FORCE: ({"deflection_sensor"}, {"miic_learner", "compliance_estimator"}),
     Topics.DEFLECTION: ({"deflection_sensor"}, {"compliance_estimator"}),
 }
-RECORDER_STATUS = "/nbvs/recorder/status"
 #: Nodes whose parameters are stored with every session (rig parameters, calibration).
 PARAMETER_NODES = ("sim_plant", "trajectory_server", "deflection_sensor", "z_piezo_driver",
                    "miic_learner", "compliance_estimator", "recorder")
@@ -78,8 +77,9 @@ class SessionClient:
         self.pub_session = node.create_publisher(String, Topics.SESSION, EVENT_QOS)
         self.pub_rig = node.create_publisher(RigParameters, Topics.RIG, LATCHED_QOS)
         self.recorder_status: dict = {}
+        self._inflight = None  # goal handle of the action in progress (cancelled on failure)
         self._status_cond = threading.Condition()
-        node.create_subscription(String, RECORDER_STATUS, self._on_status, LATCHED_QOS)
+        node.create_subscription(String, Topics.RECORDER_STATUS, self._on_status, LATCHED_QOS)
 
     # -- recorder -----------------------------------------------------------------------------
     def _on_status(self, msg) -> None:
@@ -116,8 +116,20 @@ class SessionClient:
             if time.monotonic() > deadline:
                 raise SessionError("recorder does not subscribe /nbvs/session")
             time.sleep(0.05)
-        self.event("start", session_id, options=options)
-        st = self._wait_status(session_id, "recording", 15.0)
+        # The event is volatile and the recorder's match may lag ours: repeat it until the
+        # recorder answers (it ignores a start for the session it is already recording).
+        st = {}
+        for _ in range(15):
+            self.event("start", session_id, options=options)
+            try:
+                st = self._wait_status(session_id, "recording", 1.0)
+                break
+            except SessionError as exc:
+                if "recorder:" in str(exc):
+                    raise
+        if not st:
+            raise SessionError(f"recorder did not open a bag for session {session_id} "
+                               "within 15 s")
         self.say(f"recording to {st['bag']}")
         return st["bag"]
 
@@ -151,13 +163,10 @@ class SessionClient:
         lst = self.node.create_client(ListParameters, f"/{name}/list_parameters")
         get = self.node.create_client(GetParameters, f"/{name}/get_parameters")
         try:
-            if not (lst.wait_for_service(timeout_sec=10.0) and get.wait_for_service(
-                    timeout_sec=10.0)):
-                raise SessionError(f"{name}: parameter services not available")
-            names = self.wait(lst.call_async(ListParameters.Request()), 10.0,
+            names = self.call(lst, ListParameters.Request(),
                               f"{name} list_parameters").result.names
             names = [n for n in names if n not in ROS_INTERNAL_PARAMETERS]
-            vals = self.wait(get.call_async(GetParameters.Request(names=names)), 10.0,
+            vals = self.call(get, GetParameters.Request(names=names),
                              f"{name} get_parameters").values
             return {n: parameter_value_to_python(v) for n, v in zip(names, vals, strict=True)}
         finally:
@@ -218,32 +227,56 @@ class SessionClient:
             return (subs <= have_s) and (pubs <= have_p) and bool(have_p) and bool(have_s)
         return pubs <= have_p and subs <= have_s
 
+    def call(self, client, request, what: str, timeout_s: float = 3.0, attempts: int = 4):
+        """An idempotent service call, repeated when no answer comes.
+
+        A client created just before its first call can lose the response: the server may
+        answer before it has matched the client's response reader.  Repeating is safe for
+        queries (get_state, list/get parameters).
+        """
+        deadline = time.monotonic() + 30.0
+        while not client.service_is_ready():
+            self.check_alive()
+            if time.monotonic() > deadline:
+                raise SessionError(f"{what}: service not available")
+            time.sleep(0.05)
+        for attempt in range(attempts):
+            try:
+                return self.wait(client.call_async(request), timeout_s, what)
+            except SessionError:
+                if attempt == attempts - 1:
+                    raise
+        raise AssertionError("unreachable")
+
     def activate(self, name: str) -> None:
-        """Bring lifecycle node ``name`` to ACTIVE (configure first if needed)."""
+        """Bring lifecycle node ``name`` to ACTIVE (configure first if needed).
+
+        Each transition is followed by a fresh get_state, so a lost transition response is
+        recovered by looking at the state instead of repeating the (non-idempotent) request.
+        """
         get = self.node.create_client(GetState, f"/{name}/get_state")
         change = self.node.create_client(ChangeState, f"/{name}/change_state")
+        nxt = {State.PRIMARY_STATE_UNCONFIGURED: Transition.TRANSITION_CONFIGURE,
+               State.PRIMARY_STATE_INACTIVE: Transition.TRANSITION_ACTIVATE}
         try:
-            deadline = time.monotonic() + 30.0
-            while not (get.service_is_ready() and change.service_is_ready()):
-                self.check_alive()
-                if time.monotonic() > deadline:
-                    raise SessionError(f"{name}: lifecycle services not available")
-                time.sleep(0.1)
-            state = self.wait(get.call_async(GetState.Request()), 10.0, f"{name} get_state")
-            sid = state.current_state.id
-            steps = {State.PRIMARY_STATE_UNCONFIGURED: (Transition.TRANSITION_CONFIGURE,
-                                                        Transition.TRANSITION_ACTIVATE),
-                     State.PRIMARY_STATE_INACTIVE: (Transition.TRANSITION_ACTIVATE,),
-                     State.PRIMARY_STATE_ACTIVE: ()}.get(sid)
-            if steps is None:
-                raise SessionError(f"{name} is in lifecycle state "
-                                   f"{state.current_state.label!r}; restart it")
-            for t in steps:
+            for _ in range(6):
+                state = self.call(get, GetState.Request(), f"{name} get_state").current_state
+                if state.id == State.PRIMARY_STATE_ACTIVE:
+                    return
+                if state.id not in nxt:
+                    raise SessionError(f"{name} is in lifecycle state {state.label!r}; "
+                                       "restart it")
                 req = ChangeState.Request()
-                req.transition.id = t
-                ok = self.wait(change.call_async(req), 30.0, f"{name} transition {t}")
+                req.transition.id = nxt[state.id]
+                try:
+                    ok = self.call(change, req, f"{name} transition {req.transition.id}",
+                                   timeout_s=10.0, attempts=1)
+                except SessionError:
+                    continue  # no answer: look at the state again
                 if not ok.success:
-                    raise SessionError(f"{name} refused lifecycle transition {t} (see its log)")
+                    raise SessionError(f"{name} refused lifecycle transition "
+                                       f"{req.transition.id} (see its log)")
+            raise SessionError(f"{name} did not become active")
         finally:
             self.node.destroy_client(get)
             self.node.destroy_client(change)
@@ -300,26 +333,27 @@ class SessionClient:
             self.node.destroy_subscription(sub)
 
     def _learn(self, goal, opts: SessionOptions):
-        gh = self.wait(self.learn_client.send_goal_async(goal), 30.0, "miic_learner goal")
+        return self._action(self.learn_client, goal, opts.step_timeout_s, "miic_learner",
+                            "learning")
+
+    def _action(self, client, goal, timeout_s: float, node: str, step: str):
+        """Send ``goal``, wait for its result (with liveness checks), fail with a clear line."""
+        gh = self.wait(client.send_goal_async(goal), 30.0, f"{node} goal")
         if not gh.accepted:
-            raise SessionError("miic_learner refused the learning goal")
-        res = self.wait(gh.get_result_async(), opts.step_timeout_s, "miic_learner learning")
+            raise SessionError(f"{node} refused the {step} goal (is it active?)")
+        self._inflight = gh
+        res = self.wait(gh.get_result_async(), timeout_s, f"{node} {step}")
+        self._inflight = None
         if not res.result.success:
-            raise SessionError(f"miic_learner: {res.result.message}")
-        self.say(f"learning: {res.result.message}")
+            raise SessionError(f"{node}: {res.result.message}")
+        self.say(f"{step}: {res.result.message}")
         return res.result
 
     def execute(self, run_id: str, surface: str, waveform, opts: SessionOptions):
         goal = ExecuteWaveform.Goal(run_id=run_id, surface=surface, waveform=waveform,
                                     preroll_s=opts.preroll_s, ramp_s=0.1)
-        gh = self.wait(self.exec_client.send_goal_async(goal), 30.0, "z_piezo_driver goal")
-        if not gh.accepted:
-            raise SessionError("z_piezo_driver refused the replay (not active?)")
-        res = self.wait(gh.get_result_async(), opts.step_timeout_s, "hard-reference replay")
-        if not res.result.success:
-            raise SessionError(f"z_piezo_driver: {res.result.message}")
-        self.say(f"hard reference: {res.result.message}")
-        return res.result
+        return self._action(self.exec_client, goal, opts.step_timeout_s, "z_piezo_driver",
+                            "hard reference")
 
     def estimate(self, opts: SessionOptions, soft: str, hard: str):
         req = EstimateCompliance.Request(session_id=opts.session_id, soft_run_id=soft,
@@ -331,23 +365,33 @@ class SessionClient:
         return resp
 
     def run(self, opts: SessionOptions, on_report) -> dict:
-        """The whole session; returns the JSON-ready summary."""
+        """The whole session; returns the JSON-ready summary.
+
+        On any failure (a dead node, a timeout, Ctrl-C) the goal in flight is cancelled (the
+        driver ramps down) and an open bag gets an ``end`` event carrying the error.
+        """
         t0 = time.monotonic()
-        self.wait_ready()
-        for name in LIFECYCLE_NODES:
-            self.activate(name)
-        self.wait_streams()
-        bag = self.start_recording(opts.session_id, {
-            "max_iterations": opts.max_iterations, "target_e2_percent": opts.target_e2_percent,
-            "order": opts.order, "method": opts.method, "preroll_s": opts.preroll_s})
-        self.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
-        traj = self.generate(opts.spec)
-        self.select("soft")
-        learned = self.learn(opts, traj.waveform_id, on_report)
-        self.select("hard")
-        hard_id = f"{opts.session_id}-replay-hard"
-        self.execute(hard_id, "hard", learned.learned_input, opts)
-        est = self.estimate(opts, learned.best_run_id, hard_id)
+        bag = ""
+        try:
+            self.wait_ready()
+            for name in LIFECYCLE_NODES:
+                self.activate(name)
+            self.wait_streams()
+            bag = self.start_recording(opts.session_id, {
+                "max_iterations": opts.max_iterations,
+                "target_e2_percent": opts.target_e2_percent, "order": opts.order,
+                "method": opts.method, "preroll_s": opts.preroll_s})
+            self.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
+            traj = self.generate(opts.spec)
+            self.select("soft")
+            learned = self.learn(opts, traj.waveform_id, on_report)
+            self.select("hard")
+            hard_id = f"{opts.session_id}-replay-hard"
+            self.execute(hard_id, "hard", learned.learned_input, opts)
+            est = self.estimate(opts, learned.best_run_id, hard_id)
+        except BaseException as exc:
+            self._abandon(opts.session_id, bag, exc)
+            raise
         result = summary(opts, learned, est, hard_id, time.monotonic() - t0)
         result["bag"] = bag
         if bag:
@@ -355,6 +399,19 @@ class SessionClient:
             result["bag_messages"] = st.get("messages", 0)
         return result
 
+    def _abandon(self, session_id: str, bag: str, exc: BaseException) -> None:
+        """Best effort after a failure: cancel the goal in flight, close the bag."""
+        gh, self._inflight = self._inflight, None
+        if gh is not None:  # fire and forget: the action server may be the node that died
+            try:
+                gh.cancel_goal_async()
+            except Exception:  # noqa: BLE001 - the session is failing already
+                pass
+        if bag:
+            try:
+                self.event("end", session_id, summary={"error": str(exc) or type(exc).__name__})
+            except Exception:  # noqa: BLE001
+                pass
 
 def _prony_dict(p) -> dict:
     return {"J0": p.j0_per_pa, "J": list(p.j_per_pa), "tau": list(p.tau_s),

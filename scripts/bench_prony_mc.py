@@ -27,23 +27,15 @@ from nbvs_ros.core.compliance import (
 )
 from nbvs_ros.core.prony_fit import _averaged_basis, _inputs_from, fit_prony
 from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration, Tip
+from nbvs_ros.core.synthetic import synthetic_record
 
 NAMES = ["J0", "J1", "J2", "J3", "J4", "tau1", "tau2", "tau3", "tau4"]
 
 
 def synth(series, fs, duration_s, cutoff_Hz, preload_N, rms_N, tip, seed):
     """Exact periodic force (N) and indentation (m), independent of the estimator."""
-    n = int(round(fs * duration_s))
-    f = np.fft.rfftfreq(n, 1.0 / fs)
-    rng = np.random.default_rng(seed)
-    band = (f > 0) & (f <= cutoff_Hz)
-    X = np.zeros(f.size, complex)
-    X[band] = rng.normal(size=band.sum()) + 1j * rng.normal(size=band.sum())
-    p = np.fft.irfft(X, n)
-    p = p * rms_N / p.std() + preload_N
-    H = series.scaled_complex(2 * np.pi * f)
-    H[0] = series.J0_per_Pa
-    return p, (tip.C1_per_sqrt_m * np.fft.irfft(H * np.fft.rfft(p), n)) ** (2.0 / 3.0)
+    return synthetic_record(series, fs=fs, duration_s=duration_s, cutoff_Hz=cutoff_Hz,
+                            preload_N=preload_N, rms_N=rms_N, tip=tip, seed=seed)
 
 
 def crb(spectrum, series, var) -> np.ndarray:

@@ -64,5 +64,9 @@ class Backend(ABC):
         Must not block on the rig (it may be the part that failed); best effort.
         """
 
+    def flush(self, timeout_s: float) -> bool:  # noqa: B027 - optional hook
+        """Wait until everything written has reached the hardware; True when it has."""
+        return True
+
     def close(self) -> None:  # noqa: B027 - optional hook, most backends hold nothing
         """Release resources (publishers, device handles)."""

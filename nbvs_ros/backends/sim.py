@@ -14,7 +14,7 @@ import numpy as np
 from nbvs_msgs.msg import SignalBlock
 from numpy.typing import NDArray
 
-from ..nodes.blocks import BLOCK_QOS, Topics, make_block
+from ..nodes.blocks import BLOCK_QOS, COMMAND_QOS, Topics, make_block
 from .base import Backend, BackendError, RunInfo
 
 
@@ -24,7 +24,7 @@ class SimBackend(Backend):
     def __init__(self, node, window_blocks: int = 8) -> None:
         self.node = node
         self.window = int(window_blocks)
-        self.pub = node.create_publisher(SignalBlock, Topics.COMMAND, BLOCK_QOS)
+        self.pub = node.create_publisher(SignalBlock, Topics.COMMAND, COMMAND_QOS)
         self.sub = node.create_subscription(SignalBlock, Topics.PHOTODIODE, self._on_ack,
                                             BLOCK_QOS)
         self.cond = threading.Condition()
@@ -129,6 +129,12 @@ class SimBackend(Backend):
     def finish_run(self, timeout_s: float) -> str:
         self._wait(lambda: self.acked_last, timeout_s, "the last block")
         return self.surface_seen
+
+    def flush(self, timeout_s: float) -> bool:
+        """Wait until the plant (every matched reader) acknowledged the last block."""
+        from rclpy.duration import Duration
+
+        return bool(self.pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9))))
 
     def close(self) -> None:
         self.node.destroy_publisher(self.pub)

@@ -31,6 +31,7 @@ class LoadedSession:
     settings: dict                       # compliance_estimator parameters used live
     live: dict | None                    # the session summary of the 'end' event
     live_prony: object | None            # nbvs_msgs/PronySeries as published live
+    options: dict = field(default_factory=dict)  # the session's options (its 'start' event)
     runs: dict[str, dict[str, RunAssembler]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
@@ -120,7 +121,7 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
     fs = traj.sample_rate_hz
 
     def run_data(run_id: str) -> RunData:
-        surface = _surface(runs[run_id])
+        surface = _surface(runs.get(run_id, {}))
         return RunData(run_id, surface, fs, _record(runs, run_id, Topics.COMMAND, bag_dir),
                        _record(runs, run_id, Topics.DEFLECTION, bag_dir),
                        _record(runs, run_id, Topics.FORCE, bag_dir))
@@ -140,7 +141,8 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
         software_versions=json.loads(reader.custom_data.get("software_versions", "{}") or "{}"),
         bag_path=str(bag_dir))
     pr = other.get(Topics.PRONY, [])
-    return LoadedSession(session, settings, summary, pr[-1] if pr else None, runs, warnings)
+    return LoadedSession(session, settings, summary, pr[-1] if pr else None,
+                         (start or {}).get("options") or {}, runs, warnings)
 
 
 def _surface(topics: dict[str, RunAssembler]) -> str:
@@ -161,7 +163,10 @@ def _matching_soft(runs: dict, hard_id: str) -> str | None:
     for run_id, topics in runs.items():
         if run_id == hard_id or _surface(topics) != "soft" or not _complete(topics):
             continue
-        u = topics[Topics.COMMAND].record()
+        try:
+            u = topics[Topics.COMMAND].record()
+        except StreamError:
+            continue
         if u.shape == u_hard.shape and np.array_equal(u, u_hard):
             return run_id
     return None
@@ -175,12 +180,10 @@ def reanalyze(loaded: LoadedSession, *, order: int | None = -1, method: str | No
     """
     from ..core.analysis import analyze_records
 
-    s, st = loaded.session, loaded.settings
-    live_opts = ((loaded.live or {}).get("options") or {})
-    if order == -1:
-        live_order = (loaded.live or {}).get("requested_order", live_opts.get("order", 0))
-        order = int(live_order) or None
-    method = method or (loaded.live or {}).get("method", "joint")
+    s, st, live = loaded.session, loaded.settings, loaded.live or {}
+    if order == -1:  # the order the session asked for (0 = BIC); from 'end', else 'start'
+        order = int(live.get("requested_order", loaded.options.get("order", 0))) or None
+    method = method or live.get("method") or loaded.options.get("method") or "joint"
     kw = {}
     for key, name in (("cutoff_hz", "cutoff_Hz"), ("bins_per_decade", "bins_per_decade"),
                       ("max_order", "max_order"), ("static_indentation", "static")):

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from ..launch import default_config_dir, start_graph, supervise
-from ..procs import ProcessGroup, allocate_domain_id
+from ..procs import ProcessGroup, allocate_domain_id, interrupt_on_termination
 
 
 def register(sub) -> None:
@@ -40,7 +40,7 @@ def register(sub) -> None:
                        help="stop learning below this E2 (%%); 0 = until it stalls")
         p.add_argument("--order", type=int, default=4, help="Prony order (0 = BIC)")
         p.add_argument("--method", choices=("joint", "paper"), default="joint")
-        p.add_argument("--seed", type=int, default=0, help="trajectory seed")
+        p.add_argument("--seed", type=_uint32, default=0, help="trajectory seed (0..2^32-1)")
         p.add_argument("--session-id", default=None)
         p.add_argument("--no-report", action="store_true",
                        help="skip the HTML report at the end")
@@ -52,18 +52,37 @@ def register(sub) -> None:
         p.set_defaults(func=run_demo if name == "demo" else run_measure)
 
 
+def _uint32(text: str) -> int:
+    value = int(text)
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"{value} is not in 0..4294967295")
+    return value
+
+
+def _env_domain() -> int:
+    text = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
+    if not text.isdigit() or int(text) > 232:
+        raise ValueError(f"ROS_DOMAIN_ID={text!r} is not a DDS domain id (0..232); fix the "
+                         "environment variable")
+    return int(text)
+
+
 def _session_id() -> str:
     return dt.datetime.now(dt.UTC).strftime("s%Y%m%dT%H%M%S")
 
 
 def run_launch(args: argparse.Namespace) -> int:
-    domain = args.domain_id if args.domain_id is not None else int(
-        os.environ.get("ROS_DOMAIN_ID", "0"))
-    cdir = args.config_dir or default_config_dir()
-    print(f"nbvs launch: domain {domain}, params from {cdir}" + (" (simulated plant)"
-                                                                  if args.sim else ""))
-    group = start_graph(domain, sim=args.sim, config_dir=cdir,
-                        sink=lambda line: print(line, flush=True))
+    interrupt_on_termination()
+    try:
+        domain = args.domain_id if args.domain_id is not None else _env_domain()
+        cdir = args.config_dir or default_config_dir()
+        print(f"nbvs launch: domain {domain}, params from {cdir}" + (" (simulated plant)"
+                                                                      if args.sim else ""))
+        group = start_graph(domain, sim=args.sim, config_dir=cdir,
+                            sink=lambda line: print(line, flush=True))
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         why = supervise(group)
         print(f"nbvs launch: {why}; stopping all nodes", flush=True)
@@ -160,10 +179,22 @@ def run_demo(args: argparse.Namespace) -> int:
         if "[ERROR]" in line or "[WARN]" in line or "Traceback" in line:
             print(line, file=sys.stderr, flush=True)
 
-    with allocate_domain_id() as lease:
+    interrupt_on_termination()
+    try:
+        lease = allocate_domain_id()
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    with lease:
         print(f"nbvs demo: session {opts.session_id}, simulated graph on DDS domain "
               f"{lease.domain_id}, node logs in {log_path}", flush=True)
-        group = start_graph(lease.domain_id, sim=True, config_dir=args.config_dir, sink=sink)
+        try:
+            group = start_graph(lease.domain_id, sim=True, config_dir=args.config_dir,
+                                sink=sink)
+        except (FileNotFoundError, OSError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            log.close()
+            return 2
         try:
             result = _client_session(lease.domain_id, _process_watch(group), opts)
         except SessionError as exc:
@@ -195,7 +226,12 @@ def _process_watch(group: ProcessGroup):
 def run_measure(args: argparse.Namespace) -> int:
     from ..session import REQUIRED_NODES, SessionError
 
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    interrupt_on_termination()
+    try:
+        domain = _env_domain()
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     opts = _options(args)
     seen: dict[str, float] = {}
     holder: dict = {}
@@ -219,6 +255,9 @@ def run_measure(args: argparse.Namespace) -> int:
     except SessionError as exc:
         print(f"error: session failed: {exc}", file=sys.stderr, flush=True)
         return 1
+    except KeyboardInterrupt:
+        print("error: interrupted; the session's goals were cancelled", file=sys.stderr)
+        return 130
     result["wall_time_s"] = time.monotonic() - t0
     _finish(result, args.json, not args.no_report)
     return 0

@@ -38,6 +38,7 @@ def session_report(bag: Path, out: Path | None = None, analysis=None) -> Path:
 def run(args: argparse.Namespace) -> int:
     from ..bag import BagError
     from ..core.analysis import AnalysisInputError
+    from ..nodes.blocks import StreamError
 
     t0 = time.monotonic()
     try:
@@ -54,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
                 sessions.append(loaded.session)
             ids = "-".join(s.session_id for s in sessions)
             page = build_comparison(sessions, args.out or REPORTS / f"compare-{ids}"[:120])
-    except (BagError, AnalysisInputError, ValueError, OSError) as exc:
+    except (BagError, AnalysisInputError, StreamError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"report: {page} ({time.monotonic() - t0:.1f} s)")

@@ -31,11 +31,15 @@ class LearnResult:
     """Outcome of MIIC learning: the input to replay and what each iteration measured."""
 
     learned_input_V: NDArray[np.float64]
-    learned_force_N: NDArray[np.float64]
     history: list[IterationReport]
     hold: HoldResult
     run_labels: list[str] = field(default_factory=list)
     stop_reason: str = ""
+    best_index: int = 0  # index into history/run_labels of the run that played the input
+
+    @property
+    def best_label(self) -> str:
+        return self.run_labels[self.best_index]
 
 
 def learn_input(
@@ -52,7 +56,8 @@ def learn_input(
 
     Iteration k (1-based, as in Table I) is the k-th played input; the report of iteration k
     scores its measured force.  The input returned is the one with the lowest E2 among the
-    played ones, together with the force it produced (so nothing is replayed twice).
+    played ones (a NaN E2 never wins); ``best_index`` names its run, whose soft record is the
+    one to pair with the hard replay of that same input.
     """
     zd = np.asarray(desired_force_N, dtype=float)
     plan = plan or hold_plan(sample_rate_Hz=config.sample_rate_Hz)
@@ -82,8 +87,9 @@ def learn_input(
         u = u_next
     else:
         stop_reason = "max_iterations"
-    best = min(range(len(played)), key=lambda i: played[i][0])
-    return LearnResult(played[best][1], played[best][2], history, hold, labels, stop_reason)
+    best = min(range(len(played)),
+               key=lambda i: played[i][0] if np.isfinite(played[i][0]) else np.inf)
+    return LearnResult(played[best][1], history, hold, labels, stop_reason, best)
 
 
 def _renumber(report: IterationReport, k: int) -> IterationReport:
@@ -147,7 +153,7 @@ def simulate_measurement(
         return kc * rec.photodiode_V
 
     learned = learn_input(play, zd, miic, on_report=on_report)
-    best_label = learned.run_labels[int(np.argmin([r.e2_percent for r in learned.history]))]
+    best_label = learned.best_label
     hard = simulate_run(cfg, "hard", learned.learned_input_V, preroll_s=preroll_s,
                         run_index=1000).photodiode_V
     soft = photodiode[best_label]

@@ -14,17 +14,26 @@ import numpy as np
 from numpy.typing import NDArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Blocks: reliable, a deep history (500 blocks = 50 s at 5 000 samples/block, 50 kHz) and
-#: transient-local durability.  Volatile keep-all loses the first blocks of a run whenever a
-#: subscriber matches a few hundred ms late (DDS discovery is per participant pair, and the
-#: graph the session sees is not the match state inside the other nodes): transient-local
-#: hands a late reader what it missed.  Keep-all cannot be combined with it (unbounded
-#: history), and 500 blocks of lag would need a reader stalled for ~50 s of data.
+#: Measured blocks: reliable, a deep history (500 blocks = 50 s at 5 000 samples/block,
+#: 50 kHz) and transient-local durability.  Volatile keep-all loses the first blocks of a run
+#: whenever a subscriber matches a few hundred ms late (DDS discovery is per participant pair,
+#: and the graph the session sees is not the match state inside the other nodes):
+#: transient-local hands a late reader what it missed.  Keep-all cannot be combined with it
+#: (unbounded history), and 500 blocks of lag would need a reader stalled for ~50 s of data.
+#: A reader that (re)starts late also receives older runs' blocks: consumers select runs by id.
 BLOCK_QOS = QoSProfile(
     depth=500,
     history=HistoryPolicy.KEEP_LAST,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+#: Piezo commands: volatile, so a rig node that (re)starts late never replays old commands.
+#: The driver waits for the rig's match before a run and paces blocks by its answers.
+COMMAND_QOS = QoSProfile(
+    depth=500,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
 )
 #: Latched state (current trajectory, last result): late joiners get the last message.
 LATCHED_QOS = QoSProfile(
@@ -52,6 +61,7 @@ class Topics:
     PRONY = "/nbvs/compliance/prony"                 # PronySeries, latched
     RIG = "/nbvs/rig_parameters"                     # RigParameters, latched
     SESSION = "/nbvs/session"                        # std_msgs/String JSON events
+    RECORDER_STATUS = "/nbvs/recorder/status"        # std_msgs/String JSON, latched
     GENERATE_TRAJECTORY = "/nbvs/generate_trajectory"  # srv GenerateTrajectory
     GET_TRAJECTORY = "/nbvs/get_trajectory"          # srv GetTrajectory
     SELECT_SURFACE = "/nbvs/select_surface"          # srv SelectSurface
@@ -60,19 +70,19 @@ class Topics:
     LEARN = "/nbvs/learn_trajectory"                 # action LearnTrajectory
 
 
-#: Message type of every graph topic (the recorder subscribes to these at start-up).
+#: Message type and QoS of every graph topic (the recorder subscribes to these at start-up).
 TOPIC_TYPES = {
-    Topics.TRAJECTORY: "nbvs_msgs/msg/Waveform",
-    Topics.COMMAND: "nbvs_msgs/msg/SignalBlock",
-    Topics.PHOTODIODE: "nbvs_msgs/msg/SignalBlock",
-    Topics.DEFLECTION: "nbvs_msgs/msg/SignalBlock",
-    Topics.FORCE: "nbvs_msgs/msg/SignalBlock",
-    Topics.ITERATION: "nbvs_msgs/msg/IterationReport",
-    Topics.LEARNED_INPUT: "nbvs_msgs/msg/Waveform",
-    Topics.SPECTRUM: "nbvs_msgs/msg/ComplianceSpectrum",
-    Topics.PRONY: "nbvs_msgs/msg/PronySeries",
-    Topics.RIG: "nbvs_msgs/msg/RigParameters",
-    Topics.SESSION: "std_msgs/msg/String",
+    Topics.TRAJECTORY: ("nbvs_msgs/msg/Waveform", LATCHED_QOS),
+    Topics.COMMAND: ("nbvs_msgs/msg/SignalBlock", COMMAND_QOS),
+    Topics.PHOTODIODE: ("nbvs_msgs/msg/SignalBlock", BLOCK_QOS),
+    Topics.DEFLECTION: ("nbvs_msgs/msg/SignalBlock", BLOCK_QOS),
+    Topics.FORCE: ("nbvs_msgs/msg/SignalBlock", BLOCK_QOS),
+    Topics.ITERATION: ("nbvs_msgs/msg/IterationReport", EVENT_QOS),
+    Topics.LEARNED_INPUT: ("nbvs_msgs/msg/Waveform", LATCHED_QOS),
+    Topics.SPECTRUM: ("nbvs_msgs/msg/ComplianceSpectrum", LATCHED_QOS),
+    Topics.PRONY: ("nbvs_msgs/msg/PronySeries", LATCHED_QOS),
+    Topics.RIG: ("nbvs_msgs/msg/RigParameters", LATCHED_QOS),
+    Topics.SESSION: ("std_msgs/msg/String", EVENT_QOS),
 }
 
 
@@ -142,7 +152,9 @@ class RunAssembler:
         if self.error:
             raise StreamError(self.error)
         if self.complete:
-            raise StreamError(f"run {self.run_id}: block {msg.block_index} after the last block")
+            # A repeat after the last block (a transient-local replay to a late or restarted
+            # reader) carries nothing new: the complete record stays valid.
+            return
         if msg.first_sample_index != self.next_index or msg.block_index != self.next_block:
             raise StreamError(
                 f"run {self.run_id}: sample gap - expected block {self.next_block} at sample "
@@ -215,6 +227,7 @@ class RunCollector:
         self.keep = keep
         self.only_expected = only_expected
         self.runs: OrderedDict[str, RunAssembler] = OrderedDict()
+        self.evicted: list[str] = []  # ids dropped to respect ``keep`` (for error messages)
         self.cond = threading.Condition()
         self.topic = topic
         self.sub = node.create_subscription(SignalBlock, topic, self._on_block, BLOCK_QOS,
@@ -227,11 +240,16 @@ class RunCollector:
 
     def _trim(self) -> None:
         while len(self.runs) > self.keep:
-            self.runs.popitem(last=False)
+            old, _ = self.runs.popitem(last=False)
+            self.evicted.append(old)
+            del self.evicted[:-100]
 
     def _on_block(self, msg) -> None:
         with self.cond:
             asm = self.runs.get(msg.run_id)
+            if asm is not None and asm.complete and msg.block_index == 0 and \
+                    not self.only_expected:
+                asm = None  # the same run id played again: the new run replaces the old one
             if asm is None:
                 if self.only_expected:
                     return
@@ -247,13 +265,15 @@ class RunCollector:
         with self.cond:
             return self.runs.get(run_id)
 
-    def wait(self, run_id: str, timeout_s: float) -> RunAssembler:
-        """Block until ``run_id`` is complete (or failed); raise StreamError on timeout."""
+    def wait(self, run_id: str, timeout_s: float, abort=None) -> RunAssembler:
+        """Block until ``run_id`` is complete (or failed); StreamError on timeout or abort()."""
         import time
 
         deadline = time.monotonic() + timeout_s
         with self.cond:
             while True:
+                if abort is not None and abort():
+                    raise StreamError(f"run {run_id}: stopped waiting (shutting down)")
                 asm = self.runs.get(run_id)
                 if asm is not None and (asm.complete or asm.error):
                     if asm.error:

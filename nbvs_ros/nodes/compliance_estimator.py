@@ -75,6 +75,10 @@ class ComplianceEstimator(Node):
 
     def record(self, collector: RunCollector, run_id: str) -> np.ndarray:
         if collector.get(run_id) is None:
+            if run_id in collector.evicted:
+                raise StreamError(f"run {run_id!r} was dropped from memory (more than "
+                                  f"keep_runs = {self.p['keep_runs']} runs since); raise "
+                                  "keep_runs or estimate sooner")
             raise StreamError(f"run {run_id!r} was never received on {collector.topic} "
                               "(was deflection_sensor active? is the id right?)")
         return collector.wait(run_id, 10.0).record()

@@ -12,6 +12,7 @@ history and the run ids.
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
@@ -78,16 +79,35 @@ class MIICLearner(Node):
         self.pub_input = self.create_publisher(Waveform, Topics.LEARNED_INPUT, LATCHED_QOS)
         self.server = ActionServer(
             self, LearnTrajectory, Topics.LEARN, self.execute,
-            goal_callback=lambda _g: GoalResponse.ACCEPT,
+            goal_callback=self.on_goal,
             cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=self.group)
+        self.learning = threading.Lock()  # one learning goal at a time: they share the rig
+        self.stopping = threading.Event()  # set on SIGINT/SIGTERM: every wait gives up
         self.get_logger().info("ready: /nbvs/learn_trajectory")
+
+    def before_shutdown(self) -> None:
+        """Make a running goal stop at once (it cancels its driver run, which ramps down)."""
+        self.stopping.set()
+        if self.learning.acquire(timeout=15.0):
+            self.learning.release()
+
+    def on_goal(self, goal) -> GoalResponse:
+        if self.learning.locked():
+            self.get_logger().warning(f"refusing learning goal of session {goal.session_id!r}: "
+                                      "another one is running")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
 
     # -- helpers that block the calling (action) thread; the executor runs the callbacks --
     def _await(self, future, timeout_s: float, what: str):
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout_s):
-            raise RunFailed(f"{what}: no answer within {timeout_s:g} s")
+        deadline = time.monotonic() + timeout_s
+        while not done.wait(0.1):
+            if self.stopping.is_set():
+                raise MeasurementCancelled(f"miic_learner shutting down during {what}")
+            if time.monotonic() > deadline:
+                raise RunFailed(f"{what}: no answer within {timeout_s:g} s")
         return future.result()
 
     def get_trajectory(self, traj_id: str) -> Waveform:
@@ -100,12 +120,12 @@ class MIICLearner(Node):
         return resp.trajectory
 
     def play(self, u: np.ndarray, surface: str, run_id: str, preroll_s: float,
-             handle) -> np.ndarray:
+             handle, traj: Waveform) -> np.ndarray:
         """Play ``u`` through the driver and return the force record (N) of the run."""
         if not self.driver.wait_for_server(timeout_sec=5.0):
             raise RunFailed("z_piezo_driver is not running (/nbvs/execute_waveform)")
         wf = Waveform(waveform_id=run_id, kind="miic_input", unit="V",
-                      sample_rate_hz=self.rate, cutoff_hz=self.cutoff)
+                      sample_rate_hz=traj.sample_rate_hz, cutoff_hz=traj.cutoff_hz)
         wf.samples = f64(u)
         goal = ExecuteWaveform.Goal(run_id=run_id, surface=surface, waveform=wf,
                                     preroll_s=preroll_s, ramp_s=self.p["ramp_s"])
@@ -121,9 +141,9 @@ class MIICLearner(Node):
         waited = 0.0
         while not done.wait(0.1):
             waited += 0.1
-            if handle.is_cancel_requested:
-                gh.cancel_goal_async()
-                done.wait(10.0)
+            if handle.is_cancel_requested or self.stopping.is_set():
+                gh.cancel_goal_async()  # the driver ramps the run down to 0 V
+                done.wait(2.0 if self.stopping.is_set() else 10.0)
                 raise MeasurementCancelled(f"cancelled during run {run_id}")
             if waited > timeout:
                 gh.cancel_goal_async()
@@ -132,19 +152,22 @@ class MIICLearner(Node):
         if not result.success:
             raise RunFailed(f"run {run_id} failed in z_piezo_driver: {result.message}")
         try:
-            return self.force.wait(run_id, 10.0).record()
+            return self.force.wait(run_id, 10.0, abort=self.stopping.is_set).record()
         except StreamError as exc:
             raise RunFailed(f"force stream of run {run_id} from deflection_sensor: {exc}") from None
 
     # -- the action ------------------------------------------------------------------------
     def execute(self, handle):
+        with self.learning:
+            return self._execute(handle)
+
+    def _execute(self, handle):
         goal = handle.request
         result = LearnTrajectory.Result()
         session = goal.session_id or "session"
         try:
             traj = self.get_trajectory(goal.trajectory_id)
             zd = np.frombuffer(traj.samples, dtype=np.float64).copy()
-            self.rate, self.cutoff = traj.sample_rate_hz, traj.cutoff_hz
             config = MIICConfig(
                 cutoff_Hz=traj.cutoff_hz, sample_rate_Hz=traj.sample_rate_hz,
                 ratio_min=self.p["ratio_min"], ratio_max=self.p["ratio_max"],
@@ -162,7 +185,7 @@ class MIICLearner(Node):
                 run_ids[label] = run_id
                 last_u[label] = u
                 pre = 0.0 if label == "hold" else self.p["preroll_s"]
-                return self.play(u, surf, run_id, pre, handle)
+                return self.play(u, surf, run_id, pre, handle, traj)
 
             def on_report(r: CoreReport) -> None:
                 label = f"it{r.iteration:02d}"
@@ -180,19 +203,22 @@ class MIICLearner(Node):
                              self.p["hold_step_s"], traj.sample_rate_hz)
             learned = learn_input(play, zd, config, surface=surface, plan=plan,
                                   on_report=on_report,
-                                  cancelled=lambda: handle.is_cancel_requested)
+                                  cancelled=lambda: handle.is_cancel_requested
+                                  or self.stopping.is_set())
         except MeasurementCancelled as exc:
             result.success, result.message = False, str(exc)
             self.get_logger().warning(result.message)
-            handle.canceled()
+            if handle.is_cancel_requested:
+                handle.canceled()
+            else:  # shutting down: not a client cancel
+                handle.abort()
             return result
-        except (RunFailed, MIICDivergedError, ValueError) as exc:
+        except (RunFailed, MIICDivergedError, StreamError, ValueError) as exc:
             result.success, result.message = False, f"learning failed: {exc}"
             self.get_logger().error(result.message)
             handle.abort()
             return result
-        best = int(np.argmin([r.e2_percent for r in learned.history]))
-        best_label = learned.run_labels[best]
+        best, best_label = learned.best_index, learned.best_label
         wf = Waveform(waveform_id=f"{session}-learned", kind="miic_input", unit="V",
                       sample_rate_hz=traj.sample_rate_hz, cutoff_hz=traj.cutoff_hz,
                       parameters_json=f'{{"trajectory_id": "{traj.waveform_id}", '

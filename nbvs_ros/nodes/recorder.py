@@ -24,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
 from ..bag import BagError, BagWriter
-from .blocks import BLOCK_QOS, EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
+from .blocks import EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
 from .params import Param, ParameterError, declare
 from .runner import run_node
 
@@ -40,7 +40,7 @@ PARAMS = (
           "this long", "s", 0.0, 600.0),
 )
 QUIET_S = 0.3  # block topics silent this long after 'end': the bag is closed
-STATUS = "/nbvs/recorder/status"
+STATUS = Topics.RECORDER_STATUS
 
 
 def message_class(type_name: str):
@@ -69,9 +69,9 @@ class Recorder(Node):
         self.qos: dict[str, QoSProfile] = {}
         self.group = MutuallyExclusiveCallbackGroup()
         self.pub_status = self.create_publisher(String, STATUS, LATCHED_QOS)
-        for topic, type_name in TOPIC_TYPES.items():
+        for topic, (type_name, qos) in TOPIC_TYPES.items():
             if topic != Topics.SESSION:
-                self.subscribe(topic, type_name, self.known_qos(topic))
+                self.subscribe(topic, type_name, qos)
         # Session events open/close bags; they are written into the bag by on_session.
         self.types[Topics.SESSION], self.qos[Topics.SESSION] = "std_msgs/msg/String", EVENT_QOS
         self.create_subscription(String, Topics.SESSION, self.on_session, EVENT_QOS,
@@ -80,14 +80,6 @@ class Recorder(Node):
         self.create_timer(self.p["flush_period_s"], self.flush)
         self.publish_status("idle")
         self.get_logger().info(f"recording /nbvs topics into {self.root}/<session_id>/")
-
-    @staticmethod
-    def known_qos(topic: str) -> QoSProfile:
-        if topic in (Topics.COMMAND, Topics.PHOTODIODE, Topics.DEFLECTION, Topics.FORCE):
-            return BLOCK_QOS
-        if topic in (Topics.ITERATION, Topics.SESSION):
-            return EVENT_QOS
-        return LATCHED_QOS
 
     def subscribe(self, topic: str, type_name: str, qos: QoSProfile) -> None:
         if topic in self.subs or topic in (STATUS, Topics.SESSION):
@@ -145,6 +137,8 @@ class Recorder(Node):
             self.get_logger().warning(f"ignoring a non-JSON session event: {msg.data[:80]!r}")
             return
         kind, sid = event.get("event"), str(event.get("session_id", ""))
+        if kind == "start" and sid == self.session_id and self.writer is not None:
+            return  # a repeated start of the session being recorded
         if kind == "start" and sid:
             self.open(sid)
         self.on_message(Topics.SESSION, _serialized_string(msg.data))

@@ -22,6 +22,7 @@ from rclpy.executors import (
 )
 from rclpy.signals import SignalHandlerOptions
 
+from ..procs import die_with_parent
 from .params import ParameterError
 
 
@@ -44,6 +45,7 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None,
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    die_with_parent()
     try:
         node = factory()
     except ParameterError as exc:
@@ -53,7 +55,8 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None,
     executor = (SingleThreadedExecutor() if num_threads == 1
                 else MultiThreadedExecutor(num_threads=num_threads))
     executor.add_node(node)
-    spin = threading.Thread(target=_spin, args=(executor,), daemon=True)
+    crashed: list[BaseException] = []
+    spin = threading.Thread(target=_spin, args=(executor, crashed), daemon=True)
     spin.start()
     try:
         while not stop.wait(0.05 if until is not None else 0.2):
@@ -66,15 +69,24 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None,
                 hook()
             except Exception as exc:  # noqa: BLE001 - shutdown must go on
                 node.get_logger().error(f"shutdown hook failed: {exc}")
+        # Stop spinning and *join* the spin thread before destroying anything: a spin thread
+        # still inside the wait set at interpreter exit aborts the process (SIGABRT).
         executor.shutdown(timeout_sec=2.0)
-        code = status(node) if status is not None else 0
+        spin.join(timeout=5.0)
+        if spin.is_alive():
+            rclpy.try_shutdown()
+            spin.join(timeout=5.0)
+        code = 1 if crashed else (status(node) if status is not None else 0)
         node.destroy_node()
         rclpy.try_shutdown()
     return code
 
 
-def _spin(executor: MultiThreadedExecutor) -> None:
+def _spin(executor, crashed: list[BaseException]) -> None:
     try:
         executor.spin()
     except (ExternalShutdownException, KeyboardInterrupt):
         pass
+    except BaseException as exc:  # a callback raised: the node is broken, exit non-zero
+        crashed.append(exc)
+        raise

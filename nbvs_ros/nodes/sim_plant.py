@@ -21,7 +21,7 @@ from ..core.plant import SURFACES, PlantConfig, PlantSimulator
 from ..core.prony import PronySeries
 from ..core.rig import TABLE_II_AVERAGE, Calibration, Tip
 from ..core.waveform import ramp_down
-from .blocks import BLOCK_QOS, Topics, block_data, make_block
+from .blocks import BLOCK_QOS, COMMAND_QOS, Topics, block_data, make_block
 from .params import Param, declare
 from .runner import run_node
 
@@ -82,7 +82,7 @@ class SimPlant(Node):
         self.last_u = 0.0
         self.t0 = 0.0
         self.pub = self.create_publisher(SignalBlock, Topics.PHOTODIODE, BLOCK_QOS)
-        self.create_subscription(SignalBlock, Topics.COMMAND, self.on_command, BLOCK_QOS)
+        self.create_subscription(SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS)
         self.create_service(SelectSurface, Topics.SELECT_SURFACE, self.on_select)
         self.create_timer(0.1, self.watchdog)
         self.get_logger().info(
@@ -97,10 +97,8 @@ class SimPlant(Node):
             self.run_id, self.next_index, self.in_run = msg.run_id, 0, True
             self.t0 = time.monotonic()
         if msg.run_id != self.run_id or msg.first_sample_index != self.next_index:
-            self.get_logger().error(
-                f"command gap: expected {self.run_id} sample {self.next_index}, got "
-                f"{msg.run_id} sample {msg.first_sample_index}; dropping the run")
-            self.in_run = False
+            self.end_run(f"command gap: expected {self.run_id} sample {self.next_index}, got "
+                         f"{msg.run_id} sample {msg.first_sample_index}")
             return
         u = block_data(msg)
         volts = self.plant.process(u)

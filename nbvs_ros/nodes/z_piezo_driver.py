@@ -21,7 +21,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 
 from ..backends import BACKENDS, Backend, BackendError, make_backend
 from ..backends.base import RunInfo
-from ..core.miic import LimitViolation, check_limits
+from ..core.miic import check_limits
 from ..core.waveform import compose_run, ramp_down
 from .blocks import Topics, split_blocks
 from .params import Param, declare
@@ -68,7 +68,7 @@ class ZPiezoDriver(LifecycleNode):
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         self.active = True
-        self.abort.clear()
+        self.abort.clear()  # only here: a stop request is never lost to a starting run
         self.get_logger().info("output enabled")
         return super().on_activate(state)
 
@@ -91,6 +91,8 @@ class ZPiezoDriver(LifecycleNode):
         """SIGINT/SIGTERM (runner) or the lifecycle shutdown transition: output to 0 V."""
         self.active = False
         self.stop_output("shutting down")
+        if self.backend is not None:  # let the final ramp reach the rig before exiting
+            self.backend.flush(2.0)
 
     def stop_output(self, why: str) -> None:
         """Abort a run in progress (it ramps down to 0 V itself) and wait for it to end."""
@@ -127,17 +129,24 @@ class ZPiezoDriver(LifecycleNode):
         goal = handle.request
         result = ExecuteWaveform.Result(run_id=goal.run_id)
         with self.busy:
-            self.abort.clear()
+            if not self.active:  # deactivated or shutting down since the goal was accepted
+                result.message = "driver was deactivated before the run started"
+                handle.abort()
+                return result
             try:
                 self.play(handle, goal, result)
-            except (BackendError, LimitViolation, ValueError) as exc:
+            except Exception as exc:  # noqa: BLE001 - any failure: ramp down, report, abort
                 result.success, result.message = False, str(exc)
                 self.get_logger().error(f"run {goal.run_id}: {exc}")
                 self.ramp_after_failure()
                 handle.abort()
                 return result
         if result.message == "canceled":
-            handle.canceled()
+            if handle.is_cancel_requested:
+                handle.canceled()
+            else:  # stopped by deactivate/shutdown, not by the client
+                result.message = "stopped: the driver was deactivated or shut down"
+                handle.abort()
         else:
             result.success = True
             handle.succeed()
@@ -150,7 +159,9 @@ class ZPiezoDriver(LifecycleNode):
             raise ValueError(f"waveform {wf.waveform_id!r} is sampled at {wf.sample_rate_hz:g} "
                              f"Hz, the driver runs at {rate:g} Hz; resample it")
         u = np.frombuffer(wf.samples, dtype=np.float64).copy()
-        check_limits(u, self.p["v_min"], self.p["v_max"], self.p["max_slew_v_per_s"], rate)
+        # The wrap-around step counts only when the waveform repeats (cyclic pre-roll).
+        check_limits(u, self.p["v_min"], self.p["v_max"], self.p["max_slew_v_per_s"], rate,
+                     periodic=goal.preroll_s > 0)
         run = compose_run(u, rate, preroll_s=goal.preroll_s, ramp_s=goal.ramp_s)
         tail = ramp_down(float(run.samples_V[-1]), rate, self.p["ramp_down_s"])
         samples = np.concatenate([run.samples_V, tail])

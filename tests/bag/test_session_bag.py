@@ -131,8 +131,8 @@ def test_sigkill_recorder_then_recover(tmp_path, ros_context, executor, domain_i
     bag = tmp_path / "bags" / "killrec"
     info = subprocess.run([NBVS, "bag", "info", str(bag)], capture_output=True, text=True,
                           timeout=60)
-    assert info.returncode in (0, 2) and "Traceback" not in info.stderr
-    assert "recover" in (info.stdout + info.stderr)  # says what is missing and the fix
+    assert info.returncode == 0 and "Traceback" not in info.stderr, info.stderr
+    assert "missing:" in info.stdout and "nbvs bag recover" in info.stdout, info.stdout
     rec = subprocess.run([NBVS, "bag", "recover", str(bag)], capture_output=True, text=True,
                          timeout=120)
     assert rec.returncode == 0, rec.stderr

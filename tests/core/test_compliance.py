@@ -22,6 +22,7 @@ from nbvs_ros.core.compliance import (
 from nbvs_ros.core.prony import PronySeries
 from nbvs_ros.core.prony_fit import fit_prony
 from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration, Tip
+from nbvs_ros.core.synthetic import synthetic_record
 
 FS = 50_000.0
 NOISE_V = 0.5e-3  # photodiode noise per run (V rms)
@@ -39,19 +40,8 @@ def make_record(
     seed: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact periodic force P (N) and absolute indentation h (m) for ``series``."""
-    tip = tip or Tip()
-    n = int(round(fs * duration_s))
-    f = np.fft.rfftfreq(n, 1.0 / fs)
-    rng = np.random.default_rng(seed)
-    band = (f > 0) & (f <= cutoff_Hz)
-    X = np.zeros(f.size, complex)
-    X[band] = rng.normal(size=band.sum()) + 1j * rng.normal(size=band.sum())
-    p = np.fft.irfft(X, n)
-    p = p * rms_N / p.std() + preload_N
-    H = series.scaled_complex(2 * np.pi * f)
-    H[0] = series.J0_per_Pa
-    h32 = tip.C1_per_sqrt_m * np.fft.irfft(H * np.fft.rfft(p), n)
-    return p, h32 ** (2.0 / 3.0)
+    return synthetic_record(series, fs=fs, duration_s=duration_s, cutoff_Hz=cutoff_Hz,
+                            preload_N=preload_N, rms_N=rms_N, tip=tip, seed=seed)
 
 
 def make_deflections(

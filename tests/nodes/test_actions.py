@@ -61,18 +61,29 @@ def test_inactive_driver_refuses_goals(rig):
 
 def test_limits_are_checked_before_playing(rig):
     from nbvs_msgs.action import ExecuteWaveform
+    from nbvs_msgs.msg import SignalBlock
+
+    from nbvs_ros.nodes.blocks import COMMAND_QOS, Topics
 
     node, client, procs = rig
+    played: list[str] = []
+    node.create_subscription(SignalBlock, Topics.COMMAND, lambda m: played.append(m.run_id),
+                             COMMAND_QOS)
     client.activate("z_piezo_driver")
     client.activate("deflection_sensor")
     client.wait_streams()
+    ok = ExecuteWaveform.Goal(run_id="fine", surface="soft",
+                              waveform=waveform(np.full(5000, 10.0)), preroll_s=0.0)
+    res = wait_future(wait_future(client.exec_client.send_goal_async(ok)).get_result_async())
+    assert res.result.success, res.result.message
     goal = ExecuteWaveform.Goal(run_id="too-high", surface="soft",
                                 waveform=waveform(np.full(5000, 400.0)), preroll_s=0.0)
     gh = wait_future(client.exec_client.send_goal_async(goal))
     res = wait_future(gh.get_result_async()).result
     assert not res.success and "v_max" in res.message and "400" in res.message
-    assert "too-high" not in "\n".join(c for p in procs.children if p.name == "sim_plant"
-                                       for c in p.lines)
+    time.sleep(0.5)
+    assert "fine" in played  # the probe does see commands...
+    assert "too-high" not in played  # ...and none of the refused run was played
 
 
 def test_cancel_learning_ramps_down(rig):
@@ -83,21 +94,29 @@ def test_cancel_learning_ramps_down(rig):
     client.activate("deflection_sensor")
     client.wait_streams()
     traj = client.generate(SessionOptions(session_id="c").spec)
-    from nbvs_msgs.msg import IterationReport
+    from nbvs_msgs.msg import SignalBlock
 
-    from nbvs_ros.nodes.blocks import EVENT_QOS, Topics
+    from nbvs_ros.nodes.blocks import COMMAND_QOS, Topics
 
-    first = threading.Event()
-    node.create_subscription(IterationReport, Topics.ITERATION, lambda _m: first.set(),
-                             EVENT_QOS)
+    second = threading.Event()
+    last_block: dict[str, float] = {}
+
+    def on_command(m) -> None:
+        last_block[m.run_id] = float(np.frombuffer(m.data)[-1])
+        if m.run_id == "cancel-it02-soft" and m.block_index >= 5:
+            second.set()
+
+    node.create_subscription(SignalBlock, Topics.COMMAND, on_command, COMMAND_QOS)
     goal = LearnTrajectory.Goal(session_id="cancel", trajectory_id=traj.waveform_id,
                                 surface="soft", max_iterations=6, target_e2_percent=0.0)
     gh = wait_future(client.learn_client.send_goal_async(goal))
     assert gh.accepted
-    assert first.wait(60.0), "no iteration report"
-    time.sleep(0.1)  # now inside the second run
-    wait_future(gh.cancel_goal_async())
+    assert second.wait(60.0), "the second iteration never started"
+    wait_future(gh.cancel_goal_async())  # now inside the second run
     res = wait_future(gh.get_result_async(), 60.0)
     assert res.status == 5, res.result.message  # GoalStatus.STATUS_CANCELED
     driver = "\n".join(next(p for p in procs.children if p.name == "z_piezo_driver").lines)
-    assert "ramped to 0 V" in driver, driver[-1500:]
+    assert "run cancel-it02-soft stopped at sample" in driver, driver[-1500:]
+    time.sleep(0.5)
+    assert last_block["cancel-it02-soft"] == 0.0  # the cut-short run ended ramped to 0 V
+    assert "cancel-it03-soft" not in last_block  # and learning did not go on

@@ -37,7 +37,7 @@ def test_missing_block_is_a_gap():
         asm.record()
 
 
-def test_repeated_block_and_block_after_last():
+def test_repeated_block_and_replay_after_last():
     _, msgs = blocks(3000, 1000)
     asm = RunAssembler("r")
     asm.add(msgs[0])
@@ -46,8 +46,8 @@ def test_repeated_block_and_block_after_last():
     asm2 = RunAssembler("r")
     for m in msgs:
         asm2.add(m)
-    with pytest.raises(StreamError, match="after the last block"):
-        asm2.add(msgs[1])
+    asm2.add(msgs[1])  # a replay after completion changes nothing and breaks nothing
+    np.testing.assert_array_equal(asm2.samples, np.arange(3000.0))
 
 
 def test_incomplete_run_has_no_record():

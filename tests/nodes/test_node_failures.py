@@ -3,6 +3,7 @@ and the piezo output ends ramped to 0 V."""
 
 from __future__ import annotations
 
+import os
 import re
 import time
 
@@ -11,16 +12,23 @@ from rclpy.node import Node
 
 from nbvs_ros.launch import GRAPH_NODES
 from nbvs_ros.session import SessionOptions
-from tests.nodes.graph_helpers import Graph, pid_alive, run_session_in_thread
+from tests.nodes.graph_helpers import Graph, run_session_in_thread
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-RAMPED = re.compile(r"ramped (from \S+ V )?to 0 V|output idle at 0 V")
 
 
 @pytest.mark.parametrize("victim", GRAPH_NODES)
 def test_killing_a_node_fails_the_session(victim, ros_context, executor, domain_id):
+    from nbvs_msgs.msg import SignalBlock
+
+    from nbvs_ros.nodes.blocks import COMMAND_QOS, Topics, block_data
+
     node = Node("test_kill", context=ros_context)
     executor.add_node(node)
+    last_volts: dict[str, float] = {}  # run id -> last commanded sample seen (V)
+    node.create_subscription(
+        SignalBlock, Topics.COMMAND,
+        lambda m: last_volts.__setitem__(m.run_id, float(block_data(m)[-1])), COMMAND_QOS)
     graph = Graph(domain_id, node)
     try:
         th, box = run_session_in_thread(graph, SessionOptions(session_id=f"kill-{victim}"))
@@ -36,10 +44,24 @@ def test_killing_a_node_fails_the_session(victim, ros_context, executor, domain_
         assert victim in box["error"]
         assert box["error_t"] - t_kill < 5.0
     finally:
-        graph.stop()
-    left = [c.name for c in graph.group.children if pid_alive(c.popen.pid)]
-    assert not left, f"left behind: {left}"
-    # Whoever drove the piezo last brought it to 0 V (the driver, or the plant's watchdog /
-    # shutdown when the driver itself was killed).
-    witness = "sim_plant" if victim == "z_piezo_driver" else "z_piezo_driver"
-    assert RAMPED.search(graph.log(witness)), graph.log(witness)[-2000:]
+        codes = graph.stop()
+    # Every survivor stopped cleanly on SIGINT (not killed by the escalation), and nothing of
+    # any node's process group is left.
+    assert codes.pop(victim) == -9
+    unclean = {name: c for name, c in codes.items() if c != 0}
+    assert not unclean, "; ".join(f"{n} exited {c}: {graph.log(n)[-600:]}"
+                                  for n, c in unclean.items())
+    for c in graph.group.children:
+        with pytest.raises(ProcessLookupError):
+            os.killpg(c.popen.pid, 0)
+    assert last_volts, "no command seen"
+    cut = [run for run, v in last_volts.items() if v != 0.0]
+    if victim == "z_piezo_driver":
+        # The driver cannot ramp: a run it left mid-way is ramped down by the rig's side
+        # (the plant's shutdown or watchdog); a driver killed between runs left 0 V anyway.
+        plant = graph.log("sim_plant")
+        for run in cut:
+            assert re.search(rf"run {run}\S*.*piezo ramped from \S+ V to 0 V", plant), plant
+    else:
+        # The driver ramped every run to 0 V, the one cut short included.
+        assert not cut, last_volts

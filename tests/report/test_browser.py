@@ -76,6 +76,7 @@ def test_report_renders_with_every_figure_and_the_numbers(demo_run, tmp_path):
     for v in [p["J0"], *p["J"], *p["tau"], results["instantaneous_modulus_Pa"],
               results["relaxed_modulus_Pa"]]:
         assert v in values, f"{v} missing from the tables"
+    assert len(results["table_I"]) == len(session["miic"]["iterations"]) >= 5
     for row in results["table_I"]:
         assert row["e2_percent"] in values and row["einf_percent"] in values
     # The report shows the same fit as the live session (re-analysis reproduces it).

@@ -1,0 +1,43 @@
+"""Exact synthetic records for tests and benchmarks: periodic Lee-Radok steady state.
+
+Independent of the estimator: the indentation comes from the frequency-domain form of the
+Lee-Radok law in periodic steady state, h^{3/2} = C1 * irfft(jwJ(jw) * rfft(P)) with the DC
+bin = J0 (Eq. 8-11), not from the time-stepping plant or the spectrum estimator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .prony import PronySeries
+from .rig import TABLE_II_AVERAGE, Tip
+
+
+def periodic_indentation_m(force_N: NDArray[np.float64], sample_rate_Hz: float,
+                           series: PronySeries = TABLE_II_AVERAGE,
+                           tip: Tip | None = None) -> NDArray[np.float64]:
+    """Absolute indentation h (m) of a periodic force record P (N), Lee-Radok steady state."""
+    tip = tip or Tip()
+    p = np.asarray(force_N, dtype=float)
+    f = np.fft.rfftfreq(p.size, 1.0 / sample_rate_Hz)
+    H = series.scaled_complex(2 * np.pi * f)
+    H[0] = series.J0_per_Pa
+    h32 = tip.C1_per_sqrt_m * np.fft.irfft(H * np.fft.rfft(p), p.size)
+    return h32 ** (2.0 / 3.0)
+
+
+def synthetic_record(series: PronySeries = TABLE_II_AVERAGE, *, fs: float = 50_000.0,
+                     duration_s: float = 6.0, cutoff_Hz: float = 4500.0,
+                     preload_N: float = 3e-9, rms_N: float = 0.5e-9, tip: Tip | None = None,
+                     seed: int = 0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(P, h): a Gaussian band-limited periodic force (N) and its exact indentation (m)."""
+    n = int(round(fs * duration_s))
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    rng = np.random.default_rng(seed)
+    band = (f > 0) & (f <= cutoff_Hz)
+    X = np.zeros(f.size, complex)
+    X[band] = rng.normal(size=band.sum()) + 1j * rng.normal(size=band.sum())
+    p = np.fft.irfft(X, n)
+    p = p * rms_N / p.std() + preload_N
+    return p, periodic_indentation_m(p, fs, series, tip)
