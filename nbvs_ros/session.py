@@ -20,11 +20,11 @@ from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
 from nbvs_msgs.msg import IterationReport, RigParameters, TrajectorySpec
 from nbvs_msgs.srv import EstimateCompliance, GenerateTrajectory, SelectSurface
 from rcl_interfaces.srv import GetParameters, ListParameters
-from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from std_msgs.msg import String
 
+from .nodes.actions import SafeActionClient as ActionClient
 from .nodes.blocks import EVENT_QOS, LATCHED_QOS, Topics
 
 LIFECYCLE_NODES = ("deflection_sensor", "z_piezo_driver")

@@ -252,6 +252,9 @@ def main(argv: list[str] | None = None) -> int:
     set_paths(args.venv, args.lock)
     t0 = time.monotonic()
     try:
+        if not LOCK.is_file():
+            raise BootstrapError(f"{LOCK} does not exist.\n"
+                                 "  fix: run from a complete checkout, or pass --lock FILE.")
         check_host_tools()
         if args.check:
             if not VPY.exists():

@@ -51,7 +51,10 @@ class Backend(ABC):
 
     @property
     @abstractmethod
-    def last_output_V(self) -> float: ...
+    def last_output_V(self) -> float:
+        """The last sample handed to the hardware (V).  With flow control it may still be
+        up to ``window`` blocks ahead of what the piezo sees; after ``finish_run`` or a final
+        ramp it is what the output settles at."""
 
     @abstractmethod
     def cancel(self) -> None:

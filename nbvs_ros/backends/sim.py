@@ -84,14 +84,11 @@ class SimBackend(Backend):
                         f"{self.acked_blocks}/{self.sent_blocks} blocks acknowledged)")
                 self.cond.wait(min(left, 0.1))
 
-    def write(self, samples_V: NDArray[np.float64], first_index: int, last: bool,
-              timeout_s: float) -> None:
+    def _publish(self, samples_V: NDArray[np.float64], first_index: int, last: bool) -> None:
         info = self.info
-        if info is None:
-            raise BackendError("write() before begin_run()")
-        k = self.sent_blocks
-        self._wait(lambda: self.acked_blocks >= k - self.window + 1, timeout_s,
-                   f"block {k - self.window}")
+        assert info is not None
+        with self.cond:
+            k = self.sent_blocks
         self.pub.publish(make_block(
             info.run_id, "command", "V", samples_V, first_sample_index=first_index,
             sample_rate_hz=info.sample_rate_hz, block_index=k, last=last,
@@ -103,28 +100,23 @@ class SimBackend(Backend):
         if samples_V.size:
             self._last_V = float(samples_V[-1])
 
+    def write(self, samples_V: NDArray[np.float64], first_index: int, last: bool,
+              timeout_s: float) -> None:
+        if self.info is None:
+            raise BackendError("write() before begin_run()")
+        k = self.sent_blocks
+        self._wait(lambda: self.acked_blocks >= k - self.window + 1, timeout_s,
+                   f"block {k - self.window}")
+        self._publish(samples_V, first_index, last)
+
     def cancel(self) -> None:
         with self.cond:
             self._cancelled = True
             self.cond.notify_all()
 
     def emergency_ramp(self, samples_V: NDArray[np.float64]) -> None:
-        info = self.info
-        if info is None:
-            return
-        with self.cond:
-            k = self.sent_blocks
-            first = self._next_index
-        self.pub.publish(make_block(
-            info.run_id, "command", "V", samples_V, first_sample_index=first,
-            sample_rate_hz=info.sample_rate_hz, block_index=k, last=True,
-            record_start_index=info.record_start_index, record_length=info.record_length,
-            surface=info.surface, stamp=self.node.get_clock().now().to_msg()))
-        with self.cond:
-            self.sent_blocks = k + 1
-            self._next_index = first + samples_V.size
-        if samples_V.size:
-            self._last_V = float(samples_V[-1])
+        if self.info is not None:
+            self._publish(samples_V, self._next_index, True)
 
     def finish_run(self, timeout_s: float) -> str:
         self._wait(lambda: self.acked_last, timeout_s, "the last block")

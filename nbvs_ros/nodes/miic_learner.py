@@ -18,7 +18,7 @@ import numpy as np
 from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
 from nbvs_msgs.msg import IterationReport, Waveform
 from nbvs_msgs.srv import GetTrajectory
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 
@@ -26,6 +26,7 @@ from ..core.approach import hold_plan
 from ..core.measurement import MeasurementCancelled, learn_input
 from ..core.miic import IterationReport as CoreReport
 from ..core.miic import MIICConfig, MIICDivergedError
+from .actions import SafeActionClient as ActionClient
 from .blocks import EVENT_QOS, LATCHED_QOS, RunCollector, StreamError, Topics
 from .blocks import to_float_array as f64
 from .params import Param, declare
