@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
-from ..bag import BagError, BagWriter
+from ..bag import BagError, BagWriter, signal_block_info
 from .blocks import EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
 from .params import Param, ParameterError, declare
 from .runner import run_node
@@ -39,7 +39,8 @@ PARAMS = (
     Param("drain_s", 10.0, "after a session's end event, keep recording queued blocks up to "
           "this long", "s", 0.0, 600.0),
 )
-QUIET_S = 0.3  # block topics silent this long after 'end': the bag is closed
+QUIET_S = 0.3  # after 'end', every run complete and the topics silent this long: close
+BLOCK_TOPICS = frozenset((Topics.COMMAND, Topics.PHOTODIODE, Topics.DEFLECTION, Topics.FORCE))
 STATUS = Topics.RECORDER_STATUS
 
 
@@ -65,6 +66,10 @@ class Recorder(Node):
         self.subs: dict[str, object] = {}
         self.closing: tuple[dict, float] | None = None
         self.last_data_t = 0.0
+        # (topic, run id) of block streams begun but without their last block yet / finished:
+        # after the session's end event the bag closes only when nothing is open.
+        self.open_runs: set[tuple[str, str]] = set()
+        self.closed_runs: set[tuple[str, str]] = set()
         self.types: dict[str, str] = {}
         self.qos: dict[str, QoSProfile] = {}
         self.group = MutuallyExclusiveCallbackGroup()
@@ -117,6 +122,16 @@ class Recorder(Node):
                 return
             self.writer.write(topic, data, time.time_ns())
             self.last_data_t = time.monotonic()
+            if topic in BLOCK_TOPICS:
+                # Cheap CDR header parse (no data copy): which runs are still open per topic.
+                info = signal_block_info(data)
+                key = (topic, info.run_id)
+                if info.last:
+                    self.open_runs.discard(key)
+                elif info.block_index == 0 or key not in self.closed_runs:
+                    self.open_runs.add(key)
+                if info.last:
+                    self.closed_runs.add(key)
 
     def flush(self) -> None:
         with self.lock:
@@ -125,7 +140,18 @@ class Recorder(Node):
         if self.closing is not None:
             event, deadline = self.closing
             now = time.monotonic()
-            if now - self.last_data_t > QUIET_S or now > deadline:
+            with self.lock:
+                pending = sorted(self.open_runs)
+            if (not pending and now - self.last_data_t > QUIET_S) or now > deadline:
+                if pending:
+                    self.get_logger().error(
+                        f"session {self.session_id}: closing after {self.p['drain_s']:g} s "
+                        f"with {len(pending)} runs still missing their last block, e.g. "
+                        f"{pending[0][1]} on {pending[0][0]}")
+                    with self.lock:
+                        if self.writer is not None:
+                            self.writer.set_custom_data(
+                                "incomplete_runs", ",".join(f"{t}:{r}" for t, r in pending))
                 self.closing = None
                 self.close(event)
 
@@ -143,8 +169,9 @@ class Recorder(Node):
             self.open(sid)
         self.on_message(Topics.SESSION, _serialized_string(msg.data))
         if kind == "end" and sid == self.session_id:
-            # Blocks travel on other topics and may still be queued behind this event: close
-            # once the block topics have been quiet for a moment (at most drain_s).
+            # Blocks travel on other topics and may still be queued (or being repaired by
+            # DDS) behind this event: close once every run begun has its last block on every
+            # block topic (at most drain_s).
             self.closing = (event, time.monotonic() + self.p["drain_s"])
 
     def open(self, session_id: str) -> None:
@@ -163,6 +190,7 @@ class Recorder(Node):
             writer.add_topic(topic, type_name, [self.qos[topic]])
         with self.lock:
             self.writer, self.session_id, self.bag_dir = writer, session_id, bag_dir
+            self.open_runs, self.closed_runs = set(), set()
         self.get_logger().info(f"session {session_id}: recording to {bag_dir}")
         self.publish_status("recording", session_id=session_id)
 
