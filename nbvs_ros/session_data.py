@@ -58,6 +58,9 @@ class SessionData:
     rig_parameters: dict = field(default_factory=dict)
     software_versions: dict = field(default_factory=dict)
     bag_path: str = ""
+    #: False for a bare force/indentation record (a CSV): no drive, no MIIC iterations, so
+    #: the tracking and z-axis figures are left out of its report.
+    has_runs: bool = True
 
     @property
     def indentation_m(self) -> NDArray[np.float64]:
@@ -94,3 +97,24 @@ def from_simulated(m, session_id: str = "simulated") -> SessionData:
         hard_run=run(f"{session_id}-hard", "hard", u, m.hard_photodiode_V),
         calibration=cal, tip=tip, analysis=m.analysis,
     )
+
+
+def from_record(name: str, force_N, indentation_m, sample_rate_Hz: float, tip: Tip,
+                calibration: Calibration | None = None, cutoff_Hz: float = 4500.0,
+                defl_soft_m=None, defl_hard_m=None) -> SessionData:
+    """SessionData of a bare record (CSV input): force and indentation, optionally deflections.
+
+    Without deflections the soft deflection is taken as 0 and the hard one as the
+    indentation, so ``indentation_m`` (Eq. 7) is exact; the deflection figure is then omitted.
+    """
+    f = np.asarray(force_N, dtype=float)
+    h = np.asarray(indentation_m, dtype=float)
+    ds = np.zeros_like(f) if defl_soft_m is None else np.asarray(defl_soft_m, dtype=float)
+    dh = h.copy() if defl_hard_m is None else np.asarray(defl_hard_m, dtype=float)
+    empty = np.zeros(0)
+    return SessionData(
+        session_id=name, sample_rate_Hz=sample_rate_Hz, cutoff_Hz=cutoff_Hz,
+        desired_force_N=f, iterations=[],
+        soft_run=RunData(f"{name}-soft", "soft", sample_rate_Hz, empty, ds, f),
+        hard_run=RunData(f"{name}-hard", "hard", sample_rate_Hz, empty, dh, empty),
+        calibration=calibration or Calibration(), tip=tip, has_runs=False)

@@ -94,8 +94,10 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         args._loaded = loaded
         return result
     rec = read_csv_record(path)
+    args._record = rec
     tip = make_tip(57e-9 if args.tip_radius is None else args.tip_radius,
                    0.5 if args.poisson is None else args.poisson)
+    args._tip = tip
     kw = dict(order=args.order, method=args.method or "joint",
               cutoff_Hz=4500.0 if args.cutoff is None else args.cutoff,
               static="self_consistent" if args.self_consistent_static else "given")
@@ -191,6 +193,9 @@ def run(args: argparse.Namespace) -> int:
             page = session_report(Path(args.input), args.report, analysis=result)
             out["report"] = str(page)
             print(f"report: {page}")
+    elif not args.no_report:
+        out["report"] = str(_record_report(args, result))
+        print(f"report: {out['report']}")
     if args.json:
         try:
             Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
@@ -198,6 +203,25 @@ def run(args: argparse.Namespace) -> int:
             print(f"error: cannot write {args.json}: {exc.strerror}", file=sys.stderr)
             return EXIT_INPUT_ERROR
     return 0
+
+
+def _record_report(args: argparse.Namespace, result: AnalysisResult) -> Path:
+    """Report of a CSV record: the analysis figures and tables (no runs to show)."""
+    from ..report import build_report
+    from ..session_data import from_record
+    from .report import REPORTS
+
+    rec, path = args._record, Path(args.input)
+    if rec.kind == "deflections":
+        cal = make_calibration(args.spring_constant, args.sensitivity)
+        force = rec.deflection_soft_V * cal.spring_constant_N_per_m * cal.sensitivity_m_per_V
+        h = (rec.deflection_hard_V - rec.deflection_soft_V) * cal.sensitivity_m_per_V
+    else:
+        cal, force, h = None, rec.force_N, rec.indentation_m
+    session = from_record(path.stem, force, h, rec.sample_rate_Hz, args._tip, cal,
+                          result.cutoff_Hz)
+    session.analysis = result
+    return build_report(session, args.report or REPORTS / path.stem)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -40,6 +40,7 @@ class _Spec:
     make: Callable[[SessionData], Figure]
     caption: Callable[[SessionData, Mapping[str, Any]], str]
     needs_analysis: bool = False
+    needs_runs: bool = True  # needs the drive and the MIIC iterations (not a bare record)
 
 
 def _best(session: SessionData) -> str:
@@ -141,11 +142,13 @@ SPECS: tuple[_Spec, ...] = (
     _Spec("deflections.png", "Deflections on soft and hard samples and indentation",
           F.fig_deflections, _cap_defl),
     _Spec("input_output_spectra.png", "Force and indentation spectra",
-          F.fig_input_output_spectra, _cap_io),
+          F.fig_input_output_spectra, _cap_io, needs_runs=False),
     _Spec("compliance.png", "Complex compliance, raw and log-binned", F.fig_compliance,
-          _cap_compl, needs_analysis=True),
-    _Spec("prony_fit.png", "Prony-series fit", F.fig_prony_fit, _cap_fit, needs_analysis=True),
-    _Spec("creep.png", "Creep compliance", F.fig_creep, _cap_creep, needs_analysis=True),
+          _cap_compl, needs_analysis=True, needs_runs=False),
+    _Spec("prony_fit.png", "Prony-series fit", F.fig_prony_fit, _cap_fit, needs_analysis=True,
+          needs_runs=False),
+    _Spec("creep.png", "Creep compliance", F.fig_creep, _cap_creep, needs_analysis=True,
+          needs_runs=False),
 )
 
 
@@ -205,7 +208,7 @@ def session_results(session: SessionData, fr: F.FrequencyResponse | None = None,
     if a is not None:
         out.update(a.to_dict())  # type: ignore[attr-defined]
     best = F.select_iteration(session)
-    n = int(session.soft_run.drive_V.size)
+    n = int(session.soft_run.force_N.size)
     out.update({
         "session_id": session.session_id,
         "bag_path": session.bag_path,
@@ -259,11 +262,13 @@ def build_report(session: SessionData, out_dir: str | Path) -> Path:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    fr = F.session_frequency_response(session)
+    fr = F.session_frequency_response(session) if session.has_runs else None
     entries: list[FigureEntry] = []
-    partial = {"z_axis": {"bandwidth_Hz": fr.bandwidth_Hz}}
+    partial = {"z_axis": {"bandwidth_Hz": fr.bandwidth_Hz if fr is not None else None}}
     for spec in SPECS:
         if spec.needs_analysis and session.analysis is None:
+            continue
+        if spec.needs_runs and not session.has_runs:
             continue
         _save(spec.make(session), out / spec.file)
         entries.append(FigureEntry(spec.file, spec.title, spec.caption(session, partial)))

@@ -241,7 +241,7 @@ def fit_summary(analysis: Any) -> str:
 
 def _rig_section(session: SessionData, results: Mapping[str, Any]) -> str:
     cal, tip = session.calibration, session.tip
-    n = session.soft_run.drive_V.size
+    n = session.soft_run.force_N.size
     items = [
         ("cantilever spring constant K<sub>t</sub>",
          fmt_quantity(cal.spring_constant_N_per_m, "N/m")),
@@ -324,7 +324,12 @@ def render_report(session: SessionData, results: Mapping[str, Any],
             body.append('<div class="warn"><b>Analysis warnings</b><ul>'
                         + "".join(f"<li>{esc(w)}</li>" for w in a.warnings) + "</ul></div>")
         body.append("<h2>Moduli</h2>" + moduli_table(a))
-    body.append("<h2>Table I: tracking performance of MIIC</h2>"
+    if not session.has_runs:
+        body.append("<h2>Table I: tracking performance of MIIC</h2><p>Not available: this "
+                    "report is of a force/indentation record without the MIIC runs (CSV "
+                    "input); tracking and z-axis figures are left out.</p>")
+    else:
+        body.append("<h2>Table I: tracking performance of MIIC</h2>"
                 "<p>E<sub>2</sub> = ‖z − z<sub>d</sub>‖<sub>2</sub>/‖z<sub>d</sub>‖<sub>2</sub>, "
                 "E<sub>∞</sub> = ‖z − z<sub>d</sub>‖<sub>∞</sub>/‖z<sub>d</sub>‖<sub>∞</sub> "
                 "on the whole signals (paper definitions; diluted by the preload); "

@@ -38,7 +38,8 @@ def test_register_builds_subcommand(csv_dir, tmp_path, capsys):
     sub = parser.add_subparsers(dest="command")
     analyze.register(sub)
     out = tmp_path / "r.json"
-    args = parser.parse_args(["analyze", str(csv_dir / "force.csv"), "--json", str(out)])
+    args = parser.parse_args(["analyze", str(csv_dir / "force.csv"), "--json", str(out),
+                              "--report", str(tmp_path / "rep")])
     assert args.func is analyze.run
     assert args.func(args) == 0
     text = capsys.readouterr().out
@@ -52,11 +53,19 @@ def test_register_builds_subcommand(csv_dir, tmp_path, capsys):
     np.testing.assert_allclose(pr["tau"], T2.tau_s, rtol=1e-3)
     assert d["instantaneous_modulus_Pa"] == pytest.approx(T2.instantaneous_modulus_Pa, rel=1e-3)
     assert d["relaxed_modulus_Pa"] == pytest.approx(T2.relaxed_modulus_Pa, rel=1e-3)
+    # The automatic report of a CSV record: analysis figures and tables, no MIIC runs.
+    assert d["report"] == str(tmp_path / "rep" / "report.html")
+    files = {p.name for p in (tmp_path / "rep").iterdir()}
+    assert {"report.html", "results.json", "compliance.png", "prony_fit.png",
+            "creep.png"} <= files and "tracking.png" not in files
+    html = (tmp_path / "rep" / "report.html").read_text()
+    assert repr(d["prony"]["J0"]) in html  # the table cell carries the full-precision value
 
 
 def test_deflection_csv_with_calibration(csv_dir, capsys):
     rc = analyze.main([str(csv_dir / "defl.csv"), "--spring-constant", "0.065",
-                       "--sensitivity", "85e-9", "--order", "4", "--method", "paper"])
+                       "--sensitivity", "85e-9", "--order", "4", "--method", "paper",
+                       "--no-report"])
     assert rc == 0
     assert "method paper" in capsys.readouterr().out
 
