@@ -56,7 +56,8 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None,
                 else MultiThreadedExecutor(num_threads=num_threads))
     executor.add_node(node)
     crashed: list[BaseException] = []
-    spin = threading.Thread(target=_spin, args=(executor, crashed), daemon=True)
+    stopping = threading.Event()
+    spin = threading.Thread(target=_spin, args=(executor, crashed, stopping), daemon=True)
     spin.start()
     try:
         while not stop.wait(0.05 if until is not None else 0.2):
@@ -71,6 +72,7 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None,
                 node.get_logger().error(f"shutdown hook failed: {exc}")
         # Stop spinning and *join* the spin thread before destroying anything: a spin thread
         # still inside the wait set at interpreter exit aborts the process (SIGABRT).
+        stopping.set()
         executor.shutdown(timeout_sec=2.0)
         spin.join(timeout=5.0)
         if spin.is_alive():
@@ -82,11 +84,15 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None,
     return code
 
 
-def _spin(executor, crashed: list[BaseException]) -> None:
+def _spin(executor, crashed: list[BaseException], stopping: threading.Event) -> None:
     try:
         executor.spin()
     except (ExternalShutdownException, KeyboardInterrupt):
         pass
-    except BaseException as exc:  # a callback raised: the node is broken, exit non-zero
-        crashed.append(exc)
+    except BaseException as exc:
+        if stopping.is_set():
+            # rclpy 7.1 can raise InvalidHandle from a callback finishing while the executor
+            # is torn down; the node's work is over by then, so this is no crash.
+            return
+        crashed.append(exc)  # a callback raised while running: the node is broken, exit 1
         raise

@@ -104,7 +104,7 @@ class ZPiezoDriver(LifecycleNode):
         last = self.backend.last_output_V if self.backend is not None else 0.0
         self.get_logger().info(f"{why}: output idle at {last:.3g} V")
 
-    def ramp_after_failure(self) -> None:
+    def ramp_after_failure(self, run_id: str) -> None:
         """A run broke off mid-way: ramp the output from where it is to 0 V, unpaced."""
         backend = self.backend
         if backend is None or backend.last_output_V == 0.0:
@@ -116,7 +116,7 @@ class ZPiezoDriver(LifecycleNode):
         except Exception as exc:  # noqa: BLE001 - report, the output state is what matters
             self.get_logger().error(f"ramp to 0 V after the failure failed: {exc}")
             return
-        self.get_logger().warning(f"run aborted at {last:.3g} V: output ramped to 0 V")
+        self.get_logger().warning(f"run {run_id} aborted at {last:.3g} V: output ramped to 0 V")
 
     # -- action ----------------------------------------------------------------------------
     def on_goal(self, goal) -> GoalResponse:
@@ -138,7 +138,7 @@ class ZPiezoDriver(LifecycleNode):
             except Exception as exc:  # noqa: BLE001 - any failure: ramp down, report, abort
                 result.success, result.message = False, str(exc)
                 self.get_logger().error(f"run {goal.run_id}: {exc}")
-                self.ramp_after_failure()
+                self.ramp_after_failure(goal.run_id)
                 handle.abort()
                 return result
         if result.message == "canceled":

@@ -63,5 +63,12 @@ def test_killing_a_node_fails_the_session(victim, ros_context, executor, domain_
         for run in cut:
             assert re.search(rf"run {run}\S*.*piezo ramped from \S+ V to 0 V", plant), plant
     else:
-        # The driver ramped every run to 0 V, the one cut short included.
-        assert not cut, last_volts
+        # The driver ramped every run to 0 V, the one cut short included: seen on the command
+        # topic, or - when the plant died with the final blocks unacknowledged, so DDS never
+        # delivered them to this probe either - stated by the driver for that very run.  Its
+        # commanded output at exit is 0 V.
+        driver = graph.log("z_piezo_driver")
+        for run in cut:
+            assert re.search(rf"run {run} (aborted at|stopped at sample) .*ramped to 0 V",
+                             driver), f"{last_volts}; driver log: {driver[-1500:]}"
+        assert "shutting down: output idle at 0 V" in driver, driver[-1500:]
