@@ -133,3 +133,30 @@ def test_launch_stops_all_when_one_dies(domain_id):
     assert proc.returncode == 1
     assert re.search(r"node \w+ exited with status -9", out), out[-2000:]
     assert not [k for k in kids if pid_alive(k)]
+
+
+@pytest.mark.slow
+def test_measure_runs_a_session_on_an_already_running_graph(domain_id, tmp_path):
+    import json
+
+    proc = launch(domain_id)
+    try:
+        wait_children(proc, len(GRAPH_NODES))
+        out = subprocess.run(
+            [str(Path(sys.executable).parent / "nbvs"), "measure", "--json",
+             str(tmp_path / "m.json"), "--no-report", "--session-id", "measured"],
+            env=ros_env(domain_id), capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+        result = json.loads((tmp_path / "m.json").read_text())
+        assert min(r["e2_percent"] for r in result["miic"]["iterations"]) <= 1.0
+        assert Path(result["bag"]).name == "measured" and result["bag_messages"] > 1000
+        # The graph is still up after the session: a second session works too.
+        again = subprocess.run(
+            [str(Path(sys.executable).parent / "nbvs"), "measure", "--no-report",
+             "--session-id", "measured-2", "--iterations", "2"],
+            env=ros_env(domain_id), capture_output=True, text=True, timeout=300)
+        assert again.returncode == 0, again.stderr[-2000:]
+    finally:
+        os.kill(proc.pid, signal.SIGINT)
+        proc.communicate(timeout=60)
+    assert proc.returncode == 0
