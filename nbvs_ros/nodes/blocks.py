@@ -27,14 +27,11 @@ BLOCK_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-#: Piezo commands: volatile, so a rig node that (re)starts late never replays old commands.
-#: The driver waits for the rig's match before a run and paces blocks by its answers.
-COMMAND_QOS = QoSProfile(
-    depth=500,
-    history=HistoryPolicy.KEEP_LAST,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+#: Piezo commands: the same QoS (a volatile command stream lost the first blocks of a run
+#: when the plant matched the driver late).  The history would hand a rig node that
+#: (re)starts late the previous runs' commands: the rig side ignores blocks stamped before it
+#: started (see sim_plant), so old commands are never played.
+COMMAND_QOS = BLOCK_QOS
 #: Latched state (current trajectory, last result): late joiners get the last message.
 LATCHED_QOS = QoSProfile(
     depth=1,

@@ -76,6 +76,8 @@ class SimPlant(Node):
         self.plant = PlantSimulator(self.config, self.p["initial_surface"])
         self.run_id = ""
         self.broken_run = ""  # a run the watchdog ended: its late blocks are refused
+        self.stale_run = ""
+        self.started_ns = self.get_clock().now().nanoseconds
         self.next_index = 0
         self.in_run = False
         self.last_command_t = 0.0
@@ -91,6 +93,14 @@ class SimPlant(Node):
 
     def on_command(self, msg: SignalBlock) -> None:
         if msg.run_id == self.broken_run:
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp_ns < self.started_ns:
+            # History replayed to a plant that (re)started late: never play old commands.
+            if msg.run_id != self.stale_run:
+                self.stale_run = msg.run_id
+                self.get_logger().warning(f"ignoring run {msg.run_id}: commanded before this "
+                                          "node started")
             return
         if msg.block_index == 0:
             self.plant.reset()

@@ -102,7 +102,7 @@ class ZPiezoDriver(LifecycleNode):
         if self.busy.acquire(timeout=2 * self.p["ack_timeout_s"] + 2.0):
             self.busy.release()
         last = self.backend.last_output_V if self.backend is not None else 0.0
-        self.get_logger().info(f"{why}: output idle at {last:.3g} V")
+        self.get_logger().info(f"{why}: output idle at {last + 0.0:.3g} V")  # no "-0 V"
 
     def ramp_after_failure(self, run_id: str) -> None:
         """A run broke off mid-way: ramp the output from where it is to 0 V, unpaced."""
