@@ -52,7 +52,10 @@ def test_sigkilled_writer_loses_at_most_the_last_chunk(tmp_path: Path) -> None:
     assert (d / "killed_0.mcap.damaged").stat().st_size == size  # kept untouched
     assert report.recovered["/nbvs/force"] == n_read
     assert report.lost is not None
-    assert report.lost["/nbvs/force"] == hint["/nbvs/force"] - n_read
+    # The progress hint is rewritten after each message, so SIGKILL can land between a
+    # message reaching disk and its hint: the hint may lag the disk by one (never lead).
+    assert hint["/nbvs/force"] >= n_read - 1
+    assert report.lost["/nbvs/force"] == max(0, hint["/nbvs/force"] - n_read)
     assert any("lost" in line for line in report.lines())
 
     fixed = BagReader(d)
