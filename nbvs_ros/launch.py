@@ -13,13 +13,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from .graph import GRAPH_NODES, RIG_NODES
 from .procs import ProcessGroup, ros_env
-
-#: Hardware-facing and processing nodes, in start order.
-HARDWARE_NODES = ("recorder", "trajectory_server", "deflection_sensor", "z_piezo_driver",
-                  "miic_learner", "compliance_estimator")
-SIM_NODES = ("sim_plant",)
-GRAPH_NODES = SIM_NODES + HARDWARE_NODES
 
 
 def default_config_dir() -> Path:
@@ -61,7 +56,7 @@ def start_graph(domain_id: int, *, sim: bool = True, config_dir: Path | None = N
     if not cdir.is_dir():
         raise FileNotFoundError(f"config directory {cdir} does not exist; pass --config-dir")
     group = ProcessGroup(env=ros_env(domain_id), sink=sink)
-    names = (SIM_NODES if sim else ()) + HARDWARE_NODES + tuple(extra)
+    names = (RIG_NODES if sim else ()) + GRAPH_NODES + tuple(extra)
     try:
         for name in names:
             group.start(name, node_argv(name, cdir), cwd=cwd)

@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .core.rig import Calibration, Tip
+from .core.rig import Calibration, Sampling, Tip
+
+_SAMPLING = Sampling()
 
 
 @dataclass
@@ -65,7 +67,9 @@ class SessionData:
     @property
     def indentation_m(self) -> NDArray[np.float64]:
         """Z_I = d_H - d_S (Eq. 7, deflections already in metres)."""
-        return self.hard_run.deflection_m - self.soft_run.deflection_m
+        from .core.compliance import indentation_m
+
+        return indentation_m(self.soft_run.deflection_m, self.hard_run.deflection_m)
 
 
 def from_simulated(m, session_id: str = "simulated") -> SessionData:
@@ -90,7 +94,7 @@ def from_simulated(m, session_id: str = "simulated") -> SessionData:
                                    rep.e2_ac_percent, rep.einf_ac_percent, rd))
     u = m.learn.learned_input_V
     return SessionData(
-        session_id=session_id, sample_rate_Hz=fs, cutoff_Hz=4500.0,
+        session_id=session_id, sample_rate_Hz=fs, cutoff_Hz=_SAMPLING.cutoff_Hz,
         desired_force_N=np.asarray(m.desired_force_N),
         iterations=iters,
         soft_run=run(f"{session_id}-soft", "soft", u, m.soft_photodiode_V),
@@ -100,7 +104,7 @@ def from_simulated(m, session_id: str = "simulated") -> SessionData:
 
 
 def from_record(name: str, force_N, indentation_m, sample_rate_Hz: float, tip: Tip,
-                calibration: Calibration | None = None, cutoff_Hz: float = 4500.0,
+                calibration: Calibration | None = None, cutoff_Hz: float = _SAMPLING.cutoff_Hz,
                 defl_soft_m=None, defl_hard_m=None) -> SessionData:
     """SessionData of a bare record (CSV input): force and indentation, optionally deflections.
 

@@ -19,7 +19,8 @@ import numpy as np
 from rclpy.serialization import serialize_message
 
 from nbvs_ros.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
-from nbvs_ros.nodes.blocks import BLOCK_QOS, Topics, make_block
+from nbvs_ros.graph import BLOCK_QOS, Topics
+from nbvs_ros.msgconv import make_block
 
 
 def one_run(n_samples: int, total_mb: float, chunk: int, compression: str | None) -> float:
@@ -31,7 +32,7 @@ def one_run(n_samples: int, total_mb: float, chunk: int, compression: str | None
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         w = BagWriter(Path(tmp) / "bench", chunk_size_bytes=chunk, compression=compression)
-        w.add_topic(Topics.FORCE, "nbvs_msgs/msg/SignalBlock", [BLOCK_QOS])
+        w.add_topic(Topics.FORCE, "nbvs_msgs/msg/SignalBlock", [BLOCK_QOS.profile()])
         for i in range(n_blocks):
             x = pool[starts[i % starts.size]:][:n_samples]
             msg = make_block("bench-run", "force", "N", x, first_sample_index=i * n_samples,

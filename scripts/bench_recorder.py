@@ -28,8 +28,9 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from nbvs_ros.bag import BagReader
+from nbvs_ros.graph import BLOCK_QOS, EVENT_QOS, LATCHED_QOS, Topics
 from nbvs_ros.launch import node_argv
-from nbvs_ros.nodes.blocks import BLOCK_QOS, EVENT_QOS, LATCHED_QOS, Topics, make_block
+from nbvs_ros.msgconv import make_block
 from nbvs_ros.procs import ProcessGroup, allocate_domain_id, ros_env
 
 
@@ -54,11 +55,11 @@ def main() -> None:
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         threading.Thread(target=ex.spin, daemon=True).start()
-        pub = node.create_publisher(SignalBlock, Topics.FORCE, BLOCK_QOS)
-        ev = node.create_publisher(String, Topics.SESSION, EVENT_QOS)
+        pub = node.create_publisher(SignalBlock, Topics.FORCE, BLOCK_QOS.profile())
+        ev = node.create_publisher(String, Topics.SESSION, EVENT_QOS.profile())
         status: dict = {}
         node.create_subscription(String, "/nbvs/recorder/status",
-                                 lambda m: status.update(json.loads(m.data)), LATCHED_QOS)
+                                 lambda m: status.update(json.loads(m.data)), LATCHED_QOS.profile())
         deadline = time.monotonic() + 30
         while (pub.get_subscription_count() < 1 or ev.get_subscription_count() < 1) and \
                 time.monotonic() < deadline:

@@ -67,6 +67,11 @@ class Backend(ABC):
         Must not block on the rig (it may be the part that failed); best effort.
         """
 
+    @property
+    def enabled(self) -> bool:
+        """Whether the output may be driven (a lifecycle-managed output is active)."""
+        return True
+
     def flush(self, timeout_s: float) -> bool:  # noqa: B027 - optional hook
         """Wait until everything written has reached the hardware; True when it has."""
         return True

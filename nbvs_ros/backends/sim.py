@@ -8,13 +8,14 @@ plant has answered block ``i - window``.  If the plant stops answering for ``tim
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 from nbvs_msgs.msg import SignalBlock
 from numpy.typing import NDArray
 
-from ..nodes.blocks import BLOCK_QOS, COMMAND_QOS, Topics, make_block
+from ..graph import BLOCK_QOS, COMMAND_QOS, Topics
+from ..msgconv import make_block
+from ..waiting import wait_until
 from .base import Backend, BackendError, RunInfo
 
 
@@ -24,9 +25,11 @@ class SimBackend(Backend):
     def __init__(self, node, window_blocks: int = 8) -> None:
         self.node = node
         self.window = int(window_blocks)
-        self.pub = node.create_publisher(SignalBlock, Topics.COMMAND, COMMAND_QOS)
+        # A lifecycle node's publisher is a managed entity: the driver's activation gates it.
+        make_pub = getattr(node, "create_lifecycle_publisher", node.create_publisher)
+        self.pub = make_pub(SignalBlock, Topics.COMMAND, COMMAND_QOS.profile())
         self.sub = node.create_subscription(SignalBlock, Topics.PHOTODIODE, self._on_ack,
-                                            BLOCK_QOS)
+                                            BLOCK_QOS.profile())
         self.cond = threading.Condition()
         self.info: RunInfo | None = None
         self.sent_blocks = 0
@@ -41,17 +44,17 @@ class SimBackend(Backend):
     def last_output_V(self) -> float:
         return self._last_V
 
+    @property
+    def enabled(self) -> bool:
+        return bool(getattr(self.pub, "is_activated", True))
+
     def plant_connected(self) -> bool:
-        return self.pub.get_subscription_count() > 0
+        return self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0
 
     def begin_run(self, info: RunInfo) -> None:
-        deadline = time.monotonic() + 5.0
-        while not (self.plant_connected() and self.sub.get_publisher_count() > 0):
-            if time.monotonic() > deadline:
-                raise BackendError(
-                    f"no sim_plant matched on {Topics.COMMAND} / {Topics.PHOTODIODE}: start it "
-                    "(`sim_plant` or `nbvs launch --sim`)")
-            time.sleep(0.02)
+        wait_until(self.plant_connected, 5.0,
+                   f"no sim_plant matched on {Topics.COMMAND} / {Topics.PHOTODIODE}: start it "
+                   "(`sim_plant` or `nbvs launch --sim`)", error=BackendError, poll_s=0.02)
         with self.cond:
             self.info = info
             self.sent_blocks = self.acked_blocks = 0
@@ -70,19 +73,16 @@ class SimBackend(Backend):
             self.cond.notify_all()
 
     def _wait(self, pred, timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        with self.cond:
-            while not pred():
-                if self._cancelled:
-                    raise BackendError(f"run {self.info.run_id if self.info else '?'} "
-                                       "cancelled while waiting for the sim_plant")
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise BackendError(
-                        f"sim_plant stopped answering: {what} not acknowledged within "
-                        f"{timeout_s:g} s (run {self.info.run_id if self.info else '?'}, "
-                        f"{self.acked_blocks}/{self.sent_blocks} blocks acknowledged)")
-                self.cond.wait(min(left, 0.1))
+        run = self.info.run_id if self.info else "?"
+
+        def check() -> None:
+            if self._cancelled:
+                raise BackendError(f"run {run} cancelled while waiting for the sim_plant")
+
+        wait_until(pred, timeout_s,
+                   lambda: f"sim_plant stopped answering: {what} not acknowledged within "
+                   f"{timeout_s:g} s (run {run}, {self.acked_blocks}/{self.sent_blocks} blocks "
+                   "acknowledged)", error=BackendError, check=check, cond=self.cond)
 
     def _publish(self, samples_V: NDArray[np.float64], first_index: int, last: bool) -> None:
         info = self.info
@@ -129,5 +129,6 @@ class SimBackend(Backend):
         return bool(self.pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9))))
 
     def close(self) -> None:
-        self.node.destroy_publisher(self.pub)
+        destroy = getattr(self.node, "destroy_lifecycle_publisher", self.node.destroy_publisher)
+        destroy(self.pub)
         self.node.destroy_subscription(self.sub)

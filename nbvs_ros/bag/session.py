@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from ..core.rig import Calibration, Tip
-from ..nodes.blocks import RunAssembler, StreamError, Topics
+from ..graph import Topics
 from ..session_data import IterationData, RunData, SessionData
+from ..stream import RunAssembler, StreamError
 from .errors import BagError
 from .reader import BagReader, deserialize
 

@@ -25,9 +25,12 @@ from ..core.analysis import (
     make_calibration,
     make_tip,
 )
+from ..core.rig import Sampling, Tip
 from ..io.csv_input import read_csv_record
 
 EXIT_INPUT_ERROR = 2
+_TIP = Tip()
+_SAMPLING = Sampling()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,15 +41,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", choices=("joint", "paper"), default=None,
                         help="joint real+imag fit (default) or the paper's separate fits")
     parser.add_argument("--tip-radius", type=float, default=None, metavar="M",
-                        help="tip radius R in m (default 57e-9; bags: as recorded)")
+                        help=f"tip radius R in m (default {_TIP.radius_m:g}; bags: as recorded)")
     parser.add_argument("--poisson", type=float, default=None, metavar="NU",
-                        help="sample Poisson ratio (default 0.5; bags: as recorded)")
+                        help=f"sample Poisson ratio (default {_TIP.poisson_ratio:g}; bags: as "
+                        "recorded)")
     parser.add_argument("--spring-constant", type=float, default=None, metavar="N_PER_M",
                         help="cantilever spring constant K_t (required for deflection CSVs)")
     parser.add_argument("--sensitivity", type=float, default=None, metavar="M_PER_V",
                         help="deflection sensitivity C_t (required for deflection CSVs)")
     parser.add_argument("--cutoff", type=float, default=None, metavar="HZ",
-                        help="upper end of the fitted band (default 4500 Hz; bags: as live)")
+                        help=f"upper end of the fitted band (default {_SAMPLING.cutoff_Hz:g} Hz; "
+                        "bags: as live)")
     parser.add_argument("--self-consistent-static", action="store_true",
                         help="find the static indentation from the DC identity "
                              "(contact points unknown)")
@@ -95,11 +100,11 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         return result
     rec = read_csv_record(path)
     args._record = rec
-    tip = make_tip(57e-9 if args.tip_radius is None else args.tip_radius,
-                   0.5 if args.poisson is None else args.poisson)
+    tip = make_tip(_TIP.radius_m if args.tip_radius is None else args.tip_radius,
+                   _TIP.poisson_ratio if args.poisson is None else args.poisson)
     args._tip = tip
     kw = dict(order=args.order, method=args.method or "joint",
-              cutoff_Hz=4500.0 if args.cutoff is None else args.cutoff,
+              cutoff_Hz=_SAMPLING.cutoff_Hz if args.cutoff is None else args.cutoff,
               static="self_consistent" if args.self_consistent_static else "given")
     if rec.kind == "deflections":
         missing = [n for n, v in (("--spring-constant", args.spring_constant),

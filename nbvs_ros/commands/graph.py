@@ -224,7 +224,8 @@ def _process_watch(group: ProcessGroup):
 
 
 def run_measure(args: argparse.Namespace) -> int:
-    from ..session import REQUIRED_NODES, SessionError
+    from ..graph import REQUIRED_NODES
+    from ..session import SessionError
 
     interrupt_on_termination()
     try:

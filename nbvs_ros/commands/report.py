@@ -38,7 +38,7 @@ def session_report(bag: Path, out: Path | None = None, analysis=None) -> Path:
 def run(args: argparse.Namespace) -> int:
     from ..bag import BagError
     from ..core.analysis import AnalysisInputError
-    from ..nodes.blocks import StreamError
+    from ..stream import StreamError
 
     t0 = time.monotonic()
     try:

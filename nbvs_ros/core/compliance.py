@@ -107,10 +107,31 @@ class ComplianceSpectrum:
 # --------------------------------------------------------------------------- Eq. 6, 7, h^{3/2}
 
 
+def deflection_from_volts(defl_V: ArrayLike, calibration: Calibration) -> NDArray[np.float64]:
+    """Cantilever deflection d = C_t V (m) from the photodiode deflection signal (V)."""
+    return calibration.sensitivity_m_per_V * np.asarray(defl_V, dtype=float)
+
+
 def force_from_deflection(defl_soft_V: ArrayLike, calibration: Calibration) -> NDArray[np.float64]:
     """Tip-sample force F = K_t C_t d_S (Eq. 6), N, from the soft-sample deflection (V)."""
     d = np.asarray(defl_soft_V, dtype=float)
     return calibration.spring_constant_N_per_m * calibration.sensitivity_m_per_V * d
+
+
+def indentation_m(defl_soft_m: ArrayLike, defl_hard_m: ArrayLike) -> NDArray[np.float64]:
+    """Indentation Z_I = d_H - d_S (Eq. 7), m, from deflections already in metres.
+
+    Both runs play the same input, so the piezo travel cancels and what the hard reference
+    deflects more is what the soft sample was indented.
+    """
+    ds = np.asarray(defl_soft_m, dtype=float)
+    dh = np.asarray(defl_hard_m, dtype=float)
+    if ds.shape != dh.shape:
+        raise ValueError(
+            f"deflection records differ in shape: soft {ds.shape}, hard {dh.shape}; replay "
+            "the same learned input on the hard reference"
+        )
+    return dh - ds
 
 
 def indentation_from_deflections(

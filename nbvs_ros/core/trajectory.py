@@ -46,6 +46,7 @@ __all__ = [
     "MIN_PRELOAD_TO_RMS",
     "MIN_SAMPLES",
     "TRAJECTORY_KINDS",
+    "canonical_kind",
     "Trajectory",
     "band_limited_white_noise",
     "log_chirp",
@@ -379,6 +380,12 @@ _DERIVED_KEYS = frozenset({"n_tones_actual"})
 TRAJECTORY_KINDS: tuple[str, ...] = tuple(_GENERATORS)
 
 
+def canonical_kind(kind: str) -> str:
+    """The canonical name of a trajectory kind or alias ('chirp' -> 'log_chirp'); unknown
+    names are returned as they are (``make_trajectory`` refuses them)."""
+    return _ALIASES.get(kind, kind)
+
+
 def make_trajectory(kind: str = "white_noise", **params: Any) -> Trajectory:
     """Build a :class:`Trajectory` of ``kind`` ('white_noise', 'multisine', 'log_chirp').
 
@@ -387,7 +394,7 @@ def make_trajectory(kind: str = "white_noise", **params: Any) -> Trajectory:
     names raise ValueError naming the allowed ones.
     """
     params = {k: v for k, v in params.items() if k not in _DERIVED_KEYS}
-    canonical = _ALIASES.get(kind, kind)
+    canonical = canonical_kind(kind)
     if canonical not in _GENERATORS:
         raise ValueError(
             f"kind = {kind!r} is not one of {', '.join(TRAJECTORY_KINDS)}; pick one of them"

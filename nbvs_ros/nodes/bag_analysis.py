@@ -16,8 +16,8 @@ from rclpy.node import Node
 from ..bag import BagError
 from ..core.analysis import AnalysisInputError
 from ..core.rig import Tip
-from .blocks import LATCHED_QOS
-from .compliance_estimator import prony_message, spectrum_message
+from ..graph import LATCHED_QOS
+from ..msgconv import prony_message, spectrum_message
 from .params import Param, ParameterError, declare
 from .runner import run_node
 
@@ -42,8 +42,8 @@ class BagAnalysis(Node):
         if not self.p["bag_path"]:
             raise ParameterError("parameter bag_analysis.bag_path is empty; pass "
                                  "--ros-args -p bag_path:=bags/<session id>")
-        self.pub_prony = self.create_publisher(PronySeries, PRONY_TOPIC, LATCHED_QOS)
-        self.pub_spec = self.create_publisher(ComplianceSpectrum, SPECTRUM_TOPIC, LATCHED_QOS)
+        self.pub_prony = self.create_publisher(PronySeries, PRONY_TOPIC, LATCHED_QOS.profile())
+        self.pub_spec = self.create_publisher(ComplianceSpectrum, SPECTRUM_TOPIC, LATCHED_QOS.profile())
         self.done = False
         self.failed = False
         self.timer = self.create_timer(0.01, self.run_once)
@@ -66,7 +66,7 @@ class BagAnalysis(Node):
             self.failed = self.done = True
             return
         sid = loaded.session.session_id
-        self.pub_prony.publish(prony_message(result.fit.series, result.fit.method, result, sid,
+        self.pub_prony.publish(prony_message(result.fit.series, result.fit.method, sid,
                                              result.fit.rms_residual))
         self.pub_spec.publish(spectrum_message(result.spectrum, sid))
         self.get_logger().info(

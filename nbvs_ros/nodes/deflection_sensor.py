@@ -9,21 +9,24 @@ are never bridged: they are logged and passed on, so every consumer's assembler 
 from __future__ import annotations
 
 from nbvs_msgs.msg import SignalBlock
+from rclpy.lifecycle import LifecyclePublisher, TransitionCallbackReturn
 from rclpy.lifecycle import Node as LifecycleNode
-from rclpy.lifecycle import TransitionCallbackReturn
 
+from ..core.compliance import deflection_from_volts, force_from_deflection
 from ..core.rig import Calibration
-from .blocks import BLOCK_QOS, Topics, block_data, make_block
-from .params import Param, declare
+from ..graph import BLOCK_QOS, Topics
+from ..msgconv import derived_block
+from ..stream import block_data
+from .params import core_kwargs, declare, field_param
 from .runner import run_node
 
 _C = Calibration()
 PARAMS = (
-    Param("spring_constant_n_per_m", _C.spring_constant_N_per_m,
-          "cantilever stiffness K_t (thermal-noise calibration)", "N/m", 1e-4, 1e3),
-    Param("sensitivity_m_per_v", _C.sensitivity_m_per_V,
-          "deflection sensitivity C_t (from a force curve on the hard reference)", "m/V",
-          1e-12, 1e-3),
+    field_param(_C, "spring_constant_N_per_m",
+                "cantilever stiffness K_t (thermal-noise calibration)", "N/m", 1e-4, 1e3),
+    field_param(_C, "sensitivity_m_per_V",
+                "deflection sensitivity C_t (from a force curve on the hard reference)", "m/V",
+                1e-12, 1e-3),
 )
 
 
@@ -31,29 +34,41 @@ class DeflectionSensor(LifecycleNode):
     def __init__(self) -> None:
         super().__init__("deflection_sensor")
         self.p = declare(self, PARAMS)
-        self.calibration = Calibration(self.p["spring_constant_n_per_m"],
-                                       self.p["sensitivity_m_per_v"])
-        self.pub_d = self.create_lifecycle_publisher(SignalBlock, Topics.DEFLECTION, BLOCK_QOS)
-        self.pub_f = self.create_lifecycle_publisher(SignalBlock, Topics.FORCE, BLOCK_QOS)
-        self.create_subscription(SignalBlock, Topics.PHOTODIODE, self.on_raw, BLOCK_QOS)
-        self.streaming = False
+        self.calibration = Calibration(**core_kwargs(Calibration, PARAMS, self.p))
+        self.pub_d: LifecyclePublisher | None = None
+        self.pub_f: LifecyclePublisher | None = None
+        self.create_subscription(SignalBlock, Topics.PHOTODIODE, self.on_raw,
+                                 BLOCK_QOS.profile())
         self.expected: dict[str, int] = {}
         self.get_logger().info(
             f"K_t = {self.calibration.spring_constant_N_per_m:g} N/m, C_t = "
             f"{self.calibration.sensitivity_m_per_V:g} m/V; configure + activate to stream")
 
+    # -- lifecycle: publishers live from configure to cleanup; activation gates them -------
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        qos = BLOCK_QOS.profile()
+        self.pub_d = self.create_lifecycle_publisher(SignalBlock, Topics.DEFLECTION, qos)
+        self.pub_f = self.create_lifecycle_publisher(SignalBlock, Topics.FORCE, qos)
+        return super().on_configure(state)
+
     def on_activate(self, state) -> TransitionCallbackReturn:
-        self.streaming = True
         self.get_logger().info("streaming deflection and force")
         return super().on_activate(state)
 
     def on_deactivate(self, state) -> TransitionCallbackReturn:
-        self.streaming = False
         self.get_logger().info("streaming stopped")
         return super().on_deactivate(state)
 
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        for pub in (self.pub_d, self.pub_f):
+            if pub is not None:
+                self.destroy_lifecycle_publisher(pub)
+        self.pub_d = self.pub_f = None
+        return super().on_cleanup(state)
+
     def on_raw(self, msg: SignalBlock) -> None:
-        if not self.streaming:
+        pub_d, pub_f = self.pub_d, self.pub_f
+        if pub_d is None or pub_f is None or not pub_d.is_activated:
             return
         want = self.expected.get(msg.run_id, 0)
         if msg.first_sample_index != want:
@@ -64,15 +79,8 @@ class DeflectionSensor(LifecycleNode):
         self.expected[msg.run_id] = msg.first_sample_index + v.size
         if msg.last:
             self.expected.pop(msg.run_id, None)
-        ct = self.calibration.sensitivity_m_per_V
-        kt = self.calibration.spring_constant_N_per_m
-        common = dict(first_sample_index=msg.first_sample_index,
-                      sample_rate_hz=msg.sample_rate_hz, block_index=msg.block_index,
-                      last=msg.last, record_start_index=msg.record_start_index,
-                      record_length=msg.record_length, surface=msg.surface,
-                      stamp=msg.header.stamp)
-        self.pub_d.publish(make_block(msg.run_id, "deflection", "m", ct * v, **common))
-        self.pub_f.publish(make_block(msg.run_id, "force", "N", kt * ct * v, **common))
+        pub_d.publish(derived_block(msg, "deflection", "m", deflection_from_volts(v, self.calibration)))
+        pub_f.publish(derived_block(msg, "force", "N", force_from_deflection(v, self.calibration)))
 
 
 def main() -> int:

@@ -12,7 +12,6 @@ history and the run ids.
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
@@ -26,9 +25,12 @@ from ..core.approach import hold_plan
 from ..core.measurement import MeasurementCancelled, learn_input
 from ..core.miic import IterationReport as CoreReport
 from ..core.miic import MIICConfig, MIICDivergedError
+from ..graph import EVENT_QOS, LATCHED_QOS, Topics
+from ..msgconv import input_waveform, report_message, waveform_samples
+from ..stream import StreamError
+from ..waiting import wait_future, wait_until
 from .actions import SafeActionClient as ActionClient
-from .blocks import EVENT_QOS, LATCHED_QOS, RunCollector, StreamError, Topics
-from .blocks import to_float_array as f64
+from .collector import RunCollector
 from .params import Param, declare
 from .runner import run_node
 
@@ -51,15 +53,6 @@ PARAMS = (
 )
 
 
-def report_message(r: CoreReport, run_id: str, max_abs_u: float) -> IterationReport:
-    return IterationReport(
-        iteration=r.iteration, run_id=run_id, e2_percent=r.e2_percent,
-        einf_percent=r.einf_percent, e2_ac_percent=r.e2_ac_percent,
-        einf_ac_percent=r.einf_ac_percent, guarded_noise_bins=r.held_bins,
-        guarded_clipped_bins=r.clipped_high_bins + r.clipped_low_bins,
-        max_abs_input_v=max_abs_u, converged=r.converged)
-
-
 class RunFailed(RuntimeError):
     """A run could not be played or measured; the message says which and why."""
 
@@ -76,8 +69,8 @@ class MIICLearner(Node):
                                    callback_group=self.group)
         self.trajectories = self.create_client(GetTrajectory, Topics.GET_TRAJECTORY,
                                                callback_group=self.group)
-        self.pub_iter = self.create_publisher(IterationReport, Topics.ITERATION, EVENT_QOS)
-        self.pub_input = self.create_publisher(Waveform, Topics.LEARNED_INPUT, LATCHED_QOS)
+        self.pub_iter = self.create_publisher(IterationReport, Topics.ITERATION, EVENT_QOS.profile())
+        self.pub_input = self.create_publisher(Waveform, Topics.LEARNED_INPUT, LATCHED_QOS.profile())
         self.server = ActionServer(
             self, LearnTrajectory, Topics.LEARN, self.execute,
             goal_callback=self.on_goal,
@@ -100,16 +93,13 @@ class MIICLearner(Node):
         return GoalResponse.ACCEPT
 
     # -- helpers that block the calling (action) thread; the executor runs the callbacks --
+    def _check_stopping(self, what: str) -> None:
+        if self.stopping.is_set():
+            raise MeasurementCancelled(f"miic_learner shutting down during {what}")
+
     def _await(self, future, timeout_s: float, what: str):
-        done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())
-        deadline = time.monotonic() + timeout_s
-        while not done.wait(0.1):
-            if self.stopping.is_set():
-                raise MeasurementCancelled(f"miic_learner shutting down during {what}")
-            if time.monotonic() > deadline:
-                raise RunFailed(f"{what}: no answer within {timeout_s:g} s")
-        return future.result()
+        return wait_future(future, timeout_s, what, error=RunFailed,
+                           check=lambda: self._check_stopping(what))
 
     def get_trajectory(self, traj_id: str) -> Waveform:
         if not self.trajectories.wait_for_service(timeout_sec=5.0):
@@ -125,9 +115,7 @@ class MIICLearner(Node):
         """Play ``u`` through the driver and return the force record (N) of the run."""
         if not self.driver.wait_for_server(timeout_sec=5.0):
             raise RunFailed("z_piezo_driver is not running (/nbvs/execute_waveform)")
-        wf = Waveform(waveform_id=run_id, kind="miic_input", unit="V",
-                      sample_rate_hz=traj.sample_rate_hz, cutoff_hz=traj.cutoff_hz)
-        wf.samples = f64(u)
+        wf = input_waveform(run_id, u, traj.sample_rate_hz, traj.cutoff_hz)
         goal = ExecuteWaveform.Goal(run_id=run_id, surface=surface, waveform=wf,
                                     preroll_s=preroll_s, ramp_s=self.p["ramp_s"])
         self.force.expect(run_id)
@@ -137,18 +125,22 @@ class MIICLearner(Node):
             raise RunFailed(f"z_piezo_driver refused run {run_id}: is it configured and "
                             "active (lifecycle)?")
         res_future = gh.get_result_async()
-        done = threading.Event()
-        res_future.add_done_callback(lambda _f: done.set())
-        waited = 0.0
-        while not done.wait(0.1):
-            waited += 0.1
+
+        def check() -> None:
             if handle.is_cancel_requested or self.stopping.is_set():
                 gh.cancel_goal_async()  # the driver ramps the run down to 0 V
-                done.wait(2.0 if self.stopping.is_set() else 10.0)
+                try:  # let the ramp-down finish before reporting the cancel
+                    wait_until(res_future.done, 2.0 if self.stopping.is_set() else 10.0, "")
+                except TimeoutError:
+                    pass
                 raise MeasurementCancelled(f"cancelled during run {run_id}")
-            if waited > timeout:
-                gh.cancel_goal_async()
-                raise RunFailed(f"run {run_id} did not finish within {timeout:g} s")
+
+        def late(msg: str) -> RunFailed:
+            gh.cancel_goal_async()
+            return RunFailed(msg)
+
+        wait_until(res_future.done, timeout, f"run {run_id} did not finish within {timeout:g} s",
+                   error=late, check=check)
         result = res_future.result().result
         if not result.success:
             raise RunFailed(f"run {run_id} failed in z_piezo_driver: {result.message}")
@@ -168,7 +160,7 @@ class MIICLearner(Node):
         session = goal.session_id or "session"
         try:
             traj = self.get_trajectory(goal.trajectory_id)
-            zd = np.frombuffer(traj.samples, dtype=np.float64).copy()
+            zd = waveform_samples(traj)
             config = MIICConfig(
                 cutoff_Hz=traj.cutoff_hz, sample_rate_Hz=traj.sample_rate_hz,
                 ratio_min=self.p["ratio_min"], ratio_max=self.p["ratio_max"],
@@ -220,11 +212,9 @@ class MIICLearner(Node):
             handle.abort()
             return result
         best, best_label = learned.best_index, learned.best_label
-        wf = Waveform(waveform_id=f"{session}-learned", kind="miic_input", unit="V",
-                      sample_rate_hz=traj.sample_rate_hz, cutoff_hz=traj.cutoff_hz,
-                      parameters_json=f'{{"trajectory_id": "{traj.waveform_id}", '
-                                      f'"best_iteration": {best + 1}}}')
-        wf.samples = f64(learned.learned_input_V)
+        wf = input_waveform(f"{session}-learned", learned.learned_input_V, traj.sample_rate_hz,
+                            traj.cutoff_hz, {"trajectory_id": traj.waveform_id,
+                                             "best_iteration": best + 1})
         self.pub_input.publish(wf)
         result.success = True
         result.learned_input = wf

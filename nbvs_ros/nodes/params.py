@@ -10,8 +10,8 @@ run time (``ros2 param set``).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -21,6 +21,8 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+from ..graph import ros_name
 
 BIG = 1.0e300  # "unbounded" side of a FloatingPointRange (inf is not portable over DDS)
 
@@ -41,6 +43,8 @@ class Param:
     max: float | None = None
     choices: tuple[str, ...] | None = None
     read_only: bool = False
+    #: The core dataclass field this parameter sets (``sample_rate_Hz`` for ``sample_rate_hz``).
+    field: str = ""
 
     def allowed(self) -> str:
         if isinstance(self.default, bool):
@@ -82,6 +86,22 @@ class Param:
                 from_value=float(self.min if self.min is not None else -BIG),
                 to_value=float(self.max if self.max is not None else BIG), step=0.0)]
         return d
+
+
+def field_param(owner: Any, field: str, description: str, unit: str = "",
+                min: float | None = None, max: float | None = None, *, prefix: str = "",
+                **kw: Any) -> Param:
+    """The parameter of core dataclass field ``owner.field``: its ROS name (``prefix`` +
+    :func:`~nbvs_ros.graph.ros_name`), its default (the field's value: the rig's default)."""
+    return Param(prefix + ros_name(field), getattr(owner, field), description, unit, min, max,
+                 field=field, **kw)
+
+
+def core_kwargs(cls: type, params: Sequence[Param], values: Mapping[str, Any]) -> dict[str, Any]:
+    """Constructor keywords of core dataclass ``cls`` from parameter ``values``: the one place
+    where ROS parameter names become core field names."""
+    names = {f.name for f in fields(cls)}
+    return {p.field: values[p.name] for p in params if p.field in names}
 
 
 def declare(node, params: Sequence[Param]) -> dict[str, Any]:

@@ -24,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
 from ..bag import BagError, BagWriter, signal_block_info
-from .blocks import EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
+from ..graph import BLOCK_TOPICS, EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
 from .params import Param, ParameterError, declare
 from .runner import run_node
 
@@ -40,7 +40,6 @@ PARAMS = (
           "this long", "s", 0.0, 600.0),
 )
 QUIET_S = 0.3  # after 'end', every run complete and the topics silent this long: close
-BLOCK_TOPICS = frozenset((Topics.COMMAND, Topics.PHOTODIODE, Topics.DEFLECTION, Topics.FORCE))
 STATUS = Topics.RECORDER_STATUS
 
 
@@ -73,13 +72,13 @@ class Recorder(Node):
         self.types: dict[str, str] = {}
         self.qos: dict[str, QoSProfile] = {}
         self.group = MutuallyExclusiveCallbackGroup()
-        self.pub_status = self.create_publisher(String, STATUS, LATCHED_QOS)
+        self.pub_status = self.create_publisher(String, STATUS, LATCHED_QOS.profile())
         for topic, (type_name, qos) in TOPIC_TYPES.items():
             if topic != Topics.SESSION:
-                self.subscribe(topic, type_name, qos)
+                self.subscribe(topic, type_name, qos.profile())
         # Session events open/close bags; they are written into the bag by on_session.
-        self.types[Topics.SESSION], self.qos[Topics.SESSION] = "std_msgs/msg/String", EVENT_QOS
-        self.create_subscription(String, Topics.SESSION, self.on_session, EVENT_QOS,
+        self.types[Topics.SESSION], self.qos[Topics.SESSION] = "std_msgs/msg/String", EVENT_QOS.profile()
+        self.create_subscription(String, Topics.SESSION, self.on_session, EVENT_QOS.profile(),
                                  callback_group=self.group)
         self.create_timer(self.p["discovery_period_s"], self.discover)
         self.create_timer(self.p["flush_period_s"], self.flush)
@@ -106,7 +105,7 @@ class Recorder(Node):
             offered = self.get_publishers_info_by_topic(topic)
             transient = any(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                             for i in offered)
-            qos = QoSProfile(depth=1000, reliability=LATCHED_QOS.reliability,
+            qos = QoSProfile(depth=1000, reliability=LATCHED_QOS.profile().reliability,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if transient
                              else DurabilityPolicy.VOLATILE)
             try:

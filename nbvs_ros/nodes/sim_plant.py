@@ -21,29 +21,30 @@ from ..core.plant import SURFACES, PlantConfig, PlantSimulator
 from ..core.prony import PronySeries
 from ..core.rig import TABLE_II_AVERAGE, Calibration, Tip
 from ..core.waveform import ramp_down
-from .blocks import BLOCK_QOS, COMMAND_QOS, Topics, block_data, make_block
-from .params import Param, declare
+from ..graph import BLOCK_QOS, COMMAND_QOS, Topics
+from ..msgconv import make_block
+from ..stream import block_data
+from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
 
 _D = PlantConfig()
 PARAMS = (
-    Param("sample_rate_hz", _D.sample_rate_Hz, "DAC/ADC sample rate", "Hz", 1.0, 1e8),
-    Param("oversampling", _D.oversampling, "internal substeps M per sample (>= 8 advised)",
-          min=1, max=1024),
-    Param("noise_v_rms", _D.noise_V_rms, "photodiode noise", "V", 0.0, 1.0),
-    Param("seed", 0, "noise seed", min=0, max=2**31 - 1),
-    Param("spring_constant_n_per_m", _D.calibration.spring_constant_N_per_m,
-          "cantilever stiffness K_t of the simulated rig", "N/m", 1e-4, 1e3),
-    Param("sensitivity_m_per_v", _D.calibration.sensitivity_m_per_V,
-          "photodiode sensitivity C_t of the simulated rig", "m/V", 1e-12, 1e-3),
-    Param("tip_radius_m", _D.tip.radius_m, "tip radius R", "m", 1e-10, 1e-3),
-    Param("poisson_ratio", _D.tip.poisson_ratio, "sample Poisson ratio", "", -0.99, 0.5),
+    field_param(_D, "sample_rate_Hz", "DAC/ADC sample rate", "Hz", 1.0, 1e8),
+    field_param(_D, "oversampling", "internal substeps M per sample (>= 8 advised)",
+                min=1, max=1024),
+    field_param(_D, "noise_V_rms", "photodiode noise", "V", 0.0, 1.0),
+    field_param(_D, "seed", "noise seed", min=0, max=2**31 - 1),
+    field_param(_D.calibration, "spring_constant_N_per_m",
+                "cantilever stiffness K_t of the simulated rig", "N/m", 1e-4, 1e3),
+    field_param(_D.calibration, "sensitivity_m_per_V",
+                "photodiode sensitivity C_t of the simulated rig", "m/V", 1e-12, 1e-3),
+    field_param(_D.tip, "radius_m", "tip radius R", "m", 1e-10, 1e-3, prefix="tip_"),
+    field_param(_D.tip, "poisson_ratio", "sample Poisson ratio", "", -0.99, 0.5),
     Param("prony_j0_per_pa", TABLE_II_AVERAGE.J0_per_Pa, "sample's relaxed compliance J0",
           "1/Pa", 1e-15, 1.0),
     Param("prony_j_per_pa", list(TABLE_II_AVERAGE.J_per_Pa), "sample's Prony J_i", "1/Pa"),
     Param("prony_tau_s", list(TABLE_II_AVERAGE.tau_s), "sample's retardation times", "s"),
-    Param("surface_position_m", _D.surface_position_m, "piezo travel at first contact", "m",
-          -1e-3, 1e-3),
+    field_param(_D, "surface_position_m", "piezo travel at first contact", "m", -1e-3, 1e-3),
     Param("initial_surface", "soft", "surface at start-up", choices=SURFACES),
     Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
     Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s",
@@ -53,13 +54,11 @@ PARAMS = (
 
 def plant_config(p: dict) -> PlantConfig:
     return PlantConfig(
-        sample_rate_Hz=p["sample_rate_hz"], oversampling=p["oversampling"],
-        calibration=Calibration(p["spring_constant_n_per_m"], p["sensitivity_m_per_v"]),
-        tip=Tip(p["tip_radius_m"], p["poisson_ratio"]),
+        calibration=Calibration(**core_kwargs(Calibration, PARAMS, p)),
+        tip=Tip(**core_kwargs(Tip, PARAMS, p)),
         prony=PronySeries(p["prony_j0_per_pa"], tuple(p["prony_j_per_pa"]),
                           tuple(p["prony_tau_s"])),
-        noise_V_rms=p["noise_v_rms"], surface_position_m=p["surface_position_m"],
-        seed=p["seed"],
+        **core_kwargs(PlantConfig, PARAMS, p),
     )
 
 
@@ -83,8 +82,8 @@ class SimPlant(Node):
         self.last_command_t = 0.0
         self.last_u = 0.0
         self.t0 = 0.0
-        self.pub = self.create_publisher(SignalBlock, Topics.PHOTODIODE, BLOCK_QOS)
-        self.create_subscription(SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS)
+        self.pub = self.create_publisher(SignalBlock, Topics.PHOTODIODE, BLOCK_QOS.profile())
+        self.create_subscription(SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS.profile())
         self.create_service(SelectSurface, Topics.SELECT_SURFACE, self.on_select)
         self.create_timer(0.1, self.watchdog)
         self.get_logger().info(

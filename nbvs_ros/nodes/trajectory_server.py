@@ -7,52 +7,21 @@ Numerics: :func:`nbvs_ros.core.trajectory.make_trajectory`.
 
 from __future__ import annotations
 
-import json
 from collections import OrderedDict
 
 from nbvs_msgs.msg import Waveform
 from nbvs_msgs.srv import GenerateTrajectory, GetTrajectory
 from rclpy.node import Node
 
-from ..core.trajectory import Trajectory, make_trajectory
-from .blocks import LATCHED_QOS, Topics, to_float_array
+from ..core.trajectory import make_trajectory
+from ..graph import LATCHED_QOS, Topics
+from ..msgconv import spec_to_params, trajectory_message
 from .params import Param, declare
 from .runner import run_node
 
 PARAMS = (
     Param("max_stored", 16, "trajectories kept for get_trajectory", min=1, max=1000),
 )
-
-
-def trajectory_message(traj_id: str, traj: Trajectory) -> Waveform:
-    msg = Waveform()
-    msg.waveform_id = traj_id
-    msg.kind = traj.kind
-    msg.unit = "N"
-    msg.sample_rate_hz = traj.sample_rate_Hz
-    msg.cutoff_hz = traj.cutoff_Hz
-    msg.parameters_json = json.dumps(traj.parameters, sort_keys=True)
-    msg.samples = to_float_array(traj.samples)
-    return msg
-
-
-def spec_to_params(spec) -> tuple[str, dict]:
-    """(kind, generator keyword arguments) from a TrajectorySpec; 0 / '' mean the default."""
-    kind = spec.kind or "white_noise"
-    params = {
-        "cutoff_Hz": spec.cutoff_hz or None,
-        "duration_s": spec.duration_s or None,
-        "sample_rate_Hz": spec.sample_rate_hz or None,
-        "rms_N": spec.rms_n or None,
-        "preload_N": spec.preload_n or None,
-    }
-    if kind in ("white_noise", "band_limited_white_noise", "blwn", "noise"):
-        params["seed"] = int(spec.seed)
-    elif kind == "multisine":
-        params["f_min_Hz"] = spec.f_start_hz or None
-    elif kind in ("log_chirp", "chirp"):
-        params["f0_Hz"] = spec.f_start_hz or None
-    return kind, params
 
 
 class TrajectoryServer(Node):
@@ -62,7 +31,7 @@ class TrajectoryServer(Node):
         self.store: OrderedDict[str, Waveform] = OrderedDict()
         self.current_id = ""
         self.counter = 0
-        self.pub = self.create_publisher(Waveform, Topics.TRAJECTORY, LATCHED_QOS)
+        self.pub = self.create_publisher(Waveform, Topics.TRAJECTORY, LATCHED_QOS.profile())
         self.create_service(GenerateTrajectory, Topics.GENERATE_TRAJECTORY, self.on_generate)
         self.create_service(GetTrajectory, Topics.GET_TRAJECTORY, self.on_get)
         self.get_logger().info("ready: /nbvs/generate_trajectory, /nbvs/get_trajectory")

@@ -1,8 +1,9 @@
 """z_piezo_driver: plays piezo waveforms (V) through a hardware backend; a lifecycle node.
 
-configure: builds the backend (``backend`` parameter; ``sim`` = the sim_plant over topics).
-activate: output enabled, goals accepted.  deactivate / shutdown / cancel: the output is
-ramped to 0 V.  Action ``/nbvs/execute_waveform`` (ExecuteWaveform): checks voltage and
+configure: builds the backend (``backend`` parameter; ``sim`` = the sim_plant over topics),
+whose outputs are the node's managed entities; cleanup destroys it.  activate: output
+enabled, goals accepted.  deactivate / shutdown / cancel: the output is ramped to 0 V first,
+then disabled.  Action ``/nbvs/execute_waveform`` (ExecuteWaveform): checks voltage and
 slew limits *before* anything is played (:func:`nbvs_ros.core.miic.check_limits`), composes
 ramp + cyclic pre-roll + waveform + ramp-down (:mod:`nbvs_ros.core.waveform`) and streams it
 in blocks, with feedback.
@@ -22,14 +23,16 @@ from rclpy.lifecycle import TransitionCallbackReturn
 from ..backends import BACKENDS, Backend, BackendError, make_backend
 from ..backends.base import RunInfo
 from ..core.miic import check_limits
+from ..core.rig import Sampling
 from ..core.waveform import compose_run, ramp_down
-from .blocks import Topics, split_blocks
-from .params import Param, declare
+from ..graph import Topics
+from ..stream import split_blocks
+from .params import Param, declare, field_param
 from .runner import run_node
 
 PARAMS = (
     Param("backend", "sim", "hardware backend", choices=BACKENDS),
-    Param("sample_rate_hz", 50_000.0, "output sample rate", "Hz", 1.0, 1e8),
+    field_param(Sampling(), "sample_rate_Hz", "output sample rate", "Hz", 1.0, 1e8),
     Param("v_min", -10.0, "lowest drive voltage allowed", "V", -1000.0, 1000.0),
     Param("v_max", 150.0, "highest drive voltage allowed", "V", -1000.0, 1000.0),
     Param("max_slew_v_per_s", 5.0e6, "largest drive slew rate allowed", "V/s", 1.0, 1e12),
@@ -45,7 +48,6 @@ class ZPiezoDriver(LifecycleNode):
         super().__init__("z_piezo_driver")
         self.p = declare(self, PARAMS)
         self.backend: Backend | None = None
-        self.active = False
         self.busy = threading.Lock()
         self.abort = threading.Event()
         self.group = ReentrantCallbackGroup()
@@ -66,15 +68,18 @@ class ZPiezoDriver(LifecycleNode):
         self.get_logger().info(f"configured with backend {self.p['backend']!r}")
         return super().on_configure(state)
 
+    @property
+    def output_enabled(self) -> bool:
+        """Active (the backend's outputs are activated) and no stop requested."""
+        return self.backend is not None and self.backend.enabled and not self.abort.is_set()
+
     def on_activate(self, state) -> TransitionCallbackReturn:
-        self.active = True
         self.abort.clear()  # only here: a stop request is never lost to a starting run
         self.get_logger().info("output enabled")
         return super().on_activate(state)
 
     def on_deactivate(self, state) -> TransitionCallbackReturn:
-        self.active = False
-        self.stop_output("deactivated")
+        self.stop_output("deactivated")  # ramps to 0 V while the output is still enabled
         return super().on_deactivate(state)
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
@@ -89,7 +94,6 @@ class ZPiezoDriver(LifecycleNode):
 
     def before_shutdown(self) -> None:
         """SIGINT/SIGTERM (runner) or the lifecycle shutdown transition: output to 0 V."""
-        self.active = False
         self.stop_output("shutting down")
         if self.backend is not None:  # let the final ramp reach the rig before exiting
             self.backend.flush(2.0)
@@ -120,7 +124,7 @@ class ZPiezoDriver(LifecycleNode):
 
     # -- action ----------------------------------------------------------------------------
     def on_goal(self, goal) -> GoalResponse:
-        if not self.active or self.backend is None:
+        if not self.output_enabled:
             self.get_logger().warning(f"refusing run {goal.run_id!r}: driver is not active")
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
@@ -129,7 +133,7 @@ class ZPiezoDriver(LifecycleNode):
         goal = handle.request
         result = ExecuteWaveform.Result(run_id=goal.run_id)
         with self.busy:
-            if not self.active:  # deactivated or shutting down since the goal was accepted
+            if not self.output_enabled:  # deactivated or stopping since the goal was accepted
                 result.message = "driver was deactivated before the run started"
                 handle.abort()
                 return result

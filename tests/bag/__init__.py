@@ -24,7 +24,8 @@ def sample_messages() -> list[tuple[str, str, int, object]]:
     from nbvs_msgs.msg import IterationReport, PronySeries, Waveform
     from std_msgs.msg import String
 
-    from nbvs_ros.nodes.blocks import Topics, make_block
+    from nbvs_ros.graph import Topics
+    from nbvs_ros.msgconv import make_block
 
     rng = np.random.default_rng(5)
     out: list[tuple[str, str, int, object]] = []
@@ -60,15 +61,15 @@ def sample_messages() -> list[tuple[str, str, int, object]]:
 def write_sample_bag(bag_dir: Path, **writer_kw) -> list[tuple[str, str, int, bytes]]:
     """Write ``sample_messages`` with BagWriter; returns what was written (serialized)."""
     from nbvs_ros.bag import BagWriter, serialize
-    from nbvs_ros.nodes.blocks import BLOCK_QOS, EVENT_QOS, LATCHED_QOS
+    from nbvs_ros.graph import BLOCK_QOS, EVENT_QOS, LATCHED_QOS
 
-    qos = {SIGNAL_BLOCK: BLOCK_QOS, "std_msgs/msg/String": EVENT_QOS,
-           "nbvs_msgs/msg/IterationReport": EVENT_QOS}
+    qos = {SIGNAL_BLOCK: BLOCK_QOS.profile(), "std_msgs/msg/String": EVENT_QOS.profile(),
+           "nbvs_msgs/msg/IterationReport": EVENT_QOS.profile()}
     written = []
     with BagWriter(bag_dir, **writer_kw) as w:
         w.set_custom_data("session_id", "s-test")
         for topic, typ, t, msg in sample_messages():
-            w.add_topic(topic, typ, [qos.get(typ, LATCHED_QOS)])
+            w.add_topic(topic, typ, [qos.get(typ, LATCHED_QOS.profile())])
             data = serialize(msg)
             w.write(topic, data, t)
             written.append((topic, typ, t, data))
@@ -90,9 +91,10 @@ sys.path.insert(0, {repo!r})
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 from nbvs_ros.bag import BagWriter
-from nbvs_ros.nodes.blocks import BLOCK_QOS, Topics, make_block
+from nbvs_ros.graph import BLOCK_QOS, Topics
+from nbvs_ros.msgconv import make_block
 w = BagWriter({bag!r}, chunk_size_bytes={chunk})
-w.add_topic(Topics.FORCE, "nbvs_msgs/msg/SignalBlock", [BLOCK_QOS])
+w.add_topic(Topics.FORCE, "nbvs_msgs/msg/SignalBlock", [BLOCK_QOS.profile()])
 w.add_topic(Topics.SESSION, "std_msgs/msg/String")
 w.set_custom_data("session_id", "s-kill")
 w.write(Topics.SESSION, serialize_message(String(data="start")), time.time_ns())

@@ -19,7 +19,7 @@ from nbvs_ros.bag import (
     signal_block_info,
     type_hash,
 )
-from nbvs_ros.nodes.blocks import BLOCK_QOS
+from nbvs_ros.graph import BLOCK_QOS
 
 from . import SIGNAL_BLOCK, run_interop, sample_messages, write_sample_bag
 
@@ -104,8 +104,8 @@ def test_metadata_yaml_is_rosbag2_v9(bag) -> None:
         assert list(qos) == QOS_KEYS
         assert isinstance(qos["history"], str) and isinstance(qos["reliability"], str)
         if tm["type"] == SIGNAL_BLOCK:
-            assert qos == qos_to_dict(BLOCK_QOS)
-            assert qos["history"] == BLOCK_QOS.history.name.lower()
+            assert qos == qos_to_dict(BLOCK_QOS.profile())
+            assert qos["history"] == BLOCK_QOS.profile().history.name.lower()
     assert not (d / "session_bag_0.mcap.progress").exists()
 
 
@@ -163,7 +163,7 @@ def test_compressed_chunks_roundtrip_and_interop(tmp_path: Path, compression: st
 
 def test_metadata_is_written_on_open_and_marks_the_recording(tmp_path: Path) -> None:
     from nbvs_ros.bag import serialize
-    from nbvs_ros.nodes.blocks import make_block
+    from nbvs_ros.msgconv import make_block
 
     d = tmp_path / "live"
     w = BagWriter(d, flush_interval_s=100.0)

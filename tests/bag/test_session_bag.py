@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from nbvs_ros.bag import BagReader, BagWriter, deserialize
-from nbvs_ros.nodes.blocks import Topics
+from nbvs_ros.graph import Topics
 from tests.bag import run_interop
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -10,7 +10,7 @@ import pytest
 from rclpy.node import Node
 
 from nbvs_ros.launch import default_config_dir, node_argv
-from nbvs_ros.nodes.blocks import to_float_array
+from nbvs_ros.msgconv import to_float_array
 from nbvs_ros.session import SessionClient, SessionError, SessionOptions
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -63,12 +63,12 @@ def test_limits_are_checked_before_playing(rig):
     from nbvs_msgs.action import ExecuteWaveform
     from nbvs_msgs.msg import SignalBlock
 
-    from nbvs_ros.nodes.blocks import COMMAND_QOS, Topics
+    from nbvs_ros.graph import COMMAND_QOS, Topics
 
     node, client, procs = rig
     played: list[str] = []
     node.create_subscription(SignalBlock, Topics.COMMAND, lambda m: played.append(m.run_id),
-                             COMMAND_QOS)
+                             COMMAND_QOS.profile())
     client.activate("z_piezo_driver")
     client.activate("deflection_sensor")
     client.wait_streams()
@@ -96,7 +96,7 @@ def test_cancel_learning_ramps_down(rig):
     traj = client.generate(SessionOptions(session_id="c").spec)
     from nbvs_msgs.msg import SignalBlock
 
-    from nbvs_ros.nodes.blocks import COMMAND_QOS, Topics
+    from nbvs_ros.graph import COMMAND_QOS, Topics
 
     second = threading.Event()
     last_block: dict[str, float] = {}
@@ -106,7 +106,7 @@ def test_cancel_learning_ramps_down(rig):
         if m.run_id == "cancel-it02-soft" and m.block_index >= 5:
             second.set()
 
-    node.create_subscription(SignalBlock, Topics.COMMAND, on_command, COMMAND_QOS)
+    node.create_subscription(SignalBlock, Topics.COMMAND, on_command, COMMAND_QOS.profile())
     goal = LearnTrajectory.Goal(session_id="cancel", trajectory_id=traj.waveform_id,
                                 surface="soft", max_iterations=6, target_e2_percent=0.0)
     gh = wait_future(client.learn_client.send_goal_async(goal))

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.nodes.blocks import RunAssembler, StreamError, block_data, make_block, split_blocks
+from nbvs_ros.msgconv import make_block
+from nbvs_ros.stream import RunAssembler, StreamError, block_data, split_blocks
 
 
 def blocks(n: int, size: int, run: str = "r"):

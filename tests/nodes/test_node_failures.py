@@ -10,25 +10,26 @@ import time
 import pytest
 from rclpy.node import Node
 
-from nbvs_ros.launch import GRAPH_NODES
+from nbvs_ros.graph import LAUNCHED_NODES
 from nbvs_ros.session import SessionOptions
 from tests.nodes.graph_helpers import Graph, run_session_in_thread
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
-@pytest.mark.parametrize("victim", GRAPH_NODES)
+@pytest.mark.parametrize("victim", LAUNCHED_NODES)
 def test_killing_a_node_fails_the_session(victim, ros_context, executor, domain_id):
     from nbvs_msgs.msg import SignalBlock
 
-    from nbvs_ros.nodes.blocks import COMMAND_QOS, Topics, block_data
+    from nbvs_ros.graph import COMMAND_QOS, Topics
+    from nbvs_ros.stream import block_data
 
     node = Node("test_kill", context=ros_context)
     executor.add_node(node)
     last_volts: dict[str, float] = {}  # run id -> last commanded sample seen (V)
     node.create_subscription(
         SignalBlock, Topics.COMMAND,
-        lambda m: last_volts.__setitem__(m.run_id, float(block_data(m)[-1])), COMMAND_QOS)
+        lambda m: last_volts.__setitem__(m.run_id, float(block_data(m)[-1])), COMMAND_QOS.profile())
     graph = Graph(domain_id, node)
     try:
         th, box = run_session_in_thread(graph, SessionOptions(session_id=f"kill-{victim}"))

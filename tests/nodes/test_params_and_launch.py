@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from nbvs_ros.launch import GRAPH_NODES, default_config_dir, node_argv
+from nbvs_ros.graph import LAUNCHED_NODES
+from nbvs_ros.launch import default_config_dir, node_argv
 from nbvs_ros.nodes.params import params_yaml
 from nbvs_ros.procs import ros_env
 from tests.nodes.graph_helpers import pid_alive
@@ -22,7 +23,7 @@ from tests.nodes.graph_helpers import pid_alive
 pytestmark = pytest.mark.ros
 
 
-@pytest.mark.parametrize("name", GRAPH_NODES)
+@pytest.mark.parametrize("name", LAUNCHED_NODES)
 def test_config_files_match_the_parameter_tables(name):
     mod = importlib.import_module(f"nbvs_ros.nodes.{name}")
     path = default_config_dir() / f"{name}.yaml"
@@ -106,7 +107,7 @@ def wait_children(proc: subprocess.Popen, n: int, timeout: float = 60.0) -> list
 def test_launch_stops_all_on_ctrl_c(domain_id):
     proc = launch(domain_id)
     try:
-        kids = wait_children(proc, len(GRAPH_NODES))
+        kids = wait_children(proc, len(LAUNCHED_NODES))
         time.sleep(3.0)  # let the nodes come up
         os.kill(proc.pid, signal.SIGINT)
         out, _ = proc.communicate(timeout=60)
@@ -123,7 +124,7 @@ def test_launch_stops_all_on_ctrl_c(domain_id):
 def test_launch_stops_all_when_one_dies(domain_id):
     proc = launch(domain_id)
     try:
-        kids = wait_children(proc, len(GRAPH_NODES))
+        kids = wait_children(proc, len(LAUNCHED_NODES))
         time.sleep(3.0)
         os.kill(kids[-1], signal.SIGKILL)
         out, _ = proc.communicate(timeout=60)
@@ -141,7 +142,7 @@ def test_measure_runs_a_session_on_an_already_running_graph(domain_id, tmp_path)
 
     proc = launch(domain_id)
     try:
-        wait_children(proc, len(GRAPH_NODES))
+        wait_children(proc, len(LAUNCHED_NODES))
         out = subprocess.run(
             [str(Path(sys.executable).parent / "nbvs"), "measure", "--json",
              str(tmp_path / "m.json"), "--no-report", "--session-id", "measured"],

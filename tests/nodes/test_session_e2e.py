@@ -33,7 +33,8 @@ def session(request):
     threading.Thread(target=ex.spin, daemon=True).start()
     from nbvs_msgs.msg import SignalBlock
 
-    from nbvs_ros.nodes.blocks import COMMAND_QOS, Topics, block_data
+    from nbvs_ros.graph import COMMAND_QOS, Topics
+    from nbvs_ros.stream import block_data
 
     ends: dict[str, list[float]] = {}
 
@@ -44,7 +45,7 @@ def session(request):
         if msg.last:
             ends.setdefault(msg.run_id, [float("nan"), 0.0])[1] = float(x[-1])
 
-    node.create_subscription(SignalBlock, Topics.COMMAND, on_command, COMMAND_QOS)
+    node.create_subscription(SignalBlock, Topics.COMMAND, on_command, COMMAND_QOS.profile())
     graph = Graph(lease.domain_id, node)
     graph.command_ends = ends
     reports = []

@@ -1,0 +1,215 @@
+"""nbvs_msgs messages <-> numpy arrays and core objects.
+
+The only place that knows both the message fields (lower-case ROS names, see
+:func:`nbvs_ros.graph.ros_name`) and the core objects (SI-suffixed Python names).  Imports the
+generated message classes, never rclpy.
+"""
+
+from __future__ import annotations
+
+import array
+import json
+from typing import Any
+
+import numpy as np
+from nbvs_msgs.msg import (
+    ComplianceSpectrum,
+    IterationReport,
+    PronySeries,
+    SignalBlock,
+    Waveform,
+)
+from numpy.typing import NDArray
+
+from .core.compliance import ComplianceSpectrum as CoreSpectrum
+from .core.miic import IterationReport as CoreReport
+from .core.prony import PronySeries as CorePronySeries
+from .core.trajectory import Trajectory, canonical_kind
+
+
+def to_float_array(x: NDArray[np.float64]) -> array.array:
+    """float64 samples as the array.array rclpy assigns without a per-element copy loop."""
+    return array.array("d", np.ascontiguousarray(x, dtype=np.float64).tobytes())
+
+
+# ------------------------------------------------------------------------------- blocks
+
+
+def make_block(
+    run_id: str,
+    signal: str,
+    unit: str,
+    data: NDArray[np.float64],
+    *,
+    first_sample_index: int,
+    sample_rate_hz: float,
+    block_index: int,
+    last: bool,
+    record_start_index: int = 0,
+    record_length: int = 0,
+    surface: str = "",
+    stamp: Any = None,
+) -> SignalBlock:
+    """A filled ``nbvs_msgs/SignalBlock``."""
+    msg = SignalBlock()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.run_id = run_id
+    msg.signal = signal
+    msg.unit = unit
+    msg.surface = surface
+    msg.first_sample_index = int(first_sample_index)
+    msg.record_start_index = int(record_start_index)
+    msg.record_length = int(record_length)
+    msg.sample_rate_hz = float(sample_rate_hz)
+    msg.block_index = int(block_index)
+    msg.last = bool(last)
+    msg.data = to_float_array(data)
+    return msg
+
+
+def derived_block(msg: SignalBlock, signal: str, unit: str, data: NDArray[np.float64]) -> SignalBlock:
+    """A block of another signal with the same run, indices, window and stamp as ``msg``."""
+    return make_block(
+        msg.run_id,
+        signal,
+        unit,
+        data,
+        first_sample_index=msg.first_sample_index,
+        sample_rate_hz=msg.sample_rate_hz,
+        block_index=msg.block_index,
+        last=msg.last,
+        record_start_index=msg.record_start_index,
+        record_length=msg.record_length,
+        surface=msg.surface,
+        stamp=msg.header.stamp,
+    )
+
+
+
+# ------------------------------------------------------------------------------- waveforms
+
+
+def waveform_samples(msg: Waveform) -> NDArray[np.float64]:
+    """The samples of a Waveform as a writable float64 copy."""
+    return np.frombuffer(msg.samples, dtype=np.float64).copy()
+
+
+def input_waveform(
+    waveform_id: str,
+    u_V: NDArray[np.float64],
+    sample_rate_Hz: float,
+    cutoff_Hz: float,
+    parameters: dict[str, Any] | None = None,
+) -> Waveform:
+    """A piezo input (V) as a Waveform of kind ``miic_input``."""
+    msg = Waveform(
+        waveform_id=waveform_id,
+        kind="miic_input",
+        unit="V",
+        sample_rate_hz=float(sample_rate_Hz),
+        cutoff_hz=float(cutoff_Hz),
+        parameters_json=json.dumps(parameters) if parameters else "",
+    )
+    msg.samples = to_float_array(u_V)
+    return msg
+
+
+def trajectory_message(traj_id: str, traj: Trajectory) -> Waveform:
+    """A desired force trajectory (N) as a Waveform."""
+    msg = Waveform()
+    msg.waveform_id = traj_id
+    msg.kind = traj.kind
+    msg.unit = "N"
+    msg.sample_rate_hz = traj.sample_rate_Hz
+    msg.cutoff_hz = traj.cutoff_Hz
+    msg.parameters_json = json.dumps(traj.parameters, sort_keys=True)
+    msg.samples = to_float_array(traj.samples)
+    return msg
+
+
+def spec_to_params(spec: Any) -> tuple[str, dict[str, Any]]:
+    """(kind, generator keyword arguments) from a TrajectorySpec; 0 / '' mean the default."""
+    kind = canonical_kind(spec.kind or "white_noise")
+    params: dict[str, Any] = {
+        "cutoff_Hz": spec.cutoff_hz or None,
+        "duration_s": spec.duration_s or None,
+        "sample_rate_Hz": spec.sample_rate_hz or None,
+        "rms_N": spec.rms_n or None,
+        "preload_N": spec.preload_n or None,
+    }
+    if kind == "white_noise":
+        params["seed"] = int(spec.seed)
+    elif kind == "multisine":
+        params["f_min_Hz"] = spec.f_start_hz or None
+    elif kind == "log_chirp":
+        params["f0_Hz"] = spec.f_start_hz or None
+    return kind, params
+
+
+# ------------------------------------------------------------------------------- MIIC
+
+
+def report_message(r: CoreReport, run_id: str, max_abs_u_V: float) -> IterationReport:
+    """One MIIC iteration (Table I row) as an IterationReport."""
+    return IterationReport(
+        iteration=r.iteration,
+        run_id=run_id,
+        e2_percent=r.e2_percent,
+        einf_percent=r.einf_percent,
+        e2_ac_percent=r.e2_ac_percent,
+        einf_ac_percent=r.einf_ac_percent,
+        guarded_noise_bins=r.held_bins,
+        guarded_clipped_bins=r.clipped_high_bins + r.clipped_low_bins,
+        max_abs_input_v=max_abs_u_V,
+        converged=r.converged,
+    )
+
+
+# ------------------------------------------------------------------------------- results
+
+
+def prony_message(
+    series: CorePronySeries, method: str, session_id: str, rms_residual_per_Pa: float
+) -> PronySeries:
+    """A fitted Prony series (Eq. 10-12) with its standard errors as a PronySeries."""
+    msg = PronySeries(
+        session_id=session_id,
+        method=method,
+        order=series.order,
+        j0_per_pa=series.J0_per_Pa,
+        j_per_pa=list(series.J_per_Pa),
+        tau_s=list(series.tau_s),
+        instantaneous_modulus_pa=series.instantaneous_modulus_Pa,
+        relaxed_modulus_pa=series.relaxed_modulus_Pa,
+        residual_rms_per_pa=rms_residual_per_Pa,
+    )
+    msg.j0_stderr_per_pa = float(series.J0_stderr or 0.0)
+    msg.j_stderr_per_pa = [float(x) for x in (series.J_stderr or ())]
+    msg.tau_stderr_s = [float(x) for x in (series.tau_stderr or ())]
+    return msg
+
+
+def prony_dict(msg: PronySeries) -> dict[str, Any]:
+    """A PronySeries message as the JSON block of session results."""
+    return {
+        "J0": msg.j0_per_pa,
+        "J": list(msg.j_per_pa),
+        "tau": list(msg.tau_s),
+        "J0_stderr": msg.j0_stderr_per_pa,
+        "J_stderr": list(msg.j_stderr_per_pa),
+        "tau_stderr": list(msg.tau_stderr_s),
+    }
+
+
+def spectrum_message(spec: CoreSpectrum, session_id: str) -> ComplianceSpectrum:
+    """The binned complex compliance (Eq. 8-9) as a ComplianceSpectrum."""
+    msg = ComplianceSpectrum(session_id=session_id)
+    msg.frequency_hz = to_float_array(spec.freq_Hz)
+    msg.real_per_pa = to_float_array(spec.value.real)
+    msg.imag_per_pa = to_float_array(spec.value.imag)
+    msg.stderr_per_pa = to_float_array(spec.stderr)
+    msg.weight = to_float_array(spec.weight)
+    msg.spike = [bool(s) for s in spec.spike]
+    msg.bins_per_point = [int(n) for n in spec.n_bins]
+    return msg

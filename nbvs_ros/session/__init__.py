@@ -1,0 +1,11 @@
+"""The session: one NBVS measurement driven through a running graph.
+
+``client`` (the steps), ``graph_client`` (waiting on the graph), ``recording`` (the bag's
+events and the rig parameters), ``results`` (summary and tables), ``options``.
+"""
+
+from .client import SessionClient
+from .options import SessionError, SessionOptions
+from .results import format_tables, summary
+
+__all__ = ["SessionClient", "SessionError", "SessionOptions", "format_tables", "summary"]

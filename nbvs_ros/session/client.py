@@ -1,0 +1,186 @@
+"""The session orchestrator: one NBVS measurement as ordinary service and action calls.
+
+generate trajectory -> activate driver and sensor -> select soft -> learn (MIIC) -> select hard
+-> replay the learned input -> estimate.  Every step is a call a lab script could make too.
+While waiting, ``check_alive`` is polled (a dead node process, a node gone from the graph):
+the session then fails within about a second with a message naming the node.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
+from nbvs_msgs.msg import IterationReport, TrajectorySpec
+from nbvs_msgs.srv import EstimateCompliance, GenerateTrajectory, SelectSurface
+from rclpy.node import Node
+
+from ..graph import EVENT_QOS, LIFECYCLE_NODES, Topics
+from ..nodes.actions import SafeActionClient as ActionClient
+from ..waiting import wait_until
+from .graph_client import GraphClient
+from .options import SessionError, SessionOptions
+from .recording import RecorderLink
+from .results import summary
+
+
+class SessionClient(GraphClient):
+    """Drives a running graph through one session from a node spun elsewhere."""
+
+    def __init__(self, node: Node, check_alive: Callable[[], None],
+                 say: Callable[[str], None] = print) -> None:
+        super().__init__(node, check_alive, say)
+        self.learn_client = ActionClient(node, LearnTrajectory, Topics.LEARN)
+        self.exec_client = ActionClient(node, ExecuteWaveform, Topics.EXECUTE)
+        self.gen = node.create_client(GenerateTrajectory, Topics.GENERATE_TRAJECTORY)
+        self.select_srv = node.create_client(SelectSurface, Topics.SELECT_SURFACE)
+        self.estimate_srv = node.create_client(EstimateCompliance, Topics.ESTIMATE)
+        self.recorder = RecorderLink(self)
+        self._inflight = None  # goal handle of the action in progress (cancelled on failure)
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        """Wait until every service and action server of the graph is discoverable."""
+        pending = {
+            "trajectory_server (/nbvs/generate_trajectory)": self.gen.service_is_ready,
+            "sim_plant or rig (/nbvs/select_surface)": self.select_srv.service_is_ready,
+            "compliance_estimator (/nbvs/estimate_compliance)": self.estimate_srv.service_is_ready,
+            "miic_learner (/nbvs/learn_trajectory)": self.learn_client.server_is_ready,
+            "z_piezo_driver (/nbvs/execute_waveform)": self.exec_client.server_is_ready,
+        }
+        self._wait_all(pending, timeout_s)
+
+    # -- steps --------------------------------------------------------------------------------
+    def generate(self, spec: TrajectorySpec):
+        resp = self.wait(self.gen.call_async(GenerateTrajectory.Request(spec=spec)), 30.0,
+                         "trajectory_server generate_trajectory")
+        if not resp.success:
+            raise SessionError(f"trajectory_server: {resp.message}")
+        self.say(f"trajectory: {resp.message}")
+        return resp.trajectory
+
+    def select(self, surface: str) -> None:
+        resp = self.wait(self.select_srv.call_async(SelectSurface.Request(surface=surface)),
+                         30.0, "select_surface")
+        if not resp.success:
+            raise SessionError(f"select_surface {surface}: {resp.message}")
+        self.say(f"surface: {resp.message}")
+
+    def learn(self, opts: SessionOptions, trajectory_id: str, on_report):
+        """LearnTrajectory; progress comes from /nbvs/miic/iteration (reliable, depth 100).
+
+        The action's feedback carries the same reports, but rclpy 7.1's action client was
+        seen to drop the last feedback messages of a goal, so the topic is what we print.
+        """
+        goal = LearnTrajectory.Goal(session_id=opts.session_id, trajectory_id=trajectory_id,
+                                    surface="soft", max_iterations=opts.max_iterations,
+                                    target_e2_percent=opts.target_e2_percent)
+        shown: set[int] = set()
+        lock = threading.Lock()
+
+        def on_iteration(msg) -> None:
+            with lock:
+                if not msg.run_id.startswith(f"{opts.session_id}-") or msg.iteration in shown:
+                    return
+                shown.add(msg.iteration)
+            on_report(msg)
+
+        sub = self.node.create_subscription(IterationReport, Topics.ITERATION, on_iteration,
+                                            EVENT_QOS.profile())
+        try:
+            result = self._learn(goal, opts)
+            # The result can overtake the last report on the other topic: wait for it briefly,
+            # then show any report still missing from the result's history.
+            try:
+                wait_until(lambda: all(r.iteration in shown for r in result.history), 2.0,
+                           "", poll_s=0.02)
+            except TimeoutError:
+                pass  # shown from the result below
+            for r in result.history:
+                on_iteration(r)
+            return result
+        finally:
+            self.node.destroy_subscription(sub)
+
+    def _learn(self, goal, opts: SessionOptions):
+        return self._action(self.learn_client, goal, opts.step_timeout_s, "miic_learner",
+                            "learning")
+
+    def _action(self, client, goal, timeout_s: float, node: str, step: str):
+        """Send ``goal``, wait for its result (with liveness checks), fail with a clear line."""
+        gh = self.wait(client.send_goal_async(goal), 30.0, f"{node} goal")
+        if not gh.accepted:
+            raise SessionError(f"{node} refused the {step} goal (is it active?)")
+        self._inflight = gh
+        res = self.wait(gh.get_result_async(), timeout_s, f"{node} {step}")
+        self._inflight = None
+        if not res.result.success:
+            raise SessionError(f"{node}: {res.result.message}")
+        self.say(f"{step}: {res.result.message}")
+        return res.result
+
+    def execute(self, run_id: str, surface: str, waveform, opts: SessionOptions):
+        goal = ExecuteWaveform.Goal(run_id=run_id, surface=surface, waveform=waveform,
+                                    preroll_s=opts.preroll_s, ramp_s=0.1)
+        return self._action(self.exec_client, goal, opts.step_timeout_s, "z_piezo_driver",
+                            "hard reference")
+
+    def estimate(self, opts: SessionOptions, soft: str, hard: str):
+        req = EstimateCompliance.Request(session_id=opts.session_id, soft_run_id=soft,
+                                         hard_run_id=hard, order=opts.order, method=opts.method)
+        resp = self.wait(self.estimate_srv.call_async(req), 120.0, "compliance_estimator")
+        if not resp.success:
+            raise SessionError(f"compliance_estimator: {resp.message}")
+        self.say(f"estimate: {resp.message}")
+        return resp
+
+    def run(self, opts: SessionOptions, on_report) -> dict:
+        """The whole session; returns the JSON-ready summary.
+
+        On any failure (a dead node, a timeout, Ctrl-C) the goal in flight is cancelled (the
+        driver ramps down) and an open bag gets an ``end`` event carrying the error.
+        """
+        t0 = time.monotonic()
+        bag = ""
+        try:
+            self.wait_ready()
+            for name in LIFECYCLE_NODES:
+                self.activate(name)
+            self.wait_streams()
+            bag = self.recorder.start(opts.session_id, {
+                "max_iterations": opts.max_iterations,
+                "target_e2_percent": opts.target_e2_percent, "order": opts.order,
+                "method": opts.method, "preroll_s": opts.preroll_s})
+            self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
+            traj = self.generate(opts.spec)
+            self.select("soft")
+            learned = self.learn(opts, traj.waveform_id, on_report)
+            self.select("hard")
+            hard_id = f"{opts.session_id}-replay-hard"
+            self.execute(hard_id, "hard", learned.learned_input, opts)
+            est = self.estimate(opts, learned.best_run_id, hard_id)
+        except BaseException as exc:
+            self._abandon(opts.session_id, bag, exc)
+            raise
+        result = summary(opts, learned, est, hard_id, time.monotonic() - t0)
+        result["bag"] = bag
+        if bag:
+            st = self.recorder.stop(opts.session_id, result)
+            result["bag_messages"] = st.get("messages", 0)
+        return result
+
+    def _abandon(self, session_id: str, bag: str, exc: BaseException) -> None:
+        """Best effort after a failure: cancel the goal in flight, close the bag."""
+        gh, self._inflight = self._inflight, None
+        if gh is not None:  # fire and forget: the action server may be the node that died
+            try:
+                gh.cancel_goal_async()
+            except Exception:  # noqa: BLE001 - the session is failing already
+                pass
+        if bag:
+            try:
+                self.recorder.event("end", session_id, summary={"error": str(exc) or type(exc).__name__})
+            except Exception:  # noqa: BLE001
+                pass
+
