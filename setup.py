@@ -1,29 +1,29 @@
 """Package metadata lives here (not in pyproject) so colcon's setup.py reader can use it."""
 
+import importlib.util
+import re
+import sys
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = "nbvs_ros"
+HERE = Path(__file__).resolve().parent
 
-# One executable per node: `ros2 run nbvs_ros <name>` on a ROS PC, `.venv/bin/<name>` here.
-NODES = {
-    name: f"nbvs_ros.nodes.{name}:main"
-    for name in (
-        "trajectory_server",
-        "miic_learner",
-        "z_piezo_driver",
-        "deflection_sensor",
-        "sim_plant",
-        "compliance_estimator",
-        "recorder",
-        "bag_analysis",
-    )
-}
+# The one version string lives in package.xml (ROS needs it there; colcon reads it too).
+VERSION = re.search(r"<version>([^<]+)</version>", (HERE / "package.xml").read_text()).group(1)
+
+# One executable per node of the registry in nbvs_ros/graph.py (loaded by path: stdlib only,
+# no import of the package at build time): `ros2 run nbvs_ros <name>`, `.venv/bin/<name>`.
+_spec = importlib.util.spec_from_file_location("_nbvs_graph", HERE / PACKAGE / "graph.py")
+_graph = sys.modules[_spec.name] = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_graph)
+NODES = {node.name: node.entry_point for node in _graph.NODES}
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version=VERSION,
     description="Broadband nanomechanical spectroscopy (MIIC + Prony) on a ROS 2 node graph",
     license="Apache-2.0",
     maintainer="nbvs_ros maintainers",
