@@ -4,19 +4,12 @@ ROS-free except for :func:`deserialize` (rclpy.serialization) and the installed 
 packages whose ``.msg``/``.json`` files give the schemas and type hashes.
 """
 
+from .cdr import SignalBlockInfo, deserialize, serialize, signal_block_info
 from .errors import BagError, BagWarning
-from .reader import (
-    BagReader,
-    FileInfo,
-    RawMessage,
-    SignalBlockInfo,
-    TopicInfo,
-    deserialize,
-    signal_block_info,
-)
+from .reader import BagReader, FileInfo, RawMessage, TopicInfo
 from .recover import RecoveryReport, recover
 from .schema import message_definition, type_hash
-from .writer import BagWriter, qos_to_dict, serialize
+from .writer import BagWriter, qos_to_dict
 
 __all__ = [
     "BagError", "BagReader", "BagWarning", "BagWriter", "FileInfo", "RawMessage",

@@ -9,8 +9,6 @@ the problem and the fix.
 
 from __future__ import annotations
 
-import importlib
-import struct
 import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -20,6 +18,7 @@ from typing import Any, NamedTuple
 from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
 
+from .cdr import deserialize
 from .errors import BagError, BagWarning, recover_hint
 from .writer import ACCEPTED_KEY, PROGRESS_SUFFIX, STATE_KEY
 
@@ -86,30 +85,6 @@ class _ScanState:
     footer: bool = False
     stop: str = ""                # why the scan stopped before a footer
     header: Header | None = None
-
-
-def message_class(type_name: str) -> Any:
-    """The Python class of ``pkg/msg/Type`` (what rosidl_runtime_py's get_message returns)."""
-    from .schema import split_type_name
-
-    pkg, kind, name = split_type_name(type_name)
-    try:
-        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-    except (ImportError, AttributeError):
-        raise BagError(None, f"message type {type_name} is not installed",
-                       f"install/source the {pkg} interface package") from None
-
-
-def deserialize(type_name: str, data: bytes) -> Any:
-    """A ROS message object from its CDR bytes (rclpy.serialization)."""
-    from rclpy.serialization import deserialize_message
-
-    cls = message_class(type_name)
-    try:
-        return deserialize_message(data, cls)
-    except Exception as exc:  # noqa: BLE001 - rclpy raises bare RuntimeErrors/TypeErrors
-        raise BagError(None, f"cannot deserialize a {type_name} message ({exc})",
-                       "the bag was recorded with a different definition of this type") from None
 
 
 def _probe(path: Path) -> str:
@@ -493,63 +468,3 @@ class BagReader:
             yield topic, t, deserialize(typ, data)
 
     deserialize = staticmethod(deserialize)
-
-
-# ------------------------------------------------------------------------- SignalBlock peek
-
-
-class SignalBlockInfo(NamedTuple):
-    """The fixed fields of a serialized ``nbvs_msgs/SignalBlock`` (data not copied)."""
-
-    run_id: str
-    signal: str
-    unit: str
-    surface: str
-    first_sample_index: int
-    record_start_index: int
-    record_length: int
-    sample_rate_hz: float
-    block_index: int
-    last: bool
-    n_samples: int
-
-
-def signal_block_info(data: bytes) -> SignalBlockInfo:
-    """Parse a SignalBlock's fields from little-endian CDR without deserializing ``data``."""
-    if len(data) < 4 or data[1] != 0x01:
-        msg = deserialize("nbvs_msgs/msg/SignalBlock", data)
-        return SignalBlockInfo(msg.run_id, msg.signal, msg.unit, msg.surface,
-                               msg.first_sample_index, msg.record_start_index,
-                               msg.record_length, msg.sample_rate_hz, msg.block_index,
-                               msg.last, len(msg.data))
-    buf = memoryview(data)[4:]
-    pos = 8  # header.stamp (int32 sec, uint32 nanosec)
-
-    def align(n: int) -> None:
-        nonlocal pos
-        pos += (-pos) % n
-
-    def string() -> str:
-        nonlocal pos
-        align(4)
-        (n,) = struct.unpack_from("<I", buf, pos)
-        s = bytes(buf[pos + 4: pos + 4 + max(n - 1, 0)]).decode("utf-8", "replace")
-        pos += 4 + n
-        return s
-
-    try:
-        string()  # header.frame_id
-        run_id, signal, unit, surface = string(), string(), string(), string()
-        align(8)
-        first, rstart, rlen, rate = struct.unpack_from("<QQQd", buf, pos)
-        pos += 32
-        (block,) = struct.unpack_from("<I", buf, pos)
-        last = bool(buf[pos + 4])
-        pos += 5
-        align(4)
-        (n,) = struct.unpack_from("<I", buf, pos)
-    except (struct.error, IndexError):
-        raise BagError(None, "truncated SignalBlock message",
-                       "the bag is damaged; run `nbvs bag recover`") from None
-    return SignalBlockInfo(run_id, signal, unit, surface, first, rstart, rlen, rate, block,
-                           last, n)

@@ -19,8 +19,9 @@ import numpy as np
 from ..core.rig import Calibration, Tip
 from ..nodes.blocks import RunAssembler, StreamError, Topics
 from ..session_data import IterationData, RunData, SessionData
+from .cdr import deserialize
 from .errors import BagError
-from .reader import BagReader, deserialize
+from .reader import BagReader
 
 SIGNAL_TOPICS = (Topics.COMMAND, Topics.DEFLECTION, Topics.FORCE)
 

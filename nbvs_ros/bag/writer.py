@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import threading
 import time
 from collections.abc import Iterable, Mapping
@@ -187,67 +186,6 @@ def _dump(value: Any, indent: int) -> list[str]:
     else:
         out.append(f"{pad}{_scalar(value)}\n")
     return out
-
-
-# --------------------------------------------------------------------------- serialization
-
-_PRIM_SIZE = {"boolean": 1, "octet": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2,
-              "uint16": 2, "int32": 4, "uint32": 4, "float": 4, "int64": 8, "uint64": 8,
-              "double": 8}
-_FIXED_ARRAY = re.compile(r"^(.*)\[(\d+)\]$")
-
-
-def _cdr_field(typ: str, val: Any, pos: int) -> int:
-    if typ.startswith("sequence<"):
-        inner = typ[len("sequence<"):-1].split(",")[0].strip()
-        pos += (-pos) % 4 + 4
-        return _cdr_array(inner, val, pos) if len(val) else pos
-    m = _FIXED_ARRAY.match(typ)
-    if m:
-        return _cdr_array(m.group(1), val, pos)
-    if typ.startswith("string"):
-        return pos + (-pos) % 4 + 4 + len(val.encode("utf-8")) + 1
-    size = _PRIM_SIZE.get(typ)
-    if size is not None:
-        return pos + (-pos) % size + size
-    if "/" in typ:
-        return _cdr_message(val, pos)
-    raise ValueError(typ)
-
-
-def _cdr_array(inner: str, val: Any, pos: int) -> int:
-    size = _PRIM_SIZE.get(inner)
-    if size is not None:
-        return pos + (-pos) % size + size * len(val)
-    for item in val:
-        pos = _cdr_field(inner, item, pos)
-    return pos
-
-
-def _cdr_message(msg: Any, pos: int) -> int:
-    for name, typ in msg.get_fields_and_field_types().items():
-        pos = _cdr_field(typ, getattr(msg, name), pos)
-    return pos
-
-
-def serialize(msg: Any) -> bytes:
-    """CDR bytes of a ROS message, exactly as long as on the wire.
-
-    ``rclpy.serialization.serialize_message`` returns rmw's *estimated* size, which for empty
-    sequences of 8-byte types is longer than the data (e.g. an empty ``float64[]``); rosbags
-    then refuses the message ("CDR message size mismatch").  This trims such buffers to the
-    CDR length (rounded up to 4 bytes, as DDS delivers them); messages delivered by a ``raw``
-    subscription are already exact.
-    """
-    from rclpy.serialization import serialize_message
-
-    raw = serialize_message(msg)
-    try:
-        body = _cdr_message(msg, 0)
-    except (ValueError, AttributeError, TypeError):
-        return raw
-    size = 4 + body + (-body) % 4
-    return raw[:size] if 4 < size < len(raw) else raw
 
 
 # --------------------------------------------------------------------------- writer

@@ -15,8 +15,9 @@ import warnings
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 
+from ..bag.cdr import deserialize, signal_block_info
 from ..bag.errors import BagError, BagWarning, recover_hint
-from ..bag.reader import BagReader, deserialize, signal_block_info
+from ..bag.reader import BagReader
 
 EXIT_INPUT_ERROR = 2
 SIGNAL_BLOCK = "nbvs_msgs/msg/SignalBlock"
