@@ -6,10 +6,11 @@ packages whose ``.msg``/``.json`` files give the schemas and type hashes.
 
 from .cdr import SignalBlockInfo, deserialize, serialize, signal_block_info
 from .errors import BagError, BagWarning
+from .metadata import qos_to_dict
 from .reader import BagReader, FileInfo, RawMessage, TopicInfo
 from .recover import RecoveryReport, recover
 from .schema import message_definition, type_hash
-from .writer import BagWriter, qos_to_dict
+from .writer import BagWriter
 
 __all__ = [
     "BagError", "BagReader", "BagWarning", "BagWriter", "FileInfo", "RawMessage",

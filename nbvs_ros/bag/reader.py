@@ -20,7 +20,8 @@ from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
 
 from .cdr import deserialize
 from .errors import BagError, BagWarning, recover_hint
-from .writer import ACCEPTED_KEY, PROGRESS_SUFFIX, STATE_KEY
+from .metadata import ACCEPTED_KEY, STATE_KEY, bag_info_of, load_yaml, parse_qos_text
+from .writer import PROGRESS_SUFFIX
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 #: Largest single record the scanner believes (a damaged length field must not exhaust memory).
@@ -165,23 +166,6 @@ def _scan(path: Path, st: _ScanState, topics: set[str] | None,
                         yield chan, rec
 
 
-def _load_yaml(text: str) -> Any:
-    import yaml
-
-    return yaml.safe_load(text)
-
-
-def parse_qos_text(text: str) -> list[dict[str, Any]]:
-    """The ``offered_qos_profiles`` channel metadata (a YAML list) as a list of dicts."""
-    if not text or not text.strip():
-        return []
-    try:
-        value = _load_yaml(text)
-    except Exception:  # noqa: BLE001 - foreign writers; QoS is informative only
-        return []
-    return value if isinstance(value, list) else []
-
-
 class BagReader:
     """A rosbag2 bag directory (or a single ``.mcap`` file) opened for reading."""
 
@@ -257,12 +241,12 @@ class BagReader:
 
     def _read_metadata(self, meta: Path) -> dict[str, Any] | None:
         try:
-            doc = _load_yaml(meta.read_text(encoding="utf-8"))
+            doc = load_yaml(meta.read_text(encoding="utf-8"))
         except Exception as exc:  # noqa: BLE001 - YAML errors of all kinds
             self._warning(f"{meta}: not valid YAML ({type(exc).__name__}); ignoring it")
             return None
-        info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
-        if not isinstance(info, dict):
+        info = bag_info_of(doc)
+        if info is None:
             self._warning(f"{meta}: no rosbag2_bagfile_information; ignoring it")
             return None
         return info

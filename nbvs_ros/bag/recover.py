@@ -16,9 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import BagError, BagWarning
+from .metadata import PROGRESS_KEYS, STATE_KEY, bag_info, topic_entry, write_metadata
 from .reader import BagReader, TopicInfo
 from .schema import message_definition, type_hash
-from .writer import PROGRESS_KEYS, PROGRESS_SUFFIX, BagWriter
+from .writer import PROGRESS_SUFFIX, BagWriter
 
 RECOVERED_KEY = "nbvs.recovered_from"
 
@@ -168,38 +169,17 @@ def recover(bag_dir: str | Path) -> RecoveryReport:
 
 def _rewrite_metadata_only(reader: BagReader, custom: dict[str, str]) -> None:
     """metadata.yaml for a complete MCAP file (from its summary)."""
-    from .writer import METADATA_VERSION, ROS_DISTRO, STATE_KEY, dump_yaml
-
     fi = reader.files[0]
-    start, duration = fi.start_ns, max(0, fi.end_ns - fi.start_ns)
-    name = fi.path.name
     custom = dict(custom)
     custom[STATE_KEY] = "complete"
-    info = {
-        "version": METADATA_VERSION,
-        "storage_identifier": "mcap",
-        "duration": {"nanoseconds": duration},
-        "starting_time": {"nanoseconds_since_epoch": start},
-        "message_count": fi.message_count,
-        "topics_with_message_count": [
-            {"topic_metadata": {"name": t.name, "type": t.type,
-                                "serialization_format": t.serialization_format,
-                                "offered_qos_profiles": t.offered_qos_profiles,
-                                "type_description_hash": t.type_hash},
-             "message_count": t.count}
-            for t in reader.topics.values() if t.in_file
-        ],
-        "compression_format": "",
-        "compression_mode": "",
-        "relative_file_paths": [name],
-        "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
-                   "duration": {"nanoseconds": duration}, "message_count": fi.message_count}],
-        "custom_data": custom,
-        "ros_distro": ROS_DISTRO,
-    }
+    info = bag_info(
+        file_name=fi.path.name, start_ns=fi.start_ns, duration_ns=max(0, fi.end_ns - fi.start_ns),
+        message_count=fi.message_count,
+        topics=[topic_entry(t.name, t.type, t.offered_qos_profiles, t.type_hash, t.count,
+                            t.serialization_format)
+                for t in reader.topics.values() if t.in_file],
+        custom=custom)
     meta = reader.bag_dir / "metadata.yaml"
     if meta.exists():
         meta.rename(_free_name(meta))
-    tmp = meta.with_name(".metadata.yaml.tmp")
-    tmp.write_text(dump_yaml({"rosbag2_bagfile_information": info}), encoding="utf-8")
-    tmp.replace(meta)
+    write_metadata(meta, info)

@@ -30,20 +30,24 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from .errors import BagError
+from .metadata import (
+    ACCEPTED_KEY,
+    PROGRESS_KEYS,
+    STATE_KEY,
+    UPDATED_KEY,
+    bag_info,
+    dump_yaml,
+    qos_text,
+    qos_to_dict,
+    topic_entry,
+    write_metadata,
+)
 from .schema import full_type_name, message_definition, type_hash
 
-ROS_DISTRO = "jazzy"
-METADATA_VERSION = 9
-STATE_KEY = "nbvs.state"
-ACCEPTED_KEY = "nbvs.accepted_counts"
-UPDATED_KEY = "nbvs.updated_ns"
-#: custom_data keys the writer maintains itself (not session information).
-PROGRESS_KEYS = (STATE_KEY, ACCEPTED_KEY, UPDATED_KEY)
 DEFAULT_CHUNK_SIZE = 2 * 1024 * 1024
 PROGRESS_SUFFIX = ".progress"
 _COMPRESSION = {None: CompressionType.NONE, "": CompressionType.NONE, "none": CompressionType.NONE,
                 "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
-_INFINITE_NS = 2**63 - 1
 
 
 def _mcap_library() -> str:
@@ -85,107 +89,6 @@ class _FdSink:
         if self.fd >= 0:
             os.close(self.fd)
             self.fd = -1
-
-
-# --------------------------------------------------------------------------- QoS and YAML
-
-
-def _duration(value: Any) -> dict[str, int]:
-    if isinstance(value, Mapping):
-        return {"sec": int(value["sec"]), "nsec": int(value["nsec"])}
-    ns = int(getattr(value, "nanoseconds", value))
-    ns = min(max(ns, 0), _INFINITE_NS)
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
-def _policy(value: Any) -> str:
-    if isinstance(value, str):
-        return value.lower()
-    return str(getattr(value, "name", value)).lower()
-
-
-def qos_to_dict(qos: Any) -> dict[str, Any]:
-    """A rclpy ``QoSProfile`` (or an already rosbag2-style dict) as a rosbag2 v9 QoS dict."""
-    if isinstance(qos, Mapping):
-        get = qos.__getitem__
-    else:
-        def get(key: str) -> Any:
-            return getattr(qos, key)
-    return {
-        "history": _policy(get("history")),
-        "depth": int(get("depth")),
-        "reliability": _policy(get("reliability")),
-        "durability": _policy(get("durability")),
-        "deadline": _duration(get("deadline")),
-        "lifespan": _duration(get("lifespan")),
-        "liveliness": _policy(get("liveliness")),
-        "liveliness_lease_duration": _duration(get("liveliness_lease_duration")),
-        "avoid_ros_namespace_conventions": bool(get("avoid_ros_namespace_conventions")),
-    }
-
-
-_PLAIN = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_./-")
-_YAML_WORDS = {"true", "false", "yes", "no", "on", "off", "null", "~", "y", "n"}
-
-
-def _scalar(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if value is None:
-        return "~"
-    s = str(value)
-    if (s and set(s) <= _PLAIN and s.lower() not in _YAML_WORDS and s[0] not in "-."
-            and not _looks_numeric(s)):
-        return s
-    return json.dumps(s)  # a JSON string is a valid YAML double-quoted scalar
-
-
-def _looks_numeric(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return s.lower().startswith(("0x", "0o"))
-    return True
-
-
-def dump_yaml(value: Any, indent: int = 0) -> str:
-    """Block-style YAML like yaml-cpp writes (what ``ros2 bag record`` produces)."""
-    return "".join(_dump(value, indent)) or "{}\n"
-
-
-def _dump(value: Any, indent: int) -> list[str]:
-    pad = " " * indent
-    out: list[str] = []
-    if isinstance(value, Mapping):
-        for key, item in value.items():
-            if isinstance(item, Mapping) and item:
-                out.append(f"{pad}{_scalar(key)}:\n")
-                out.extend(_dump(item, indent + 2))
-            elif isinstance(item, list) and item:
-                out.append(f"{pad}{_scalar(key)}:\n")
-                out.extend(_dump(item, indent + 2))
-            else:
-                empty = "{}" if isinstance(item, Mapping) else "[]" if isinstance(item, list) \
-                    else _scalar(item)
-                out.append(f"{pad}{_scalar(key)}: {empty}\n")
-    elif isinstance(value, list):
-        for item in value:
-            if isinstance(item, (Mapping, list)) and item:
-                lines = _dump(item, indent + 2)
-                first = lines[0]
-                lines[0] = f"{pad}- {first[indent + 2:]}"
-                out.extend(lines)
-            else:
-                empty = "{}" if isinstance(item, Mapping) else "[]" if isinstance(item, list) \
-                    else _scalar(item)
-                out.append(f"{pad}- {empty}\n")
-    else:
-        out.append(f"{pad}{_scalar(value)}\n")
-    return out
 
 
 # --------------------------------------------------------------------------- writer
@@ -283,7 +186,7 @@ class BagWriter:
                 self._schemas[full] = self._writer.register_schema(
                     name=full, encoding="ros2msg", data=text.encode("utf-8"))
             chan_meta = dict(metadata) if metadata is not None else {
-                "offered_qos_profiles": dump_yaml(qos).rstrip("\n") if qos else "[]",
+                "offered_qos_profiles": qos_text(qos),
                 "topic_type_hash": thash,
             }
             cid = self._writer.register_channel(topic=name, message_encoding="cdr",
@@ -428,34 +331,12 @@ class BagWriter:
         custom[ACCEPTED_KEY] = json.dumps({t.name: t.accepted for t in topics},
                                           separators=(",", ":"))
         custom[UPDATED_KEY] = str(time.time_ns())
-        return {
-            "version": METADATA_VERSION,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": total,
-            "topics_with_message_count": [
-                {"topic_metadata": {"name": t.name, "type": t.type,
-                                    "serialization_format": "cdr",
-                                    "offered_qos_profiles": t.qos,
-                                    "type_description_hash": t.type_hash},
-                 "message_count": counts[t.name]}
-                for t in topics
-            ],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [self.file_name],
-            "files": [{"path": self.file_name,
-                       "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration},
-                       "message_count": total}],
-            "custom_data": custom,
-            "ros_distro": ROS_DISTRO,
-        }
+        return bag_info(
+            file_name=self.file_name, start_ns=start, duration_ns=duration, message_count=total,
+            topics=[topic_entry(t.name, t.type, t.qos, t.type_hash, counts[t.name])
+                    for t in topics],
+            custom=custom)
 
     def _write_metadata(self, final: bool) -> None:
-        text = dump_yaml({"rosbag2_bagfile_information": self._bag_info(final)})
-        tmp = self.metadata_path.with_name(".metadata.yaml.tmp")
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, self.metadata_path)
+        write_metadata(self.metadata_path, self._bag_info(final))
         self._last_progress = time.monotonic()
