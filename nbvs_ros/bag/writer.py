@@ -136,7 +136,10 @@ class BagWriter:
         except FileExistsError:
             raise BagError(self.file_path, "already exists",
                            "choose a new bag path (bags are never overwritten)") from None
-        self._writer = Writer(self._sink, chunk_size=int(chunk_size_bytes),
+        # mcap annotates the stream as IO[Any] but only calls write/tell/flush/close; _FdSink
+        # deliberately is no RawIOBase (mcap would wrap that in a user-space BufferedWriter).
+        self._writer = Writer(self._sink,  # type: ignore[arg-type]
+                              chunk_size=int(chunk_size_bytes),
                               compression=_COMPRESSION[compression])
         self._writer.start(profile="ros2", library=_mcap_library())
         self._lock = threading.RLock()
@@ -208,8 +211,10 @@ class BagWriter:
             now = time.monotonic()
             if self._unflushed == 0:
                 self._chunk_opened = now
+            # mcap annotates data as bytes but only copies it into its BytesIO (any buffer)
             self._writer.add_message(
-                channel_id=t.channel_id, log_time=log_time_ns, data=serialized,
+                channel_id=t.channel_id, log_time=log_time_ns,
+                data=serialized,  # type: ignore[arg-type]
                 publish_time=log_time_ns if publish_time_ns is None else int(publish_time_ns),
                 sequence=int(sequence) & 0xFFFFFFFF)
             t.accepted += 1
