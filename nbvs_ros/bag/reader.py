@@ -15,17 +15,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
+from mcap.records import Channel, Schema
 
 from .cdr import deserialize
 from .errors import BagError, BagWarning, recover_hint
+from .mcap_scan import ScanState, has_footer, probe, scan_records
 from .metadata import ACCEPTED_KEY, STATE_KEY, bag_info_of, load_yaml, parse_qos_text
 from .writer import PROGRESS_SUFFIX
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-#: Largest single record the scanner believes (a damaged length field must not exhaust memory).
-RECORD_LIMIT = 1 << 31
 
 
 class RawMessage(NamedTuple):
@@ -70,100 +66,6 @@ class FileInfo:
     end_ns: int = 0
     library: str = ""
     profile: str = ""
-
-
-@dataclass
-class _ScanState:
-    schemas: dict[int, Schema] = field(default_factory=dict)
-    channels: dict[int, Channel] = field(default_factory=dict)
-    counts: dict[int, int] = field(default_factory=dict)
-    metadata: list[Metadata] = field(default_factory=list)
-    chunks: int = 0
-    bad_chunks: int = 0
-    readable_bytes: int = 0
-    start_ns: int | None = None
-    end_ns: int = 0
-    footer: bool = False
-    stop: str = ""                # why the scan stopped before a footer
-    header: Header | None = None
-
-
-def _probe(path: Path) -> str:
-    """'' if the file starts like an MCAP file, else the problem."""
-    try:
-        size = path.stat().st_size
-        with path.open("rb") as f:
-            head = f.read(MAGIC_SIZE)
-    except OSError as exc:
-        return f"cannot be read ({exc.strerror or exc})"
-    if size == 0:
-        return "is empty (the recorder stopped before writing anything)"
-    if head != MCAP_MAGIC[: len(head)] or len(head) < MAGIC_SIZE:
-        return "is not an MCAP file (bad magic bytes)"
-    return ""
-
-
-def _has_footer(path: Path) -> bool:
-    size = path.stat().st_size
-    if size < 2 * MAGIC_SIZE + 29:
-        return False
-    with path.open("rb") as f:
-        f.seek(size - MAGIC_SIZE)
-        return f.read(MAGIC_SIZE) == MCAP_MAGIC
-
-
-def _scan(path: Path, st: _ScanState, topics: set[str] | None,
-          want_messages: bool) -> Iterator[tuple[Channel, Message]]:
-    """Stream the records of ``path``; stop quietly (``st.stop``) at the first damage."""
-    with path.open("rb") as f:
-        reader = StreamReader(f, emit_chunks=True, record_size_limit=RECORD_LIMIT)
-        records = reader.records
-        while True:
-            try:
-                record = next(records)
-            except StopIteration:
-                if not st.footer:
-                    st.stop = "ends without a footer"
-                return
-            except Exception as exc:  # noqa: BLE001 - any parse failure means damage here
-                name = type(exc).__name__
-                st.stop = ("ends inside a record (truncated)" if name == "EndOfFile"
-                           else f"is unreadable after byte {st.readable_bytes} ({name})")
-                return
-            st.readable_bytes = f.tell()
-            if isinstance(record, Header):
-                st.header = record
-                continue
-            if isinstance(record, Footer):
-                st.footer = True
-                continue
-            if isinstance(record, Metadata):
-                st.metadata.append(record)
-                continue
-            if isinstance(record, Chunk):
-                try:
-                    inner = breakup_chunk(record, validate_crc=True)
-                except Exception:  # noqa: BLE001 - CRC mismatch or a broken chunk body
-                    st.bad_chunks += 1
-                    continue
-                st.chunks += 1
-            else:
-                inner = [record]
-            for rec in inner:
-                if isinstance(rec, Schema):
-                    st.schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    st.channels[rec.id] = rec
-                elif isinstance(rec, Message):
-                    chan = st.channels.get(rec.channel_id)
-                    if chan is None:
-                        continue
-                    st.counts[rec.channel_id] = st.counts.get(rec.channel_id, 0) + 1
-                    if st.start_ns is None or rec.log_time < st.start_ns:
-                        st.start_ns = rec.log_time
-                    st.end_ns = max(st.end_ns, rec.log_time)
-                    if want_messages and (topics is None or chan.topic in topics):
-                        yield chan, rec
 
 
 class BagReader:
@@ -252,17 +154,17 @@ class BagReader:
         return info
 
     def _open_file(self, path: Path) -> FileInfo:
-        problem = _probe(path)
+        problem = probe(path)
         if problem:
             raise BagError(path, problem, "nothing was recorded in it; record again"
                            if "empty" in problem else "this is not a recorded bag file")
         size = path.stat().st_size
-        if _has_footer(path):
+        if has_footer(path):
             info = self._from_summary(path, size)
             if info is not None:
                 return info
-        st = _ScanState()
-        for _ in _scan(path, st, None, want_messages=False):
+        st = ScanState()
+        for _ in scan_records(path, st, None, want_messages=False):
             pass
         if st.header is None:
             raise BagError(path, "has no readable MCAP header", "this is not a recorded bag file")
@@ -428,8 +330,8 @@ class BagReader:
         """Every readable message in file order, with publish time and sequence."""
         wanted = self._check_topics(topics)
         for fi in self.files:
-            st = _ScanState()
-            for chan, msg in _scan(fi.path, st, wanted, want_messages=True):
+            st = ScanState()
+            for chan, msg in scan_records(fi.path, st, wanted, want_messages=True):
                 schema = st.schemas.get(chan.schema_id)
                 yield RawMessage(chan.topic, schema.name if schema else "", msg.log_time,
                                  msg.data, msg.publish_time, msg.sequence)
