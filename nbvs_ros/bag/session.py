@@ -20,8 +20,9 @@ from ..core.rig import Calibration, Tip
 from ..graph import Topics
 from ..session_data import IterationData, RunData, SessionData
 from ..stream import RunAssembler, StreamError
+from .cdr import deserialize
 from .errors import BagError
-from .reader import BagReader, deserialize
+from .reader import BagReader
 
 SIGNAL_TOPICS = (Topics.COMMAND, Topics.DEFLECTION, Topics.FORCE)
 
