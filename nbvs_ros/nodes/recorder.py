@@ -11,7 +11,6 @@ last chunk).  ``/nbvs/recorder/status`` (latched JSON) says which bag is open an
 
 from __future__ import annotations
 
-import importlib
 import json
 import re
 import threading
@@ -24,6 +23,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
 from ..bag import BagError, BagWriter, signal_block_info
+from ..bag.cdr import message_class
 from ..graph import BLOCK_TOPICS, EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
 from .params import Param, ParameterError, declare
 from .runner import run_node
@@ -41,12 +41,6 @@ PARAMS = (
 )
 QUIET_S = 0.3  # after 'end', every run complete and the topics silent this long: close
 STATUS = Topics.RECORDER_STATUS
-
-
-def message_class(type_name: str):
-    """``pkg/msg/Type`` -> the generated Python class."""
-    pkg, _, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
 class Recorder(Node):
@@ -111,7 +105,7 @@ class Recorder(Node):
             try:
                 self.subscribe(topic, types[0], qos)
                 self.get_logger().info(f"recording {topic} ({types[0]})")
-            except (ImportError, AttributeError, ValueError):
+            except (BagError, ValueError):
                 self.get_logger().warning(f"cannot record {topic}: type {types[0]} unknown")
 
     # -- hot path ---------------------------------------------------------------------------
