@@ -32,8 +32,10 @@ def node_executable(name: str) -> str:
         return str(exe)
     found = shutil.which(name)
     if found is None:
-        raise FileNotFoundError(f"node executable {name!r} not found next to {sys.executable} "
-                                "or on PATH; run scripts/bootstrap.py")
+        raise FileNotFoundError(
+            f"node executable {name!r} not found next to {sys.executable} "
+            "or on PATH; run scripts/bootstrap.py"
+        )
     return found
 
 
@@ -45,9 +47,15 @@ def node_argv(name: str, config_dir: Path) -> list[str]:
     return argv
 
 
-def start_graph(domain_id: int, *, sim: bool = True, config_dir: Path | None = None,
-                sink: Callable[[str], None] | None = None,
-                extra: tuple[str, ...] = (), cwd: Path | None = None) -> ProcessGroup:
+def start_graph(
+    domain_id: int,
+    *,
+    sim: bool = True,
+    config_dir: Path | None = None,
+    sink: Callable[[str], None] | None = None,
+    extra: tuple[str, ...] = (),
+    cwd: Path | None = None,
+) -> ProcessGroup:
     """Start the graph (with ``sim_plant`` when ``sim``) plus ``extra`` nodes.
 
     ``cwd``: working directory of the nodes (the recorder's relative ``bags/`` lives there).

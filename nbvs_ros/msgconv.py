@@ -68,7 +68,9 @@ def make_block(
     return msg
 
 
-def derived_block(msg: SignalBlock, signal: str, unit: str, data: NDArray[np.float64]) -> SignalBlock:
+def derived_block(
+    msg: SignalBlock, signal: str, unit: str, data: NDArray[np.float64]
+) -> SignalBlock:
     """A block of another signal with the same run, indices, window and stamp as ``msg``."""
     return make_block(
         msg.run_id,
@@ -84,7 +86,6 @@ def derived_block(msg: SignalBlock, signal: str, unit: str, data: NDArray[np.flo
         surface=msg.surface,
         stamp=msg.header.stamp,
     )
-
 
 
 # ------------------------------------------------------------------------------- waveforms

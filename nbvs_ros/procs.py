@@ -99,22 +99,37 @@ class ProcessGroup:
     then SIGKILL after ``grace_s``; it is idempotent and also runs from ``__exit__``.
     """
 
-    def __init__(self, env: dict[str, str] | None = None,
-                 sink: Callable[[str], None] | None = None, keep_lines: int = 2000) -> None:
+    def __init__(
+        self,
+        env: dict[str, str] | None = None,
+        sink: Callable[[str], None] | None = None,
+        keep_lines: int = 2000,
+    ) -> None:
         self.env = env
         self.children: list[Child] = []
         self._sink = sink
         self._keep = keep_lines
 
-    def start(self, name: str, argv: Sequence[str], env: dict[str, str] | None = None,
-              cwd: str | Path | None = None) -> Child:
+    def start(
+        self,
+        name: str,
+        argv: Sequence[str],
+        env: dict[str, str] | None = None,
+        cwd: str | Path | None = None,
+    ) -> Child:
         popen = subprocess.Popen(
-            list(argv), env=env or self.env, cwd=cwd, stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
+            list(argv),
+            env=env or self.env,
+            cwd=cwd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
         )
         child = Child(name, popen)
-        child.pump = threading.Thread(target=self._pump, args=(child,), daemon=True,
-                                      name=f"pump-{name}")
+        child.pump = threading.Thread(
+            target=self._pump, args=(child,), daemon=True, name=f"pump-{name}"
+        )
         child.pump.start()
         self.children.append(child)
         return child
@@ -137,8 +152,8 @@ class ProcessGroup:
     def stop(self, grace_s: float = 15.0) -> dict[str, int]:
         """Stop every child (SIGINT, SIGTERM, SIGKILL) and return their exit codes.
 
-    ``grace_s`` per step is generous: a driver stopping mid-run ramps its output down first.
-    """
+        ``grace_s`` per step is generous: a driver stopping mid-run ramps its output down first.
+        """
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             alive = [c for c in self.children if c.returncode is None]
             if not alive:
@@ -191,6 +206,7 @@ def die_with_parent() -> None:
 
 def interrupt_on_termination() -> None:
     """Turn SIGTERM and SIGHUP into KeyboardInterrupt, so ``finally`` blocks stop the graph."""
+
     def handler(signum, _frame):
         raise KeyboardInterrupt(f"signal {signum}")
 

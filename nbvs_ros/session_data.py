@@ -22,11 +22,11 @@ class RunData:
     """One played waveform and what was measured (record part)."""
 
     run_id: str
-    surface: str                       # "soft" or "hard"
+    surface: str  # "soft" or "hard"
     sample_rate_Hz: float
-    drive_V: NDArray[np.float64]       # piezo input u(t)
+    drive_V: NDArray[np.float64]  # piezo input u(t)
     deflection_m: NDArray[np.float64]  # cantilever deflection d(t) = C_t V
-    force_N: NDArray[np.float64]       # F = K_t C_t V (Eq. 6)
+    force_N: NDArray[np.float64]  # F = K_t C_t V (Eq. 6)
 
     @property
     def time_s(self) -> NDArray[np.float64]:
@@ -52,11 +52,11 @@ class SessionData:
     cutoff_Hz: float
     desired_force_N: NDArray[np.float64]
     iterations: list[IterationData]
-    soft_run: RunData                  # the learned input on the soft sample
-    hard_run: RunData                  # the same input replayed on the hard reference
+    soft_run: RunData  # the learned input on the soft sample
+    hard_run: RunData  # the same input replayed on the hard reference
     calibration: Calibration
     tip: Tip
-    analysis: object | None = None     # nbvs_ros.core.analysis.AnalysisResult
+    analysis: object | None = None  # nbvs_ros.core.analysis.AnalysisResult
     rig_parameters: dict = field(default_factory=dict)
     software_versions: dict = field(default_factory=dict)
     bag_path: str = ""
@@ -81,8 +81,9 @@ def from_simulated(m, session_id: str = "simulated") -> SessionData:
     ct, kt = cal.sensitivity_m_per_V, cal.spring_constant_N_per_m
 
     def run(run_id: str, surface: str, u, v) -> RunData:
-        return RunData(run_id, surface, fs, np.asarray(u), ct * np.asarray(v),
-                       kt * ct * np.asarray(v))
+        return RunData(
+            run_id, surface, fs, np.asarray(u), ct * np.asarray(v), kt * ct * np.asarray(v)
+        )
 
     iters = []
     for rep in m.learn.history:
@@ -90,22 +91,42 @@ def from_simulated(m, session_id: str = "simulated") -> SessionData:
         if rep.iteration in m.runs:
             u, v = m.runs[rep.iteration]
             rd = run(f"{session_id}-it{rep.iteration:02d}-soft", "soft", u, v)
-        iters.append(IterationData(rep.iteration, rep.e2_percent, rep.einf_percent,
-                                   rep.e2_ac_percent, rep.einf_ac_percent, rd))
+        iters.append(
+            IterationData(
+                rep.iteration,
+                rep.e2_percent,
+                rep.einf_percent,
+                rep.e2_ac_percent,
+                rep.einf_ac_percent,
+                rd,
+            )
+        )
     u = m.learn.learned_input_V
     return SessionData(
-        session_id=session_id, sample_rate_Hz=fs, cutoff_Hz=_SAMPLING.cutoff_Hz,
+        session_id=session_id,
+        sample_rate_Hz=fs,
+        cutoff_Hz=_SAMPLING.cutoff_Hz,
         desired_force_N=np.asarray(m.desired_force_N),
         iterations=iters,
         soft_run=run(f"{session_id}-soft", "soft", u, m.soft_photodiode_V),
         hard_run=run(f"{session_id}-hard", "hard", u, m.hard_photodiode_V),
-        calibration=cal, tip=tip, analysis=m.analysis,
+        calibration=cal,
+        tip=tip,
+        analysis=m.analysis,
     )
 
 
-def from_record(name: str, force_N, indentation_m, sample_rate_Hz: float, tip: Tip,
-                calibration: Calibration | None = None, cutoff_Hz: float = _SAMPLING.cutoff_Hz,
-                defl_soft_m=None, defl_hard_m=None) -> SessionData:
+def from_record(
+    name: str,
+    force_N,
+    indentation_m,
+    sample_rate_Hz: float,
+    tip: Tip,
+    calibration: Calibration | None = None,
+    cutoff_Hz: float = _SAMPLING.cutoff_Hz,
+    defl_soft_m=None,
+    defl_hard_m=None,
+) -> SessionData:
     """SessionData of a bare record (CSV input): force and indentation, optionally deflections.
 
     Without deflections the soft deflection is taken as 0 and the hard one as the
@@ -117,8 +138,14 @@ def from_record(name: str, force_N, indentation_m, sample_rate_Hz: float, tip: T
     dh = h.copy() if defl_hard_m is None else np.asarray(defl_hard_m, dtype=float)
     empty = np.zeros(0)
     return SessionData(
-        session_id=name, sample_rate_Hz=sample_rate_Hz, cutoff_Hz=cutoff_Hz,
-        desired_force_N=f, iterations=[],
+        session_id=name,
+        sample_rate_Hz=sample_rate_Hz,
+        cutoff_Hz=cutoff_Hz,
+        desired_force_N=f,
+        iterations=[],
         soft_run=RunData(f"{name}-soft", "soft", sample_rate_Hz, empty, ds, f),
         hard_run=RunData(f"{name}-hard", "hard", sample_rate_Hz, empty, dh, empty),
-        calibration=calibration or Calibration(), tip=tip, has_runs=False)
+        calibration=calibration or Calibration(),
+        tip=tip,
+        has_runs=False,
+    )

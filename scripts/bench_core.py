@@ -41,11 +41,17 @@ def main() -> None:
     print(f"numba warm-up (compile or cache load): {time.perf_counter() - t0:.2f} s")
     sim = PlantSimulator(cfg, "soft")
     t_sim = median_time(lambda: (sim.reset(), sim.process(u)), args.repeat)
-    print(f"simulator, soft, M = {cfg.oversampling}: {t_sim * 1e3:.0f} ms per 6 s record = "
-          f"{n / t_sim / 1e6:.2f} MS/s = {6.0 / t_sim:.1f}x real time")
+    print(
+        f"simulator, soft, M = {cfg.oversampling}: {t_sim * 1e3:.0f} ms per 6 s record = "
+        f"{n / t_sim / 1e6:.2f} MS/s = {6.0 / t_sim:.1f}x real time"
+    )
 
-    learner = MIICLearner(zd, MIICConfig(max_iterations=1000, target_e2_percent=0.0),
-                          static_gain=2e-10, contact_offset_V=5.0)
+    learner = MIICLearner(
+        zd,
+        MIICConfig(max_iterations=1000, target_e2_percent=0.0),
+        static_gain=2e-10,
+        contact_offset_V=5.0,
+    )
     soft = simulate_run(cfg, "soft", u)
     z = cfg.calibration.spring_constant_N_per_m * cfg.calibration.sensitivity_m_per_V
     z = z * soft.photodiode_V
@@ -53,11 +59,14 @@ def main() -> None:
     print(f"MIIC update ({n} samples): {t_miic * 1e3:.0f} ms")
 
     hard = simulate_run(cfg, "hard", u, run_index=1).photodiode_V
-    t_fit = median_time(lambda: analyze_deflections(soft.photodiode_V, hard, fs, order=4),
-                        args.repeat)
+    t_fit = median_time(
+        lambda: analyze_deflections(soft.photodiode_V, hard, fs, order=4), args.repeat
+    )
     t_auto = median_time(lambda: analyze_deflections(soft.photodiode_V, hard, fs), 1)
-    print(f"analysis, order 4 (spectrum + joint + paper fit): {t_fit * 1e3:.0f} ms; "
-          f"with order selection (BIC, n = 1..6): {t_auto * 1e3:.0f} ms")
+    print(
+        f"analysis, order 4 (spectrum + joint + paper fit): {t_fit * 1e3:.0f} ms; "
+        f"with order selection (BIC, n = 1..6): {t_auto * 1e3:.0f} ms"
+    )
 
 
 if __name__ == "__main__":

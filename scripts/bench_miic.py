@@ -43,8 +43,10 @@ def main() -> None:
     args = parser.parse_args()
     s = Sampling()
     n = s.n_samples
-    print(f"record: {s.duration_s:g} s at {s.sample_rate_Hz:g} Hz = {n} samples, "
-          f"cutoff {s.cutoff_Hz:g} Hz")
+    print(
+        f"record: {s.duration_s:g} s at {s.sample_rate_Hz:g} Hz = {n} samples, "
+        f"cutoff {s.cutoff_Hz:g} Hz"
+    )
 
     for name, gen in (
         ("band_limited_white_noise", band_limited_white_noise),
@@ -61,15 +63,18 @@ def main() -> None:
     G = gain / (1.0 + 1j * f / 1.27e3)
     learner = MIICLearner(
         z_d,
-        MIICConfig(target_e2_percent=0.0, min_relative_improvement=0.0,
-                   max_iterations=10**9, raise_on_divergence=False),
+        MIICConfig(
+            target_e2_percent=0.0,
+            min_relative_improvement=0.0,
+            max_iterations=10**9,
+            raise_on_divergence=False,
+        ),
         static_gain=gain,
     )
     u = learner.initial_input()
     z = np.fft.irfft(G * np.fft.rfft(u), n) + 3e-12 * rng.standard_normal(n)
     t = _median_s(lambda: learner.update(u, z), args.repeats)
-    print(f"{'MIICLearner.update':28s} median {t * 1e3:8.2f} ms "
-          f"({n / t / 1e6:.1f} M samples/s)")
+    print(f"{'MIICLearner.update':28s} median {t * 1e3:8.2f} ms ({n / t / 1e6:.1f} M samples/s)")
 
 
 if __name__ == "__main__":

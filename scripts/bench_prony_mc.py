@@ -34,8 +34,16 @@ NAMES = ["J0", "J1", "J2", "J3", "J4", "tau1", "tau2", "tau3", "tau4"]
 
 def synth(series, fs, duration_s, cutoff_Hz, preload_N, rms_N, tip, seed):
     """Exact periodic force (N) and indentation (m), independent of the estimator."""
-    return synthetic_record(series, fs=fs, duration_s=duration_s, cutoff_Hz=cutoff_Hz,
-                            preload_N=preload_N, rms_N=rms_N, tip=tip, seed=seed)
+    return synthetic_record(
+        series,
+        fs=fs,
+        duration_s=duration_s,
+        cutoff_Hz=cutoff_Hz,
+        preload_N=preload_N,
+        rms_N=rms_N,
+        tip=tip,
+        seed=seed,
+    )
 
 
 def crb(spectrum, series, var) -> np.ndarray:
@@ -100,26 +108,38 @@ def main() -> None:
     scatter = est.std(axis=0, ddof=1)
     scatter_p = est_paper.std(axis=0, ddof=1)
     bias = est.mean(axis=0) - truth
-    print(f"{args.runs} runs, noise {args.noise_V * 1e3:g} mV per run, {args.duration:g} s "
-          f"record, {len(sp)} spectrum points, spikes flagged in total: {n_spikes}")
+    print(
+        f"{args.runs} runs, noise {args.noise_V * 1e3:g} mV per run, {args.duration:g} s "
+        f"record, {len(sp)} spectrum points, spikes flagged in total: {n_spikes}"
+    )
     ratio = var_mean / var_emp
-    print(f"per-point variance: estimated / empirical, median {np.median(ratio):.3f} "
-          f"(10-90 %: {np.percentile(ratio, 10):.2f}-{np.percentile(ratio, 90):.2f})")
-    print(f"{'param':<6}{'truth':>11}{'bias %':>9}{'scatter %':>11}{'CRB %':>9}"
-          f"{'scat/CRB':>10}{'sd/scat':>9}{'paper scat %':>14}{'paper/joint':>12}")
+    print(
+        f"per-point variance: estimated / empirical, median {np.median(ratio):.3f} "
+        f"(10-90 %: {np.percentile(ratio, 10):.2f}-{np.percentile(ratio, 90):.2f})"
+    )
+    print(
+        f"{'param':<6}{'truth':>11}{'bias %':>9}{'scatter %':>11}{'CRB %':>9}"
+        f"{'scat/CRB':>10}{'sd/scat':>9}{'paper scat %':>14}{'paper/joint':>12}"
+    )
     for i, name in enumerate(NAMES):
         rel = 100.0 / abs(truth[i])
-        print(f"{name:<6}{truth[i]:>11.3e}{bias[i] * rel:>9.4f}{scatter[i] * rel:>11.4f}"
-              f"{bound[i] * rel:>9.4f}{scatter[i] / bound[i]:>10.2f}"
-              f"{sd[:, i].mean() / scatter[i]:>9.2f}{scatter_p[i] * rel:>14.4f}"
-              f"{scatter_p[i] / scatter[i]:>12.2f}")
+        print(
+            f"{name:<6}{truth[i]:>11.3e}{bias[i] * rel:>9.4f}{scatter[i] * rel:>11.4f}"
+            f"{bound[i] * rel:>9.4f}{scatter[i] / bound[i]:>10.2f}"
+            f"{sd[:, i].mean() / scatter[i]:>9.2f}{scatter_p[i] * rel:>14.4f}"
+            f"{scatter_p[i] / scatter[i]:>12.2f}"
+        )
     e0 = 1.0 / (est[:, 0] + est[:, 1:5].sum(axis=1))
     einf = 1.0 / est[:, 0]
-    print(f"instantaneous modulus: scatter {100 * e0.std() * truth_s.J_instantaneous_per_Pa:.4f} "
-          f"%, relaxed modulus: scatter {100 * einf.std() * truth_s.J0_per_Pa:.4f} %")
+    print(
+        f"instantaneous modulus: scatter {100 * e0.std() * truth_s.J_instantaneous_per_Pa:.4f} "
+        f"%, relaxed modulus: scatter {100 * einf.std() * truth_s.J0_per_Pa:.4f} %"
+    )
     n = args.runs
-    print(f"time per run: spectrum {1e3 * t_spec / n:.1f} ms, joint fit {1e3 * t_joint / n:.1f} "
-          f"ms, paper fit {1e3 * t_paper / n:.1f} ms")
+    print(
+        f"time per run: spectrum {1e3 * t_spec / n:.1f} ms, joint fit {1e3 * t_joint / n:.1f} "
+        f"ms, paper fit {1e3 * t_paper / n:.1f} ms"
+    )
 
 
 if __name__ == "__main__":

@@ -36,8 +36,9 @@ from nbvs_ros.procs import ProcessGroup, allocate_domain_id, ros_env
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rates", type=float, nargs="+", default=[2.0, 4.0, 8.0, 16.0],
-                    help="target rates in MS/s")
+    ap.add_argument(
+        "--rates", type=float, nargs="+", default=[2.0, 4.0, 8.0, 16.0], help="target rates in MS/s"
+    )
     ap.add_argument("--block", type=int, default=10_000, help="samples per block")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--verbose", action="store_true", help="print the recorder's log")
@@ -47,8 +48,9 @@ def main() -> None:
         group = ProcessGroup(env=ros_env(lease.domain_id))
         cfg = work / "recorder.yaml"
         cfg.write_text(f"recorder:\n  ros__parameters:\n    bag_root: {work / 'bags'}\n")
-        group.start("recorder", [node_argv("recorder", work)[0], "--ros-args",
-                                 "--params-file", str(cfg)])
+        group.start(
+            "recorder", [node_argv("recorder", work)[0], "--ros-args", "--params-file", str(cfg)]
+        )
         ctx = Context()
         rclpy.init(context=ctx, domain_id=lease.domain_id)
         node = Node("bench_publisher", context=ctx)
@@ -58,15 +60,22 @@ def main() -> None:
         pub = node.create_publisher(SignalBlock, Topics.FORCE, BLOCK_QOS.profile())
         ev = node.create_publisher(String, Topics.SESSION, EVENT_QOS.profile())
         status: dict = {}
-        node.create_subscription(String, "/nbvs/recorder/status",
-                                 lambda m: status.update(json.loads(m.data)), LATCHED_QOS.profile())
+        node.create_subscription(
+            String,
+            "/nbvs/recorder/status",
+            lambda m: status.update(json.loads(m.data)),
+            LATCHED_QOS.profile(),
+        )
         deadline = time.monotonic() + 30
-        while (pub.get_subscription_count() < 1 or ev.get_subscription_count() < 1) and \
-                time.monotonic() < deadline:
+        while (
+            pub.get_subscription_count() < 1 or ev.get_subscription_count() < 1
+        ) and time.monotonic() < deadline:
             time.sleep(0.05)
         x = np.random.default_rng(0).standard_normal(args.block)
-        print(f"block = {args.block} float64 samples ({args.block * 8 / 1e3:.0f} kB), "
-              f"{args.seconds:g} s per rate")
+        print(
+            f"block = {args.block} float64 samples ({args.block * 8 / 1e3:.0f} kB), "
+            f"{args.seconds:g} s per rate"
+        )
         print(f"{'target MS/s':>12}{'offered MS/s':>14}{'recorded MB/s':>15}{'lost blocks':>13}")
         try:
             for rate in args.rates:
@@ -84,9 +93,18 @@ def main() -> None:
                     now = time.monotonic()
                     if due > now:
                         time.sleep(due - now)
-                    pub.publish(make_block(sid, "force", "N", x, first_sample_index=i * args.block,
-                                           sample_rate_hz=rate * 1e6, block_index=i,
-                                           last=i == n_blocks - 1))
+                    pub.publish(
+                        make_block(
+                            sid,
+                            "force",
+                            "N",
+                            x,
+                            first_sample_index=i * args.block,
+                            sample_rate_hz=rate * 1e6,
+                            block_index=i,
+                            last=i == n_blocks - 1,
+                        )
+                    )
                 t_pub = time.monotonic() - t0
                 ev.publish(String(data=json.dumps({"event": "end", "session_id": sid})))
                 t_wait = time.monotonic() + 60

@@ -42,6 +42,8 @@ def set_paths(venv: Path, lock: Path) -> None:
     VPY = VENV / "bin" / "python"
     STAMPS = VENV / ".nbvs-stamps"
     BUILD = VENV / ".nbvs-build" / "nbvs_msgs"
+
+
 MSG_PKG = ROOT / "msg_schemas" / "nbvs_msgs"
 PY_TAG = (3, 11)
 # The wheels were built on a manylinux host; these paths are baked into their cmake exports.
@@ -57,11 +59,13 @@ def log(msg: str) -> None:
     print(f"bootstrap: {msg}", flush=True)
 
 
-def run(cmd: list[str], what: str, fix: str, cwd: Path | None = None,
-        env: dict[str, str] | None = None) -> str:
+def run(
+    cmd: list[str], what: str, fix: str, cwd: Path | None = None, env: dict[str, str] | None = None
+) -> str:
     """Run a command; on failure raise BootstrapError with its last output lines."""
-    proc = subprocess.run(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE,
-                          stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.run(
+        cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     if proc.returncode != 0:
         tail = "\n".join("    " + line for line in proc.stdout.strip().splitlines()[-15:])
         raise BootstrapError(f"{what} failed (exit {proc.returncode}).\n{tail}\n  fix: {fix}")
@@ -110,21 +114,31 @@ def check_host_tools() -> None:
     out = subprocess.run(["cmake", "--version"], stdout=subprocess.PIPE, text=True).stdout
     m = re.search(r"(\d+)\.(\d+)", out)
     if m and (int(m[1]), int(m[2])) < (3, 16):
-        raise BootstrapError(f"cmake {m[0]} is too old; nbvs_msgs needs >= 3.16.\n"
-                             "  fix: install a newer cmake (`pip install cmake` or apt).")
+        raise BootstrapError(
+            f"cmake {m[0]} is too old; nbvs_msgs needs >= 3.16.\n"
+            "  fix: install a newer cmake (`pip install cmake` or apt)."
+        )
 
 
 def ensure_venv() -> None:
     if VPY.exists():
-        ver = subprocess.run([str(VPY), "-c", "import sys; print(sys.version_info[:2])"],
-                             stdout=subprocess.PIPE, text=True).stdout.strip()
+        ver = subprocess.run(
+            [str(VPY), "-c", "import sys; print(sys.version_info[:2])"],
+            stdout=subprocess.PIPE,
+            text=True,
+        ).stdout.strip()
         if ver != str(PY_TAG):
-            raise BootstrapError(f".venv uses Python {ver}, the wheels need {PY_TAG}.\n"
-                                 "  fix: `rm -rf .venv` and rerun with python3.11.")
+            raise BootstrapError(
+                f".venv uses Python {ver}, the wheels need {PY_TAG}.\n"
+                "  fix: `rm -rf .venv` and rerun with python3.11."
+            )
         return
     log("creating .venv")
-    run([sys.executable, "-m", "venv", str(VENV)], "creating the virtual environment",
-        "install the venv module (`apt-get install python3-venv`) and rerun.")
+    run(
+        [sys.executable, "-m", "venv", str(VENV)],
+        "creating the virtual environment",
+        "install the venv module (`apt-get install python3-venv`) and rerun.",
+    )
 
 
 def pinned_versions() -> dict[str, str]:
@@ -148,9 +162,12 @@ def check_installed_versions() -> None:
     )
     import json
 
-    out = run([str(VPY), "-c", code], "listing installed packages",
-              "`rm -rf .venv` and rerun scripts/bootstrap.py.",
-              env={**os.environ, "_ROS_WHEELS_BOOTSTRAP_COMPLETE": "1"})
+    out = run(
+        [str(VPY), "-c", code],
+        "listing installed packages",
+        "`rm -rf .venv` and rerun scripts/bootstrap.py.",
+        env={**os.environ, "_ROS_WHEELS_BOOTSTRAP_COMPLETE": "1"},
+    )
     have = json.loads(out.strip().splitlines()[-1])
     bad = []
     for name, ver in pinned_versions().items():
@@ -160,7 +177,8 @@ def check_installed_versions() -> None:
             bad.append(f"{name} {have[name]} is installed, requirements.lock pins {ver}")
     if bad:
         raise BootstrapError(
-            "the environment does not match requirements.lock: " + "; ".join(bad[:5])
+            "the environment does not match requirements.lock: "
+            + "; ".join(bad[:5])
             + ("; ..." if len(bad) > 5 else "")
             + "\n  fix: rerun `scripts/bootstrap.py --force` (reinstalls the pins), "
             "or `rm -rf .venv` and rerun."
@@ -173,28 +191,36 @@ def ensure_wheels(force: bool) -> None:
         check_installed_versions()  # ~0.1 s: catches a hand-upgraded or removed package
         return
     log("installing pinned wheels from requirements.lock (first run: ~1 min)")
-    run([str(VPY), "-m", "pip", "install", "--disable-pip-version-check", "-q",
-         "-r", str(LOCK)],
+    run(
+        [str(VPY), "-m", "pip", "install", "--disable-pip-version-check", "-q", "-r", str(LOCK)],
         "downloading/installing the pinned wheels (pip install -r requirements.lock)",
         "check that PyPI is reachable (pip config, proxy), that the pinned versions exist "
-        "for Python 3.11 on this platform, then rerun scripts/bootstrap.py.")
+        "for Python 3.11 on this platform, then rerun scripts/bootstrap.py.",
+    )
     check_installed_versions()
     write_stamp("wheels", key)
 
 
 def repair_cmake_exports() -> int:
     """Point the wheels' exported cmake files at this venv's Python and numpy headers."""
-    code = ("import sysconfig, numpy; print(sysconfig.get_paths()['include']); "
-            "print(numpy.get_include())")
-    out = run([str(VPY), "-c", code], "locating the venv's Python and numpy include dirs",
-              "rerun `scripts/bootstrap.py --force` (numpy may be missing).",
-              env={**os.environ, "_ROS_WHEELS_BOOTSTRAP_COMPLETE": "1"})
+    code = (
+        "import sysconfig, numpy; print(sysconfig.get_paths()['include']); "
+        "print(numpy.get_include())"
+    )
+    out = run(
+        [str(VPY), "-c", code],
+        "locating the venv's Python and numpy include dirs",
+        "rerun `scripts/bootstrap.py --force` (numpy may be missing).",
+        env={**os.environ, "_ROS_WHEELS_BOOTSTRAP_COMPLETE": "1"},
+    )
     py_inc, np_inc = out.strip().splitlines()[-2:]
     for inc, what in ((py_inc, "Python.h"), (np_inc, "numpy/arrayobject.h")):
         if not (Path(inc) / what.split("/")[-1]).exists() and not (Path(inc) / what).exists():
-            raise BootstrapError(f"{what} not found under {inc}; the interface build needs it.\n"
-                                 "  fix: install the Python development headers "
-                                 "(`apt-get install python3.11-dev`) and rerun.")
+            raise BootstrapError(
+                f"{what} not found under {inc}; the interface build needs it.\n"
+                "  fix: install the Python development headers "
+                "(`apt-get install python3.11-dev`) and rerun."
+            )
     fixed = 0
     for f in (VENV / "share").rglob("*.cmake"):
         text = f.read_text(errors="surrogateescape")
@@ -214,18 +240,33 @@ def ensure_interfaces(force: bool) -> None:
     log(f"repaired {fixed} exported cmake files; building nbvs_msgs (~1-2 min)")
     BUILD.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "CMAKE_PREFIX_PATH": str(VENV)}
-    run(["cmake", str(MSG_PKG), f"-DCMAKE_INSTALL_PREFIX={VENV}",
-         f"-DPython3_EXECUTABLE={VPY}", "-DBUILD_TESTING=OFF", "-DCMAKE_BUILD_TYPE=Release"],
+    run(
+        [
+            "cmake",
+            str(MSG_PKG),
+            f"-DCMAKE_INSTALL_PREFIX={VENV}",
+            f"-DPython3_EXECUTABLE={VPY}",
+            "-DBUILD_TESTING=OFF",
+            "-DCMAKE_BUILD_TYPE=Release",
+        ],
         "configuring nbvs_msgs with cmake",
         "read the cmake output above; if a package is not found, rerun "
         "`scripts/bootstrap.py --force` to reinstall the interface build wheels.",
-        cwd=BUILD, env=env)
-    run(["make", f"-j{os.cpu_count() or 2}", "install"], "building nbvs_msgs (make install)",
+        cwd=BUILD,
+        env=env,
+    )
+    run(
+        ["make", f"-j{os.cpu_count() or 2}", "install"],
+        "building nbvs_msgs (make install)",
         "read the compiler output above; `rm -rf .venv/.nbvs-build` and rerun.",
-        cwd=BUILD, env=env)
-    run([str(VPY), "-c", "import nbvs_msgs.msg, nbvs_msgs.srv, nbvs_msgs.action"],
+        cwd=BUILD,
+        env=env,
+    )
+    run(
+        [str(VPY), "-c", "import nbvs_msgs.msg, nbvs_msgs.srv, nbvs_msgs.action"],
         "importing the freshly built nbvs_msgs",
-        "`rm -rf .venv/.nbvs-build` and rerun `scripts/bootstrap.py --force`.")
+        "`rm -rf .venv/.nbvs-build` and rerun `scripts/bootstrap.py --force`.",
+    )
     write_stamp("nbvs_msgs", key)
 
 
@@ -234,18 +275,33 @@ def ensure_project(force: bool) -> None:
     if not force and stamp_ok("nbvs_ros", key) and (VENV / "bin" / "nbvs").exists():
         return
     log("installing nbvs_ros (editable) and its executables into .venv/bin")
-    run([str(VPY), "-m", "pip", "install", "--disable-pip-version-check", "-q",
-         "--no-deps", "--no-build-isolation", "-e", str(ROOT)],
+    run(
+        [
+            str(VPY),
+            "-m",
+            "pip",
+            "install",
+            "--disable-pip-version-check",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "-e",
+            str(ROOT),
+        ],
         "installing nbvs_ros in editable mode",
-        "read the pip output above; rerun `scripts/bootstrap.py --force`.")
+        "read the pip output above; rerun `scripts/bootstrap.py --force`.",
+    )
     write_stamp("nbvs_ros", key)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--force", action="store_true", help="redo every step")
-    ap.add_argument("--check", action="store_true",
-                    help="only verify host tools and installed versions; change nothing")
+    ap.add_argument(
+        "--check",
+        action="store_true",
+        help="only verify host tools and installed versions; change nothing",
+    )
     ap.add_argument("--venv", type=Path, default=VENV, help="environment (default .venv)")
     ap.add_argument("--lock", type=Path, default=LOCK, help="pins (default requirements.lock)")
     args = ap.parse_args(argv)
@@ -253,13 +309,15 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     try:
         if not LOCK.is_file():
-            raise BootstrapError(f"{LOCK} does not exist.\n"
-                                 "  fix: run from a complete checkout, or pass --lock FILE.")
+            raise BootstrapError(
+                f"{LOCK} does not exist.\n  fix: run from a complete checkout, or pass --lock FILE."
+            )
         check_host_tools()
         if args.check:
             if not VPY.exists():
-                raise BootstrapError(f"no environment at {VENV}.\n"
-                                     "  fix: run scripts/bootstrap.py to create it.")
+                raise BootstrapError(
+                    f"no environment at {VENV}.\n  fix: run scripts/bootstrap.py to create it."
+                )
             check_installed_versions()
             return 0
         ensure_venv()

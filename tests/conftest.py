@@ -77,8 +77,13 @@ def demo_run(tmp_path_factory):
 
     work = tmp_path_factory.mktemp("demo")
     nbvs = str(Path(sys.executable).parent / "nbvs")
-    out = subprocess.run([nbvs, "demo", "--json", str(work / "session.json")], cwd=work,
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        [nbvs, "demo", "--json", str(work / "session.json")],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     result = json.loads((work / "session.json").read_text())
     return work, result, Path(result["bag"]), work / result["report"]

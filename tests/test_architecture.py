@@ -32,15 +32,34 @@ ALLOWED: dict[str, set[str]] = {
     "bag": {"core", "graph", "stream", "session_data"},
     "backends": {"core", "graph", "stream", "msgconv", "waiting"},
     "report": {"core", "session_data"},
-    "nodes": {"core", "graph", "stream", "msgconv", "waiting", "backends", "bag", "io",
-              "report", "session_data", "procs"},
+    "nodes": {
+        "core",
+        "graph",
+        "stream",
+        "msgconv",
+        "waiting",
+        "backends",
+        "bag",
+        "io",
+        "report",
+        "session_data",
+        "procs",
+    },
     "launch": {"graph", "procs"},
     "session": {"core", "graph", "stream", "msgconv", "waiting", "nodes"},
     "commands": {"*"},
     "cli": {"*"},
 }
-ROS_FREE = ("nbvs_ros.core", "nbvs_ros.bag", "nbvs_ros.io", "nbvs_ros.report", "nbvs_ros.graph",
-            "nbvs_ros.stream", "nbvs_ros.waiting", "nbvs_ros.session_data")
+ROS_FREE = (
+    "nbvs_ros.core",
+    "nbvs_ros.bag",
+    "nbvs_ros.io",
+    "nbvs_ros.report",
+    "nbvs_ros.graph",
+    "nbvs_ros.stream",
+    "nbvs_ros.waiting",
+    "nbvs_ros.session_data",
+)
 
 
 def _layer(module: str) -> str:
@@ -120,8 +139,9 @@ def test_ros_free_layers_do_not_load_rclpy(module):
         "print(json.dumps(sorted(k for k in sys.modules if k.split('.')[0] in "
         "('rclpy', 'rcl_interfaces', 'rpyutils'))))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
 
 
@@ -145,12 +165,17 @@ def test_node_registry_is_the_one_list():
 
     from nbvs_ros import graph
 
-    scripts = {ep.name: ep.value for ep in importlib.metadata.entry_points(group="console_scripts")
-               if ep.value.startswith("nbvs_ros.nodes.")}
+    scripts = {
+        ep.name: ep.value
+        for ep in importlib.metadata.entry_points(group="console_scripts")
+        if ep.value.startswith("nbvs_ros.nodes.")
+    }
     assert scripts == {n.name: n.entry_point for n in graph.NODES}
     for path in PKG.rglob("*.py"):
         if path.name == "graph.py":
             continue
         text = path.read_text()
-        assert '"compliance_estimator", "recorder"' not in text and \
-            '("deflection_sensor", "z_piezo_driver")' not in text, f"node list in {path}"
+        assert (
+            '"compliance_estimator", "recorder"' not in text
+            and '("deflection_sensor", "z_piezo_driver")' not in text
+        ), f"node list in {path}"

@@ -46,8 +46,11 @@ def test_topic_and_service_round_trip(ros_context, executor, processes):
 
     node.create_subscription(SignalBlock, "/test/echo_out", on_echo, qos)
     pub = node.create_publisher(SignalBlock, "/test/echo_in", qos)
-    wait_for(lambda: pub.get_subscription_count() > 0 and
-             node.count_publishers("/test/echo_out") > 0, 20, "discovery of the echo node")
+    wait_for(
+        lambda: pub.get_subscription_count() > 0 and node.count_publishers("/test/echo_out") > 0,
+        20,
+        "discovery of the echo node",
+    )
 
     x = np.linspace(-1.0, 1.0, 5000)
     msg = SignalBlock(run_id="r1", unit="V", first_sample_index=12345, sample_rate_hz=50e3)

@@ -41,8 +41,9 @@ class Backend(ABC):
     def begin_run(self, info: RunInfo) -> None: ...
 
     @abstractmethod
-    def write(self, samples_V: NDArray[np.float64], first_index: int, last: bool,
-              timeout_s: float) -> None:
+    def write(
+        self, samples_V: NDArray[np.float64], first_index: int, last: bool, timeout_s: float
+    ) -> None:
         """Queue samples; block while the output is ``window`` blocks ahead of the rig."""
 
     @abstractmethod

@@ -28,8 +28,9 @@ class SimBackend(Backend):
         # A lifecycle node's publisher is a managed entity: the driver's activation gates it.
         make_pub = getattr(node, "create_lifecycle_publisher", node.create_publisher)
         self.pub = make_pub(SignalBlock, Topics.COMMAND, COMMAND_QOS.profile())
-        self.sub = node.create_subscription(SignalBlock, Topics.PHOTODIODE, self._on_ack,
-                                            BLOCK_QOS.profile())
+        self.sub = node.create_subscription(
+            SignalBlock, Topics.PHOTODIODE, self._on_ack, BLOCK_QOS.profile()
+        )
         self.cond = threading.Condition()
         self.info: RunInfo | None = None
         self.sent_blocks = 0
@@ -52,9 +53,14 @@ class SimBackend(Backend):
         return self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0
 
     def begin_run(self, info: RunInfo) -> None:
-        wait_until(self.plant_connected, 5.0,
-                   f"no sim_plant matched on {Topics.COMMAND} / {Topics.PHOTODIODE}: start it "
-                   "(`sim_plant` or `nbvs launch --sim`)", error=BackendError, poll_s=0.02)
+        wait_until(
+            self.plant_connected,
+            5.0,
+            f"no sim_plant matched on {Topics.COMMAND} / {Topics.PHOTODIODE}: start it "
+            "(`sim_plant` or `nbvs launch --sim`)",
+            error=BackendError,
+            poll_s=0.02,
+        )
         with self.cond:
             self.info = info
             self.sent_blocks = self.acked_blocks = 0
@@ -79,34 +85,55 @@ class SimBackend(Backend):
             if self._cancelled:
                 raise BackendError(f"run {run} cancelled while waiting for the sim_plant")
 
-        wait_until(pred, timeout_s,
-                   lambda: f"sim_plant stopped answering: {what} not acknowledged within "
-                   f"{timeout_s:g} s (run {run}, {self.acked_blocks}/{self.sent_blocks} blocks "
-                   "acknowledged)", error=BackendError, check=check, cond=self.cond)
+        wait_until(
+            pred,
+            timeout_s,
+            lambda: (
+                f"sim_plant stopped answering: {what} not acknowledged within "
+                f"{timeout_s:g} s (run {run}, {self.acked_blocks}/{self.sent_blocks} blocks "
+                "acknowledged)"
+            ),
+            error=BackendError,
+            check=check,
+            cond=self.cond,
+        )
 
     def _publish(self, samples_V: NDArray[np.float64], first_index: int, last: bool) -> None:
         info = self.info
         assert info is not None
         with self.cond:
             k = self.sent_blocks
-        self.pub.publish(make_block(
-            info.run_id, "command", "V", samples_V, first_sample_index=first_index,
-            sample_rate_hz=info.sample_rate_hz, block_index=k, last=last,
-            record_start_index=info.record_start_index, record_length=info.record_length,
-            surface=info.surface, stamp=self.node.get_clock().now().to_msg()))
+        self.pub.publish(
+            make_block(
+                info.run_id,
+                "command",
+                "V",
+                samples_V,
+                first_sample_index=first_index,
+                sample_rate_hz=info.sample_rate_hz,
+                block_index=k,
+                last=last,
+                record_start_index=info.record_start_index,
+                record_length=info.record_length,
+                surface=info.surface,
+                stamp=self.node.get_clock().now().to_msg(),
+            )
+        )
         with self.cond:
             self.sent_blocks = k + 1
             self._next_index = first_index + samples_V.size
         if samples_V.size:
             self._last_V = float(samples_V[-1])
 
-    def write(self, samples_V: NDArray[np.float64], first_index: int, last: bool,
-              timeout_s: float) -> None:
+    def write(
+        self, samples_V: NDArray[np.float64], first_index: int, last: bool, timeout_s: float
+    ) -> None:
         if self.info is None:
             raise BackendError("write() before begin_run()")
         k = self.sent_blocks
-        self._wait(lambda: self.acked_blocks >= k - self.window + 1, timeout_s,
-                   f"block {k - self.window}")
+        self._wait(
+            lambda: self.acked_blocks >= k - self.window + 1, timeout_s, f"block {k - self.window}"
+        )
         self._publish(samples_V, first_index, last)
 
     def cancel(self) -> None:

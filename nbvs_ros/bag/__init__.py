@@ -13,7 +13,20 @@ from .schema import message_definition, type_hash
 from .writer import BagWriter
 
 __all__ = [
-    "BagError", "BagReader", "BagWarning", "BagWriter", "FileInfo", "RawMessage",
-    "RecoveryReport", "SignalBlockInfo", "TopicInfo", "deserialize", "message_definition",
-    "qos_to_dict", "recover", "serialize", "signal_block_info", "type_hash",
+    "BagError",
+    "BagReader",
+    "BagWarning",
+    "BagWriter",
+    "FileInfo",
+    "RawMessage",
+    "RecoveryReport",
+    "SignalBlockInfo",
+    "TopicInfo",
+    "deserialize",
+    "message_definition",
+    "qos_to_dict",
+    "recover",
+    "serialize",
+    "signal_block_info",
+    "type_hash",
 ]

@@ -24,8 +24,11 @@ def message_class(type_name: str) -> Any:
     try:
         return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
     except (ImportError, AttributeError):
-        raise BagError(None, f"message type {type_name} is not installed",
-                       f"install/source the {pkg} interface package") from None
+        raise BagError(
+            None,
+            f"message type {type_name} is not installed",
+            f"install/source the {pkg} interface package",
+        ) from None
 
 
 def deserialize(type_name: str, data: bytes) -> Any:
@@ -36,21 +39,36 @@ def deserialize(type_name: str, data: bytes) -> Any:
     try:
         return deserialize_message(data, cls)
     except Exception as exc:  # noqa: BLE001 - rclpy raises bare RuntimeErrors/TypeErrors
-        raise BagError(None, f"cannot deserialize a {type_name} message ({exc})",
-                       "the bag was recorded with a different definition of this type") from None
+        raise BagError(
+            None,
+            f"cannot deserialize a {type_name} message ({exc})",
+            "the bag was recorded with a different definition of this type",
+        ) from None
 
 
 # --------------------------------------------------------------------------- CDR sizing
 
-_PRIM_SIZE = {"boolean": 1, "octet": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2,
-              "uint16": 2, "int32": 4, "uint32": 4, "float": 4, "int64": 8, "uint64": 8,
-              "double": 8}
+_PRIM_SIZE = {
+    "boolean": 1,
+    "octet": 1,
+    "char": 1,
+    "int8": 1,
+    "uint8": 1,
+    "int16": 2,
+    "uint16": 2,
+    "int32": 4,
+    "uint32": 4,
+    "float": 4,
+    "int64": 8,
+    "uint64": 8,
+    "double": 8,
+}
 _FIXED_ARRAY = re.compile(r"^(.*)\[(\d+)\]$")
 
 
 def _cdr_field(typ: str, val: Any, pos: int) -> int:
     if typ.startswith("sequence<"):
-        inner = typ[len("sequence<"):-1].split(",")[0].strip()
+        inner = typ[len("sequence<") : -1].split(",")[0].strip()
         pos += (-pos) % 4 + 4
         return _cdr_array(inner, val, pos) if len(val) else pos
     m = _FIXED_ARRAY.match(typ)
@@ -124,10 +142,19 @@ def signal_block_info(data: bytes) -> SignalBlockInfo:
     """Parse a SignalBlock's fields from little-endian CDR without deserializing ``data``."""
     if len(data) < 4 or data[1] != 0x01:
         msg = deserialize("nbvs_msgs/msg/SignalBlock", data)
-        return SignalBlockInfo(msg.run_id, msg.signal, msg.unit, msg.surface,
-                               msg.first_sample_index, msg.record_start_index,
-                               msg.record_length, msg.sample_rate_hz, msg.block_index,
-                               msg.last, len(msg.data))
+        return SignalBlockInfo(
+            msg.run_id,
+            msg.signal,
+            msg.unit,
+            msg.surface,
+            msg.first_sample_index,
+            msg.record_start_index,
+            msg.record_length,
+            msg.sample_rate_hz,
+            msg.block_index,
+            msg.last,
+            len(msg.data),
+        )
     buf = memoryview(data)[4:]
     pos = 8  # header.stamp (int32 sec, uint32 nanosec)
 
@@ -139,7 +166,7 @@ def signal_block_info(data: bytes) -> SignalBlockInfo:
         nonlocal pos
         align(4)
         (n,) = struct.unpack_from("<I", buf, pos)
-        s = bytes(buf[pos + 4: pos + 4 + max(n - 1, 0)]).decode("utf-8", "replace")
+        s = bytes(buf[pos + 4 : pos + 4 + max(n - 1, 0)]).decode("utf-8", "replace")
         pos += 4 + n
         return s
 
@@ -155,7 +182,7 @@ def signal_block_info(data: bytes) -> SignalBlockInfo:
         align(4)
         (n,) = struct.unpack_from("<I", buf, pos)
     except (struct.error, IndexError):
-        raise BagError(None, "truncated SignalBlock message",
-                       "the bag is damaged; run `nbvs bag recover`") from None
-    return SignalBlockInfo(run_id, signal, unit, surface, first, rstart, rlen, rate, block,
-                           last, n)
+        raise BagError(
+            None, "truncated SignalBlock message", "the bag is damaged; run `nbvs bag recover`"
+        ) from None
+    return SignalBlockInfo(run_id, signal, unit, surface, first, rstart, rlen, rate, block, last, n)

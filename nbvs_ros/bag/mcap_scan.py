@@ -33,7 +33,7 @@ class ScanState:
     start_ns: int | None = None
     end_ns: int = 0
     footer: bool = False
-    stop: str = ""                # why the scan stopped before a footer
+    stop: str = ""  # why the scan stopped before a footer
     header: Header | None = None
 
 
@@ -61,8 +61,9 @@ def has_footer(path: Path) -> bool:
         return f.read(MAGIC_SIZE) == MCAP_MAGIC
 
 
-def scan_records(path: Path, st: ScanState, topics: set[str] | None,
-          want_messages: bool) -> Iterator[tuple[Channel, Message]]:
+def scan_records(
+    path: Path, st: ScanState, topics: set[str] | None, want_messages: bool
+) -> Iterator[tuple[Channel, Message]]:
     """Stream the records of ``path``; stop quietly (``st.stop``) at the first damage."""
     with path.open("rb") as f:
         reader = StreamReader(f, emit_chunks=True, record_size_limit=RECORD_LIMIT)
@@ -76,8 +77,11 @@ def scan_records(path: Path, st: ScanState, topics: set[str] | None,
                 return
             except Exception as exc:  # noqa: BLE001 - any parse failure means damage here
                 name = type(exc).__name__
-                st.stop = ("ends inside a record (truncated)" if name == "EndOfFile"
-                           else f"is unreadable after byte {st.readable_bytes} ({name})")
+                st.stop = (
+                    "ends inside a record (truncated)"
+                    if name == "EndOfFile"
+                    else f"is unreadable after byte {st.readable_bytes} ({name})"
+                )
                 return
             st.readable_bytes = f.tell()
             if isinstance(record, Header):

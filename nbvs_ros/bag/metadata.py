@@ -49,8 +49,10 @@ def qos_to_dict(qos: Any) -> dict[str, Any]:
     if isinstance(qos, Mapping):
         get = qos.__getitem__
     else:
+
         def get(key: str) -> Any:
             return getattr(qos, key)
+
     return {
         "history": _policy(get("history")),
         "depth": int(get("depth")),
@@ -87,11 +89,15 @@ class _Rosbag2Dumper(yaml.SafeDumper):
 
 _Rosbag2Dumper.add_implicit_resolver(
     "tag:yaml.org,2002:float",
-    re.compile(r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
-               r"|[-+]?0o[0-7]+|[-+]?0x[0-9a-fA-F]+)$"),
-    list("-+.0123456789"))
+    re.compile(
+        r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+        r"|[-+]?0o[0-7]+|[-+]?0x[0-9a-fA-F]+)$"
+    ),
+    list("-+.0123456789"),
+)
 _Rosbag2Dumper.add_implicit_resolver(
-    "tag:yaml.org,2002:bool", re.compile(r"^(?:y|Y|n|N)$"), list("yYnN"))
+    "tag:yaml.org,2002:bool", re.compile(r"^(?:y|Y|n|N)$"), list("yYnN")
+)
 
 
 def dump_yaml(value: Any) -> str:
@@ -99,8 +105,14 @@ def dump_yaml(value: Any) -> str:
 
     Key order is kept, long strings are never wrapped, non-ASCII text is written as UTF-8.
     """
-    text: str = yaml.dump(value, Dumper=_Rosbag2Dumper, default_flow_style=False,
-                          sort_keys=False, allow_unicode=True, width=float("inf"))
+    text: str = yaml.dump(
+        value,
+        Dumper=_Rosbag2Dumper,
+        default_flow_style=False,
+        sort_keys=False,
+        allow_unicode=True,
+        width=float("inf"),
+    )
     return text
 
 
@@ -128,18 +140,36 @@ def qos_text(qos: list[dict[str, Any]]) -> str:
 # --------------------------------------------------------------------------- the document
 
 
-def topic_entry(name: str, type_name: str, qos: list[dict[str, Any]], type_hash: str,
-                message_count: int, serialization_format: str = "cdr") -> dict[str, Any]:
+def topic_entry(
+    name: str,
+    type_name: str,
+    qos: list[dict[str, Any]],
+    type_hash: str,
+    message_count: int,
+    serialization_format: str = "cdr",
+) -> dict[str, Any]:
     """One item of ``topics_with_message_count``."""
-    return {"topic_metadata": {"name": name, "type": type_name,
-                               "serialization_format": serialization_format,
-                               "offered_qos_profiles": qos,
-                               "type_description_hash": type_hash},
-            "message_count": message_count}
+    return {
+        "topic_metadata": {
+            "name": name,
+            "type": type_name,
+            "serialization_format": serialization_format,
+            "offered_qos_profiles": qos,
+            "type_description_hash": type_hash,
+        },
+        "message_count": message_count,
+    }
 
 
-def bag_info(*, file_name: str, start_ns: int, duration_ns: int, message_count: int,
-             topics: Iterable[dict[str, Any]], custom: Mapping[str, str]) -> dict[str, Any]:
+def bag_info(
+    *,
+    file_name: str,
+    start_ns: int,
+    duration_ns: int,
+    message_count: int,
+    topics: Iterable[dict[str, Any]],
+    custom: Mapping[str, str],
+) -> dict[str, Any]:
     """The ``rosbag2_bagfile_information`` mapping of a single-file MCAP bag."""
     return {
         "version": METADATA_VERSION,
@@ -151,10 +181,14 @@ def bag_info(*, file_name: str, start_ns: int, duration_ns: int, message_count: 
         "compression_format": "",
         "compression_mode": "",
         "relative_file_paths": [file_name],
-        "files": [{"path": file_name,
-                   "starting_time": {"nanoseconds_since_epoch": start_ns},
-                   "duration": {"nanoseconds": duration_ns},
-                   "message_count": message_count}],
+        "files": [
+            {
+                "path": file_name,
+                "starting_time": {"nanoseconds_since_epoch": start_ns},
+                "duration": {"nanoseconds": duration_ns},
+                "message_count": message_count,
+            }
+        ],
         "custom_data": dict(custom),
         "ros_distro": ROS_DISTRO,
     }

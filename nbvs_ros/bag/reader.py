@@ -47,7 +47,7 @@ class TopicInfo:
     type_hash: str = ""
     definition: str = ""
     channel_metadata: dict[str, str] = field(default_factory=dict)
-    in_file: bool = True          # False: declared in metadata.yaml only
+    in_file: bool = True  # False: declared in metadata.yaml only
 
 
 @dataclass
@@ -56,12 +56,12 @@ class FileInfo:
 
     path: Path
     size: int
-    complete: bool                # valid footer and summary
-    problem: str = ""             # why not complete
+    complete: bool  # valid footer and summary
+    problem: str = ""  # why not complete
     message_count: int = 0
     chunks: int = 0
     bad_chunks: int = 0
-    readable_bytes: int = 0       # bytes up to the end of the last good record
+    readable_bytes: int = 0  # bytes up to the end of the last good record
     start_ns: int = 0
     end_ns: int = 0
     library: str = ""
@@ -93,8 +93,11 @@ class BagReader:
             raise BagError(p, "does not exist", "give the path of a bag directory")
         if p.is_file():
             if ".mcap" not in p.name:
-                raise BagError(p, "is a file, not a bag directory",
-                               "give the directory that holds metadata.yaml and the .mcap file")
+                raise BagError(
+                    p,
+                    "is a file, not a bag directory",
+                    "give the directory that holds metadata.yaml and the .mcap file",
+                )
             self.bag_dir = p.parent
             paths = [p]
         else:
@@ -113,32 +116,46 @@ class BagReader:
                 self.metadata = info
                 storage = str(info.get("storage_identifier", "mcap"))
                 if storage != "mcap":
-                    raise BagError(meta, f"storage {storage!r} is not supported, only mcap",
-                                   f"convert it: ros2 bag convert -i {d} -o out.yaml "
-                                   "(storage_id: mcap)")
+                    raise BagError(
+                        meta,
+                        f"storage {storage!r} is not supported, only mcap",
+                        f"convert it: ros2 bag convert -i {d} -o out.yaml (storage_id: mcap)",
+                    )
                 rel = [str(x) for x in info.get("relative_file_paths") or []]
                 if rel:
                     paths = [d / r for r in rel]
                     missing = [x for x in paths if not x.is_file()]
                     if missing and len(missing) == len(paths) and mcaps:
-                        self._warning(f"{meta}: lists {', '.join(rel)} but the directory holds "
-                                      f"{', '.join(x.name for x in mcaps)}; reading those")
+                        self._warning(
+                            f"{meta}: lists {', '.join(rel)} but the directory holds "
+                            f"{', '.join(x.name for x in mcaps)}; reading those"
+                        )
                         return mcaps
                     for x in missing:
-                        raise BagError(x, "is listed in metadata.yaml but missing",
-                                       "restore the file, or delete metadata.yaml and run "
-                                       f"`nbvs bag recover {d}`")
+                        raise BagError(
+                            x,
+                            "is listed in metadata.yaml but missing",
+                            "restore the file, or delete metadata.yaml and run "
+                            f"`nbvs bag recover {d}`",
+                        )
                     return paths
         if not mcaps:
             if not any(d.iterdir()):
-                raise BagError(d, "is an empty directory, not a bag",
-                               "the recorder wrote nothing; give the path of a recorded bag")
-            raise BagError(d, "is not a rosbag2 bag (no metadata.yaml and no .mcap file)",
-                           "give the directory created by the recorder")
+                raise BagError(
+                    d,
+                    "is an empty directory, not a bag",
+                    "the recorder wrote nothing; give the path of a recorded bag",
+                )
+            raise BagError(
+                d,
+                "is not a rosbag2 bag (no metadata.yaml and no .mcap file)",
+                "give the directory created by the recorder",
+            )
         if self.metadata is None:
             why = "has no metadata.yaml" if not meta.exists() else "has an unreadable metadata.yaml"
-            self._warning(f"{d}: {why}; reading the MCAP file(s) directly "
-                          f"({recover_hint(d)} to rebuild it)")
+            self._warning(
+                f"{d}: {why}; reading the MCAP file(s) directly ({recover_hint(d)} to rebuild it)"
+            )
         return mcaps
 
     def _read_metadata(self, meta: Path) -> dict[str, Any] | None:
@@ -156,8 +173,13 @@ class BagReader:
     def _open_file(self, path: Path) -> FileInfo:
         problem = probe(path)
         if problem:
-            raise BagError(path, problem, "nothing was recorded in it; record again"
-                           if "empty" in problem else "this is not a recorded bag file")
+            raise BagError(
+                path,
+                problem,
+                "nothing was recorded in it; record again"
+                if "empty" in problem
+                else "this is not a recorded bag file",
+            )
         size = path.stat().st_size
         if has_footer(path):
             info = self._from_summary(path, size)
@@ -171,11 +193,24 @@ class BagReader:
         problem = st.stop if not st.footer else "has a damaged summary"
         if st.bad_chunks:
             problem += f"; {st.bad_chunks} chunk(s) failed their CRC check"
-        self._warning(f"{path}: {problem}; read {sum(st.counts.values())} messages from "
-                      f"{st.chunks} complete chunk(s) — {recover_hint(self.bag_dir)}")
-        fi = FileInfo(path, size, False, problem, sum(st.counts.values()), st.chunks,
-                      st.bad_chunks, st.readable_bytes, st.start_ns or 0, st.end_ns,
-                      st.header.library, st.header.profile)
+        self._warning(
+            f"{path}: {problem}; read {sum(st.counts.values())} messages from "
+            f"{st.chunks} complete chunk(s) — {recover_hint(self.bag_dir)}"
+        )
+        fi = FileInfo(
+            path,
+            size,
+            False,
+            problem,
+            sum(st.counts.values()),
+            st.chunks,
+            st.bad_chunks,
+            st.readable_bytes,
+            st.start_ns or 0,
+            st.end_ns,
+            st.header.library,
+            st.header.profile,
+        )
         self._add_channels(st.schemas, st.channels, st.counts)
         return fi
 
@@ -194,24 +229,39 @@ class BagReader:
         stats = summary.statistics
         counts = dict(stats.channel_message_counts)
         self._add_channels(summary.schemas, summary.channels, counts)
-        return FileInfo(path, size, True, "", stats.message_count, stats.chunk_count, 0, size,
-                        stats.message_start_time, stats.message_end_time,
-                        header.library, header.profile)
+        return FileInfo(
+            path,
+            size,
+            True,
+            "",
+            stats.message_count,
+            stats.chunk_count,
+            0,
+            size,
+            stats.message_start_time,
+            stats.message_end_time,
+            header.library,
+            header.profile,
+        )
 
-    def _add_channels(self, schemas: dict[int, Schema], channels: dict[int, Channel],
-                      counts: dict[int, int]) -> None:
+    def _add_channels(
+        self, schemas: dict[int, Schema], channels: dict[int, Channel], counts: dict[int, int]
+    ) -> None:
         for cid, chan in channels.items():
             schema = schemas.get(chan.schema_id)
             t = self.topics.get(chan.topic)
             if t is None:
                 t = self.topics[chan.topic] = TopicInfo(
-                    name=chan.topic, type=schema.name if schema else "",
+                    name=chan.topic,
+                    type=schema.name if schema else "",
                     serialization_format=chan.message_encoding,
                     offered_qos_profiles=parse_qos_text(
-                        chan.metadata.get("offered_qos_profiles", "")),
+                        chan.metadata.get("offered_qos_profiles", "")
+                    ),
                     type_hash=chan.metadata.get("topic_type_hash", ""),
                     definition=schema.data.decode("utf-8", "replace") if schema else "",
-                    channel_metadata=dict(chan.metadata))
+                    channel_metadata=dict(chan.metadata),
+                )
             t.count += counts.get(cid, 0)
 
     def _merge_metadata_topics(self) -> None:
@@ -228,18 +278,24 @@ class BagReader:
                 qos = parse_qos_text(qos)
             if t is None:
                 self.topics[name] = TopicInfo(
-                    name=name, type=str(tm.get("type", "")), count=0,
+                    name=name,
+                    type=str(tm.get("type", "")),
+                    count=0,
                     serialization_format=str(tm.get("serialization_format", "cdr")),
                     offered_qos_profiles=qos or [],
-                    type_hash=str(tm.get("type_description_hash", "")), in_file=False)
+                    type_hash=str(tm.get("type_description_hash", "")),
+                    in_file=False,
+                )
             else:
                 if not t.offered_qos_profiles and qos:
                     t.offered_qos_profiles = qos
                 if not t.type_hash:
                     t.type_hash = str(tm.get("type_description_hash", ""))
         if self.state == "recording" and self.complete_files:
-            self._warning(f"{self.bag_dir / 'metadata.yaml'}: says the recording is still in "
-                          "progress but the MCAP file is complete")
+            self._warning(
+                f"{self.bag_dir / 'metadata.yaml'}: says the recording is still in "
+                "progress but the MCAP file is complete"
+            )
 
     # -- properties ----------------------------------------------------------------------------
 
@@ -322,8 +378,11 @@ class BagReader:
         wanted = {topics} if isinstance(topics, str) else set(topics)
         unknown = sorted(wanted - set(self.topics))
         if unknown:
-            raise BagError(self.bag_dir, f"no topic {', '.join(unknown)} in this bag",
-                           f"topics are: {', '.join(sorted(self.topics)) or '(none)'}")
+            raise BagError(
+                self.bag_dir,
+                f"no topic {', '.join(unknown)} in this bag",
+                f"topics are: {', '.join(sorted(self.topics)) or '(none)'}",
+            )
         return wanted
 
     def records(self, topics: Iterable[str] | str | None = None) -> Iterator[RawMessage]:
@@ -333,22 +392,33 @@ class BagReader:
             st = ScanState()
             for chan, msg in scan_records(fi.path, st, wanted, want_messages=True):
                 schema = st.schemas.get(chan.schema_id)
-                yield RawMessage(chan.topic, schema.name if schema else "", msg.log_time,
-                                 msg.data, msg.publish_time, msg.sequence)
+                yield RawMessage(
+                    chan.topic,
+                    schema.name if schema else "",
+                    msg.log_time,
+                    msg.data,
+                    msg.publish_time,
+                    msg.sequence,
+                )
             if fi.complete and (st.bad_chunks or not st.footer):
                 fi.bad_chunks = max(fi.bad_chunks, st.bad_chunks)
-                why = (f"{st.bad_chunks} chunk(s) failed their CRC check and were skipped"
-                       if st.bad_chunks else st.stop)
+                why = (
+                    f"{st.bad_chunks} chunk(s) failed their CRC check and were skipped"
+                    if st.bad_chunks
+                    else st.stop
+                )
                 self._warning(f"{fi.path}: {why} — {recover_hint(self.bag_dir)}")
 
-    def messages(self, topics: Iterable[str] | str | None = None
-                 ) -> Iterator[tuple[str, str, int, bytes]]:
+    def messages(
+        self, topics: Iterable[str] | str | None = None
+    ) -> Iterator[tuple[str, str, int, bytes]]:
         """(topic, type, log_time_ns, serialized bytes) of every readable message, file order."""
         for r in self.records(topics):
             yield r.topic, r.type, r.log_time_ns, r.data
 
-    def deserialized(self, topics: Iterable[str] | str | None = None
-                     ) -> Iterator[tuple[str, int, Any]]:
+    def deserialized(
+        self, topics: Iterable[str] | str | None = None
+    ) -> Iterator[tuple[str, int, Any]]:
         """(topic, log_time_ns, message object) of every readable message."""
         for topic, typ, t, data in self.messages(topics):
             yield topic, t, deserialize(typ, data)

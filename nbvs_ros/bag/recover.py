@@ -29,9 +29,9 @@ class RecoveryReport:
     """What ``recover`` did."""
 
     bag_dir: Path
-    action: str                                   # "none", "metadata", "rewritten"
+    action: str  # "none", "metadata", "rewritten"
     recovered: dict[str, int] = field(default_factory=dict)
-    lost: dict[str, int] | None = None            # None: no count hint was left
+    lost: dict[str, int] | None = None  # None: no count hint was left
     damaged_files: list[Path] = field(default_factory=list)
     new_files: list[Path] = field(default_factory=list)
     discarded_bytes: int = 0
@@ -47,16 +47,20 @@ class RecoveryReport:
 
     def lines(self) -> list[str]:
         """Human-readable summary."""
-        out = [f"bag {self.bag_dir}: " + {
-            "none": "complete, nothing to recover",
-            "metadata": "MCAP complete; metadata.yaml rebuilt",
-            "rewritten": "rebuilt from the complete chunks of the damaged file",
-        }[self.action]]
+        out = [
+            f"bag {self.bag_dir}: "
+            + {
+                "none": "complete, nothing to recover",
+                "metadata": "MCAP complete; metadata.yaml rebuilt",
+                "rewritten": "rebuilt from the complete chunks of the damaged file",
+            }[self.action]
+        ]
         for p in self.damaged_files:
             out.append(f"  kept damaged file as {p.name}")
         if self.discarded_bytes:
-            out.append(f"  {self.discarded_bytes} bytes after the last complete chunk were "
-                       "unreadable")
+            out.append(
+                f"  {self.discarded_bytes} bytes after the last complete chunk were unreadable"
+            )
         width = max((len(t) for t in self.recovered), default=0)
         for topic, n in sorted(self.recovered.items()):
             lost = "" if self.lost is None else f"  lost >= {self.lost.get(topic, 0)}"
@@ -89,13 +93,23 @@ def _retire_progress(mcap_path: Path) -> None:
 def _add(writer: BagWriter, t: TopicInfo) -> bool:
     """Declare ``t`` on ``writer`` with its original channel; False if no schema exists."""
     if t.in_file:
-        writer.add_topic(t.name, t.type, t.offered_qos_profiles, definition=t.definition,
-                         type_description_hash=t.type_hash, metadata=t.channel_metadata)
+        writer.add_topic(
+            t.name,
+            t.type,
+            t.offered_qos_profiles,
+            definition=t.definition,
+            type_description_hash=t.type_hash,
+            metadata=t.channel_metadata,
+        )
         return True
     try:  # declared in metadata.yaml only: the channel was in the lost chunk
-        writer.add_topic(t.name, t.type, t.offered_qos_profiles,
-                         definition=message_definition(t.type),
-                         type_description_hash=t.type_hash or type_hash(t.type))
+        writer.add_topic(
+            t.name,
+            t.type,
+            t.offered_qos_profiles,
+            definition=message_definition(t.type),
+            type_description_hash=t.type_hash or type_hash(t.type),
+        )
     except BagError:
         return False
     return True
@@ -108,8 +122,11 @@ def recover(bag_dir: str | Path) -> RecoveryReport:
         warnings.simplefilter("ignore", BagWarning)
         reader = BagReader(bag_dir, warn=False)
     if reader.path.is_file():
-        raise BagError(bag_dir, "recover needs the bag directory, not a file",
-                       f"run `nbvs bag recover {reader.bag_dir}`")
+        raise BagError(
+            bag_dir,
+            "recover needs the bag directory, not a file",
+            f"run `nbvs bag recover {reader.bag_dir}`",
+        )
     hint = reader.accepted_counts
     custom = {k: v for k, v in reader.custom_data.items() if k not in PROGRESS_KEYS}
     report = RecoveryReport(bag_dir, "none")
@@ -118,8 +135,11 @@ def recover(bag_dir: str | Path) -> RecoveryReport:
         report.recovered = reader.counts
         return report
     if len(reader.files) != 1:
-        raise BagError(bag_dir, f"has {len(reader.files)} MCAP files; recover handles "
-                       "single-file bags only", "recover each file in its own directory")
+        raise BagError(
+            bag_dir,
+            f"has {len(reader.files)} MCAP files; recover handles single-file bags only",
+            "recover each file in its own directory",
+        )
     fi = reader.files[0]
 
     if fi.complete:
@@ -162,8 +182,7 @@ def recover(bag_dir: str | Path) -> RecoveryReport:
     if hint is not None:
         report.lost = {t: max(0, n - report.recovered.get(t, 0)) for t, n in hint.items()}
     if fi.bad_chunks:
-        report.notes.append(f"{fi.bad_chunks} chunk(s) failed their CRC check and "
-                            "were skipped")
+        report.notes.append(f"{fi.bad_chunks} chunk(s) failed their CRC check and were skipped")
     return report
 
 
@@ -173,12 +192,19 @@ def _rewrite_metadata_only(reader: BagReader, custom: dict[str, str]) -> None:
     custom = dict(custom)
     custom[STATE_KEY] = "complete"
     info = bag_info(
-        file_name=fi.path.name, start_ns=fi.start_ns, duration_ns=max(0, fi.end_ns - fi.start_ns),
+        file_name=fi.path.name,
+        start_ns=fi.start_ns,
+        duration_ns=max(0, fi.end_ns - fi.start_ns),
         message_count=fi.message_count,
-        topics=[topic_entry(t.name, t.type, t.offered_qos_profiles, t.type_hash, t.count,
-                            t.serialization_format)
-                for t in reader.topics.values() if t.in_file],
-        custom=custom)
+        topics=[
+            topic_entry(
+                t.name, t.type, t.offered_qos_profiles, t.type_hash, t.count, t.serialization_format
+            )
+            for t in reader.topics.values()
+            if t.in_file
+        ],
+        custom=custom,
+    )
     meta = reader.bag_dir / "metadata.yaml"
     if meta.exists():
         meta.rename(_free_name(meta))

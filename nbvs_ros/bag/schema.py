@@ -20,10 +20,24 @@ from .errors import BagError
 SEPARATOR = "=" * 80
 #: The field-type pattern of rosbag2 (first token of a line, optional array suffix).
 _FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
-_PRIMITIVES = frozenset({
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-    "int32", "uint32", "int64", "uint64", "string",
-})
+_PRIMITIVES = frozenset(
+    {
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+    }
+)
 _NAME = r"[a-zA-Z][a-zA-Z0-9_]*"
 _TYPE_RE = re.compile(rf"^({_NAME})/(?:({_NAME})/)?({_NAME})$")
 _MAX_DEPTH = 50
@@ -42,8 +56,11 @@ def split_type_name(type_name: str) -> tuple[str, str, str]:
     """``'pkg/msg/Type'`` or ``'pkg/Type'`` -> ``('pkg', 'msg', 'Type')``."""
     m = _TYPE_RE.match(type_name)
     if not m:
-        raise BagError(None, f"type name {type_name!r} is not of the form pkg/msg/Type",
-                       "use the full ROS 2 type name, e.g. std_msgs/msg/String")
+        raise BagError(
+            None,
+            f"type name {type_name!r} is not of the form pkg/msg/Type",
+            "use the full ROS 2 type name, e.g. std_msgs/msg/String",
+        )
     pkg, kind, name = m.groups()
     return pkg, kind or "msg", name
 
@@ -61,8 +78,11 @@ def interface_file(type_name: str, ext: str) -> Path:
         if path.is_file():
             return path
     searched = ", ".join(str(p / "share") for p in share_prefixes())
-    raise BagError(None, f"no {name}.{ext} of {pkg}/{kind} in {searched}",
-                   f"install the {pkg} interface package or source its setup file")
+    raise BagError(
+        None,
+        f"no {name}.{ext} of {pkg}/{kind} in {searched}",
+        f"install the {pkg} interface package or source its setup file",
+    )
 
 
 def _dependencies(text: str, package: str) -> list[str]:
@@ -114,6 +134,7 @@ def type_hash(type_name: str) -> str:
             if entry["type_name"] == full:
                 return str(entry["hash_string"])
     except (ValueError, KeyError, TypeError) as exc:
-        raise BagError(path, f"unreadable type description ({exc})",
-                       "reinstall the interface package") from None
+        raise BagError(
+            path, f"unreadable type description ({exc})", "reinstall the interface package"
+        ) from None
     raise BagError(path, f"no type hash for {full}", "reinstall the interface package")

@@ -30,9 +30,9 @@ SIGNAL_TOPICS = (Topics.COMMAND, Topics.DEFLECTION, Topics.FORCE)
 @dataclass
 class LoadedSession:
     session: SessionData
-    settings: dict                       # compliance_estimator parameters used live
-    live: dict | None                    # the session summary of the 'end' event
-    live_prony: object | None            # nbvs_msgs/PronySeries as published live
+    settings: dict  # compliance_estimator parameters used live
+    live: dict | None  # the session summary of the 'end' event
+    live_prony: object | None  # nbvs_msgs/PronySeries as published live
     options: dict = field(default_factory=dict)  # the session's options (its 'start' event)
     runs: dict[str, dict[str, RunAssembler]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
@@ -59,14 +59,19 @@ def _assemble(reader: BagReader, bag_dir: Path) -> tuple[dict, dict]:
 def _record(runs: dict, run_id: str, topic: str, bag_dir: Path) -> np.ndarray:
     asm = runs.get(run_id, {}).get(topic)
     if asm is None:
-        raise BagError(bag_dir, f"run {run_id!r} has no {topic} blocks in the bag",
-                       "was the recorder started before the session?")
+        raise BagError(
+            bag_dir,
+            f"run {run_id!r} has no {topic} blocks in the bag",
+            "was the recorder started before the session?",
+        )
     try:
         return asm.record()
     except StreamError as exc:
-        raise BagError(bag_dir, f"run {run_id!r} on {topic} is unusable: {exc}",
-                       "run `nbvs bag recover` if the recorder crashed, or repeat the session"
-                       ) from None
+        raise BagError(
+            bag_dir,
+            f"run {run_id!r} on {topic} is unusable: {exc}",
+            "run `nbvs bag recover` if the recorder crashed, or repeat the session",
+        ) from None
 
 
 def _events(other: dict) -> dict[str, dict]:
@@ -91,13 +96,17 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
     sid = (start or end or {}).get("session_id") or bag_dir.name
     summary = (end or {}).get("summary")
     if summary is None:
-        warnings.append("no session 'end' event: the session did not finish; using the runs "
-                        "found in the bag")
+        warnings.append(
+            "no session 'end' event: the session did not finish; using the runs found in the bag"
+        )
 
     rig = other.get(Topics.RIG, [])
     if not rig:
-        raise BagError(bag_dir, "no /nbvs/rig_parameters message (calibration unknown)",
-                       "record with the recorder started by `nbvs demo`/`nbvs launch`")
+        raise BagError(
+            bag_dir,
+            "no /nbvs/rig_parameters message (calibration unknown)",
+            "record with the recorder started by `nbvs demo`/`nbvs launch`",
+        )
     rigmsg = rig[-1]
     params = json.loads(rigmsg.parameters_json or "{}")
     cal = Calibration(rigmsg.spring_constant_n_per_m, rigmsg.sensitivity_m_per_v)
@@ -107,44 +116,81 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
     hard_ids = [r for r, t in runs.items() if _surface(t) == "hard" and _complete(t)]
     hard_id = (summary or {}).get("hard_run_id") or (hard_ids[-1] if hard_ids else None)
     if not hard_id or hard_id not in runs:
-        raise BagError(bag_dir, "the bag has no hard-reference run, so there is no indentation",
-                       "the session ended before the replay on the hard reference; repeat it")
+        raise BagError(
+            bag_dir,
+            "the bag has no hard-reference run, so there is no indentation",
+            "the session ended before the replay on the hard reference; repeat it",
+        )
     soft_id = ((summary or {}).get("miic") or {}).get("best_run_id") or _matching_soft(
-        runs, hard_id)
+        runs, hard_id
+    )
     if not soft_id:
-        raise BagError(bag_dir, "no soft run played the input that was replayed on the hard "
-                       "reference", "repeat the session")
+        raise BagError(
+            bag_dir,
+            "no soft run played the input that was replayed on the hard reference",
+            "repeat the session",
+        )
 
     trajs = other.get(Topics.TRAJECTORY, [])
     if not trajs:
-        raise BagError(bag_dir, "no /nbvs/trajectory message (desired force unknown)",
-                       "record with the recorder started before the trajectory is generated")
+        raise BagError(
+            bag_dir,
+            "no /nbvs/trajectory message (desired force unknown)",
+            "record with the recorder started before the trajectory is generated",
+        )
     traj = trajs[-1]
     fs = traj.sample_rate_hz
 
     def run_data(run_id: str) -> RunData:
         surface = _surface(runs.get(run_id, {}))
-        return RunData(run_id, surface, fs, _record(runs, run_id, Topics.COMMAND, bag_dir),
-                       _record(runs, run_id, Topics.DEFLECTION, bag_dir),
-                       _record(runs, run_id, Topics.FORCE, bag_dir))
+        return RunData(
+            run_id,
+            surface,
+            fs,
+            _record(runs, run_id, Topics.COMMAND, bag_dir),
+            _record(runs, run_id, Topics.DEFLECTION, bag_dir),
+            _record(runs, run_id, Topics.FORCE, bag_dir),
+        )
 
     iterations = []
     for rep in other.get(Topics.ITERATION, []):
         if not rep.run_id.startswith(f"{sid}-"):
             continue
         rd = run_data(rep.run_id) if rep.run_id in runs and _complete(runs[rep.run_id]) else None
-        iterations.append(IterationData(rep.iteration, rep.e2_percent, rep.einf_percent,
-                                        rep.e2_ac_percent, rep.einf_ac_percent, rd))
+        iterations.append(
+            IterationData(
+                rep.iteration,
+                rep.e2_percent,
+                rep.einf_percent,
+                rep.e2_ac_percent,
+                rep.einf_ac_percent,
+                rd,
+            )
+        )
     session = SessionData(
-        session_id=sid, sample_rate_Hz=fs, cutoff_Hz=traj.cutoff_hz,
+        session_id=sid,
+        sample_rate_Hz=fs,
+        cutoff_Hz=traj.cutoff_hz,
         desired_force_N=np.frombuffer(traj.samples, dtype=np.float64).copy(),
-        iterations=iterations, soft_run=run_data(soft_id), hard_run=run_data(hard_id),
-        calibration=cal, tip=tip, rig_parameters=params,
+        iterations=iterations,
+        soft_run=run_data(soft_id),
+        hard_run=run_data(hard_id),
+        calibration=cal,
+        tip=tip,
+        rig_parameters=params,
         software_versions=json.loads(reader.custom_data.get("software_versions", "{}") or "{}"),
-        bag_path=str(bag_dir))
+        bag_path=str(bag_dir),
+    )
     pr = other.get(Topics.PRONY, [])
-    return LoadedSession(session, settings, summary, pr[-1] if pr else None,
-                         (start or {}).get("options") or {}, runs, warnings)
+    return LoadedSession(
+        session,
+        settings,
+        summary,
+        pr[-1] if pr else None,
+        (start or {}).get("options") or {},
+        runs,
+        warnings,
+    )
 
 
 def _surface(topics: dict[str, RunAssembler]) -> str:
@@ -152,8 +198,10 @@ def _surface(topics: dict[str, RunAssembler]) -> str:
 
 
 def _complete(topics: dict[str, RunAssembler]) -> bool:
-    return all(topics.get(t) is not None and topics[t].complete and not topics[t].error
-               for t in SIGNAL_TOPICS)
+    return all(
+        topics.get(t) is not None and topics[t].complete and not topics[t].error
+        for t in SIGNAL_TOPICS
+    )
 
 
 def _matching_soft(runs: dict, hard_id: str) -> str | None:
@@ -174,8 +222,13 @@ def _matching_soft(runs: dict, hard_id: str) -> str | None:
     return None
 
 
-def reanalyze(loaded: LoadedSession, *, order: int | None = -1, method: str | None = None,
-              tip: Tip | None = None):
+def reanalyze(
+    loaded: LoadedSession,
+    *,
+    order: int | None = -1,
+    method: str | None = None,
+    tip: Tip | None = None,
+):
     """Rerun the estimation on the recorded runs; defaults = the settings used live.
 
     ``order=-1`` means "as live" (the session's requested order; 0 there = BIC).
@@ -187,9 +240,20 @@ def reanalyze(loaded: LoadedSession, *, order: int | None = -1, method: str | No
         order = int(live.get("requested_order", loaded.options.get("order", 0))) or None
     method = method or live.get("method") or loaded.options.get("method") or "joint"
     kw = {}
-    for key, name in (("cutoff_hz", "cutoff_Hz"), ("bins_per_decade", "bins_per_decade"),
-                      ("max_order", "max_order"), ("static_indentation", "static")):
+    for key, name in (
+        ("cutoff_hz", "cutoff_Hz"),
+        ("bins_per_decade", "bins_per_decade"),
+        ("max_order", "max_order"),
+        ("static_indentation", "static"),
+    ):
         if key in st:
             kw[name] = st[key]
-    return analyze_records(s.soft_run.force_N, s.hard_run.deflection_m - s.soft_run.deflection_m,
-                           s.sample_rate_Hz, tip or s.tip, order=order, method=method, **kw)
+    return analyze_records(
+        s.soft_run.force_N,
+        s.hard_run.deflection_m - s.soft_run.deflection_m,
+        s.sample_rate_Hz,
+        tip or s.tip,
+        order=order,
+        method=method,
+        **kw,
+    )

@@ -46,8 +46,13 @@ from .schema import full_type_name, message_definition, type_hash
 
 DEFAULT_CHUNK_SIZE = 2 * 1024 * 1024
 PROGRESS_SUFFIX = ".progress"
-_COMPRESSION = {None: CompressionType.NONE, "": CompressionType.NONE, "none": CompressionType.NONE,
-                "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
+_COMPRESSION = {
+    None: CompressionType.NONE,
+    "": CompressionType.NONE,
+    "none": CompressionType.NONE,
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+}
 
 
 def _mcap_library() -> str:
@@ -114,19 +119,32 @@ class BagWriter:
     MCAP plugin does).
     """
 
-    def __init__(self, bag_dir: str | Path, *, chunk_size_bytes: int = DEFAULT_CHUNK_SIZE,
-                 compression: str | None = None, flush_interval_s: float = 1.0,
-                 progress_interval_s: float = 0.25, file_name: str | None = None,
-                 exist_ok: bool = False, fsync: bool = False, progress_file: bool = True) -> None:
+    def __init__(
+        self,
+        bag_dir: str | Path,
+        *,
+        chunk_size_bytes: int = DEFAULT_CHUNK_SIZE,
+        compression: str | None = None,
+        flush_interval_s: float = 1.0,
+        progress_interval_s: float = 0.25,
+        file_name: str | None = None,
+        exist_ok: bool = False,
+        fsync: bool = False,
+        progress_file: bool = True,
+    ) -> None:
         self.path = Path(bag_dir)
         if compression not in _COMPRESSION:
-            raise BagError(self.path, f"unknown compression {compression!r}",
-                           "use None, 'zstd' or 'lz4'")
+            raise BagError(
+                self.path, f"unknown compression {compression!r}", "use None, 'zstd' or 'lz4'"
+            )
         if self.path.exists() and not self.path.is_dir():
             raise BagError(self.path, "exists and is not a directory", "choose a new bag path")
         if self.path.is_dir() and any(self.path.iterdir()) and not exist_ok:
-            raise BagError(self.path, "bag directory already exists and is not empty",
-                           "choose a new bag path (bags are never overwritten)")
+            raise BagError(
+                self.path,
+                "bag directory already exists and is not empty",
+                "choose a new bag path (bags are never overwritten)",
+            )
         self.path.mkdir(parents=True, exist_ok=True)
         self.file_name = file_name or f"{self.path.name}_0.mcap"
         self.file_path = self.path / self.file_name
@@ -134,13 +152,18 @@ class BagWriter:
         try:
             self._sink = _FdSink(self.file_path)
         except FileExistsError:
-            raise BagError(self.file_path, "already exists",
-                           "choose a new bag path (bags are never overwritten)") from None
+            raise BagError(
+                self.file_path,
+                "already exists",
+                "choose a new bag path (bags are never overwritten)",
+            ) from None
         # mcap annotates the stream as IO[Any] but only calls write/tell/flush/close; _FdSink
         # deliberately is no RawIOBase (mcap would wrap that in a user-space BufferedWriter).
-        self._writer = Writer(self._sink,  # type: ignore[arg-type]
-                              chunk_size=int(chunk_size_bytes),
-                              compression=_COMPRESSION[compression])
+        self._writer = Writer(
+            self._sink,  # type: ignore[arg-type]
+            chunk_size=int(chunk_size_bytes),
+            compression=_COMPRESSION[compression],
+        )
         self._writer.start(profile="ros2", library=_mcap_library())
         self._lock = threading.RLock()
         self._topics: dict[str, _Topic] = {}
@@ -150,7 +173,7 @@ class BagWriter:
         self._end_ns = 0
         self._flush_interval = float(flush_interval_s)
         self._progress_interval = float(progress_interval_s)
-        self._chunk_opened = 0.0   # monotonic time of the first message of the open chunk
+        self._chunk_opened = 0.0  # monotonic time of the first message of the open chunk
         self._last_progress = 0.0
         self._unflushed = 0
         self._fsync = fsync
@@ -159,15 +182,23 @@ class BagWriter:
         self._progress_fd = -1
         self._progress_len = 0
         if progress_file:
-            self._progress_fd = os.open(self.progress_path,
-                                        os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            self._progress_fd = os.open(
+                self.progress_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644
+            )
         self._write_metadata(final=False)
 
     # -- API ---------------------------------------------------------------------------
 
-    def add_topic(self, name: str, type_name: str, qos_profiles: Iterable[Any] | None = None, *,
-                  definition: str | None = None, type_description_hash: str | None = None,
-                  metadata: Mapping[str, str] | None = None) -> None:
+    def add_topic(
+        self,
+        name: str,
+        type_name: str,
+        qos_profiles: Iterable[Any] | None = None,
+        *,
+        definition: str | None = None,
+        type_description_hash: str | None = None,
+        metadata: Mapping[str, str] | None = None,
+    ) -> None:
         """Declare a topic (once); schema text and hash come from the installed interfaces.
 
         ``definition``/``type_description_hash``/``metadata`` override what is looked up and
@@ -178,34 +209,53 @@ class BagWriter:
             full = full_type_name(type_name)
             if name in self._topics:
                 if self._topics[name].type != full:
-                    raise BagError(self.path, f"topic {name} already added as "
-                                   f"{self._topics[name].type}, not {full}")
+                    raise BagError(
+                        self.path,
+                        f"topic {name} already added as {self._topics[name].type}, not {full}",
+                    )
                 return
             qos = [qos_to_dict(q) for q in (qos_profiles or [])]
-            thash = type_description_hash if type_description_hash is not None \
-                else type_hash(full)
+            thash = type_description_hash if type_description_hash is not None else type_hash(full)
             if full not in self._schemas:
                 text = definition if definition is not None else message_definition(full)
                 self._schemas[full] = self._writer.register_schema(
-                    name=full, encoding="ros2msg", data=text.encode("utf-8"))
-            chan_meta = dict(metadata) if metadata is not None else {
-                "offered_qos_profiles": qos_text(qos),
-                "topic_type_hash": thash,
-            }
-            cid = self._writer.register_channel(topic=name, message_encoding="cdr",
-                                                schema_id=self._schemas[full], metadata=chan_meta)
+                    name=full, encoding="ros2msg", data=text.encode("utf-8")
+                )
+            chan_meta = (
+                dict(metadata)
+                if metadata is not None
+                else {
+                    "offered_qos_profiles": qos_text(qos),
+                    "topic_type_hash": thash,
+                }
+            )
+            cid = self._writer.register_channel(
+                topic=name,
+                message_encoding="cdr",
+                schema_id=self._schemas[full],
+                metadata=chan_meta,
+            )
             self._topics[name] = _Topic(name, full, qos, thash, cid)
             self._write_metadata(final=False)
 
-    def write(self, topic: str, serialized: bytes | bytearray | memoryview, log_time_ns: int,
-              publish_time_ns: int | None = None, sequence: int = 0) -> None:
+    def write(
+        self,
+        topic: str,
+        serialized: bytes | bytearray | memoryview,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        sequence: int = 0,
+    ) -> None:
         """Append one serialized (CDR) message of a declared topic."""
         with self._lock:
             self._check_open()
             t = self._topics.get(topic)
             if t is None:
-                raise BagError(self.path, f"topic {topic} was not added",
-                               "call add_topic(name, type) before writing")
+                raise BagError(
+                    self.path,
+                    f"topic {topic} was not added",
+                    "call add_topic(name, type) before writing",
+                )
             log_time_ns = int(log_time_ns)
             before = self._sink.pos
             now = time.monotonic()
@@ -213,10 +263,12 @@ class BagWriter:
                 self._chunk_opened = now
             # mcap annotates data as bytes but only copies it into its BytesIO (any buffer)
             self._writer.add_message(
-                channel_id=t.channel_id, log_time=log_time_ns,
+                channel_id=t.channel_id,
+                log_time=log_time_ns,
                 data=serialized,  # type: ignore[arg-type]
                 publish_time=log_time_ns if publish_time_ns is None else int(publish_time_ns),
-                sequence=int(sequence) & 0xFFFFFFFF)
+                sequence=int(sequence) & 0xFFFFFFFF,
+            )
             t.accepted += 1
             self._unflushed += 1
             if self._start_ns is None or log_time_ns < self._start_ns:
@@ -240,8 +292,11 @@ class BagWriter:
     def maybe_flush(self) -> None:
         """Flush if the open chunk is older than ``flush_interval_s`` (call from a timer)."""
         with self._lock:
-            if not self._closed and self._pending() and \
-                    time.monotonic() - self._chunk_opened >= self._flush_interval:
+            if (
+                not self._closed
+                and self._pending()
+                and time.monotonic() - self._chunk_opened >= self._flush_interval
+            ):
                 self._flush_locked()
 
     def set_custom_data(self, key: str, value: str) -> None:
@@ -271,8 +326,9 @@ class BagWriter:
             if self._closed:
                 return
             try:
-                self._writer.add_metadata("rosbag2", {
-                    "serialized_metadata": dump_yaml(self._bag_info(final=True))})
+                self._writer.add_metadata(
+                    "rosbag2", {"serialized_metadata": dump_yaml(self._bag_info(final=True))}
+                )
                 self._writer.finish()
                 for t in self._topics.values():
                     t.on_disk = t.accepted
@@ -317,8 +373,9 @@ class BagWriter:
         self._write_metadata(final=False)
 
     def _write_progress(self) -> None:
-        data = json.dumps({t.name: t.accepted for t in self._topics.values()},
-                          separators=(",", ":")).encode()
+        data = json.dumps(
+            {t.name: t.accepted for t in self._topics.values()}, separators=(",", ":")
+        ).encode()
         n = len(data)
         if n < self._progress_len:
             data += b" " * (self._progress_len - n)
@@ -333,14 +390,20 @@ class BagWriter:
         duration = max(0, self._end_ns - start) if self._start_ns is not None else 0
         custom = dict(self._custom)
         custom[STATE_KEY] = "complete" if final else "recording"
-        custom[ACCEPTED_KEY] = json.dumps({t.name: t.accepted for t in topics},
-                                          separators=(",", ":"))
+        custom[ACCEPTED_KEY] = json.dumps(
+            {t.name: t.accepted for t in topics}, separators=(",", ":")
+        )
         custom[UPDATED_KEY] = str(time.time_ns())
         return bag_info(
-            file_name=self.file_name, start_ns=start, duration_ns=duration, message_count=total,
-            topics=[topic_entry(t.name, t.type, t.qos, t.type_hash, counts[t.name])
-                    for t in topics],
-            custom=custom)
+            file_name=self.file_name,
+            start_ns=start,
+            duration_ns=duration,
+            message_count=total,
+            topics=[
+                topic_entry(t.name, t.type, t.qos, t.type_hash, counts[t.name]) for t in topics
+            ],
+            custom=custom,
+        )
 
     def _write_metadata(self, final: bool) -> None:
         write_metadata(self.metadata_path, self._bag_info(final))

@@ -36,36 +36,78 @@ _SAMPLING = Sampling()
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``analyze`` (shared by ``register`` and ``main``)."""
     parser.add_argument("input", metavar="INPUT", help="CSV record or session bag directory")
-    parser.add_argument("--order", type=int, default=None,
-                        help="Prony order n (default: chosen by BIC over 1..6; bags: as live)")
-    parser.add_argument("--method", choices=("joint", "paper"), default=None,
-                        help="joint real+imag fit (default) or the paper's separate fits")
-    parser.add_argument("--tip-radius", type=float, default=None, metavar="M",
-                        help=f"tip radius R in m (default {_TIP.radius_m:g}; bags: as recorded)")
-    parser.add_argument("--poisson", type=float, default=None, metavar="NU",
-                        help=f"sample Poisson ratio (default {_TIP.poisson_ratio:g}; bags: as "
-                        "recorded)")
-    parser.add_argument("--spring-constant", type=float, default=None, metavar="N_PER_M",
-                        help="cantilever spring constant K_t (required for deflection CSVs)")
-    parser.add_argument("--sensitivity", type=float, default=None, metavar="M_PER_V",
-                        help="deflection sensitivity C_t (required for deflection CSVs)")
-    parser.add_argument("--cutoff", type=float, default=None, metavar="HZ",
-                        help=f"upper end of the fitted band (default {_SAMPLING.cutoff_Hz:g} Hz; "
-                        "bags: as live)")
-    parser.add_argument("--self-consistent-static", action="store_true",
-                        help="find the static indentation from the DC identity "
-                             "(contact points unknown)")
+    parser.add_argument(
+        "--order",
+        type=int,
+        default=None,
+        help="Prony order n (default: chosen by BIC over 1..6; bags: as live)",
+    )
+    parser.add_argument(
+        "--method",
+        choices=("joint", "paper"),
+        default=None,
+        help="joint real+imag fit (default) or the paper's separate fits",
+    )
+    parser.add_argument(
+        "--tip-radius",
+        type=float,
+        default=None,
+        metavar="M",
+        help=f"tip radius R in m (default {_TIP.radius_m:g}; bags: as recorded)",
+    )
+    parser.add_argument(
+        "--poisson",
+        type=float,
+        default=None,
+        metavar="NU",
+        help=f"sample Poisson ratio (default {_TIP.poisson_ratio:g}; bags: as recorded)",
+    )
+    parser.add_argument(
+        "--spring-constant",
+        type=float,
+        default=None,
+        metavar="N_PER_M",
+        help="cantilever spring constant K_t (required for deflection CSVs)",
+    )
+    parser.add_argument(
+        "--sensitivity",
+        type=float,
+        default=None,
+        metavar="M_PER_V",
+        help="deflection sensitivity C_t (required for deflection CSVs)",
+    )
+    parser.add_argument(
+        "--cutoff",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help=f"upper end of the fitted band (default {_SAMPLING.cutoff_Hz:g} Hz; bags: as live)",
+    )
+    parser.add_argument(
+        "--self-consistent-static",
+        action="store_true",
+        help="find the static indentation from the DC identity (contact points unknown)",
+    )
     parser.add_argument("--json", metavar="OUT", default=None, help="write the result as JSON")
-    parser.add_argument("--report", metavar="DIR", type=Path, default=None,
-                        help="report folder for bag input (default reports/<session id>)")
-    parser.add_argument("--no-report", action="store_true",
-                        help="bag input: do not write the HTML report")
+    parser.add_argument(
+        "--report",
+        metavar="DIR",
+        type=Path,
+        default=None,
+        help="report folder for bag input (default reports/<session id>)",
+    )
+    parser.add_argument(
+        "--no-report", action="store_true", help="bag input: do not write the HTML report"
+    )
 
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``analyze`` sub-command to an argparse ``subparsers`` object."""
-    p = subparsers.add_parser("analyze", help="fit a Prony series to a force/indentation record",
-                              description=__doc__.split("\n\n")[0])
+    p = subparsers.add_parser(
+        "analyze",
+        help="fit a Prony series to a force/indentation record",
+        description=__doc__.split("\n\n")[0],
+    )
     add_arguments(p)
     p.set_defaults(func=run)
     return p
@@ -82,8 +124,10 @@ def _analyze_bag(path: Path, args: argparse.Namespace):
         raise AnalysisInputError(str(exc)) from None
     tip = loaded.session.tip
     if args.tip_radius is not None or args.poisson is not None:
-        tip = make_tip(args.tip_radius if args.tip_radius is not None else tip.radius_m,
-                       args.poisson if args.poisson is not None else tip.poisson_ratio)
+        tip = make_tip(
+            args.tip_radius if args.tip_radius is not None else tip.radius_m,
+            args.poisson if args.poisson is not None else tip.poisson_ratio,
+        )
     if args.cutoff is not None:
         loaded.settings["cutoff_hz"] = args.cutoff
     if args.self_consistent_static:
@@ -100,21 +144,35 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         return result
     rec = read_csv_record(path)
     args._record = rec
-    tip = make_tip(_TIP.radius_m if args.tip_radius is None else args.tip_radius,
-                   _TIP.poisson_ratio if args.poisson is None else args.poisson)
+    tip = make_tip(
+        _TIP.radius_m if args.tip_radius is None else args.tip_radius,
+        _TIP.poisson_ratio if args.poisson is None else args.poisson,
+    )
     args._tip = tip
-    kw = dict(order=args.order, method=args.method or "joint",
-              cutoff_Hz=_SAMPLING.cutoff_Hz if args.cutoff is None else args.cutoff,
-              static="self_consistent" if args.self_consistent_static else "given")
+    kw = dict(
+        order=args.order,
+        method=args.method or "joint",
+        cutoff_Hz=_SAMPLING.cutoff_Hz if args.cutoff is None else args.cutoff,
+        static="self_consistent" if args.self_consistent_static else "given",
+    )
     if rec.kind == "deflections":
-        missing = [n for n, v in (("--spring-constant", args.spring_constant),
-                                  ("--sensitivity", args.sensitivity)) if v is None]
+        missing = [
+            n
+            for n, v in (
+                ("--spring-constant", args.spring_constant),
+                ("--sensitivity", args.sensitivity),
+            )
+            if v is None
+        ]
         if missing:
-            raise AnalysisInputError(f"{path} holds deflections: pass {' and '.join(missing)} "
-                                     "(e.g. --spring-constant 0.065 --sensitivity 85e-9)")
+            raise AnalysisInputError(
+                f"{path} holds deflections: pass {' and '.join(missing)} "
+                "(e.g. --spring-constant 0.065 --sensitivity 85e-9)"
+            )
         cal = make_calibration(args.spring_constant, args.sensitivity)
-        return analyze_deflections(rec.deflection_soft_V, rec.deflection_hard_V,
-                                   rec.sample_rate_Hz, cal, tip, **kw)
+        return analyze_deflections(
+            rec.deflection_soft_V, rec.deflection_hard_V, rec.sample_rate_Hz, cal, tip, **kw
+        )
     return analyze_records(rec.force_N, rec.indentation_m, rec.sample_rate_Hz, tip, **kw)
 
 
@@ -127,24 +185,42 @@ def format_table(result: AnalysisResult) -> str:
     s = result.fit.series
     j = result.joint_fit
     pf = result.paper_fit
-    lines = [f"Prony series, order {result.fit.order} "
-             f"({'given' if len(j.criterion_values) == 1 else 'chosen by BIC'}), "
-             f"method {result.fit.method}"]
+    lines = [
+        f"Prony series, order {result.fit.order} "
+        f"({'given' if len(j.criterion_values) == 1 else 'chosen by BIC'}), "
+        f"method {result.fit.method}"
+    ]
     head = f"{'param':<14}{'value':>12}{'stderr':>12}"
     if pf is not None:
         head += f"  |{'Real Part':>12}{'Imag. Part':>12}{'Average':>12}"
     lines.append(head)
     lines.append("-" * len(head))
-    rows = [("J0 (1/Pa)", s.J0_per_Pa, s.J0_stderr,
-             *((pf.real.J0_per_Pa, None, pf.average.J0_per_Pa) if pf else ()))]
+    rows = [
+        (
+            "J0 (1/Pa)",
+            s.J0_per_Pa,
+            s.J0_stderr,
+            *((pf.real.J0_per_Pa, None, pf.average.J0_per_Pa) if pf else ()),
+        )
+    ]
     for i in range(s.order):
-        rows.append((f"J{i + 1} (1/Pa)", s.J_per_Pa[i], (s.J_stderr or [None] * s.order)[i],
-                     *((pf.real.J_per_Pa[i], pf.imag.J_per_Pa[i], pf.average.J_per_Pa[i])
-                       if pf else ())))
+        rows.append(
+            (
+                f"J{i + 1} (1/Pa)",
+                s.J_per_Pa[i],
+                (s.J_stderr or [None] * s.order)[i],
+                *((pf.real.J_per_Pa[i], pf.imag.J_per_Pa[i], pf.average.J_per_Pa[i]) if pf else ()),
+            )
+        )
     for i in range(s.order):
-        rows.append((f"tau{i + 1} (s)", s.tau_s[i], (s.tau_stderr or [None] * s.order)[i],
-                     *((pf.real.tau_s[i], pf.imag.tau_s[i], pf.average.tau_s[i])
-                       if pf else ())))
+        rows.append(
+            (
+                f"tau{i + 1} (s)",
+                s.tau_s[i],
+                (s.tau_stderr or [None] * s.order)[i],
+                *((pf.real.tau_s[i], pf.imag.tau_s[i], pf.average.tau_s[i]) if pf else ()),
+            )
+        )
     for r in rows:
         line = f"{r[0]:<14}{_fmt(r[1]):>12}{_fmt(r[2]):>12}"
         if pf is not None:
@@ -153,17 +229,25 @@ def format_table(result: AnalysisResult) -> str:
     e0, e0s = result.instantaneous_modulus_Pa, result.instantaneous_modulus_stderr_Pa
     ei, eis = result.relaxed_modulus_Pa, result.relaxed_modulus_stderr_Pa
     lines.append("")
-    lines.append(f"instantaneous modulus 1/J(0):   {e0 / 1e6:.4g} MPa"
-                 + (f" +- {e0s / 1e6:.2g}" if e0s is not None else ""))
-    lines.append(f"relaxed modulus 1/J(inf):       {ei / 1e6:.4g} MPa"
-                 + (f" +- {eis / 1e6:.2g}" if eis is not None else ""))
+    lines.append(
+        f"instantaneous modulus 1/J(0):   {e0 / 1e6:.4g} MPa"
+        + (f" +- {e0s / 1e6:.2g}" if e0s is not None else "")
+    )
+    lines.append(
+        f"relaxed modulus 1/J(inf):       {ei / 1e6:.4g} MPa"
+        + (f" +- {eis / 1e6:.2g}" if eis is not None else "")
+    )
     sp = result.spectrum
-    lines.append(f"spectrum: {len(sp)} points, {sp.band_Hz[0]:.3g}-{sp.band_Hz[1]:.4g} Hz, "
-                 f"{sp.n_spikes} spikes down-weighted; weighted rms residual "
-                 f"{result.fit.rms_residual:.3g}")
+    lines.append(
+        f"spectrum: {len(sp)} points, {sp.band_Hz[0]:.3g}-{sp.band_Hz[1]:.4g} Hz, "
+        f"{sp.n_spikes} spikes down-weighted; weighted rms residual "
+        f"{result.fit.rms_residual:.3g}"
+    )
     if result.static is not None:
-        lines.append(f"static indentation (self-consistent): {result.static_offset_m:.4g} m "
-                     f"in {result.static.n_iterations} iterations")
+        lines.append(
+            f"static indentation (self-consistent): {result.static_offset_m:.4g} m "
+            f"in {result.static.n_iterations} iterations"
+        )
     for w in result.warnings:
         lines.append(f"warning: {w}")
     return "\n".join(lines)
@@ -185,12 +269,17 @@ def run(args: argparse.Namespace) -> int:
             print(f"warning: {w}")
         live = loaded.live_prony
         if live is not None:
-            same = (live.order == result.fit.order and live.j0_per_pa == result.series.J0_per_Pa
-                    and list(live.tau_s) == list(result.series.tau_s))
-            print(f"live result recorded in the bag: order {live.order}, E(0) = "
-                  f"{live.instantaneous_modulus_pa / 1e6:.4g} MPa, E(inf) = "
-                  f"{live.relaxed_modulus_pa / 1e6:.4g} MPa -> "
-                  + ("reproduced exactly" if same else "differs (settings changed)"))
+            same = (
+                live.order == result.fit.order
+                and live.j0_per_pa == result.series.J0_per_Pa
+                and list(live.tau_s) == list(result.series.tau_s)
+            )
+            print(
+                f"live result recorded in the bag: order {live.order}, E(0) = "
+                f"{live.instantaneous_modulus_pa / 1e6:.4g} MPa, E(inf) = "
+                f"{live.relaxed_modulus_pa / 1e6:.4g} MPa -> "
+                + ("reproduced exactly" if same else "differs (settings changed)")
+            )
             out["live_reproduced"] = bool(same)
         if not args.no_report:
             from .report import session_report
@@ -223,8 +312,7 @@ def _record_report(args: argparse.Namespace, result: AnalysisResult) -> Path:
         h = (rec.deflection_hard_V - rec.deflection_soft_V) * cal.sensitivity_m_per_V
     else:
         cal, force, h = None, rec.force_N, rec.indentation_m
-    session = from_record(path.stem, force, h, rec.sample_rate_Hz, args._tip, cal,
-                          result.cutoff_Hz)
+    session = from_record(path.stem, force, h, rec.sample_rate_Hz, args._tip, cal, result.cutoff_Hz)
     session.analysis = result
     return build_report(session, args.report or REPORTS / path.stem)
 

@@ -22,14 +22,18 @@ from ..bag.reader import BagReader
 EXIT_INPUT_ERROR = 2
 SIGNAL_BLOCK = "nbvs_msgs/msg/SignalBlock"
 ITERATION = "nbvs_msgs/msg/IterationReport"
-SESSION_TYPES = ("nbvs_msgs/msg/PronySeries", "nbvs_msgs/msg/RigParameters",
-                 "nbvs_msgs/msg/ComplianceSpectrum")
+SESSION_TYPES = (
+    "nbvs_msgs/msg/PronySeries",
+    "nbvs_msgs/msg/RigParameters",
+    "nbvs_msgs/msg/ComplianceSpectrum",
+)
 
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add ``bag info`` and ``bag recover`` to an argparse ``subparsers`` object."""
-    p = subparsers.add_parser("bag", help="inspect or recover recorded bags",
-                              description=__doc__.split("\n\n")[0])
+    p = subparsers.add_parser(
+        "bag", help="inspect or recover recorded bags", description=__doc__.split("\n\n")[0]
+    )
     add_arguments(p)
     p.set_defaults(func=run)
     return p
@@ -39,8 +43,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="bag_command", metavar="ACTION", required=True)
     info = sub.add_parser("info", help="topics, counts, sessions, runs and iterations of a bag")
     info.add_argument("bag_dir", metavar="BAG_DIR", help="rosbag2 bag directory")
-    info.add_argument("--no-runs", action="store_true",
-                      help="skip the per-run scan of SignalBlock topics (faster)")
+    info.add_argument(
+        "--no-runs",
+        action="store_true",
+        help="skip the per-run scan of SignalBlock topics (faster)",
+    )
     rec = sub.add_parser("recover", help="rebuild a bag whose recorder was interrupted")
     rec.add_argument("bag_dir", metavar="BAG_DIR", help="rosbag2 bag directory")
 
@@ -79,16 +86,25 @@ def _fmt_bytes(n: int) -> str:
     return f"{n} B"
 
 
-def _scan_content(reader: BagReader, with_runs: bool) -> tuple[dict[str, _Run], list, set[str],
-                                                                int, list[str]]:
+def _scan_content(
+    reader: BagReader, with_runs: bool
+) -> tuple[dict[str, _Run], list, set[str], int, list[str]]:
     runs: dict[str, _Run] = {}
     iterations: list = []
     sessions: set[str] = set()
     events = 0
     notes: list[str] = []
-    wanted = [t.name for t in reader.topics.values() if t.in_file and t.count and (
-        (with_runs and t.type == SIGNAL_BLOCK) or t.type in (ITERATION, *SESSION_TYPES)
-        or t.name == "/nbvs/session")]
+    wanted = [
+        t.name
+        for t in reader.topics.values()
+        if t.in_file
+        and t.count
+        and (
+            (with_runs and t.type == SIGNAL_BLOCK)
+            or t.type in (ITERATION, *SESSION_TYPES)
+            or t.name == "/nbvs/session"
+        )
+    ]
     if not wanted:
         return runs, iterations, sessions, events, notes
     for topic, typ, _, data in reader.messages(wanted):
@@ -98,8 +114,9 @@ def _scan_content(reader: BagReader, with_runs: bool) -> tuple[dict[str, _Run], 
                 run = runs.setdefault(b.run_id, _Run(b.run_id))
                 run.surface = run.surface or b.surface
                 run.record_length = run.record_length or b.record_length
-                sig = run.signals.setdefault(b.signal or topic, _Signal(rate=b.sample_rate_hz,
-                                                                        unit=b.unit))
+                sig = run.signals.setdefault(
+                    b.signal or topic, _Signal(rate=b.sample_rate_hz, unit=b.unit)
+                )
                 if b.first_sample_index != sig.next_index:
                     sig.gaps += 1
                 sig.next_index = b.first_sample_index + b.n_samples
@@ -133,16 +150,19 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
     out = [f"bag:        {reader.bag_dir}  ({status})"]
     for fi in reader.files:
         state = "ok" if fi.complete else f"DAMAGED: {fi.problem}"
-        out.append(f"file:       {fi.path.name}  {_fmt_bytes(fi.size)}, {fi.chunks} chunks, "
-                   f"{state}")
+        out.append(
+            f"file:       {fi.path.name}  {_fmt_bytes(fi.size)}, {fi.chunks} chunks, {state}"
+        )
     if reader.message_count:
         out.append(f"start:      {_fmt_time(reader.start_ns)}")
         out.append(f"duration:   {reader.duration_ns / 1e9:.3f} s")
     out.append(f"messages:   {reader.message_count}")
     meta = reader.metadata
     if meta is not None:
-        out.append(f"metadata:   version {meta.get('version')}, ros_distro "
-                   f"{meta.get('ros_distro', '?')}, writer state {reader.state}")
+        out.append(
+            f"metadata:   version {meta.get('version')}, ros_distro "
+            f"{meta.get('ros_distro', '?')}, writer state {reader.state}"
+        )
 
     runs, iterations, sessions, events, notes = _scan_content(reader, with_runs)
     custom = reader.custom_data
@@ -150,8 +170,10 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
         if custom.get(key):
             sessions.add(custom[key])
     if sessions or events:
-        out.append(f"sessions:   {', '.join(sorted(sessions)) or '(unnamed)'}"
-                   + (f"  ({events} session events)" if events else ""))
+        out.append(
+            f"sessions:   {', '.join(sorted(sessions)) or '(unnamed)'}"
+            + (f"  ({events} session events)" if events else "")
+        )
     shown = {k: v for k, v in custom.items() if not k.startswith("nbvs.")}
     if shown:
         out.append("custom data:")
@@ -180,32 +202,41 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
                     flags.append("no last block")
                     incomplete_runs.append(f"{run.run_id}/{name}")
                 dur = f", {s.samples / s.rate:.3f} s" if s.rate else ""
-                out.append(f"    {name:<12} {s.blocks:>5} blocks {s.samples:>10} samples "
-                           f"({s.unit}{dur})" + (f"  {'; '.join(flags)}" if flags else ""))
+                out.append(
+                    f"    {name:<12} {s.blocks:>5} blocks {s.samples:>10} samples "
+                    f"({s.unit}{dur})" + (f"  {'; '.join(flags)}" if flags else "")
+                )
     if iterations:
         out.append(f"iterations ({len(iterations)}):")
         for it in iterations:
-            out.append(f"  {it.iteration:>3}  e2 {it.e2_percent:8.3f} %  einf "
-                       f"{it.einf_percent:8.3f} %  run {it.run_id}"
-                       + ("  converged" if it.converged else ""))
+            out.append(
+                f"  {it.iteration:>3}  e2 {it.e2_percent:8.3f} %  einf "
+                f"{it.einf_percent:8.3f} %  run {it.run_id}"
+                + ("  converged" if it.converged else "")
+            )
 
     missing: list[str] = []
     for fi in reader.files:
         if not fi.complete:
-            missing.append(f"{fi.path.name}: footer and summary ({fi.problem}); "
-                           f"{fi.message_count} messages in {fi.chunks} complete chunks are "
-                           "readable")
+            missing.append(
+                f"{fi.path.name}: footer and summary ({fi.problem}); "
+                f"{fi.message_count} messages in {fi.chunks} complete chunks are "
+                "readable"
+            )
     if meta is None:
         missing.append("metadata.yaml")
     elif reader.state == "recording":
         missing.append("final metadata.yaml (the writer never closed the bag)")
     hint = reader.accepted_counts
     if hint and not reader.complete:
-        lost = {k: v - reader.counts.get(k, 0) for k, v in hint.items()
-                if v > reader.counts.get(k, 0)}
+        lost = {
+            k: v - reader.counts.get(k, 0) for k, v in hint.items() if v > reader.counts.get(k, 0)
+        }
         if lost:
-            missing.append("messages the writer accepted but that are not on disk: "
-                           + ", ".join(f"{k} {v}" for k, v in sorted(lost.items())))
+            missing.append(
+                "messages the writer accepted but that are not on disk: "
+                + ", ".join(f"{k} {v}" for k, v in sorted(lost.items()))
+            )
     if incomplete_runs and not reader.complete:
         missing.append("last block of " + ", ".join(incomplete_runs))
     for name, t in reader.topics.items():

@@ -27,28 +27,42 @@ def register(sub) -> None:
     p = sub.add_parser("launch", help="start the node graph as separate processes")
     p.add_argument("--sim", action="store_true", help="include the simulated plant")
     p.add_argument("--config-dir", type=Path, default=None, help="params YAML directory")
-    p.add_argument("--domain-id", type=int, default=None,
-                   help="DDS domain (default: $ROS_DOMAIN_ID or 0)")
+    p.add_argument(
+        "--domain-id", type=int, default=None, help="DDS domain (default: $ROS_DOMAIN_ID or 0)"
+    )
     p.set_defaults(func=run_launch)
 
-    for name, helptext in (("demo", "full simulated measurement: launch, measure, report"),
-                           ("measure", "one session against an already running graph")):
+    for name, helptext in (
+        ("demo", "full simulated measurement: launch, measure, report"),
+        ("measure", "one session against an already running graph"),
+    ):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--json", type=Path, default=None, help="write the session summary")
         p.add_argument("--iterations", type=int, default=6, help="max MIIC iterations")
-        p.add_argument("--target-e2", type=float, default=0.0,
-                       help="stop learning below this E2 (%%); 0 = until it stalls")
+        p.add_argument(
+            "--target-e2",
+            type=float,
+            default=0.0,
+            help="stop learning below this E2 (%%); 0 = until it stalls",
+        )
         p.add_argument("--order", type=int, default=4, help="Prony order (0 = BIC)")
         p.add_argument("--method", choices=("joint", "paper"), default="joint")
         p.add_argument("--seed", type=_uint32, default=0, help="trajectory seed (0..2^32-1)")
         p.add_argument("--session-id", default=None)
-        p.add_argument("--no-report", action="store_true",
-                       help="skip the HTML report at the end")
+        p.add_argument("--no-report", action="store_true", help="skip the HTML report at the end")
         if name == "demo":
-            p.add_argument("--config-dir", type=Path, default=None,
-                           help="params YAML directory (default: config/)")
-            p.add_argument("--log", type=Path, default=None,
-                           help="node log file (default: <json dir or .>/nbvs-demo-nodes.log)")
+            p.add_argument(
+                "--config-dir",
+                type=Path,
+                default=None,
+                help="params YAML directory (default: config/)",
+            )
+            p.add_argument(
+                "--log",
+                type=Path,
+                default=None,
+                help="node log file (default: <json dir or .>/nbvs-demo-nodes.log)",
+            )
         p.set_defaults(func=run_demo if name == "demo" else run_measure)
 
 
@@ -62,8 +76,9 @@ def _uint32(text: str) -> int:
 def _env_domain() -> int:
     text = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
     if not text.isdigit() or int(text) > 232:
-        raise ValueError(f"ROS_DOMAIN_ID={text!r} is not a DDS domain id (0..232); fix the "
-                         "environment variable")
+        raise ValueError(
+            f"ROS_DOMAIN_ID={text!r} is not a DDS domain id (0..232); fix the environment variable"
+        )
     return int(text)
 
 
@@ -76,10 +91,13 @@ def run_launch(args: argparse.Namespace) -> int:
     try:
         domain = args.domain_id if args.domain_id is not None else _env_domain()
         cdir = args.config_dir or default_config_dir()
-        print(f"nbvs launch: domain {domain}, params from {cdir}" + (" (simulated plant)"
-                                                                      if args.sim else ""))
-        group = start_graph(domain, sim=args.sim, config_dir=cdir,
-                            sink=lambda line: print(line, flush=True))
+        print(
+            f"nbvs launch: domain {domain}, params from {cdir}"
+            + (" (simulated plant)" if args.sim else "")
+        )
+        group = start_graph(
+            domain, sim=args.sim, config_dir=cdir, sink=lambda line: print(line, flush=True)
+        )
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -99,15 +117,23 @@ def _options(args: argparse.Namespace):
 
     spec = TrajectorySpec()
     spec.seed = args.seed
-    return SessionOptions(session_id=args.session_id or _session_id(), spec=spec,
-                          max_iterations=args.iterations, target_e2_percent=args.target_e2,
-                          order=args.order, method=args.method)
+    return SessionOptions(
+        session_id=args.session_id or _session_id(),
+        spec=spec,
+        max_iterations=args.iterations,
+        target_e2_percent=args.target_e2,
+        order=args.order,
+        method=args.method,
+    )
 
 
 def _print_report(r) -> None:
-    print(f"  iteration {r.iteration}: E2 {r.e2_percent:7.3f} %   Einf {r.einf_percent:7.3f} %"
-          f"   (AC part {r.e2_ac_percent:.2f} / {r.einf_ac_percent:.2f} %), guarded "
-          f"{r.guarded_noise_bins + r.guarded_clipped_bins} bins", flush=True)
+    print(
+        f"  iteration {r.iteration}: E2 {r.e2_percent:7.3f} %   Einf {r.einf_percent:7.3f} %"
+        f"   (AC part {r.e2_ac_percent:.2f} / {r.einf_ac_percent:.2f} %), guarded "
+        f"{r.guarded_noise_bins + r.guarded_clipped_bins} bins",
+        flush=True,
+    )
 
 
 def _client_session(domain_id: int, check_alive, opts, holder: dict | None = None):
@@ -143,8 +169,10 @@ def _finish(result: dict, json_path: Path | None, report: bool = True) -> None:
     from ..session import format_tables
 
     print(format_tables(result))
-    print(f"\nsession {result['session_id']} done in {result['wall_time_s']:.1f} s"
-          + (f"; bag {result['bag']}" if result.get("bag") else ""))
+    print(
+        f"\nsession {result['session_id']} done in {result['wall_time_s']:.1f} s"
+        + (f"; bag {result['bag']}" if result.get("bag") else "")
+    )
     if report and result.get("bag"):
         from .report import session_report
 
@@ -154,8 +182,7 @@ def _finish(result: dict, json_path: Path | None, report: bool = True) -> None:
             result["report"] = str(page)
             print(f"report: {page} ({time.monotonic() - t0:.1f} s)")
         except Exception as exc:  # noqa: BLE001 - the measurement is done; say why no report
-            print(f"warning: no report ({exc}); run `nbvs report {result['bag']}`",
-                  file=sys.stderr)
+            print(f"warning: no report ({exc}); run `nbvs report {result['bag']}`", file=sys.stderr)
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(result, indent=2) + "\n")
@@ -186,11 +213,13 @@ def run_demo(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     with lease:
-        print(f"nbvs demo: session {opts.session_id}, simulated graph on DDS domain "
-              f"{lease.domain_id}, node logs in {log_path}", flush=True)
+        print(
+            f"nbvs demo: session {opts.session_id}, simulated graph on DDS domain "
+            f"{lease.domain_id}, node logs in {log_path}",
+            flush=True,
+        )
         try:
-            group = start_graph(lease.domain_id, sim=True, config_dir=args.config_dir,
-                                sink=sink)
+            group = start_graph(lease.domain_id, sim=True, config_dir=args.config_dir, sink=sink)
         except (FileNotFoundError, OSError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             log.close()
@@ -218,8 +247,11 @@ def _process_watch(group: ProcessGroup):
         dead = group.first_dead()
         if dead is not None:
             tail = "; ".join(dead.lines[-3:])
-            raise SessionError(f"node {dead.name} died (exit status {dead.returncode})"
-                               + (f"; its last output: {tail}" if tail else ""))
+            raise SessionError(
+                f"node {dead.name} died (exit status {dead.returncode})"
+                + (f"; its last output: {tail}" if tail else "")
+            )
+
     return check
 
 

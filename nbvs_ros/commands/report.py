@@ -18,8 +18,11 @@ REPORTS = Path("reports")
 
 
 def register(sub) -> None:
-    p = sub.add_parser("report", help="HTML report (figures, tables) of one or more session bags",
-                       description=__doc__.split("\n\n")[0])
+    p = sub.add_parser(
+        "report",
+        help="HTML report (figures, tables) of one or more session bags",
+        description=__doc__.split("\n\n")[0],
+    )
     p.add_argument("bags", nargs="+", type=Path, metavar="BAG_DIR")
     p.add_argument("--out", type=Path, default=None, help="report folder")
     p.set_defaults(func=run)

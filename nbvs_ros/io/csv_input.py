@@ -58,8 +58,10 @@ def _read_header(path: Path) -> tuple[list[str], int]:
             if not s or s.startswith("#"):
                 continue
             return [c.strip() for c in next(csv.reader([s]))], lineno
-    raise CsvInputError(f"{path}: no header row found: the first line must name the columns, "
-                        f"e.g. {','.join(FORCE_COLUMNS)}")
+    raise CsvInputError(
+        f"{path}: no header row found: the first line must name the columns, "
+        f"e.g. {','.join(FORCE_COLUMNS)}"
+    )
 
 
 def _parse_rows(path: Path, header_line: int, ncol: int) -> NDArray[np.float64]:
@@ -76,13 +78,17 @@ def _parse_rows(path: Path, header_line: int, ncol: int) -> NDArray[np.float64]:
             if lineno <= header_line or not row or row[0].strip().startswith("#"):
                 continue
             if len(row) != ncol:
-                raise CsvInputError(f"{path}: line {lineno} has {len(row)} fields, the header has "
-                                    f"{ncol}: fix or remove that row")
+                raise CsvInputError(
+                    f"{path}: line {lineno} has {len(row)} fields, the header has "
+                    f"{ncol}: fix or remove that row"
+                )
             try:
                 rows.append([float(v) for v in row])
             except ValueError:
-                raise CsvInputError(f"{path}: line {lineno} has a non-numeric value "
-                                    f"({','.join(row)}): fix or remove that row") from None
+                raise CsvInputError(
+                    f"{path}: line {lineno} has a non-numeric value "
+                    f"({','.join(row)}): fix or remove that row"
+                ) from None
     return np.asarray(rows, dtype=float).reshape(-1, ncol)
 
 
@@ -118,14 +124,18 @@ def read_csv_record(path: str | Path, jitter_tol: float = 0.2) -> CsvRecord:
         bad = ~np.isfinite(arrays[c])
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise CsvInputError(f"{p}: column {c} is not finite in row {i + 1} (line "
-                                f"{first_data_line + i}): remove or interpolate that sample")
+            raise CsvInputError(
+                f"{p}: column {c} is not finite in row {i + 1} (line "
+                f"{first_data_line + i}): remove or interpolate that sample"
+            )
     t = arrays["time_s"]
     dt = np.diff(t)
     if np.any(dt <= 0):
         i = int(np.flatnonzero(dt <= 0)[0]) + 1
-        raise CsvInputError(f"{p}: time_s is not increasing at row {i + 1} (line "
-                            f"{first_data_line + i}): sort the rows and remove duplicates")
+        raise CsvInputError(
+            f"{p}: time_s is not increasing at row {i + 1} (line "
+            f"{first_data_line + i}): sort the rows and remove duplicates"
+        )
     n = t.size
     k = np.arange(n)
     step, t0 = np.polyfit(k, t, 1)

@@ -24,8 +24,7 @@ from .runner import run_node
 PARAMS = (
     Param("bag_path", "", "session bag directory to re-analyse"),
     Param("order", -1, "Prony order: -1 = as recorded, 0 = choose by BIC", min=-1, max=12),
-    Param("method", "", "'' = as recorded, or 'joint' / 'paper'",
-          choices=("", "joint", "paper")),
+    Param("method", "", "'' = as recorded, or 'joint' / 'paper'", choices=("", "joint", "paper")),
     Param("tip_radius_m", 0.0, "tip radius R; 0 = as recorded", "m", 0.0, 1e-3),
     Param("poisson_ratio", -1.0, "Poisson ratio; -1 = as recorded", "", -1.0, 0.5),
     Param("report_dir", "", "write the report here ('' = no report)"),
@@ -40,10 +39,14 @@ class BagAnalysis(Node):
         super().__init__("bag_analysis")
         self.p = declare(self, PARAMS)
         if not self.p["bag_path"]:
-            raise ParameterError("parameter bag_analysis.bag_path is empty; pass "
-                                 "--ros-args -p bag_path:=bags/<session id>")
+            raise ParameterError(
+                "parameter bag_analysis.bag_path is empty; pass "
+                "--ros-args -p bag_path:=bags/<session id>"
+            )
         self.pub_prony = self.create_publisher(PronySeries, PRONY_TOPIC, LATCHED_QOS.profile())
-        self.pub_spec = self.create_publisher(ComplianceSpectrum, SPECTRUM_TOPIC, LATCHED_QOS.profile())
+        self.pub_spec = self.create_publisher(
+            ComplianceSpectrum, SPECTRUM_TOPIC, LATCHED_QOS.profile()
+        )
         self.done = False
         self.failed = False
         self.timer = self.create_timer(0.01, self.run_once)
@@ -56,9 +59,12 @@ class BagAnalysis(Node):
             loaded = load_session(self.p["bag_path"])
             tip = loaded.session.tip
             if self.p["tip_radius_m"] > 0 or self.p["poisson_ratio"] >= -0.99:
-                tip = Tip(self.p["tip_radius_m"] or tip.radius_m,
-                          tip.poisson_ratio if self.p["poisson_ratio"] < -0.99
-                          else self.p["poisson_ratio"])
+                tip = Tip(
+                    self.p["tip_radius_m"] or tip.radius_m,
+                    tip.poisson_ratio
+                    if self.p["poisson_ratio"] < -0.99
+                    else self.p["poisson_ratio"],
+                )
             order = self.p["order"] if self.p["order"] != 0 else None
             result = reanalyze(loaded, order=order, method=self.p["method"] or None, tip=tip)
         except (BagError, AnalysisInputError, ValueError) as exc:
@@ -66,13 +72,15 @@ class BagAnalysis(Node):
             self.failed = self.done = True
             return
         sid = loaded.session.session_id
-        self.pub_prony.publish(prony_message(result.fit.series, result.fit.method, sid,
-                                             result.fit.rms_residual))
+        self.pub_prony.publish(
+            prony_message(result.fit.series, result.fit.method, sid, result.fit.rms_residual)
+        )
         self.pub_spec.publish(spectrum_message(result.spectrum, sid))
         self.get_logger().info(
             f"{sid}: order {result.fit.order} ({result.fit.method}), E(0) = "
             f"{result.instantaneous_modulus_Pa / 1e6:.4g} MPa, E(inf) = "
-            f"{result.relaxed_modulus_Pa / 1e6:.4g} MPa")
+            f"{result.relaxed_modulus_Pa / 1e6:.4g} MPa"
+        )
         if self.p["report_dir"]:
             from ..report import build_report
 
@@ -83,8 +91,9 @@ class BagAnalysis(Node):
 
 
 def main() -> int:
-    return run_node(BagAnalysis, until=lambda node: node.done,
-                    status=lambda node: 1 if node.failed else 0)
+    return run_node(
+        BagAnalysis, until=lambda node: node.done, status=lambda node: 1 if node.failed else 0
+    )
 
 
 if __name__ == "__main__":

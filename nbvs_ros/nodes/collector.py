@@ -49,12 +49,7 @@ class RunCollector:
     def _on_block(self, msg: SignalBlock) -> None:
         with self.cond:
             asm = self.runs.get(msg.run_id)
-            if (
-                asm is not None
-                and asm.complete
-                and msg.block_index == 0
-                and not self.only_expected
-            ):
+            if asm is not None and asm.complete and msg.block_index == 0 and not self.only_expected:
                 asm = None  # the same run id played again: the new run replaces the old one
             if asm is None:
                 if self.only_expected:
@@ -89,6 +84,9 @@ class RunCollector:
         def late() -> str:
             asm = self.runs.get(run_id)
             got = asm.next_index if asm is not None else 0
-            return f"run {run_id}: {self.topic} incomplete after {timeout_s:g} s ({got} samples received)"
+            return (
+                f"run {run_id}: {self.topic} incomplete after {timeout_s:g} s "
+                f"({got} samples received)"
+            )
 
         return wait_until(done, timeout_s, late, error=StreamError, check=check, cond=self.cond)

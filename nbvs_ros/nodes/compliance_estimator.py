@@ -34,8 +34,12 @@ PARAMS = (
     field_param(_S, "cutoff_Hz", "upper end of the fitted band", "Hz", 1.0, 1e7),
     Param("bins_per_decade", 20.0, "log bins of the spectrum", "", 1.0, 1000.0),
     Param("max_order", 6, "largest Prony order tried by BIC", min=1, max=12),
-    Param("static_indentation", "given", "absolute indentation ('given') or solve the static "
-          "offset from the DC identity", choices=("given", "self_consistent")),
+    Param(
+        "static_indentation",
+        "given",
+        "absolute indentation ('given') or solve the static offset from the DC identity",
+        choices=("given", "self_consistent"),
+    ),
     Param("keep_runs", 24, "runs kept in memory", min=2, max=1000),
 )
 
@@ -47,37 +51,52 @@ class ComplianceEstimator(Node):
         group = ReentrantCallbackGroup()
         self.force = RunCollector(self, Topics.FORCE, keep=self.p["keep_runs"])
         self.deflection = RunCollector(self, Topics.DEFLECTION, keep=self.p["keep_runs"])
-        self.pub_spec = self.create_publisher(ComplianceSpectrum, Topics.SPECTRUM, LATCHED_QOS.profile())
+        self.pub_spec = self.create_publisher(
+            ComplianceSpectrum, Topics.SPECTRUM, LATCHED_QOS.profile()
+        )
         self.pub_prony = self.create_publisher(PronySeries, Topics.PRONY, LATCHED_QOS.profile())
-        self.create_service(EstimateCompliance, Topics.ESTIMATE, self.on_estimate,
-                            callback_group=group)
+        self.create_service(
+            EstimateCompliance, Topics.ESTIMATE, self.on_estimate, callback_group=group
+        )
         self.get_logger().info("ready: /nbvs/estimate_compliance")
 
     def record(self, collector: RunCollector, run_id: str) -> np.ndarray:
         if collector.get(run_id) is None:
             if run_id in collector.evicted:
-                raise StreamError(f"run {run_id!r} was dropped from memory (more than "
-                                  f"keep_runs = {self.p['keep_runs']} runs since); raise "
-                                  "keep_runs or estimate sooner")
-            raise StreamError(f"run {run_id!r} was never received on {collector.topic} "
-                              "(was deflection_sensor active? is the id right?)")
+                raise StreamError(
+                    f"run {run_id!r} was dropped from memory (more than "
+                    f"keep_runs = {self.p['keep_runs']} runs since); raise "
+                    "keep_runs or estimate sooner"
+                )
+            raise StreamError(
+                f"run {run_id!r} was never received on {collector.topic} "
+                "(was deflection_sensor active? is the id right?)"
+            )
         return collector.wait(run_id, 10.0).record()
 
     def on_estimate(self, req, resp):
         method = req.method or "joint"
         try:
             if method not in METHODS:
-                raise AnalysisInputError(f"unknown method {method!r}: use one of "
-                                         f"{', '.join(METHODS)}")
+                raise AnalysisInputError(
+                    f"unknown method {method!r}: use one of {', '.join(METHODS)}"
+                )
             force = self.record(self.force, req.soft_run_id)
             d_soft = self.record(self.deflection, req.soft_run_id)
             d_hard = self.record(self.deflection, req.hard_run_id)
             fs = self.force.get(req.soft_run_id).sample_rate_hz
             result = analyze_records(
-                force, indentation_m(d_soft, d_hard), fs, Tip(**core_kwargs(Tip, PARAMS, self.p)),
-                order=req.order or None, method=method, cutoff_Hz=self.p["cutoff_hz"],
-                bins_per_decade=self.p["bins_per_decade"], max_order=self.p["max_order"],
-                static=self.p["static_indentation"])
+                force,
+                indentation_m(d_soft, d_hard),
+                fs,
+                Tip(**core_kwargs(Tip, PARAMS, self.p)),
+                order=req.order or None,
+                method=method,
+                cutoff_Hz=self.p["cutoff_hz"],
+                bins_per_decade=self.p["bins_per_decade"],
+                max_order=self.p["max_order"],
+                static=self.p["static_indentation"],
+            )
         except (StreamError, AnalysisInputError, ValueError) as exc:
             resp.success, resp.message = False, f"estimation failed: {exc}"
             self.get_logger().error(resp.message)
@@ -92,10 +111,12 @@ class ComplianceEstimator(Node):
         self.pub_spec.publish(resp.spectrum)
         self.pub_prony.publish(resp.prony)
         resp.success = True
-        resp.message = (f"order {fit.order} ({fit.method}); E(0) = "
-                        f"{result.instantaneous_modulus_Pa / 1e6:.4g} MPa, E(inf) = "
-                        f"{result.relaxed_modulus_Pa / 1e6:.4g} MPa; "
-                        f"{result.spectrum.n_spikes} spikes down-weighted")
+        resp.message = (
+            f"order {fit.order} ({fit.method}); E(0) = "
+            f"{result.instantaneous_modulus_Pa / 1e6:.4g} MPa, E(inf) = "
+            f"{result.relaxed_modulus_Pa / 1e6:.4g} MPa; "
+            f"{result.spectrum.n_spikes} spikes down-weighted"
+        )
         self.get_logger().info(resp.message)
         return resp
 

@@ -22,11 +22,22 @@ from .runner import run_node
 
 _C = Calibration()
 PARAMS = (
-    field_param(_C, "spring_constant_N_per_m",
-                "cantilever stiffness K_t (thermal-noise calibration)", "N/m", 1e-4, 1e3),
-    field_param(_C, "sensitivity_m_per_V",
-                "deflection sensitivity C_t (from a force curve on the hard reference)", "m/V",
-                1e-12, 1e-3),
+    field_param(
+        _C,
+        "spring_constant_N_per_m",
+        "cantilever stiffness K_t (thermal-noise calibration)",
+        "N/m",
+        1e-4,
+        1e3,
+    ),
+    field_param(
+        _C,
+        "sensitivity_m_per_V",
+        "deflection sensitivity C_t (from a force curve on the hard reference)",
+        "m/V",
+        1e-12,
+        1e-3,
+    ),
 )
 
 
@@ -37,12 +48,12 @@ class DeflectionSensor(LifecycleNode):
         self.calibration = Calibration(**core_kwargs(Calibration, PARAMS, self.p))
         self.pub_d: LifecyclePublisher | None = None
         self.pub_f: LifecyclePublisher | None = None
-        self.create_subscription(SignalBlock, Topics.PHOTODIODE, self.on_raw,
-                                 BLOCK_QOS.profile())
+        self.create_subscription(SignalBlock, Topics.PHOTODIODE, self.on_raw, BLOCK_QOS.profile())
         self.expected: dict[str, int] = {}
         self.get_logger().info(
             f"K_t = {self.calibration.spring_constant_N_per_m:g} N/m, C_t = "
-            f"{self.calibration.sensitivity_m_per_V:g} m/V; configure + activate to stream")
+            f"{self.calibration.sensitivity_m_per_V:g} m/V; configure + activate to stream"
+        )
 
     # -- lifecycle: publishers live from configure to cleanup; activation gates them -------
     def on_configure(self, state) -> TransitionCallbackReturn:
@@ -74,12 +85,15 @@ class DeflectionSensor(LifecycleNode):
         if msg.first_sample_index != want:
             self.get_logger().error(
                 f"run {msg.run_id}: photodiode gap, expected sample {want}, got "
-                f"{msg.first_sample_index}; the run is invalid")
+                f"{msg.first_sample_index}; the run is invalid"
+            )
         v = block_data(msg)
         self.expected[msg.run_id] = msg.first_sample_index + v.size
         if msg.last:
             self.expected.pop(msg.run_id, None)
-        pub_d.publish(derived_block(msg, "deflection", "m", deflection_from_volts(v, self.calibration)))
+        pub_d.publish(
+            derived_block(msg, "deflection", "m", deflection_from_volts(v, self.calibration))
+        )
         pub_f.publish(derived_block(msg, "force", "N", force_from_deflection(v, self.calibration)))
 
 

@@ -73,28 +73,53 @@ class Param:
     def descriptor(self) -> ParameterDescriptor:
         unit = f" [{self.unit}]" if self.unit else ""
         extra = f" ({self.allowed()})" if self.choices else ""
-        d = ParameterDescriptor(name=self.name, description=f"{self.description}{unit}{extra}",
-                                read_only=self.read_only)
+        d = ParameterDescriptor(
+            name=self.name, description=f"{self.description}{unit}{extra}", read_only=self.read_only
+        )
         if isinstance(self.default, bool) or self.choices is not None:
             return d
         if isinstance(self.default, int) and (self.min is not None or self.max is not None):
-            d.integer_range = [IntegerRange(
-                from_value=int(self.min if self.min is not None else -(2**62)),
-                to_value=int(self.max if self.max is not None else 2**62), step=1)]
+            d.integer_range = [
+                IntegerRange(
+                    from_value=int(self.min if self.min is not None else -(2**62)),
+                    to_value=int(self.max if self.max is not None else 2**62),
+                    step=1,
+                )
+            ]
         elif isinstance(self.default, float) and (self.min is not None or self.max is not None):
-            d.floating_point_range = [FloatingPointRange(
-                from_value=float(self.min if self.min is not None else -BIG),
-                to_value=float(self.max if self.max is not None else BIG), step=0.0)]
+            d.floating_point_range = [
+                FloatingPointRange(
+                    from_value=float(self.min if self.min is not None else -BIG),
+                    to_value=float(self.max if self.max is not None else BIG),
+                    step=0.0,
+                )
+            ]
         return d
 
 
-def field_param(owner: Any, field: str, description: str, unit: str = "",
-                min: float | None = None, max: float | None = None, *, prefix: str = "",
-                **kw: Any) -> Param:
+def field_param(
+    owner: Any,
+    field: str,
+    description: str,
+    unit: str = "",
+    min: float | None = None,
+    max: float | None = None,
+    *,
+    prefix: str = "",
+    **kw: Any,
+) -> Param:
     """The parameter of core dataclass field ``owner.field``: its ROS name (``prefix`` +
     :func:`~nbvs_ros.graph.ros_name`), its default (the field's value: the rig's default)."""
-    return Param(prefix + ros_name(field), getattr(owner, field), description, unit, min, max,
-                 field=field, **kw)
+    return Param(
+        prefix + ros_name(field),
+        getattr(owner, field),
+        description,
+        unit,
+        min,
+        max,
+        field=field,
+        **kw,
+    )
 
 
 def core_kwargs(cls: type, params: Sequence[Param], values: Mapping[str, Any]) -> dict[str, Any]:
@@ -119,8 +144,11 @@ def declare(node, params: Sequence[Param]) -> dict[str, Any]:
             values[p.name] = node.declare_parameter(p.name, p.default, p.descriptor()).value
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
             kind = type(p.default).__name__
-            reason = (f"expected a {kind}" if isinstance(exc, InvalidParameterTypeException)
-                      else f"outside {p.allowed()}")
+            reason = (
+                f"expected a {kind}"
+                if isinstance(exc, InvalidParameterTypeException)
+                else f"outside {p.allowed()}"
+            )
             raise ParameterError(_message(node, p, given, reason)) from None
         reason = p.check(values[p.name])
         if reason:
@@ -133,8 +161,9 @@ def declare(node, params: Sequence[Param]) -> dict[str, Any]:
                 continue
             reason = p.check(change.value)
             if reason:
-                return SetParametersResult(successful=False,
-                                           reason=_message(node, p, change.value, reason))
+                return SetParametersResult(
+                    successful=False, reason=_message(node, p, change.value, reason)
+                )
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(on_set)
@@ -142,19 +171,29 @@ def declare(node, params: Sequence[Param]) -> dict[str, Any]:
 
 
 def _message(node, p: Param, value: Any, reason: str) -> str:
-    return (f"parameter {node.get_name()}.{p.name} = {value!r} is invalid ({reason}); allowed: "
-            f"{p.allowed()}. Fix it in the node's params file (config/{node.get_name()}.yaml) "
-            "or on the command line")
+    return (
+        f"parameter {node.get_name()}.{p.name} = {value!r} is invalid ({reason}); allowed: "
+        f"{p.allowed()}. Fix it in the node's params file (config/{node.get_name()}.yaml) "
+        "or on the command line"
+    )
 
 
 def params_yaml(node_name: str, params: Sequence[Param]) -> str:
     """The ``config/<node>.yaml`` text for ``params`` (defaults, with units and ranges)."""
     import json
 
-    lines = [f"# {node_name} parameters, SI units; defaults are the paper's rig.",
-             f"{node_name}:", "  ros__parameters:"]
+    lines = [
+        f"# {node_name} parameters, SI units; defaults are the paper's rig.",
+        f"{node_name}:",
+        "  ros__parameters:",
+    ]
     for p in params:
-        value = "true" if p.default is True else "false" if p.default is False else (
-            p.default if isinstance(p.default, str) else json.dumps(p.default))
+        value = (
+            "true"
+            if p.default is True
+            else "false"
+            if p.default is False
+            else (p.default if isinstance(p.default, str) else json.dumps(p.default))
+        )
         lines.append(f"    {p.name}: {value}  # {p.description}; {p.allowed()}")
     return "\n".join(lines) + "\n"

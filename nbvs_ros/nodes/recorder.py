@@ -31,13 +31,31 @@ from .runner import run_node
 PARAMS = (
     Param("bag_root", "bags", "directory that receives one bag directory per session"),
     Param("topic_regex", r"^/nbvs/", "topics to record (Python regex on the full name)"),
-    Param("chunk_size_bytes", 2 * 1024 * 1024, "MCAP chunk size: a crash loses at most one",
-          "B", 4096, 1 << 30),
+    Param(
+        "chunk_size_bytes",
+        2 * 1024 * 1024,
+        "MCAP chunk size: a crash loses at most one",
+        "B",
+        4096,
+        1 << 30,
+    ),
     Param("discovery_period_s", 1.0, "how often to look for new topics", "s", 0.05, 60.0),
-    Param("flush_period_s", 0.1, "close an open chunk after this long without new data", "s",
-          0.05, 60.0),
-    Param("drain_s", 10.0, "after a session's end event, keep recording queued blocks up to "
-          "this long", "s", 0.0, 600.0),
+    Param(
+        "flush_period_s",
+        0.1,
+        "close an open chunk after this long without new data",
+        "s",
+        0.05,
+        60.0,
+    ),
+    Param(
+        "drain_s",
+        10.0,
+        "after a session's end event, keep recording queued blocks up to this long",
+        "s",
+        0.0,
+        600.0,
+    ),
 )
 QUIET_S = 0.3  # after 'end', every run complete and the topics silent this long: close
 STATUS = Topics.RECORDER_STATUS
@@ -50,8 +68,10 @@ class Recorder(Node):
         try:
             self.topic_re = re.compile(self.p["topic_regex"])
         except re.error as exc:
-            raise ParameterError(f"parameter recorder.topic_regex = {self.p['topic_regex']!r} "
-                                 f"is not a valid regex ({exc})") from None
+            raise ParameterError(
+                f"parameter recorder.topic_regex = {self.p['topic_regex']!r} "
+                f"is not a valid regex ({exc})"
+            ) from None
         self.root = Path(self.p["bag_root"]).resolve()
         self.lock = threading.Lock()
         self.writer: BagWriter | None = None
@@ -71,9 +91,13 @@ class Recorder(Node):
             if topic != Topics.SESSION:
                 self.subscribe(topic, type_name, qos.profile())
         # Session events open/close bags; they are written into the bag by on_session.
-        self.types[Topics.SESSION], self.qos[Topics.SESSION] = "std_msgs/msg/String", EVENT_QOS.profile()
-        self.create_subscription(String, Topics.SESSION, self.on_session, EVENT_QOS.profile(),
-                                 callback_group=self.group)
+        self.types[Topics.SESSION], self.qos[Topics.SESSION] = (
+            "std_msgs/msg/String",
+            EVENT_QOS.profile(),
+        )
+        self.create_subscription(
+            String, Topics.SESSION, self.on_session, EVENT_QOS.profile(), callback_group=self.group
+        )
         self.create_timer(self.p["discovery_period_s"], self.discover)
         self.create_timer(self.p["flush_period_s"], self.flush)
         self.publish_status("idle")
@@ -85,23 +109,36 @@ class Recorder(Node):
         cls = message_class(type_name)
         self.types[topic], self.qos[topic] = type_name, qos
         self.subs[topic] = self.create_subscription(
-            cls, topic, lambda data, t=topic: self.on_message(t, data), qos, raw=True,
-            callback_group=self.group)
+            cls,
+            topic,
+            lambda data, t=topic: self.on_message(t, data),
+            qos,
+            raw=True,
+            callback_group=self.group,
+        )
         with self.lock:
             if self.writer is not None:
                 self.writer.add_topic(topic, type_name, [qos])
 
     def discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.subs or topic in (STATUS, Topics.SESSION) or \
-                    not self.topic_re.search(topic):
+            if (
+                topic in self.subs
+                or topic in (STATUS, Topics.SESSION)
+                or not self.topic_re.search(topic)
+            ):
                 continue
             offered = self.get_publishers_info_by_topic(topic)
-            transient = any(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                            for i in offered)
-            qos = QoSProfile(depth=1000, reliability=LATCHED_QOS.profile().reliability,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if transient
-                             else DurabilityPolicy.VOLATILE)
+            transient = any(
+                i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in offered
+            )
+            qos = QoSProfile(
+                depth=1000,
+                reliability=LATCHED_QOS.profile().reliability,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL
+                if transient
+                else DurabilityPolicy.VOLATILE,
+            )
             try:
                 self.subscribe(topic, types[0], qos)
                 self.get_logger().info(f"recording {topic} ({types[0]})")
@@ -140,11 +177,13 @@ class Recorder(Node):
                     self.get_logger().error(
                         f"session {self.session_id}: closing after {self.p['drain_s']:g} s "
                         f"with {len(pending)} runs still missing their last block, e.g. "
-                        f"{pending[0][1]} on {pending[0][0]}")
+                        f"{pending[0][1]} on {pending[0][0]}"
+                    )
                     with self.lock:
                         if self.writer is not None:
                             self.writer.set_custom_data(
-                                "incomplete_runs", ",".join(f"{t}:{r}" for t, r in pending))
+                                "incomplete_runs", ",".join(f"{t}:{r}" for t, r in pending)
+                            )
                 self.closing = None
                 self.close(event)
 
@@ -197,8 +236,7 @@ class Recorder(Node):
         writer.close()
         total = sum(counts.values())
         self.get_logger().info(f"session {self.session_id}: bag closed, {total} messages")
-        self.publish_status("closed", session_id=self.session_id, messages=total,
-                            counts=counts)
+        self.publish_status("closed", session_id=self.session_id, messages=total, counts=counts)
 
     def publish_status(self, state: str, **extra) -> None:
         info = {"state": state, "bag": str(getattr(self, "bag_dir", "")), **extra}
@@ -213,8 +251,17 @@ def software_versions() -> dict[str, str]:
     import platform
 
     out = {"python": platform.python_version()}
-    for dist in ("nbvs_ros", "ros-rclpy", "ros-rmw-fastrtps-cpp", "numpy", "scipy", "numba",
-                 "mcap", "rosbags", "matplotlib"):
+    for dist in (
+        "nbvs_ros",
+        "ros-rclpy",
+        "ros-rmw-fastrtps-cpp",
+        "numpy",
+        "scipy",
+        "numba",
+        "mcap",
+        "rosbags",
+        "matplotlib",
+    ):
         try:
             out[dist] = md.version(dist)
         except md.PackageNotFoundError:

@@ -26,9 +26,13 @@ from ..procs import die_with_parent
 from .params import ParameterError
 
 
-def run_node(factory: Callable[[], object], argv: list[str] | None = None,
-             num_threads: int = 4, until: Callable[[object], bool] | None = None,
-             status: Callable[[object], int] | None = None) -> int:
+def run_node(
+    factory: Callable[[], object],
+    argv: list[str] | None = None,
+    num_threads: int = 4,
+    until: Callable[[object], bool] | None = None,
+    status: Callable[[object], int] | None = None,
+) -> int:
     """Spin ``factory()`` until a signal (or ``until(node)`` turns true); exit status.
 
     ``num_threads=1`` spins a SingleThreadedExecutor: for nodes whose callbacks never block
@@ -52,8 +56,11 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None,
         print(f"error: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
-    executor = (SingleThreadedExecutor() if num_threads == 1
-                else MultiThreadedExecutor(num_threads=num_threads))
+    executor = (
+        SingleThreadedExecutor()
+        if num_threads == 1
+        else MultiThreadedExecutor(num_threads=num_threads)
+    )
     executor.add_node(node)
     crashed: list[BaseException] = []
     stopping = threading.Event()

@@ -30,25 +30,43 @@ from .runner import run_node
 _D = PlantConfig()
 PARAMS = (
     field_param(_D, "sample_rate_Hz", "DAC/ADC sample rate", "Hz", 1.0, 1e8),
-    field_param(_D, "oversampling", "internal substeps M per sample (>= 8 advised)",
-                min=1, max=1024),
+    field_param(
+        _D, "oversampling", "internal substeps M per sample (>= 8 advised)", min=1, max=1024
+    ),
     field_param(_D, "noise_V_rms", "photodiode noise", "V", 0.0, 1.0),
     field_param(_D, "seed", "noise seed", min=0, max=2**31 - 1),
-    field_param(_D.calibration, "spring_constant_N_per_m",
-                "cantilever stiffness K_t of the simulated rig", "N/m", 1e-4, 1e3),
-    field_param(_D.calibration, "sensitivity_m_per_V",
-                "photodiode sensitivity C_t of the simulated rig", "m/V", 1e-12, 1e-3),
+    field_param(
+        _D.calibration,
+        "spring_constant_N_per_m",
+        "cantilever stiffness K_t of the simulated rig",
+        "N/m",
+        1e-4,
+        1e3,
+    ),
+    field_param(
+        _D.calibration,
+        "sensitivity_m_per_V",
+        "photodiode sensitivity C_t of the simulated rig",
+        "m/V",
+        1e-12,
+        1e-3,
+    ),
     field_param(_D.tip, "radius_m", "tip radius R", "m", 1e-10, 1e-3, prefix="tip_"),
     field_param(_D.tip, "poisson_ratio", "sample Poisson ratio", "", -0.99, 0.5),
-    Param("prony_j0_per_pa", TABLE_II_AVERAGE.J0_per_Pa, "sample's relaxed compliance J0",
-          "1/Pa", 1e-15, 1.0),
+    Param(
+        "prony_j0_per_pa",
+        TABLE_II_AVERAGE.J0_per_Pa,
+        "sample's relaxed compliance J0",
+        "1/Pa",
+        1e-15,
+        1.0,
+    ),
     Param("prony_j_per_pa", list(TABLE_II_AVERAGE.J_per_Pa), "sample's Prony J_i", "1/Pa"),
     Param("prony_tau_s", list(TABLE_II_AVERAGE.tau_s), "sample's retardation times", "s"),
     field_param(_D, "surface_position_m", "piezo travel at first contact", "m", -1e-3, 1e-3),
     Param("initial_surface", "soft", "surface at start-up", choices=SURFACES),
     Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
-    Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s",
-          0.05, 600.0),
+    Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s", 0.05, 600.0),
 )
 
 
@@ -56,8 +74,9 @@ def plant_config(p: dict) -> PlantConfig:
     return PlantConfig(
         calibration=Calibration(**core_kwargs(Calibration, PARAMS, p)),
         tip=Tip(**core_kwargs(Tip, PARAMS, p)),
-        prony=PronySeries(p["prony_j0_per_pa"], tuple(p["prony_j_per_pa"]),
-                          tuple(p["prony_tau_s"])),
+        prony=PronySeries(
+            p["prony_j0_per_pa"], tuple(p["prony_j_per_pa"]), tuple(p["prony_tau_s"])
+        ),
         **core_kwargs(PlantConfig, PARAMS, p),
     )
 
@@ -83,12 +102,15 @@ class SimPlant(Node):
         self.last_u = 0.0
         self.t0 = 0.0
         self.pub = self.create_publisher(SignalBlock, Topics.PHOTODIODE, BLOCK_QOS.profile())
-        self.create_subscription(SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS.profile())
+        self.create_subscription(
+            SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS.profile()
+        )
         self.create_service(SelectSurface, Topics.SELECT_SURFACE, self.on_select)
         self.create_timer(0.1, self.watchdog)
         self.get_logger().info(
             f"ready on surface {self.plant.surface!r}, M = {self.config.oversampling}, "
-            f"noise {self.config.noise_V_rms * 1e3:g} mV rms, realtime={self.p['realtime']}")
+            f"noise {self.config.noise_V_rms * 1e3:g} mV rms, realtime={self.p['realtime']}"
+        )
 
     def on_command(self, msg: SignalBlock) -> None:
         if msg.run_id == self.broken_run:
@@ -98,16 +120,19 @@ class SimPlant(Node):
             # History replayed to a plant that (re)started late: never play old commands.
             if msg.run_id != self.stale_run:
                 self.stale_run = msg.run_id
-                self.get_logger().warning(f"ignoring run {msg.run_id}: commanded before this "
-                                          "node started")
+                self.get_logger().warning(
+                    f"ignoring run {msg.run_id}: commanded before this node started"
+                )
             return
         if msg.block_index == 0:
             self.plant.reset()
             self.run_id, self.next_index, self.in_run = msg.run_id, 0, True
             self.t0 = time.monotonic()
         if msg.run_id != self.run_id or msg.first_sample_index != self.next_index:
-            self.end_run(f"command gap: expected {self.run_id} sample {self.next_index}, got "
-                         f"{msg.run_id} sample {msg.first_sample_index}")
+            self.end_run(
+                f"command gap: expected {self.run_id} sample {self.next_index}, got "
+                f"{msg.run_id} sample {msg.first_sample_index}"
+            )
             return
         u = block_data(msg)
         volts = self.plant.process(u)
@@ -117,19 +142,32 @@ class SimPlant(Node):
         if self.p["realtime"]:
             due = self.t0 + self.next_index / msg.sample_rate_hz
             time.sleep(max(0.0, due - time.monotonic()))
-        self.pub.publish(make_block(
-            msg.run_id, "photodiode", "V", volts, first_sample_index=msg.first_sample_index,
-            sample_rate_hz=msg.sample_rate_hz, block_index=msg.block_index, last=msg.last,
-            record_start_index=msg.record_start_index, record_length=msg.record_length,
-            surface=self.plant.surface, stamp=self.get_clock().now().to_msg()))
+        self.pub.publish(
+            make_block(
+                msg.run_id,
+                "photodiode",
+                "V",
+                volts,
+                first_sample_index=msg.first_sample_index,
+                sample_rate_hz=msg.sample_rate_hz,
+                block_index=msg.block_index,
+                last=msg.last,
+                record_start_index=msg.record_start_index,
+                record_length=msg.record_length,
+                surface=self.plant.surface,
+                stamp=self.get_clock().now().to_msg(),
+            )
+        )
         if msg.last:
             self.in_run = False
 
     def watchdog(self) -> None:
         if not self.in_run or time.monotonic() - self.last_command_t < self.p["watchdog_s"]:
             return
-        self.end_run(f"command stream of run {self.run_id} stopped for > "
-                     f"{self.p['watchdog_s']:g} s at sample {self.next_index} (driver gone?)")
+        self.end_run(
+            f"command stream of run {self.run_id} stopped for > "
+            f"{self.p['watchdog_s']:g} s at sample {self.next_index} (driver gone?)"
+        )
 
     def before_shutdown(self) -> None:
         if self.in_run:
@@ -140,8 +178,9 @@ class SimPlant(Node):
         self.in_run = False
         self.broken_run = self.run_id
         self.plant.process(ramp_down(self.last_u, self.config.sample_rate_Hz))
-        self.get_logger().error(f"{why}: piezo ramped from {self.last_u:.3g} V to 0 V; the "
-                                "rest of this run is refused")
+        self.get_logger().error(
+            f"{why}: piezo ramped from {self.last_u:.3g} V to 0 V; the rest of this run is refused"
+        )
         self.last_u = 0.0
 
     def on_select(self, req, resp):
@@ -165,4 +204,3 @@ def main() -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
-

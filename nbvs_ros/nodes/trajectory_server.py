@@ -19,9 +19,7 @@ from ..msgconv import spec_to_params, trajectory_message
 from .params import Param, declare
 from .runner import run_node
 
-PARAMS = (
-    Param("max_stored", 16, "trajectories kept for get_trajectory", min=1, max=1000),
-)
+PARAMS = (Param("max_stored", 16, "trajectories kept for get_trajectory", min=1, max=1000),)
 
 
 class TrajectoryServer(Node):
@@ -53,9 +51,11 @@ class TrajectoryServer(Node):
         self.current_id = traj_id
         self.pub.publish(msg)
         resp.success, resp.trajectory = True, msg
-        resp.message = (f"{traj_id}: {traj.n_samples} samples at {traj.sample_rate_Hz:g} Hz, "
-                        f"cutoff {traj.cutoff_Hz:g} Hz, rms {traj.rms_N:.3g} N, preload "
-                        f"{traj.preload_N:.3g} N")
+        resp.message = (
+            f"{traj_id}: {traj.n_samples} samples at {traj.sample_rate_Hz:g} Hz, "
+            f"cutoff {traj.cutoff_Hz:g} Hz, rms {traj.rms_N:.3g} N, preload "
+            f"{traj.preload_N:.3g} N"
+        )
         self.get_logger().info(resp.message)
         return resp
 
@@ -64,8 +64,9 @@ class TrajectoryServer(Node):
         if traj_id not in self.store:
             known = ", ".join(self.store) or "none yet"
             resp.success = False
-            resp.message = (f"no trajectory {traj_id!r} (known: {known}); call "
-                            "/nbvs/generate_trajectory first")
+            resp.message = (
+                f"no trajectory {traj_id!r} (known: {known}); call /nbvs/generate_trajectory first"
+            )
             return resp
         resp.success, resp.message, resp.trajectory = True, traj_id, self.store[traj_id]
         return resp

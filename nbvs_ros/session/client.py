@@ -29,8 +29,9 @@ from .results import summary
 class SessionClient(GraphClient):
     """Drives a running graph through one session from a node spun elsewhere."""
 
-    def __init__(self, node: Node, check_alive: Callable[[], None],
-                 say: Callable[[str], None] = print) -> None:
+    def __init__(
+        self, node: Node, check_alive: Callable[[], None], say: Callable[[str], None] = print
+    ) -> None:
         super().__init__(node, check_alive, say)
         self.learn_client = ActionClient(node, LearnTrajectory, Topics.LEARN)
         self.exec_client = ActionClient(node, ExecuteWaveform, Topics.EXECUTE)
@@ -53,16 +54,22 @@ class SessionClient(GraphClient):
 
     # -- steps --------------------------------------------------------------------------------
     def generate(self, spec: TrajectorySpec):
-        resp = self.wait(self.gen.call_async(GenerateTrajectory.Request(spec=spec)), 30.0,
-                         "trajectory_server generate_trajectory")
+        resp = self.wait(
+            self.gen.call_async(GenerateTrajectory.Request(spec=spec)),
+            30.0,
+            "trajectory_server generate_trajectory",
+        )
         if not resp.success:
             raise SessionError(f"trajectory_server: {resp.message}")
         self.say(f"trajectory: {resp.message}")
         return resp.trajectory
 
     def select(self, surface: str) -> None:
-        resp = self.wait(self.select_srv.call_async(SelectSurface.Request(surface=surface)),
-                         30.0, "select_surface")
+        resp = self.wait(
+            self.select_srv.call_async(SelectSurface.Request(surface=surface)),
+            30.0,
+            "select_surface",
+        )
         if not resp.success:
             raise SessionError(f"select_surface {surface}: {resp.message}")
         self.say(f"surface: {resp.message}")
@@ -73,9 +80,13 @@ class SessionClient(GraphClient):
         The action's feedback carries the same reports, but rclpy 7.1's action client was
         seen to drop the last feedback messages of a goal, so the topic is what we print.
         """
-        goal = LearnTrajectory.Goal(session_id=opts.session_id, trajectory_id=trajectory_id,
-                                    surface="soft", max_iterations=opts.max_iterations,
-                                    target_e2_percent=opts.target_e2_percent)
+        goal = LearnTrajectory.Goal(
+            session_id=opts.session_id,
+            trajectory_id=trajectory_id,
+            surface="soft",
+            max_iterations=opts.max_iterations,
+            target_e2_percent=opts.target_e2_percent,
+        )
         shown: set[int] = set()
         lock = threading.Lock()
 
@@ -86,15 +97,17 @@ class SessionClient(GraphClient):
                 shown.add(msg.iteration)
             on_report(msg)
 
-        sub = self.node.create_subscription(IterationReport, Topics.ITERATION, on_iteration,
-                                            EVENT_QOS.profile())
+        sub = self.node.create_subscription(
+            IterationReport, Topics.ITERATION, on_iteration, EVENT_QOS.profile()
+        )
         try:
             result = self._learn(goal, opts)
             # The result can overtake the last report on the other topic: wait for it briefly,
             # then show any report still missing from the result's history.
             try:
-                wait_until(lambda: all(r.iteration in shown for r in result.history), 2.0,
-                           "", poll_s=0.02)
+                wait_until(
+                    lambda: all(r.iteration in shown for r in result.history), 2.0, "", poll_s=0.02
+                )
             except TimeoutError:
                 pass  # shown from the result below
             for r in result.history:
@@ -104,8 +117,9 @@ class SessionClient(GraphClient):
             self.node.destroy_subscription(sub)
 
     def _learn(self, goal, opts: SessionOptions):
-        return self._action(self.learn_client, goal, opts.step_timeout_s, "miic_learner",
-                            "learning")
+        return self._action(
+            self.learn_client, goal, opts.step_timeout_s, "miic_learner", "learning"
+        )
 
     def _action(self, client, goal, timeout_s: float, node: str, step: str):
         """Send ``goal``, wait for its result (with liveness checks), fail with a clear line."""
@@ -121,14 +135,21 @@ class SessionClient(GraphClient):
         return res.result
 
     def execute(self, run_id: str, surface: str, waveform, opts: SessionOptions):
-        goal = ExecuteWaveform.Goal(run_id=run_id, surface=surface, waveform=waveform,
-                                    preroll_s=opts.preroll_s, ramp_s=0.1)
-        return self._action(self.exec_client, goal, opts.step_timeout_s, "z_piezo_driver",
-                            "hard reference")
+        goal = ExecuteWaveform.Goal(
+            run_id=run_id, surface=surface, waveform=waveform, preroll_s=opts.preroll_s, ramp_s=0.1
+        )
+        return self._action(
+            self.exec_client, goal, opts.step_timeout_s, "z_piezo_driver", "hard reference"
+        )
 
     def estimate(self, opts: SessionOptions, soft: str, hard: str):
-        req = EstimateCompliance.Request(session_id=opts.session_id, soft_run_id=soft,
-                                         hard_run_id=hard, order=opts.order, method=opts.method)
+        req = EstimateCompliance.Request(
+            session_id=opts.session_id,
+            soft_run_id=soft,
+            hard_run_id=hard,
+            order=opts.order,
+            method=opts.method,
+        )
         resp = self.wait(self.estimate_srv.call_async(req), 120.0, "compliance_estimator")
         if not resp.success:
             raise SessionError(f"compliance_estimator: {resp.message}")
@@ -148,10 +169,16 @@ class SessionClient(GraphClient):
             for name in LIFECYCLE_NODES:
                 self.activate(name)
             self.wait_streams()
-            bag = self.recorder.start(opts.session_id, {
-                "max_iterations": opts.max_iterations,
-                "target_e2_percent": opts.target_e2_percent, "order": opts.order,
-                "method": opts.method, "preroll_s": opts.preroll_s})
+            bag = self.recorder.start(
+                opts.session_id,
+                {
+                    "max_iterations": opts.max_iterations,
+                    "target_e2_percent": opts.target_e2_percent,
+                    "order": opts.order,
+                    "method": opts.method,
+                    "preroll_s": opts.preroll_s,
+                },
+            )
             self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
             traj = self.generate(opts.spec)
             self.select("soft")
@@ -180,7 +207,8 @@ class SessionClient(GraphClient):
                 pass
         if bag:
             try:
-                self.recorder.event("end", session_id, summary={"error": str(exc) or type(exc).__name__})
+                self.recorder.event(
+                    "end", session_id, summary={"error": str(exc) or type(exc).__name__}
+                )
             except Exception:  # noqa: BLE001
                 pass
-

@@ -25,8 +25,9 @@ ROS_INTERNAL_PARAMETERS = ("use_sim_time", "start_type_description_service")
 class GraphClient:
     """Calls into a running graph from a node spun elsewhere, with liveness checks."""
 
-    def __init__(self, node: Node, check_alive: Callable[[], None],
-                 say: Callable[[str], None] = print) -> None:
+    def __init__(
+        self, node: Node, check_alive: Callable[[], None], say: Callable[[str], None] = print
+    ) -> None:
         self.node = node
         self.check_alive = check_alive
         self.say = say
@@ -35,15 +36,18 @@ class GraphClient:
         return "recorder" in self.node.get_node_names()
 
     def wait(self, future, timeout_s: float, what: str):
-        return wait_future(future, timeout_s, what, error=SessionError,
-                           check=self.check_alive, poll_s=0.2)
+        return wait_future(
+            future, timeout_s, what, error=SessionError, check=self.check_alive, poll_s=0.2
+        )
 
     def wait_streams(self, timeout_s: float = 30.0) -> None:
         """Wait until every block stream is connected end to end (after activation)."""
         pending = {
-            f"{topic} ({', '.join(sorted(pubs))} -> {', '.join(sorted(subs))})":
-                (lambda t=topic, p=pubs, s=subs: self._linked(t, p, s))
-            for topic, (pubs, subs) in STREAM_LINKS.items()}
+            f"{topic} ({', '.join(sorted(pubs))} -> {', '.join(sorted(subs))})": (
+                lambda t=topic, p=pubs, s=subs: self._linked(t, p, s)
+            )
+            for topic, (pubs, subs) in STREAM_LINKS.items()
+        }
         self._wait_all(pending, timeout_s)
         # Endpoint discovery reaches every participant at slightly different times: a short
         # settle keeps the first blocks of the first run from racing the last matches.
@@ -55,8 +59,13 @@ class GraphClient:
                 del pending[name]
             return not pending
 
-        wait_until(all_ready, timeout_s, lambda: f"graph not ready after {timeout_s:g} s; "
-                   f"missing: {', '.join(pending)}", error=SessionError, check=self.check_alive)
+        wait_until(
+            all_ready,
+            timeout_s,
+            lambda: f"graph not ready after {timeout_s:g} s; missing: {', '.join(pending)}",
+            error=SessionError,
+            check=self.check_alive,
+        )
 
     def _linked(self, topic: str, pubs: set[str], subs: set[str]) -> bool:
         if self.has_recorder():
@@ -76,8 +85,14 @@ class GraphClient:
         answer before it has matched the client's response reader.  Repeating is safe for
         queries (get_state, list/get parameters).
         """
-        wait_until(client.service_is_ready, 30.0, f"{what}: service not available",
-                   error=SessionError, check=self.check_alive, poll_s=0.05)
+        wait_until(
+            client.service_is_ready,
+            30.0,
+            f"{what}: service not available",
+            error=SessionError,
+            check=self.check_alive,
+            poll_s=0.05,
+        )
         for attempt in range(attempts):
             try:
                 return self.wait(client.call_async(request), timeout_s, what)
@@ -94,26 +109,33 @@ class GraphClient:
         """
         get = self.node.create_client(GetState, f"/{name}/get_state")
         change = self.node.create_client(ChangeState, f"/{name}/change_state")
-        nxt = {State.PRIMARY_STATE_UNCONFIGURED: Transition.TRANSITION_CONFIGURE,
-               State.PRIMARY_STATE_INACTIVE: Transition.TRANSITION_ACTIVATE}
+        nxt = {
+            State.PRIMARY_STATE_UNCONFIGURED: Transition.TRANSITION_CONFIGURE,
+            State.PRIMARY_STATE_INACTIVE: Transition.TRANSITION_ACTIVATE,
+        }
         try:
             for _ in range(6):
                 state = self.call(get, GetState.Request(), f"{name} get_state").current_state
                 if state.id == State.PRIMARY_STATE_ACTIVE:
                     return
                 if state.id not in nxt:
-                    raise SessionError(f"{name} is in lifecycle state {state.label!r}; "
-                                       "restart it")
+                    raise SessionError(f"{name} is in lifecycle state {state.label!r}; restart it")
                 req = ChangeState.Request()
                 req.transition.id = nxt[state.id]
                 try:
-                    ok = self.call(change, req, f"{name} transition {req.transition.id}",
-                                   timeout_s=10.0, attempts=1)
+                    ok = self.call(
+                        change,
+                        req,
+                        f"{name} transition {req.transition.id}",
+                        timeout_s=10.0,
+                        attempts=1,
+                    )
                 except SessionError:
                     continue  # no answer: look at the state again
                 if not ok.success:
-                    raise SessionError(f"{name} refused lifecycle transition "
-                                       f"{req.transition.id} (see its log)")
+                    raise SessionError(
+                        f"{name} refused lifecycle transition {req.transition.id} (see its log)"
+                    )
             raise SessionError(f"{name} did not become active")
         finally:
             self.node.destroy_client(get)
@@ -123,13 +145,12 @@ class GraphClient:
         lst = self.node.create_client(ListParameters, f"/{name}/list_parameters")
         get = self.node.create_client(GetParameters, f"/{name}/get_parameters")
         try:
-            names = self.call(lst, ListParameters.Request(),
-                              f"{name} list_parameters").result.names
+            names = self.call(lst, ListParameters.Request(), f"{name} list_parameters").result.names
             names = [n for n in names if n not in ROS_INTERNAL_PARAMETERS]
-            vals = self.call(get, GetParameters.Request(names=names),
-                             f"{name} get_parameters").values
+            vals = self.call(
+                get, GetParameters.Request(names=names), f"{name} get_parameters"
+            ).values
             return {n: parameter_value_to_python(v) for n, v in zip(names, vals, strict=True)}
         finally:
             self.node.destroy_client(lst)
             self.node.destroy_client(get)
-

@@ -24,8 +24,9 @@ class RecorderLink:
         self.pub_rig = node.create_publisher(RigParameters, Topics.RIG, LATCHED_QOS.profile())
         self.recorder_status: dict = {}
         self._status_cond = threading.Condition()
-        node.create_subscription(String, Topics.RECORDER_STATUS, self._on_status,
-                                 LATCHED_QOS.profile())
+        node.create_subscription(
+            String, Topics.RECORDER_STATUS, self._on_status, LATCHED_QOS.profile()
+        )
 
     def _on_status(self, msg) -> None:
         with self._status_cond:
@@ -41,18 +42,29 @@ class RecorderLink:
                 raise SessionError(f"recorder: {st.get('error')}")
             return st
 
-        return wait_until(reported, timeout_s, f"recorder did not report {state!r} for "
-                          f"session {session_id} within {timeout_s:g} s", error=SessionError,
-                          check=self.graph.check_alive, cond=self._status_cond, poll_s=0.2)
+        return wait_until(
+            reported,
+            timeout_s,
+            f"recorder did not report {state!r} for session {session_id} within {timeout_s:g} s",
+            error=SessionError,
+            check=self.graph.check_alive,
+            cond=self._status_cond,
+            poll_s=0.2,
+        )
 
     def start(self, session_id: str, options: dict) -> str:
         """Open the session's bag (if a recorder runs); returns the bag path or ''."""
         if not self.graph.has_recorder():
             self.graph.say("no recorder in the graph: this session is not recorded")
             return ""
-        wait_until(lambda: self.pub_session.get_subscription_count() > 0, 15.0,
-                   "recorder does not subscribe /nbvs/session", error=SessionError,
-                   check=self.graph.check_alive, poll_s=0.05)
+        wait_until(
+            lambda: self.pub_session.get_subscription_count() > 0,
+            15.0,
+            "recorder does not subscribe /nbvs/session",
+            error=SessionError,
+            check=self.graph.check_alive,
+            poll_s=0.05,
+        )
         # The event is volatile and the recorder's match may lag ours: repeat it until the
         # recorder answers (it ignores a start for the session it is already recording).
         st = {}
@@ -65,8 +77,7 @@ class RecorderLink:
                 if "recorder:" in str(exc):
                     raise
         if not st:
-            raise SessionError(f"recorder did not open a bag for session {session_id} "
-                               "within 15 s")
+            raise SessionError(f"recorder did not open a bag for session {session_id} within 15 s")
         self.graph.say(f"recording to {st['bag']}")
         return st["bag"]
 
@@ -75,13 +86,17 @@ class RecorderLink:
         return self._wait_status(session_id, "closed", 30.0)
 
     def event(self, kind: str, session_id: str, **data) -> None:
-        self.pub_session.publish(String(data=json.dumps(
-            {"event": kind, "session_id": session_id, **data})))
+        self.pub_session.publish(
+            String(data=json.dumps({"event": kind, "session_id": session_id, **data}))
+        )
 
     def publish_rig_parameters(self, session_id: str, cutoff_hz: float) -> dict:
         """Read every node's parameters and latch them (with the calibration) on /nbvs/rig."""
-        params = {name: self.graph.node_parameters(name) for name in LAUNCHED_NODES
-                  if name in self.graph.node.get_node_names()}
+        params = {
+            name: self.graph.node_parameters(name)
+            for name in LAUNCHED_NODES
+            if name in self.graph.node.get_node_names()
+        }
         sensor = params.get("deflection_sensor", {})
         est = params.get("compliance_estimator", {})
         drv = params.get("z_piezo_driver", {})
@@ -91,8 +106,10 @@ class RecorderLink:
             sensitivity_m_per_v=float(sensor.get("sensitivity_m_per_v", 0.0)),
             tip_radius_m=float(est.get("tip_radius_m", 0.0)),
             poisson_ratio=float(est.get("poisson_ratio", 0.0)),
-            sample_rate_hz=float(drv.get("sample_rate_hz", 0.0)), cutoff_hz=cutoff_hz,
-            backend=str(drv.get("backend", "")), parameters_json=json.dumps(params))
+            sample_rate_hz=float(drv.get("sample_rate_hz", 0.0)),
+            cutoff_hz=cutoff_hz,
+            backend=str(drv.get("backend", "")),
+            parameters_json=json.dumps(params),
+        )
         self.pub_rig.publish(msg)
         return params
-

@@ -7,11 +7,18 @@ from .options import SessionOptions
 
 
 def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> dict:
-    its = [{"iteration": r.iteration, "e2_percent": r.e2_percent,
-            "einf_percent": r.einf_percent, "e2_ac_percent": r.e2_ac_percent,
-            "einf_ac_percent": r.einf_ac_percent, "run_id": r.run_id,
-            "guarded_bins": r.guarded_noise_bins + r.guarded_clipped_bins}
-           for r in learned.history]
+    its = [
+        {
+            "iteration": r.iteration,
+            "e2_percent": r.e2_percent,
+            "einf_percent": r.einf_percent,
+            "e2_ac_percent": r.e2_ac_percent,
+            "einf_ac_percent": r.einf_ac_percent,
+            "run_id": r.run_id,
+            "guarded_bins": r.guarded_noise_bins + r.guarded_clipped_bins,
+        }
+        for r in learned.history
+    ]
     p = est.prony
     return {
         "session_id": opts.session_id,
@@ -24,8 +31,10 @@ def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> 
         "paper": prony_dict(est.prony_paper) if est.prony_paper.order else None,
         "instantaneous_modulus_Pa": p.instantaneous_modulus_pa,
         "relaxed_modulus_Pa": p.relaxed_modulus_pa,
-        "spectrum": {"n_points": len(est.spectrum.frequency_hz),
-                     "n_spikes": int(sum(est.spectrum.spike))},
+        "spectrum": {
+            "n_points": len(est.spectrum.frequency_hz),
+            "n_spikes": int(sum(est.spectrum.spike)),
+        },
         "wall_time_s": wall_s,
     }
 
@@ -33,26 +42,45 @@ def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> 
 def format_tables(result: dict) -> str:
     """Table I (errors per iteration) and Table II (Prony parameters) as text."""
     its = result["miic"]["iterations"]
-    lines = ["", "TABLE I  Tracking performance of MIIC (whole signal; AC part in brackets)",
-             "Iter. No. " + "".join(f"{r['iteration']:>16d}" for r in its),
-             "Einf (%)  " + "".join(f"{r['einf_percent']:>8.2f} ({r['einf_ac_percent']:5.2f})"
-                                    for r in its),
-             "E2 (%)    " + "".join(f"{r['e2_percent']:>8.2f} ({r['e2_ac_percent']:5.2f})"
-                                    for r in its), ""]
+    lines = [
+        "",
+        "TABLE I  Tracking performance of MIIC (whole signal; AC part in brackets)",
+        "Iter. No. " + "".join(f"{r['iteration']:>16d}" for r in its),
+        "Einf (%)  "
+        + "".join(f"{r['einf_percent']:>8.2f} ({r['einf_ac_percent']:5.2f})" for r in its),
+        "E2 (%)    " + "".join(f"{r['e2_percent']:>8.2f} ({r['e2_ac_percent']:5.2f})" for r in its),
+        "",
+    ]
     p, q = result["prony"], result.get("paper")
-    lines += [f"TABLE II  Prony series, order {result['order']} "
-              f"(joint fit +- standard error; paper method: real/imag averaged)",
-              f"{'Param.':<12}{'joint fit':>12}{'stderr':>11}{'paper avg':>12}"]
+    lines += [
+        f"TABLE II  Prony series, order {result['order']} "
+        f"(joint fit +- standard error; paper method: real/imag averaged)",
+        f"{'Param.':<12}{'joint fit':>12}{'stderr':>11}{'paper avg':>12}",
+    ]
     rows = [("J0 (1/Pa)", p["J0"], p["J0_stderr"], q["J0"] if q else None)]
     for i in range(len(p["J"])):
-        rows.append((f"J{i + 1} (1/Pa)", p["J"][i], p["J_stderr"][i] if p["J_stderr"] else 0,
-                     q["J"][i] if q and i < len(q["J"]) else None))
+        rows.append(
+            (
+                f"J{i + 1} (1/Pa)",
+                p["J"][i],
+                p["J_stderr"][i] if p["J_stderr"] else 0,
+                q["J"][i] if q and i < len(q["J"]) else None,
+            )
+        )
     for i in range(len(p["tau"])):
-        rows.append((f"tau{i + 1} (s)", p["tau"][i], p["tau_stderr"][i] if p["tau_stderr"]
-                     else 0, q["tau"][i] if q and i < len(q["tau"]) else None))
+        rows.append(
+            (
+                f"tau{i + 1} (s)",
+                p["tau"][i],
+                p["tau_stderr"][i] if p["tau_stderr"] else 0,
+                q["tau"][i] if q and i < len(q["tau"]) else None,
+            )
+        )
     for name, v, e, a in rows:
         lines.append(f"{name:<12}{v:>12.4g}{e:>11.2g}{'' if a is None else f'{a:.4g}':>12}")
-    lines += ["", f"instantaneous modulus 1/J(0):   {result['instantaneous_modulus_Pa'] / 1e6:.4f} "
-              "MPa", f"relaxed modulus 1/J(inf):       {result['relaxed_modulus_Pa'] / 1e6:.4f} "
-              "MPa"]
+    lines += [
+        "",
+        f"instantaneous modulus 1/J(0):   {result['instantaneous_modulus_Pa'] / 1e6:.4f} MPa",
+        f"relaxed modulus 1/J(inf):       {result['relaxed_modulus_Pa'] / 1e6:.4f} MPa",
+    ]
     return "\n".join(lines)

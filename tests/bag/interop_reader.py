@@ -49,10 +49,20 @@ def main(bag: str) -> None:
                 strings.append(msg.data)
             elif conn.msgtype == "nbvs_msgs/msg/Waveform":
                 samples[conn.topic] = samples.get(conn.topic, 0) + len(msg.samples)
-    json.dump({"counts": counts, "decoded": decoded, "samples": samples, "sums": sums,
-               "runs": runs, "strings": strings, "types": types, "hashes": hashes,
-               "forbidden_loaded": sorted(m for m in sys.modules if m.startswith(FORBIDDEN))},
-              sys.stdout)
+    json.dump(
+        {
+            "counts": counts,
+            "decoded": decoded,
+            "samples": samples,
+            "sums": sums,
+            "runs": runs,
+            "strings": strings,
+            "types": types,
+            "hashes": hashes,
+            "forbidden_loaded": sorted(m for m in sys.modules if m.startswith(FORBIDDEN)),
+        },
+        sys.stdout,
+    )
 
 
 if __name__ == "__main__":

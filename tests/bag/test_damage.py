@@ -110,7 +110,7 @@ def test_corrupt_chunk_is_skipped_by_crc(good, tmp_path: Path) -> None:
     mcap = _copy(src, d)
     data = bytearray(mcap.read_bytes())
     mid = len(data) // 2
-    data[mid:mid + 64] = os.urandom(64)
+    data[mid : mid + 64] = os.urandom(64)
     mcap.write_bytes(bytes(data))
     r = BagReader(d)
     with pytest.warns(BagWarning, match="CRC"):
@@ -190,8 +190,13 @@ def test_cli_errors_are_one_line_without_traceback(tmp_path: Path, action: str) 
     d = tmp_path / "junk"
     d.mkdir()
     (d / "junk_0.mcap").write_bytes(b"\x00" * 100)
-    proc = subprocess.run([sys.executable, "-m", "nbvs_ros.commands.bag", action, str(d)],
-                          capture_output=True, text=True, cwd=REPO, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "nbvs_ros.commands.bag", action, str(d)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=60,
+    )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "junk_0.mcap" in lines[0]

@@ -23,11 +23,31 @@ from nbvs_ros.graph import BLOCK_QOS
 
 from . import SIGNAL_BLOCK, run_interop, sample_messages, write_sample_bag
 
-ROSBAG2_KEYS = ["version", "storage_identifier", "duration", "starting_time", "message_count",
-                "topics_with_message_count", "compression_format", "compression_mode",
-                "relative_file_paths", "files", "custom_data", "ros_distro"]
-QOS_KEYS = ["history", "depth", "reliability", "durability", "deadline", "lifespan",
-            "liveliness", "liveliness_lease_duration", "avoid_ros_namespace_conventions"]
+ROSBAG2_KEYS = [
+    "version",
+    "storage_identifier",
+    "duration",
+    "starting_time",
+    "message_count",
+    "topics_with_message_count",
+    "compression_format",
+    "compression_mode",
+    "relative_file_paths",
+    "files",
+    "custom_data",
+    "ros_distro",
+]
+QOS_KEYS = [
+    "history",
+    "depth",
+    "reliability",
+    "durability",
+    "deadline",
+    "lifespan",
+    "liveliness",
+    "liveliness_lease_duration",
+    "avoid_ros_namespace_conventions",
+]
 
 
 @pytest.fixture
@@ -71,9 +91,19 @@ def test_signal_block_info_parses_cdr_like_rclpy(bag) -> None:
         if typ != SIGNAL_BLOCK:
             continue
         info, msg = signal_block_info(data), deserialize(typ, data)
-        assert info == (msg.run_id, msg.signal, msg.unit, msg.surface, msg.first_sample_index,
-                        msg.record_start_index, msg.record_length, msg.sample_rate_hz,
-                        msg.block_index, msg.last, len(msg.data))
+        assert info == (
+            msg.run_id,
+            msg.signal,
+            msg.unit,
+            msg.surface,
+            msg.first_sample_index,
+            msg.record_start_index,
+            msg.record_length,
+            msg.sample_rate_hz,
+            msg.block_index,
+            msg.last,
+            len(msg.data),
+        )
 
 
 def test_metadata_yaml_is_rosbag2_v9(bag) -> None:
@@ -87,16 +117,26 @@ def test_metadata_yaml_is_rosbag2_v9(bag) -> None:
     assert info["compression_format"] == "" and info["compression_mode"] == ""
     assert info["relative_file_paths"] == ["session_bag_0.mcap"]
     assert info["message_count"] == len(written)
-    assert info["files"] == [{"path": "session_bag_0.mcap",
-                              "starting_time": info["starting_time"],
-                              "duration": info["duration"], "message_count": len(written)}]
+    assert info["files"] == [
+        {
+            "path": "session_bag_0.mcap",
+            "starting_time": info["starting_time"],
+            "duration": info["duration"],
+            "message_count": len(written),
+        }
+    ]
     assert all(isinstance(v, str) for v in info["custom_data"].values())
     assert info["custom_data"]["nbvs.state"] == "complete"
     counts = _counts(written)
     for entry in info["topics_with_message_count"]:
         tm = entry["topic_metadata"]
-        assert list(tm) == ["name", "type", "serialization_format", "offered_qos_profiles",
-                            "type_description_hash"]
+        assert list(tm) == [
+            "name",
+            "type",
+            "serialization_format",
+            "offered_qos_profiles",
+            "type_description_hash",
+        ]
         assert entry["message_count"] == counts[tm["name"]]
         assert tm["serialization_format"] == "cdr"
         assert tm["type_description_hash"] == type_hash(tm["type"])
@@ -136,8 +176,9 @@ def test_rosbags_in_a_clean_process_decodes_everything(bag) -> None:
     d, written = bag
     out = run_interop(d)
     meta = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    expected = {e["topic_metadata"]["name"]: e["message_count"]
-                for e in meta["topics_with_message_count"]}
+    expected = {
+        e["topic_metadata"]["name"]: e["message_count"] for e in meta["topics_with_message_count"]
+    }
     assert out["forbidden_loaded"] == []
     assert out["counts"] == expected == out["decoded"] == _counts(written)
     originals = sample_messages()
@@ -171,10 +212,19 @@ def test_metadata_is_written_on_open_and_marks_the_recording(tmp_path: Path) -> 
     assert info["custom_data"]["nbvs.state"] == "recording" and info["message_count"] == 0
     w.add_topic("/nbvs/force", SIGNAL_BLOCK)
     info = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert [e["topic_metadata"]["name"] for e in info["topics_with_message_count"]] == \
-        ["/nbvs/force"]
-    blk = make_block("r", "force", "N", np.zeros(10), first_sample_index=0,
-                     sample_rate_hz=1.0, block_index=0, last=True)
+    assert [e["topic_metadata"]["name"] for e in info["topics_with_message_count"]] == [
+        "/nbvs/force"
+    ]
+    blk = make_block(
+        "r",
+        "force",
+        "N",
+        np.zeros(10),
+        first_sample_index=0,
+        sample_rate_hz=1.0,
+        block_index=0,
+        last=True,
+    )
     w.write("/nbvs/force", serialize(blk), 5)
     assert (d / "live_0.mcap.progress").read_text().strip() == '{"/nbvs/force":1}'
     w.flush()

@@ -8,8 +8,15 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from nbvs_ros.bag import BagError, message_definition, type_hash
 from nbvs_ros.bag.schema import SEPARATOR, interface_file
 
-NBVS_TYPES = ["SignalBlock", "Waveform", "PronySeries", "IterationReport", "ComplianceSpectrum",
-              "RigParameters", "TrajectorySpec"]
+NBVS_TYPES = [
+    "SignalBlock",
+    "Waveform",
+    "PronySeries",
+    "IterationReport",
+    "ComplianceSpectrum",
+    "RigParameters",
+    "TrajectorySpec",
+]
 
 
 def test_signal_block_definition_layout() -> None:
@@ -17,14 +24,21 @@ def test_signal_block_definition_layout() -> None:
     own = interface_file("nbvs_msgs/msg/SignalBlock", "msg").read_text()
     header = interface_file("std_msgs/msg/Header", "msg").read_text()
     time = interface_file("builtin_interfaces/msg/Time", "msg").read_text()
-    assert text == (own + f"\n{SEPARATOR}\nMSG: std_msgs/Header\n" + header
-                    + f"\n{SEPARATOR}\nMSG: builtin_interfaces/Time\n" + time)
+    assert text == (
+        own
+        + f"\n{SEPARATOR}\nMSG: std_msgs/Header\n"
+        + header
+        + f"\n{SEPARATOR}\nMSG: builtin_interfaces/Time\n"
+        + time
+    )
     assert len(SEPARATOR) == 80 and set(SEPARATOR) == {"="}
 
 
 def test_definition_without_dependencies_is_the_msg_file() -> None:
-    assert message_definition("std_msgs/msg/String") == \
-        interface_file("std_msgs/msg/String", "msg").read_text()
+    assert (
+        message_definition("std_msgs/msg/String")
+        == interface_file("std_msgs/msg/String", "msg").read_text()
+    )
 
 
 @pytest.mark.parametrize("name", NBVS_TYPES)
@@ -63,9 +77,11 @@ def test_type_hash_equals_what_rclpy_reports(ros_context) -> None:
 
     node = rclpy.create_node("hash_probe", context=ros_context)
     try:
-        for cls, full in ((SignalBlock, "nbvs_msgs/msg/SignalBlock"),
-                          (PronySeries, "nbvs_msgs/msg/PronySeries"),
-                          (String, "std_msgs/msg/String")):
+        for cls, full in (
+            (SignalBlock, "nbvs_msgs/msg/SignalBlock"),
+            (PronySeries, "nbvs_msgs/msg/PronySeries"),
+            (String, "std_msgs/msg/String"),
+        ):
             topic = f"/hash_probe/{cls.__name__}"
             node.create_publisher(cls, topic, 10)
             infos = node.get_publishers_info_by_topic(topic)

@@ -38,8 +38,9 @@ def test_rosbags_alone_decodes_every_message(demo):
     assert got["forbidden_loaded"] == []
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
-    want = {t["topic_metadata"]["name"]: t["message_count"]
-            for t in meta["topics_with_message_count"]}
+    want = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]
+    }
     assert got["decoded"] == got["counts"] == {k: v for k, v in want.items() if v}
     assert sum(want.values()) == meta["message_count"] == result["bag_messages"]
 
@@ -48,8 +49,17 @@ def test_bag_holds_everything_needed_to_reanalyse(demo):
     _, result, bag = demo
     reader = BagReader(bag)
     topics = set(reader.counts)
-    for t in (Topics.TRAJECTORY, Topics.COMMAND, Topics.FORCE, Topics.DEFLECTION,
-              Topics.ITERATION, Topics.RIG, Topics.PRONY, Topics.SPECTRUM, Topics.SESSION):
+    for t in (
+        Topics.TRAJECTORY,
+        Topics.COMMAND,
+        Topics.FORCE,
+        Topics.DEFLECTION,
+        Topics.ITERATION,
+        Topics.RIG,
+        Topics.PRONY,
+        Topics.SPECTRUM,
+        Topics.SESSION,
+    ):
         assert t in topics, t
     runs: dict[str, set[str]] = {}
     for topic, typ, _t, data in reader.messages([Topics.COMMAND, Topics.FORCE]):
@@ -64,8 +74,12 @@ def test_bag_holds_everything_needed_to_reanalyse(demo):
 
 def test_reanalysis_reproduces_the_live_result_exactly(demo, tmp_path):
     _, result, bag = demo
-    out = subprocess.run([NBVS, "analyze", str(bag), "--json", str(tmp_path / "re.json")],
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [NBVS, "analyze", str(bag), "--json", str(tmp_path / "re.json")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     re = json.loads((tmp_path / "re.json").read_text())
     assert re["live_reproduced"] is True and "reproduced exactly" in out.stdout
@@ -75,8 +89,12 @@ def test_reanalysis_reproduces_the_live_result_exactly(demo, tmp_path):
     assert re["prony"]["tau"] == result["prony"]["tau"]
     assert re["instantaneous_modulus_Pa"] == result["instantaneous_modulus_Pa"]
     # Changing a setting changes the answer (the re-analysis really reruns the fit).
-    out = subprocess.run([NBVS, "analyze", str(bag), "--method", "paper"], capture_output=True,
-                         text=True, timeout=120)
+    out = subprocess.run(
+        [NBVS, "analyze", str(bag), "--method", "paper"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0 and "differs (settings changed)" in out.stdout
 
 
@@ -98,11 +116,11 @@ def test_bag_without_hard_reference_run_is_refused(demo, tmp_path):
 
     def drop(topic, msg) -> bool:
         return getattr(msg, "run_id", "") == hard or (
-            topic == Topics.SESSION and '"end"' in msg.data)
+            topic == Topics.SESSION and '"end"' in msg.data
+        )
 
     cut = copy_without(bag, tmp_path / "nohard", drop)
-    out = subprocess.run([NBVS, "analyze", str(cut)], capture_output=True, text=True,
-                         timeout=120)
+    out = subprocess.run([NBVS, "analyze", str(cut)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     assert out.stderr.count("\n") == 1 and "no hard-reference run" in out.stderr
     assert "Traceback" not in out.stderr
@@ -129,12 +147,14 @@ def test_sigkill_recorder_then_recover(tmp_path, ros_context, executor, domain_i
     finally:
         graph.stop()
     bag = tmp_path / "bags" / "killrec"
-    info = subprocess.run([NBVS, "bag", "info", str(bag)], capture_output=True, text=True,
-                          timeout=60)
+    info = subprocess.run(
+        [NBVS, "bag", "info", str(bag)], capture_output=True, text=True, timeout=60
+    )
     assert info.returncode == 0 and "Traceback" not in info.stderr, info.stderr
     assert "missing:" in info.stdout and "nbvs bag recover" in info.stdout, info.stdout
-    rec = subprocess.run([NBVS, "bag", "recover", str(bag)], capture_output=True, text=True,
-                         timeout=120)
+    rec = subprocess.run(
+        [NBVS, "bag", "recover", str(bag)], capture_output=True, text=True, timeout=120
+    )
     assert rec.returncode == 0, rec.stderr
     assert "lost" in rec.stdout
     reader = BagReader(bag)

@@ -25,11 +25,23 @@ def csv_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("csv")
     p, h = make_record(duration_s=2.0, seed=5)
     t = np.arange(p.size) / FS
-    np.savetxt(d / "force.csv", np.c_[t, p, h], delimiter=",", fmt="%.9e",
-               header="time_s,force_N,indentation_m", comments="")
+    np.savetxt(
+        d / "force.csv",
+        np.c_[t, p, h],
+        delimiter=",",
+        fmt="%.9e",
+        header="time_s,force_N,indentation_m",
+        comments="",
+    )
     ds, dh = make_deflections(p, h, Calibration(), seed=6)
-    np.savetxt(d / "defl.csv", np.c_[t, ds, dh], delimiter=",", fmt="%.9e",
-               header="time_s,deflection_soft_V,deflection_hard_V", comments="")
+    np.savetxt(
+        d / "defl.csv",
+        np.c_[t, ds, dh],
+        delimiter=",",
+        fmt="%.9e",
+        header="time_s,deflection_soft_V,deflection_hard_V",
+        comments="",
+    )
     return d
 
 
@@ -38,8 +50,16 @@ def test_register_builds_subcommand(csv_dir, tmp_path, capsys):
     sub = parser.add_subparsers(dest="command")
     analyze.register(sub)
     out = tmp_path / "r.json"
-    args = parser.parse_args(["analyze", str(csv_dir / "force.csv"), "--json", str(out),
-                              "--report", str(tmp_path / "rep")])
+    args = parser.parse_args(
+        [
+            "analyze",
+            str(csv_dir / "force.csv"),
+            "--json",
+            str(out),
+            "--report",
+            str(tmp_path / "rep"),
+        ]
+    )
     assert args.func is analyze.run
     assert args.func(args) == 0
     text = capsys.readouterr().out
@@ -56,16 +76,32 @@ def test_register_builds_subcommand(csv_dir, tmp_path, capsys):
     # The automatic report of a CSV record: analysis figures and tables, no MIIC runs.
     assert d["report"] == str(tmp_path / "rep" / "report.html")
     files = {p.name for p in (tmp_path / "rep").iterdir()}
-    assert {"report.html", "results.json", "compliance.png", "prony_fit.png",
-            "creep.png"} <= files and "tracking.png" not in files
+    assert {
+        "report.html",
+        "results.json",
+        "compliance.png",
+        "prony_fit.png",
+        "creep.png",
+    } <= files and "tracking.png" not in files
     html = (tmp_path / "rep" / "report.html").read_text()
     assert repr(d["prony"]["J0"]) in html  # the table cell carries the full-precision value
 
 
 def test_deflection_csv_with_calibration(csv_dir, capsys):
-    rc = analyze.main([str(csv_dir / "defl.csv"), "--spring-constant", "0.065",
-                       "--sensitivity", "85e-9", "--order", "4", "--method", "paper",
-                       "--no-report"])
+    rc = analyze.main(
+        [
+            str(csv_dir / "defl.csv"),
+            "--spring-constant",
+            "0.065",
+            "--sensitivity",
+            "85e-9",
+            "--order",
+            "4",
+            "--method",
+            "paper",
+            "--no-report",
+        ]
+    )
     assert rc == 0
     assert "method paper" in capsys.readouterr().out
 
@@ -101,8 +137,14 @@ def test_module_entry_point_bad_file(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("time_s,force\n0,1\n")
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.run([sys.executable, "-m", "nbvs_ros.commands.analyze", str(bad)],
-                          capture_output=True, text=True, env=env, cwd=REPO, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "nbvs_ros.commands.analyze", str(bad)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=REPO,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()

@@ -16,15 +16,17 @@ from nbvs_ros.session import SessionClient, SessionError, SessionOptions
 class Graph:
     """A running graph plus the in-process session client of the test."""
 
-    def __init__(self, domain_id: int, node, config_dir: Path | None = None,
-                 workdir: Path | None = None) -> None:
+    def __init__(
+        self, domain_id: int, node, config_dir: Path | None = None, workdir: Path | None = None
+    ) -> None:
         import tempfile
 
         self.lines: list[str] = []
         # The nodes' working directory: the recorder writes ./bags/<session id> there.
         self.workdir = Path(workdir or tempfile.mkdtemp(prefix="nbvs-graph-"))
-        self.group: ProcessGroup = start_graph(domain_id, sim=True, config_dir=config_dir,
-                                               sink=self.lines.append, cwd=self.workdir)
+        self.group: ProcessGroup = start_graph(
+            domain_id, sim=True, config_dir=config_dir, sink=self.lines.append, cwd=self.workdir
+        )
         self.client = SessionClient(node, self.check_alive, say=self.lines.append)
 
     def check_alive(self) -> None:

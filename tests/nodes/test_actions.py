@@ -25,8 +25,14 @@ def wait_future(fut, timeout=30.0):
 
 @pytest.fixture
 def rig(ros_context, executor, processes):
-    for name in ("sim_plant", "deflection_sensor", "z_piezo_driver", "trajectory_server",
-                 "miic_learner", "compliance_estimator"):
+    for name in (
+        "sim_plant",
+        "deflection_sensor",
+        "z_piezo_driver",
+        "trajectory_server",
+        "miic_learner",
+        "compliance_estimator",
+    ):
         processes.start(name, node_argv(name, default_config_dir()))
     node = Node("action_probe", context=ros_context)
     executor.add_node(node)
@@ -53,8 +59,9 @@ def test_inactive_driver_refuses_goals(rig):
     from nbvs_msgs.action import ExecuteWaveform
 
     node, client, _ = rig
-    goal = ExecuteWaveform.Goal(run_id="x", surface="soft",
-                                waveform=waveform(np.full(5000, 10.0)), preroll_s=0.0)
+    goal = ExecuteWaveform.Goal(
+        run_id="x", surface="soft", waveform=waveform(np.full(5000, 10.0)), preroll_s=0.0
+    )
     gh = wait_future(client.exec_client.send_goal_async(goal))
     assert not gh.accepted  # unconfigured: output disabled
 
@@ -67,17 +74,20 @@ def test_limits_are_checked_before_playing(rig):
 
     node, client, procs = rig
     played: list[str] = []
-    node.create_subscription(SignalBlock, Topics.COMMAND, lambda m: played.append(m.run_id),
-                             COMMAND_QOS.profile())
+    node.create_subscription(
+        SignalBlock, Topics.COMMAND, lambda m: played.append(m.run_id), COMMAND_QOS.profile()
+    )
     client.activate("z_piezo_driver")
     client.activate("deflection_sensor")
     client.wait_streams()
-    ok = ExecuteWaveform.Goal(run_id="fine", surface="soft",
-                              waveform=waveform(np.full(5000, 10.0)), preroll_s=0.0)
+    ok = ExecuteWaveform.Goal(
+        run_id="fine", surface="soft", waveform=waveform(np.full(5000, 10.0)), preroll_s=0.0
+    )
     res = wait_future(wait_future(client.exec_client.send_goal_async(ok)).get_result_async())
     assert res.result.success, res.result.message
-    goal = ExecuteWaveform.Goal(run_id="too-high", surface="soft",
-                                waveform=waveform(np.full(5000, 400.0)), preroll_s=0.0)
+    goal = ExecuteWaveform.Goal(
+        run_id="too-high", surface="soft", waveform=waveform(np.full(5000, 400.0)), preroll_s=0.0
+    )
     gh = wait_future(client.exec_client.send_goal_async(goal))
     res = wait_future(gh.get_result_async()).result
     assert not res.success and "v_max" in res.message and "400" in res.message
@@ -107,8 +117,13 @@ def test_cancel_learning_ramps_down(rig):
             second.set()
 
     node.create_subscription(SignalBlock, Topics.COMMAND, on_command, COMMAND_QOS.profile())
-    goal = LearnTrajectory.Goal(session_id="cancel", trajectory_id=traj.waveform_id,
-                                surface="soft", max_iterations=6, target_e2_percent=0.0)
+    goal = LearnTrajectory.Goal(
+        session_id="cancel",
+        trajectory_id=traj.waveform_id,
+        surface="soft",
+        max_iterations=6,
+        target_e2_percent=0.0,
+    )
     gh = wait_future(client.learn_client.send_goal_async(goal))
     assert gh.accepted
     assert second.wait(60.0), "the second iteration never started"

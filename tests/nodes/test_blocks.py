@@ -12,9 +12,21 @@ from nbvs_ros.stream import RunAssembler, StreamError, block_data, split_blocks
 def blocks(n: int, size: int, run: str = "r"):
     x = np.arange(n, dtype=float)
     parts = split_blocks(n, size)
-    return x, [make_block(run, "force", "N", x[a:b], first_sample_index=a, sample_rate_hz=50e3,
-                          block_index=i, last=i == len(parts) - 1, record_start_index=10,
-                          record_length=n - 20) for i, (a, b) in enumerate(parts)]
+    return x, [
+        make_block(
+            run,
+            "force",
+            "N",
+            x[a:b],
+            first_sample_index=a,
+            sample_rate_hz=50e3,
+            block_index=i,
+            last=i == len(parts) - 1,
+            record_start_index=10,
+            record_length=n - 20,
+        )
+        for i, (a, b) in enumerate(parts)
+    ]
 
 
 def test_in_order_blocks_reassemble_exactly():

@@ -28,8 +28,11 @@ def test_killing_a_node_fails_the_session(victim, ros_context, executor, domain_
     executor.add_node(node)
     last_volts: dict[str, float] = {}  # run id -> last commanded sample seen (V)
     node.create_subscription(
-        SignalBlock, Topics.COMMAND,
-        lambda m: last_volts.__setitem__(m.run_id, float(block_data(m)[-1])), COMMAND_QOS.profile())
+        SignalBlock,
+        Topics.COMMAND,
+        lambda m: last_volts.__setitem__(m.run_id, float(block_data(m)[-1])),
+        COMMAND_QOS.profile(),
+    )
     graph = Graph(domain_id, node)
     try:
         th, box = run_session_in_thread(graph, SessionOptions(session_id=f"kill-{victim}"))
@@ -50,8 +53,9 @@ def test_killing_a_node_fails_the_session(victim, ros_context, executor, domain_
     # any node's process group is left.
     assert codes.pop(victim) == -9
     unclean = {name: c for name, c in codes.items() if c != 0}
-    assert not unclean, "; ".join(f"{n} exited {c}: {graph.log(n)[-600:]}"
-                                  for n, c in unclean.items())
+    assert not unclean, "; ".join(
+        f"{n} exited {c}: {graph.log(n)[-600:]}" for n, c in unclean.items()
+    )
     for c in graph.group.children:
         with pytest.raises(ProcessLookupError):
             os.killpg(c.popen.pid, 0)
@@ -70,6 +74,7 @@ def test_killing_a_node_fails_the_session(victim, ros_context, executor, domain_
         # commanded output at exit is 0 V.
         driver = graph.log("z_piezo_driver")
         for run in cut:
-            assert re.search(rf"run {run} (aborted at|stopped at sample) .*ramped to 0 V",
-                             driver), f"{last_volts}; driver log: {driver[-1500:]}"
+            assert re.search(
+                rf"run {run} (aborted at|stopped at sample) .*ramped to 0 V", driver
+            ), f"{last_volts}; driver log: {driver[-1500:]}"
         assert "shutting down: output idle at 0 V" in driver, driver[-1500:]

@@ -28,13 +28,15 @@ def test_config_files_match_the_parameter_tables(name):
     mod = importlib.import_module(f"nbvs_ros.nodes.{name}")
     path = default_config_dir() / f"{name}.yaml"
     assert path.read_text() == params_yaml(name, mod.PARAMS), (
-        f"{path} is stale: run scripts/gen_config.py")
+        f"{path} is stale: run scripts/gen_config.py"
+    )
 
 
 def run_node(name: str, domain_id: int, *ros_args: str, timeout: float = 60.0):
     argv = node_argv(name, default_config_dir()) + list(ros_args)
-    return subprocess.run(argv, env=ros_env(domain_id), capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        argv, env=ros_env(domain_id), capture_output=True, text=True, timeout=timeout
+    )
 
 
 def test_out_of_range_parameter_is_refused_at_start(domain_id):
@@ -56,8 +58,7 @@ def test_params_file_is_used(domain_id, tmp_path):
     bad = tmp_path / "sim_plant.yaml"
     bad.write_text("sim_plant:\n  ros__parameters:\n    noise_v_rms: 5.0\n")
     argv = [node_argv("sim_plant", tmp_path)[0], "--ros-args", "--params-file", str(bad)]
-    out = subprocess.run(argv, env=ros_env(domain_id), capture_output=True, text=True,
-                         timeout=60)
+    out = subprocess.run(argv, env=ros_env(domain_id), capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "sim_plant.noise_v_rms = 5.0" in out.stderr
 
 
@@ -71,8 +72,10 @@ def test_invalid_runtime_set_is_refused(ros_context, executor, processes):
     executor.add_node(node)
     cli = node.create_client(SetParameters, "/deflection_sensor/set_parameters")
     assert cli.wait_for_service(timeout_sec=30)
-    p = Parameter(name="sensitivity_m_per_v", value=ParameterValue(
-        type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0))
+    p = Parameter(
+        name="sensitivity_m_per_v",
+        value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0),
+    )
     resp = cli.call(SetParameters.Request(parameters=[p]), timeout_sec=10)
     assert resp is not None and not resp.results[0].successful
     reason = resp.results[0].reason
@@ -80,17 +83,26 @@ def test_invalid_runtime_set_is_refused(ros_context, executor, processes):
 
 
 def children_of(pid: int) -> list[int]:
-    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True,
-                         text=True)
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True)
     return [int(x) for x in out.stdout.split()]
 
 
 def launch(domain_id: int) -> subprocess.Popen:
     return subprocess.Popen(
-        [str(Path(sys.executable).parent / "nbvs"), "launch", "--sim", "--domain-id",
-         str(domain_id)], env=ros_env(domain_id), stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True, start_new_session=True,
-        cwd=tempfile.mkdtemp(prefix="nbvs-launch-"))
+        [
+            str(Path(sys.executable).parent / "nbvs"),
+            "launch",
+            "--sim",
+            "--domain-id",
+            str(domain_id),
+        ],
+        env=ros_env(domain_id),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+        cwd=tempfile.mkdtemp(prefix="nbvs-launch-"),
+    )
 
 
 def wait_children(proc: subprocess.Popen, n: int, timeout: float = 60.0) -> list[int]:
@@ -144,18 +156,40 @@ def test_measure_runs_a_session_on_an_already_running_graph(domain_id, tmp_path)
     try:
         wait_children(proc, len(LAUNCHED_NODES))
         out = subprocess.run(
-            [str(Path(sys.executable).parent / "nbvs"), "measure", "--json",
-             str(tmp_path / "m.json"), "--no-report", "--session-id", "measured"],
-            env=ros_env(domain_id), capture_output=True, text=True, timeout=300)
+            [
+                str(Path(sys.executable).parent / "nbvs"),
+                "measure",
+                "--json",
+                str(tmp_path / "m.json"),
+                "--no-report",
+                "--session-id",
+                "measured",
+            ],
+            env=ros_env(domain_id),
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
         result = json.loads((tmp_path / "m.json").read_text())
         assert min(r["e2_percent"] for r in result["miic"]["iterations"]) <= 1.0
         assert Path(result["bag"]).name == "measured" and result["bag_messages"] > 1000
         # The graph is still up after the session: a second session works too.
         again = subprocess.run(
-            [str(Path(sys.executable).parent / "nbvs"), "measure", "--no-report",
-             "--session-id", "measured-2", "--iterations", "2"],
-            env=ros_env(domain_id), capture_output=True, text=True, timeout=300)
+            [
+                str(Path(sys.executable).parent / "nbvs"),
+                "measure",
+                "--no-report",
+                "--session-id",
+                "measured-2",
+                "--iterations",
+                "2",
+            ],
+            env=ros_env(domain_id),
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert again.returncode == 0, again.stderr[-2000:]
     finally:
         os.kill(proc.pid, signal.SIGINT)

@@ -16,9 +16,13 @@ HOST_PY = getattr(sys, "_base_executable", None) or shutil.which("python3")
 
 
 def run_bootstrap(*args: str, env: dict[str, str] | None = None):
-    return subprocess.run([HOST_PY, str(BOOTSTRAP), *args], env=env or dict(os.environ),
-                          capture_output=True, text=True,
-                          timeout=600)
+    return subprocess.run(
+        [HOST_PY, str(BOOTSTRAP), *args],
+        env=env or dict(os.environ),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def test_missing_cmake_is_named(tmp_path: Path) -> None:

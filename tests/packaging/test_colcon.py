@@ -30,11 +30,27 @@ def workspace(tmp_path_factory) -> Path:
         "CMAKE_PREFIX_PATH": str(VENV),
     }
     proc = subprocess.run(
-        [str(colcon), "--log-base", str(ws / "log"), "build",
-         "--paths", str(REPO), str(REPO / "msg_schemas" / "nbvs_msgs"),
-         "--build-base", str(ws / "build"), "--install-base", str(ws / "install"),
-         "--cmake-args", "-DBUILD_TESTING=OFF", f"-DPython3_EXECUTABLE={sys.executable}"],
-        cwd=ws, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        [
+            str(colcon),
+            "--log-base",
+            str(ws / "log"),
+            "build",
+            "--paths",
+            str(REPO),
+            str(REPO / "msg_schemas" / "nbvs_msgs"),
+            "--build-base",
+            str(ws / "build"),
+            "--install-base",
+            str(ws / "install"),
+            "--cmake-args",
+            "-DBUILD_TESTING=OFF",
+            f"-DPython3_EXECUTABLE={sys.executable}",
+        ],
+        cwd=ws,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
         timeout=900,
     )
     assert proc.returncode == 0, proc.stdout[-4000:]
@@ -46,9 +62,15 @@ def workspace(tmp_path_factory) -> Path:
 def sourced(ws: Path, command: str) -> subprocess.CompletedProcess[str]:
     """Run a shell command after sourcing the workspace, with a minimal environment."""
     env = {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp")}
-    return subprocess.run(["sh", "-c", f". {ws / 'install' / 'setup.sh'} && {command}"],
-                          env=env, cwd=ws, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                          text=True, timeout=120)
+    return subprocess.run(
+        ["sh", "-c", f". {ws / 'install' / 'setup.sh'} && {command}"],
+        env=env,
+        cwd=ws,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_ament_index_and_executables(workspace: Path) -> None:
@@ -64,10 +86,12 @@ def test_ament_index_and_executables(workspace: Path) -> None:
 
 
 def test_workspace_packages_shadow_the_venv(workspace: Path) -> None:
-    code = ("import nbvs_msgs.msg, nbvs_msgs.srv, nbvs_msgs.action, nbvs_ros; "
-            "print(nbvs_msgs.__file__); print(nbvs_ros.__file__); "
-            "b = nbvs_msgs.msg.SignalBlock(unit='V'); print(b.unit)")
-    out = sourced(workspace, f"{sys.executable} -c \"{code}\"")
+    code = (
+        "import nbvs_msgs.msg, nbvs_msgs.srv, nbvs_msgs.action, nbvs_ros; "
+        "print(nbvs_msgs.__file__); print(nbvs_ros.__file__); "
+        "b = nbvs_msgs.msg.SignalBlock(unit='V'); print(b.unit)"
+    )
+    out = sourced(workspace, f'{sys.executable} -c "{code}"')
     assert out.returncode == 0, out.stdout
     lines = out.stdout.strip().splitlines()[-3:]
     assert lines[0].startswith(str(workspace / "install" / "nbvs_msgs"))
