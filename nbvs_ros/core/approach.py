@@ -2,19 +2,27 @@
 
 A rig does not know which piezo voltage puts the tip at the preload force.  The hold plays a
 slow staircase of drive levels (V), averages the measured force on the settled second half of
-every step, and fits z = g (u - u_c) (:func:`nbvs_ros.core.miic.hold_fit`) on the steps whose
+every step, and fits z = g (u - u_c) (:func:`hold_fit`) on the steps whose
 force lies around the desired preload: g is the local static gain (N/V) and u_c the voltage
 at which the linearised force would vanish.  u_0 = u_c + z_d / g.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .miic import hold_fit
+__all__ = [
+    "HoldPlan",
+    "HoldResult",
+    "evaluate_hold",
+    "hold_fit",
+    "hold_plan",
+    "static_gain_from_hold",
+]
 
 
 @dataclass(frozen=True)
@@ -38,6 +46,70 @@ class HoldResult:
     levels_V: NDArray[np.float64]
     mean_force_N: NDArray[np.float64]
     used: NDArray[np.bool_]
+
+
+def hold_fit(u_levels_V: ArrayLike, z_levels: ArrayLike) -> tuple[float, float]:
+    """Least-squares line z = gain (u - contact_offset_V) through a short multi-level hold.
+
+    Parameters
+    ----------
+    u_levels_V : array_like
+        Held drive levels (V).
+    z_levels : array_like
+        Measured outputs (e.g. force, N): either one mean per level or per-sample arrays
+        matching ``u_levels_V``.
+
+    Returns
+    -------
+    gain : float
+        Static gain, output units per volt (N/V for force).
+    contact_offset_V : float
+        Drive (V) at which the fitted line crosses z = 0.
+
+    Raises
+    ------
+    ValueError
+        On mismatched or non-finite input, fewer than 2 distinct levels, or a zero gain.
+    """
+    u = np.asarray(u_levels_V, dtype=np.float64).ravel()
+    z = np.asarray(z_levels, dtype=np.float64).ravel()
+    if u.shape != z.shape:
+        raise ValueError(
+            f"u_levels_V has {u.size} values but z_levels has {z.size}; pass matching arrays"
+        )
+    if not (np.isfinite(u).all() and np.isfinite(z).all()):
+        raise ValueError("u_levels_V / z_levels contain non-finite values; drop those samples")
+    if np.unique(u).size < 2:
+        raise ValueError(
+            f"u_levels_V holds {np.unique(u).size} distinct level(s); a static gain needs at "
+            "least 2 different drive levels"
+        )
+    du = u - u.mean()
+    gain = float(np.dot(du, z - z.mean()) / np.dot(du, du))
+    if gain == 0.0 or not math.isfinite(gain):
+        raise ValueError(
+            f"static gain = {gain:g} per V from the hold; the output did not respond to the "
+            "drive (no contact?), check the approach before learning"
+        )
+    offset_V = float(u.mean() - z.mean() / gain)
+    return gain, offset_V
+
+
+def static_gain_from_hold(u_levels_V: ArrayLike, z_levels: ArrayLike) -> float:
+    """Static gain from a short two-level (or more) hold: the least-squares slope of z on u.
+
+    Parameters
+    ----------
+    u_levels_V, z_levels : array_like
+        As in :func:`hold_fit` (V; output units, e.g. N).
+
+    Returns
+    -------
+    float
+        Gain in output units per volt (N/V for force); :func:`hold_fit` also gives the
+        contact offset.
+    """
+    return hold_fit(u_levels_V, z_levels)[0]
 
 
 def hold_plan(max_V: float = 40.0, n_levels: int = 21, step_s: float = 0.1,

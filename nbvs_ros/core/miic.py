@@ -32,11 +32,10 @@ Practical guards (per in-band bin, counted in every :class:`IterationReport`):
   the DC ratio step diverges when |u_c g / z_d| > 1; then DC takes a secant step
   u_dc <- u_dc + (z_d,dc - z_dc) / slope (slope from the last two runs, else the static gain).
 
-Errors (Table I): E2 = ||z - z_d||_2 / ||z_d||_2 * 100 and Einf = ||z - z_d||_inf /
-||z_d||_inf * 100 on the whole signals, as the paper defines them; because z_d carries the
-preload these are diluted by the DC (about 6x for 0.5 nN rms on 3 nN).  ``e2_ac_percent`` and
-``einf_ac_percent`` use the same numerators over the fluctuating part z_d - mean(z_d) and are the
-honest measure of how well the excitation itself is tracked.
+Every report scores z_{k-1} with the Table I errors of :mod:`nbvs_ros.core.tracking` (E2,
+Einf, whole-signal and AC-referenced); a released u_k is checked against the safety limits of
+:mod:`nbvs_ros.core.limits`.  The static gain and the contact offset that define u_0 come from
+the static hold (:func:`nbvs_ros.core.approach.hold_fit`).
 """
 
 from __future__ import annotations
@@ -47,24 +46,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .limits import Limits, check_force_limits, check_limits
 from .rig import Sampling
+from .tracking import desired_norms, tracking_errors
 
 _SAMPLING = Sampling()
 
 __all__ = [
     "IterationReport",
-    "LimitViolation",
-    "Limits",
     "MIICConfig",
     "MIICDivergedError",
     "MIICLearner",
-    "TrackingErrors",
-    "check_force_limits",
-    "check_limits",
-    "hold_fit",
     "initial_input",
-    "static_gain_from_hold",
-    "tracking_errors",
 ]
 
 #: rms / median of a Rayleigh-distributed |bin| (complex Gaussian noise): 1 / sqrt(ln 2).
@@ -76,7 +69,7 @@ _HOLD_EPS_REL = 1e-12
 
 
 # --------------------------------------------------------------------------------------------
-# exceptions and limits
+# divergence
 # --------------------------------------------------------------------------------------------
 
 
@@ -89,190 +82,9 @@ class MIICDivergedError(RuntimeError):
         self.history = list(history)
 
 
-class LimitViolation(ValueError):
-    """A waveform (or a force) violates a safety limit.
-
-    ``limit`` names the limit (e.g. 'v_max_V', 'max_slew_V_per_s', 'force_min_N'), ``value`` is
-    the offending value, ``bound`` the limit's value and ``index`` the first offending sample.
-    """
-
-    def __init__(self, limit: str, value: float, bound: float, index: int | None, message: str):
-        super().__init__(message)
-        self.limit = limit
-        self.value = value
-        self.bound = bound
-        self.index = index
-
-
-@dataclass(frozen=True)
-class Limits:
-    """Safety limits checked before a learned waveform is released.
-
-    Voltages in V, slew rate in V/s, forces in N.  ``force_min_N`` is exclusive (the force must
-    stay strictly above it: contact must not be lost), ``force_max_N`` inclusive.
-    """
-
-    v_min_V: float = -10.0
-    v_max_V: float = 10.0
-    max_slew_V_per_s: float = math.inf
-    force_min_N: float = 0.0
-    force_max_N: float = math.inf
-
-    def __post_init__(self) -> None:
-        if not self.v_min_V < self.v_max_V:
-            raise ValueError(
-                f"v_min_V = {self.v_min_V:g} V must be < v_max_V = {self.v_max_V:g} V; swap them"
-            )
-        if not self.max_slew_V_per_s > 0:
-            raise ValueError(
-                f"max_slew_V_per_s = {self.max_slew_V_per_s:g} V/s is out of range (0, inf]; "
-                "pass a positive slew limit"
-            )
-        if not self.force_min_N < self.force_max_N:
-            raise ValueError(
-                f"force_min_N = {self.force_min_N:g} N must be < force_max_N = "
-                f"{self.force_max_N:g} N; swap them"
-            )
-
-
-def _first(mask: NDArray[np.bool_]) -> int:
-    return int(np.flatnonzero(mask)[0])
-
-
-def check_limits(
-    u_V: ArrayLike,
-    v_min_V: float,
-    v_max_V: float,
-    max_slew_V_per_s: float,
-    sample_rate_Hz: float,
-    *,
-    periodic: bool = True,
-) -> None:
-    """Raise :class:`LimitViolation` unless every sample of ``u_V`` is finite, within
-    [v_min_V, v_max_V] and every step |u[i] - u[i-1]| * sample_rate_Hz <= max_slew_V_per_s.
-
-    With ``periodic`` (the record is played cyclically) the wrap-around step u[0] - u[-1] is
-    checked too and reported at index 0.  The message names the limit, the value and the index.
-    """
-    u = np.asarray(u_V, dtype=np.float64).ravel()
-    if u.size == 0:
-        raise ValueError("u_V is empty; pass the waveform samples in V")
-    bad = ~np.isfinite(u)
-    if bad.any():
-        i = _first(bad)
-        raise LimitViolation(
-            "finite", float(u[i]), math.nan, i,
-            f"u_V[{i}] = {u[i]} V is not finite; the learned input is corrupt, do not play it",
-        )
-    lo = u < v_min_V
-    if lo.any():
-        i = _first(lo)
-        raise LimitViolation(
-            "v_min_V", float(u[i]), v_min_V, i,
-            f"u_V[{i}] = {u[i]:.6g} V is below v_min_V = {v_min_V:g} V (min {u.min():.6g} V); "
-            "lower the preload/rms of the trajectory or move the contact point",
-        )
-    hi = u > v_max_V
-    if hi.any():
-        i = _first(hi)
-        raise LimitViolation(
-            "v_max_V", float(u[i]), v_max_V, i,
-            f"u_V[{i}] = {u[i]:.6g} V exceeds v_max_V = {v_max_V:g} V (max {u.max():.6g} V); "
-            "lower the preload/rms of the trajectory or move the contact point",
-        )
-    if math.isfinite(max_slew_V_per_s) and u.size > 1:
-        if not sample_rate_Hz > 0:
-            raise ValueError(f"sample_rate_Hz = {sample_rate_Hz:g} Hz must be > 0")
-        steps = np.diff(u, prepend=u[-1]) if periodic else np.concatenate(([0.0], np.diff(u)))
-        slew = np.abs(steps) * sample_rate_Hz
-        fast = slew > max_slew_V_per_s
-        if fast.any():
-            i = _first(fast)
-            raise LimitViolation(
-                "max_slew_V_per_s", float(slew[i]), max_slew_V_per_s, i,
-                f"slew |u_V[{i}] - u_V[{i - 1 if i else u.size - 1}]| * rate = {slew[i]:.6g} V/s "
-                f"exceeds max_slew_V_per_s = {max_slew_V_per_s:g} V/s; lower the trajectory "
-                "cutoff/rms or raise the limit",
-            )
-
-
-def check_force_limits(
-    force_N: ArrayLike,
-    force_min_N: float = 0.0,
-    force_max_N: float = math.inf,
-    *,
-    what: str = "force",
-) -> None:
-    """Raise :class:`LimitViolation` unless ``force_min_N < force_N <= force_max_N`` everywhere.
-
-    Use it on the predicted force of a candidate input (:meth:`MIICLearner.predict_output`)
-    before playing it and on every measured force record.  ``what`` labels the message.
-    """
-    f = np.asarray(force_N, dtype=np.float64).ravel()
-    bad = ~np.isfinite(f)
-    if bad.any():
-        i = _first(bad)
-        raise LimitViolation("finite", float(f[i]), math.nan, i, f"{what}[{i}] is not finite")
-    lo = f <= force_min_N
-    if lo.any():
-        i = _first(lo)
-        raise LimitViolation(
-            "force_min_N", float(f[i]), force_min_N, i,
-            f"{what}[{i}] = {f[i]:.6g} N is not above force_min_N = {force_min_N:g} N (contact "
-            "would be lost); raise the preload or lower the rms",
-        )
-    hi = f > force_max_N
-    if hi.any():
-        i = _first(hi)
-        raise LimitViolation(
-            "force_max_N", float(f[i]), force_max_N, i,
-            f"{what}[{i}] = {f[i]:.6g} N exceeds force_max_N = {force_max_N:g} N; lower the "
-            "preload/rms or raise the limit",
-        )
-
-
 # --------------------------------------------------------------------------------------------
-# static gain and the initial input (Eq. 1, k = 0)
+# the initial input (Eq. 1, k = 0)
 # --------------------------------------------------------------------------------------------
-
-
-def hold_fit(u_levels_V: ArrayLike, z_levels: ArrayLike) -> tuple[float, float]:
-    """Least-squares line through a short multi-level hold: returns (gain, contact_offset_V).
-
-    ``u_levels_V`` are the held drive levels (V) and ``z_levels`` the measured outputs (e.g.
-    force, N): either one mean per level or matching per-sample arrays.  The model is
-    z = gain (u - contact_offset_V), gain in output units per volt (N/V for force).
-    """
-    u = np.asarray(u_levels_V, dtype=np.float64).ravel()
-    z = np.asarray(z_levels, dtype=np.float64).ravel()
-    if u.shape != z.shape:
-        raise ValueError(
-            f"u_levels_V has {u.size} values but z_levels has {z.size}; pass matching arrays"
-        )
-    if not (np.isfinite(u).all() and np.isfinite(z).all()):
-        raise ValueError("u_levels_V / z_levels contain non-finite values; drop those samples")
-    if np.unique(u).size < 2:
-        raise ValueError(
-            f"u_levels_V holds {np.unique(u).size} distinct level(s); a static gain needs at "
-            "least 2 different drive levels"
-        )
-    du = u - u.mean()
-    gain = float(np.dot(du, z - z.mean()) / np.dot(du, du))
-    if gain == 0.0 or not math.isfinite(gain):
-        raise ValueError(
-            f"static gain = {gain:g} per V from the hold; the output did not respond to the "
-            "drive (no contact?), check the approach before learning"
-        )
-    offset_V = float(u.mean() - z.mean() / gain)
-    return gain, offset_V
-
-
-def static_gain_from_hold(u_levels_V: ArrayLike, z_levels: ArrayLike) -> float:
-    """Static gain (output per volt, N/V for force) from a short two-level (or more) hold.
-
-    The slope of z against u by least squares; see :func:`hold_fit` for the contact offset.
-    """
-    return hold_fit(u_levels_V, z_levels)[0]
 
 
 def initial_input(
@@ -288,61 +100,6 @@ def initial_input(
     if g == 0.0 or not math.isfinite(g):
         raise ValueError(f"static_gain = {g:g} per V must be finite and non-zero")
     return np.asarray(z_d, dtype=np.float64) / g + float(contact_offset_V)
-
-
-# --------------------------------------------------------------------------------------------
-# errors (Table I)
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class TrackingErrors:
-    """Relative tracking errors in percent (Table I definitions, plus AC-referenced ones).
-
-    e2_percent = ||z - z_d||_2 / ||z_d||_2 * 100, einf_percent = ||z - z_d||_inf / ||z_d||_inf
-    * 100 (whole signals, as in the paper); e2_ac_percent and einf_ac_percent divide the same
-    numerators by the norms of z_d - mean(z_d).
-    """
-
-    e2_percent: float
-    einf_percent: float
-    e2_ac_percent: float
-    einf_ac_percent: float
-
-
-def _desired_norms(z_d: NDArray[np.float64]) -> tuple[float, float, float, float]:
-    """(||z_d||_2, ||z_d||_inf, ||z_d - mean||_2, ||z_d - mean||_inf)."""
-    ac = z_d - z_d.mean()
-    return (
-        float(np.linalg.norm(z_d)),
-        float(np.max(np.abs(z_d))),
-        float(np.linalg.norm(ac)),
-        float(np.max(np.abs(ac))),
-    )
-
-
-def tracking_errors(
-    z: ArrayLike, z_d: ArrayLike, _norms: tuple[float, float, float, float] | None = None
-) -> TrackingErrors:
-    """Tracking errors of the output ``z`` against the desired ``z_d`` (same units, length)."""
-    z = np.asarray(z, dtype=np.float64)
-    z_d = np.asarray(z_d, dtype=np.float64)
-    if z.shape != z_d.shape:
-        raise ValueError(f"z has shape {z.shape} but z_d has {z_d.shape}; pass matching records")
-    d2, dinf, a2, ainf = _norms if _norms is not None else _desired_norms(z_d)
-    e = z - z_d
-
-    def ratio(num: float, den: float) -> float:
-        return 100.0 * num / den if den > 0 else math.inf
-
-    e2 = float(np.linalg.norm(e))
-    einf = float(np.max(np.abs(e)))
-    return TrackingErrors(
-        e2_percent=ratio(e2, d2),
-        einf_percent=ratio(einf, dinf),
-        e2_ac_percent=ratio(e2, a2),
-        einf_ac_percent=ratio(einf, ainf),
-    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -429,7 +186,7 @@ class IterationReport:
     iteration: index k-1 of the measured run whose output z_{k-1} was scored (0 = the run of
         u_0); the update produced u_k.
     e2_percent, einf_percent, e2_ac_percent, einf_ac_percent: errors of z_{k-1} (%), see
-        :class:`TrackingErrors`.
+        :class:`nbvs_ros.core.tracking.TrackingErrors`.
     in_band_bins: rfft bins in (0, cutoff].
     held_bins: in-band bins held at u_{k-1} (|z_{k-1}| within the noise floor).
     probed_bins: noise-dominated bins that took a clipped ratio step instead (see module doc).
@@ -487,7 +244,8 @@ class MIICLearner:
 
     ``z_d`` is the desired output record (e.g. force, N; one period, length n), ``config`` a
     :class:`MIICConfig`; ``static_gain`` (output per V) and ``contact_offset_V`` (V) come from a
-    hold (:func:`hold_fit`) and define u_0 and the DC secant.  Typical loop::
+    hold (:func:`nbvs_ros.core.approach.hold_fit`) and define u_0 and the DC secant.
+    Typical loop::
 
         u = learner.initial_input()
         while True:
@@ -527,7 +285,7 @@ class MIICLearner:
                 f"{self.n_samples}-sample record; lengthen the record or raise the cutoff"
             )
         self.Z_d = np.fft.rfft(zd)
-        self._norms = _desired_norms(zd)
+        self._norms = desired_norms(zd)
         self._zd_rms = float(np.sqrt(np.mean(zd**2)))
         zd_band = np.abs(self.Z_d[self._band])
         self._zero_desired = np.zeros_like(self._band)
@@ -626,8 +384,8 @@ class MIICLearner:
         return u_k (V) and the :class:`IterationReport` of z_{k-1}.
 
         Raises :class:`MIICDivergedError` when the error grew two iterations in a row (if
-        ``config.raise_on_divergence``) and :class:`LimitViolation` if ``config.limits`` is set
-        and u_k or its predicted output violates them.
+        ``config.raise_on_divergence``) and :class:`~nbvs_ros.core.limits.LimitViolation` if
+        ``config.limits`` is set and u_k or its predicted output violates them.
         """
         cfg = self.config
         u = self._check_record("u_prev", u_prev)

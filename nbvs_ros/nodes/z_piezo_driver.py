@@ -3,7 +3,7 @@
 configure: builds the backend (``backend`` parameter; ``sim`` = the sim_plant over topics).
 activate: output enabled, goals accepted.  deactivate / shutdown / cancel: the output is
 ramped to 0 V.  Action ``/nbvs/execute_waveform`` (ExecuteWaveform): checks voltage and
-slew limits *before* anything is played (:func:`nbvs_ros.core.miic.check_limits`), composes
+slew limits *before* anything is played (:func:`nbvs_ros.core.limits.check_limits`), composes
 ramp + cyclic pre-roll + waveform + ramp-down (:mod:`nbvs_ros.core.waveform`) and streams it
 in blocks, with feedback.
 """
@@ -21,7 +21,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 
 from ..backends import BACKENDS, Backend, BackendError, make_backend
 from ..backends.base import RunInfo
-from ..core.miic import check_limits
+from ..core.limits import check_limits
 from ..core.waveform import compose_run, ramp_down
 from .blocks import Topics, split_blocks
 from .params import Param, declare

@@ -7,20 +7,16 @@ import math
 import numpy as np
 import pytest
 
+from nbvs_ros.core.approach import hold_fit
+from nbvs_ros.core.limits import Limits, LimitViolation
 from nbvs_ros.core.miic import (
     IterationReport,
-    Limits,
-    LimitViolation,
     MIICConfig,
     MIICDivergedError,
     MIICLearner,
-    check_force_limits,
-    check_limits,
-    hold_fit,
     initial_input,
-    static_gain_from_hold,
-    tracking_errors,
 )
+from nbvs_ros.core.tracking import tracking_errors
 from nbvs_ros.core.trajectory import band_limited_white_noise
 
 FS = 50_000.0
@@ -162,7 +158,6 @@ def test_hold_fit_and_contact_offset_plant_converges() -> None:
     gain, offset = hold_fit(u_hold, z_hold)
     assert gain == pytest.approx(G0_N_PER_V, rel=1e-3)
     assert offset == pytest.approx(u_c, abs=5e-3)
-    assert static_gain_from_hold([1.0, 3.0], [2.0, 6.0]) == pytest.approx(2.0)
 
     plant = Plant(resonant_plant(n), n, sigma_N=0.01e-9, u_c_V=u_c)
     cfg = MIICConfig(target_e2_percent=0.4)
@@ -328,49 +323,10 @@ def test_zero_desired_bins_and_output_prediction() -> None:
     assert tracking_errors(z1, zd).e2_percent < 1e-9
 
 
-# ------------------------------------------------------------------------- errors, limits
+# ------------------------------------------------------------------------- limits
 
 
-def test_tracking_error_definitions() -> None:
-    zd = np.array([3.0, 4.0, 2.0, 3.0])
-    z = np.array([3.0, 4.5, 2.0, 3.0])
-    e = tracking_errors(z, zd)
-    assert e.e2_percent == pytest.approx(100 * 0.5 / np.linalg.norm(zd))
-    assert e.einf_percent == pytest.approx(100 * 0.5 / 4.0)
-    assert e.e2_ac_percent == pytest.approx(100 * 0.5 / np.linalg.norm(zd - 3.0))
-    assert e.einf_ac_percent == pytest.approx(100 * 0.5 / 1.0)
-
-
-def test_check_limits() -> None:
-    u = np.array([0.0, 1.0, 2.0, 9.0, 1.0])
-    check_limits(u, -10, 10, 10 * 8.0, 10.0)
-    with pytest.raises(LimitViolation, match=r"u_V\[3\] = 9 V exceeds v_max_V = 5 V") as info:
-        check_limits(u, -10, 5, math.inf, 10.0)
-    assert (info.value.limit, info.value.index, info.value.value) == ("v_max_V", 3, 9.0)
-    assert isinstance(info.value, ValueError)
-    with pytest.raises(LimitViolation, match=r"below v_min_V") as info:
-        check_limits(u, 0.5, 10, math.inf, 10.0)
-    assert info.value.index == 0
-    with pytest.raises(LimitViolation, match=r"slew \|u_V\[3\] - u_V\[2\]\| \* rate = 70 V/s"):
-        check_limits(u, -10, 10, 50.0, 10.0)
-    with pytest.raises(LimitViolation) as info:  # wrap-around step 5 -> 0 reported at index 0
-        check_limits([0.0, 0.5, 1.0, 5.0], -10, 10, 40.0, 10.0)
-    assert info.value.index == 0 and info.value.value == pytest.approx(50.0)
-    check_limits([0.0, 0.5, 1.0, 1.5], -10, 10, 5.0, 10.0, periodic=False)
-    with pytest.raises(LimitViolation, match=r"slew \|u_V\[0\] - u_V\[3\]\|"):
-        check_limits([0.0, 0.5, 1.0, 1.5], -10, 10, 5.0, 10.0, periodic=True)
-    with pytest.raises(LimitViolation, match="not finite"):
-        check_limits([0.0, np.nan], -10, 10, math.inf, 10.0)
-
-
-def test_force_limits_and_learner_limits() -> None:
-    check_force_limits([1e-9, 2e-9], 0.0, 5e-9)
-    with pytest.raises(LimitViolation, match=r"force\[1\] = 0 N is not above force_min_N") as i:
-        check_force_limits([1e-9, 0.0], 0.0)
-    assert i.value.limit == "force_min_N" and i.value.index == 1
-    with pytest.raises(LimitViolation, match="exceeds force_max_N"):
-        check_force_limits([1e-9, 6e-9], 0.0, 5e-9)
-
+def test_learner_limits() -> None:
     zd = zd_record(0.2)
     n = zd.size
     G = resonant_plant(n)
@@ -399,9 +355,5 @@ def test_validation() -> None:
     learner = MIICLearner(zd, static_gain=G0_N_PER_V)
     with pytest.raises(ValueError, match="u_prev has 3 samples but z_d has 10000"):
         learner.update(np.zeros(3), zd)
-    with pytest.raises(ValueError, match="at least 2 different drive levels"):
-        hold_fit([1.0, 1.0], [2.0, 3.0])
-    with pytest.raises(ValueError, match="did not respond"):
-        hold_fit([1.0, 2.0], [3.0, 3.0])
     with pytest.raises(ValueError, match="static_gain = 0"):
         initial_input(zd, 0.0)
