@@ -118,3 +118,36 @@ def frequency_scaled_compliance(
     ti = np.asarray(tau_s, dtype=float)
     jwt = 1j * w[..., None] * ti
     return J0 + np.sum(Ji * jwt / (1.0 + jwt), axis=-1)
+
+
+def creep_band(series: PronySeries, covariance: NDArray[np.float64] | None,
+               t_s: ArrayLike) -> NDArray[np.float64] | None:
+    """Delta-method standard error of the creep compliance J(t) of a fitted Prony series.
+
+    With the parameter vector p = (J0, J_1..J_n, tau_1..tau_n) the gradient of Eq. 10 is
+    dJ/dJ0 = 1, dJ/dJ_i = exp(-t/tau_i), dJ/dtau_i = J_i t / tau_i^2 exp(-t/tau_i), and
+    sd(t) = sqrt(g(t)^T C g(t)).
+
+    Parameters
+    ----------
+    series : PronySeries
+        The fitted series (1/Pa, s).
+    covariance : ndarray of float64 or None
+        (2n + 1) x (2n + 1) covariance of p in that order (units of p squared).
+    t_s : array_like
+        Times (s).
+
+    Returns
+    -------
+    ndarray of float64 or None
+        Standard error of J(t) (1/Pa) at ``t_s``; None when ``covariance`` is None.
+    """
+    if covariance is None:
+        return None
+    t = np.asarray(t_s, dtype=float)
+    J = np.asarray(series.J_per_Pa, dtype=float)
+    tau = np.asarray(series.tau_s, dtype=float)
+    e = np.exp(-t[:, None] / tau[None, :])
+    g = np.concatenate([np.ones((t.size, 1)), e, J * t[:, None] / tau**2 * e], axis=1)
+    var = np.einsum("ij,jk,ik->i", g, covariance, g)
+    return np.sqrt(np.clip(var, 0.0, None))

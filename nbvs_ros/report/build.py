@@ -18,7 +18,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..core.spectra import FrequencyResponse
 from . import figures as F
+from .data import select_iteration, session_frequency_response
 from .html import FigureEntry, render_comparison, render_report
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -44,7 +46,7 @@ class _Spec:
 
 
 def _best(session: SessionData) -> str:
-    it = F.select_iteration(session)
+    it = select_iteration(session)
     if it is None:
         return "the learned input's soft-sample record"
     return (f"iteration {it.iteration} (lowest E2 = {it.e2_percent:.3g} %, "
@@ -195,7 +197,7 @@ def _now() -> str:
     return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def session_results(session: SessionData, fr: F.FrequencyResponse | None = None,
+def session_results(session: SessionData, fr: FrequencyResponse | None = None,
                     figures: Sequence[FigureEntry] = ()) -> dict[str, Any]:
     """All numbers of one report (the ``results.json`` layout).
 
@@ -207,7 +209,7 @@ def session_results(session: SessionData, fr: F.FrequencyResponse | None = None,
     out: dict[str, Any] = {"schema": SCHEMA}
     if a is not None:
         out.update(a.to_dict())  # type: ignore[attr-defined]
-    best = F.select_iteration(session)
+    best = select_iteration(session)
     n = int(session.soft_run.force_N.size)
     out.update({
         "session_id": session.session_id,
@@ -262,7 +264,7 @@ def build_report(session: SessionData, out_dir: str | Path) -> Path:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    fr = F.session_frequency_response(session) if session.has_runs else None
+    fr = session_frequency_response(session) if session.has_runs else None
     entries: list[FigureEntry] = []
     partial = {"z_axis": {"bandwidth_Hz": fr.bandwidth_Hz if fr is not None else None}}
     for spec in SPECS:

@@ -4,6 +4,11 @@ Every function returns a :class:`matplotlib.figure.Figure` with an Agg canvas at
 pyplot, so no global figure state.  Inputs are :class:`~nbvs_ros.session_data.SessionData`
 (SI arrays); axes are labelled in SI units with an engineering prefix chosen from the data.
 
+Figures only draw: the numbers they show (Welch PSDs, the H1 frequency response and its -3 dB
+crossing, amplitude spectra, the creep standard-error band) come from the ROS-free
+:mod:`nbvs_ros.core.spectra` and :mod:`nbvs_ros.core.prony`, session-level selections from
+:mod:`nbvs_ros.report.data` -- the same functions that fill ``results.json``.
+
 Long time series are drawn with min/max decimation (:func:`envelope_indices`): every plotted
 bin keeps its extreme samples, so the drawn envelope is exactly that of the data; zoom windows
 are drawn at the full sample rate.  Nothing is smoothed.  Spectra use the compliance
@@ -15,7 +20,6 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import matplotlib as mpl
@@ -25,12 +29,15 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
+
+from ..core.prony import creep_band
+from ..core.spectra import amplitude_spectrum, in_band_power_ratio, power_spectrum, welch_nperseg
+from .data import select_iteration, session_frequency_response
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..core.analysis import AnalysisResult
     from ..core.prony import PronySeries
-    from ..session_data import IterationData, RunData, SessionData
+    from ..session_data import RunData, SessionData
 
 #: Zoom window of Fig. 4 and 7 (s): t in [2, 2.01] s.
 ZOOM_START_S = 2.0
@@ -183,24 +190,6 @@ def _panel(ax: Axes, letter: str) -> None:
             fontweight="bold")
 
 
-def select_iteration(session: SessionData, iteration: int | None = None) -> IterationData | None:
-    """The iteration ``iteration`` (Table I numbering), or the best-E2 one with a recorded
-    run (ties: the last); None when no iteration has a run."""
-    with_run = [it for it in session.iterations if it.run is not None]
-    if iteration is not None:
-        for it in session.iterations:
-            if it.iteration == iteration:
-                if it.run is None:
-                    raise ValueError(f"iteration {iteration} has no recorded run")
-                return it
-        raise ValueError(f"no iteration {iteration}: the session has "
-                         f"{[it.iteration for it in session.iterations]}")
-    if not with_run:
-        return None
-    best = min(it.e2_percent for it in with_run)
-    return [it for it in with_run if it.e2_percent == best][-1]
-
-
 def _tracked_run(session: SessionData, iteration: int | None) -> tuple[RunData, str]:
     it = select_iteration(session, iteration)
     if it is None:
@@ -210,86 +199,7 @@ def _tracked_run(session: SessionData, iteration: int | None) -> tuple[RunData, 
                     f"E∞ = {it.einf_percent:.3g} %")
 
 
-def _welch_nperseg(n: int, fs: float, resolution_Hz: float = 3.0) -> int:
-    """Welch segment length: about ``resolution_Hz`` resolution, at least 8 segments."""
-    target = 2 ** int(np.round(np.log2(fs / resolution_Hz)))
-    return int(max(256, min(target, 2 ** int(np.log2(max(n // 8, 256))))))
-
-
-def power_spectrum(x: ArrayLike, fs: float, nperseg: int | None = None
-                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """One-sided Welch PSD (unit^2/Hz, Hann, 50 % overlap, mean removed) without DC."""
-    xa = np.asarray(x, dtype=float)
-    nps = nperseg or _welch_nperseg(xa.size, fs)
-    f, p = signal.welch(xa, fs=fs, nperseg=nps, detrend="constant")
-    return f[1:], p[1:]
-
-
 # --------------------------------------------------------------------------- z response
-
-
-@dataclass(frozen=True)
-class FrequencyResponse:
-    """Welch H1 estimate of one input -> output record (Fig. 5).
-
-    ``H``: output/input (output unit per input unit, e.g. m/V); ``coherence``: magnitude-squared
-    coherence; ``dc_gain``: mean |H| over the lowest bins; ``bandwidth_Hz``: first frequency where
-    |H| falls below dc_gain / sqrt(2) (linear interpolation in dB; None if it never does).
-    """
-
-    freq_Hz: NDArray[np.float64]
-    H: NDArray[np.complex128]
-    coherence: NDArray[np.float64]
-    dc_gain: float
-    bandwidth_Hz: float | None
-    nperseg: int
-
-    @property
-    def magnitude_dB(self) -> NDArray[np.float64]:
-        return 20.0 * np.log10(np.abs(self.H))
-
-    @property
-    def phase_deg(self) -> NDArray[np.float64]:
-        return np.degrees(np.unwrap(np.angle(self.H)))
-
-
-def frequency_response(u: ArrayLike, y: ArrayLike, fs: float, nperseg: int | None = None,
-                       dc_band_Hz: float = 20.0) -> FrequencyResponse:
-    """H1 = S_uy / S_uu with Welch averaging (Hann, 50 % overlap, means removed).
-
-    The reference gain is the mean |H| over the bins in (0, ``dc_band_Hz``] (at least 3 bins).
-    """
-    ua = np.asarray(u, dtype=float)
-    ya = np.asarray(y, dtype=float)
-    if ua.shape != ya.shape or ua.ndim != 1:
-        raise ValueError(f"input and output must be 1-D of equal length, got {ua.shape}, "
-                         f"{ya.shape}")
-    nps = nperseg or _welch_nperseg(ua.size, fs)
-    f, puu = signal.welch(ua, fs=fs, nperseg=nps, detrend="constant")
-    _, pyy = signal.welch(ya, fs=fs, nperseg=nps, detrend="constant")
-    _, puy = signal.csd(ua, ya, fs=fs, nperseg=nps, detrend="constant")
-    f, puu, pyy, puy = f[1:], puu[1:], pyy[1:], puy[1:]
-    ok = puu > 0
-    H = np.where(ok, puy / np.where(ok, puu, 1.0), np.nan)
-    coh = np.where(ok, np.abs(puy) ** 2 / np.maximum(puu * pyy, 1e-300), 0.0)
-    n_dc = max(3, int(np.count_nonzero(f <= dc_band_Hz)))
-    mag = np.abs(H)
-    dc = float(np.nanmean(mag[:n_dc]))
-    below = np.flatnonzero(mag[n_dc:] < dc / np.sqrt(2.0))
-    bw: float | None = None
-    if below.size:
-        k = n_dc + int(below[0])
-        thr = 20 * np.log10(dc) - 10 * np.log10(2.0)
-        m0, m1 = 20 * np.log10(mag[k - 1]), 20 * np.log10(mag[k])
-        frac = (m0 - thr) / (m0 - m1) if m0 != m1 else 0.0
-        bw = float(f[k - 1] + frac * (f[k] - f[k - 1]))
-    return FrequencyResponse(f, H, coh, dc, bw, nps)
-
-
-def session_frequency_response(session: SessionData) -> FrequencyResponse:
-    """z-axis response drive (V) -> deflection (m) on the hard reference."""
-    r = session.hard_run
-    return frequency_response(r.drive_V, r.deflection_m, r.sample_rate_Hz)
 
 
 @_styled
@@ -489,7 +399,7 @@ def fig_force_spectra(session: SessionData, iteration: int | None = None) -> Fig
     z = np.asarray(run.force_N, dtype=float)
     n = min(zd.size, z.size)
     zd, z = zd[:n], z[:n]
-    nps = _welch_nperseg(n, fs)
+    nps = welch_nperseg(n, fs)
     f, pd = power_spectrum(zd, fs, nps)
     _, pz = power_spectrum(z, fs, nps)
     _, pe = power_spectrum(z - zd, fs, nps)
@@ -505,8 +415,7 @@ def fig_force_spectra(session: SessionData, iteration: int | None = None) -> Fig
     for ax in (ax1, ax2):
         ax.axvline(session.cutoff_Hz, color="0.4", lw=0.8, ls=":")
         ax.legend(loc="center left")
-    band = (f > 0) & (f <= session.cutoff_Hz)
-    ratio = float(np.sum(pe[band]) / max(np.sum(pd[band]), 1e-300))
+    ratio = in_band_power_ratio(f, pe, pd, session.cutoff_Hz)
     unit = f"{p}N²/Hz"
     _label(ax1, "", f"PSD ({unit})",
            f"Power spectra of the desired and the tracked force\n({what}; Welch, "
@@ -520,15 +429,6 @@ def fig_force_spectra(session: SessionData, iteration: int | None = None) -> Fig
     _panel(ax1, "a")
     _panel(ax2, "b")
     return fig
-
-
-def amplitude_spectrum(x: ArrayLike, fs: float) -> tuple[NDArray[np.float64],
-                                                          NDArray[np.float64]]:
-    """Single-sided amplitude |X_k| 2/n of every rfft bin of the record, DC excluded."""
-    xa = np.asarray(x, dtype=float)
-    X = np.fft.rfft(xa)
-    f = np.fft.rfftfreq(xa.size, 1.0 / fs)
-    return f[1:], 2.0 * np.abs(X[1:]) / xa.size
 
 
 @_styled
@@ -674,20 +574,6 @@ def fig_prony_fit(session: SessionData) -> Figure:
     fig.suptitle(f"Prony-series fit of jωJ(jω) (Eq. 12 × jω): relative rms misfit "
                  f"{a.joint_fit.relative_rms * 100:.2g} % (joint)", fontsize=9.5)
     return fig
-
-
-def creep_band(series: PronySeries, covariance: NDArray[np.float64] | None,
-               t_s: ArrayLike) -> NDArray[np.float64] | None:
-    """Delta-method standard error of J(t) (1/Pa) from a covariance over (J0, J_i, tau_i)."""
-    if covariance is None:
-        return None
-    t = np.asarray(t_s, dtype=float)
-    J = np.asarray(series.J_per_Pa, dtype=float)
-    tau = np.asarray(series.tau_s, dtype=float)
-    e = np.exp(-t[:, None] / tau[None, :])
-    g = np.concatenate([np.ones((t.size, 1)), e, J * t[:, None] / tau**2 * e], axis=1)
-    var = np.einsum("ij,jk,ik->i", g, covariance, g)
-    return np.sqrt(np.clip(var, 0.0, None))
 
 
 @_styled

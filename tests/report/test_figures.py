@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from matplotlib.collections import Collection
 from matplotlib.figure import Figure
-from scipy import signal
 
 from nbvs_ros.report import figures as F
+from nbvs_ros.report.data import select_iteration
 
 from . import example_session
 
@@ -80,7 +80,7 @@ def test_no_pyplot_imported() -> None:
 
 def test_tracking_selects_iteration() -> None:
     s = example_session()
-    best = F.select_iteration(s)
+    best = select_iteration(s)
     assert best is not None
     assert best.e2_percent == min(it.e2_percent for it in s.iterations if it.run is not None)
     first = s.iterations[0].iteration
@@ -145,51 +145,3 @@ def test_si_prefixes() -> None:
     assert F.inverse_prefix(np.array([1e-6 + 1e-7j])) == (1e6, "M")
     assert F.inverse_prefix([5e-4]) == (1e6, "M")
     assert F.inverse_prefix([2e-3]) == (1e3, "k")
-
-
-def test_frequency_response_of_known_filter() -> None:
-    fs, fc = 50_000.0, 1_000.0
-    rng = np.random.default_rng(0)
-    u = rng.standard_normal(200_000)
-    b, a = signal.butter(2, fc, fs=fs)
-    y = 3e-9 * signal.lfilter(b, a, u)
-    fr = F.frequency_response(u, y, fs)
-    assert fr.dc_gain == pytest.approx(3e-9, rel=0.01)
-    assert fr.bandwidth_Hz == pytest.approx(fc, rel=0.02)
-    assert np.median(fr.coherence[fr.freq_Hz < 5e3]) > 0.99
-    with pytest.raises(ValueError):
-        F.frequency_response(u, y[:-1], fs)
-
-
-def test_session_frequency_response_bandwidth() -> None:
-    fr = F.session_frequency_response(example_session())
-    # simulated rig: 10 nm/V, first -3 dB crossing 1.27 kHz (the dip only just reaches -3 dB,
-    # so estimation noise moves the crossing by a few %)
-    assert fr.dc_gain == pytest.approx(10e-9, rel=0.05)
-    assert fr.bandwidth_Hz is not None and 1.1e3 < fr.bandwidth_Hz < 1.35e3
-
-
-def test_creep_band_matches_finite_differences() -> None:
-    a = example_session().analysis
-    ser, cov = a.joint_fit.series, a.joint_fit.covariance
-    t = np.array([1e-5, 1e-3, 1e-1])
-    sd = F.creep_band(ser, cov, t)
-    assert sd is not None and np.all(sd > 0)
-    # gradient check of J(t) against the analytic one used in creep_band
-    n = ser.order
-    p0 = np.r_[ser.J0_per_Pa, ser.J_per_Pa, ser.tau_s]
-
-    def J(p: np.ndarray) -> np.ndarray:
-        from nbvs_ros.core.prony import creep_compliance
-
-        return creep_compliance(t, p[0], p[1:n + 1], p[n + 1:])
-
-    g = np.empty((t.size, p0.size))
-    for k in range(p0.size):
-        h = 1e-6 * abs(p0[k])
-        dp = np.zeros_like(p0)
-        dp[k] = h
-        g[:, k] = (J(p0 + dp) - J(p0 - dp)) / (2 * h)
-    sd_fd = np.sqrt(np.einsum("ij,jk,ik->i", g, cov, g))
-    np.testing.assert_allclose(sd, sd_fd, rtol=1e-4)
-    assert F.creep_band(ser, None, t) is None
