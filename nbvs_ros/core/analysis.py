@@ -8,6 +8,7 @@ raise ``AnalysisInputError`` with one line naming the problem and the fix.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -104,6 +105,8 @@ class AnalysisResult:
         }
         if self.paper_fit is not None:
             pf = self.paper_fit
+            # fit_prony(method='paper') always sets the three columns
+            assert pf.real is not None and pf.imag is not None and pf.average is not None
             out["paper"] = {
                 "real": _nan_to_none(pf.real.to_dict()),
                 "imag": _nan_to_none(pf.imag.to_dict()),
@@ -185,6 +188,23 @@ def _check_common(n: int, sample_rate_Hz: float, cutoff_Hz: float) -> None:
 # --------------------------------------------------------------------------- analysis
 
 
+class _SpectrumKwargs(TypedDict):
+    """Keyword options of :func:`compliance_spectrum` that the analysis sets."""
+
+    f_min_Hz: float | None
+    f_max_Hz: float
+    bins_per_decade: float
+    spike_k: float
+    spike_rel_floor: float
+
+
+class _FitKwargs(TypedDict):
+    """Keyword options of :func:`fit_prony` that the analysis sets."""
+
+    weighting: str
+    max_order: int
+
+
 def analyze_records(
     force_N: ArrayLike,
     indentation_m: ArrayLike,
@@ -252,10 +272,10 @@ def analyze_records(
         warnings.append(f"force <= 0 in {n_nonpos} samples (possible loss of contact)")
 
     C1 = tip.C1_per_sqrt_m
-    spec_kw = dict(f_min_Hz=f_min_Hz, f_max_Hz=float(cutoff_Hz),
-                   bins_per_decade=bins_per_decade, spike_k=spike_k,
-                   spike_rel_floor=spike_rel_floor)
-    fit_kw = dict(weighting=weighting, max_order=max_order)
+    spec_kw = _SpectrumKwargs(f_min_Hz=f_min_Hz, f_max_Hz=float(cutoff_Hz),
+                              bins_per_decade=bins_per_decade, spike_k=spike_k,
+                              spike_rel_floor=spike_rel_floor)
+    fit_kw = _FitKwargs(weighting=weighting, max_order=max_order)
     static_sol = None
     offset = 0.0
     if static == "self_consistent":
@@ -291,7 +311,11 @@ def analyze_records(
     if spectrum.n_spikes:
         warnings.append(f"{spectrum.n_spikes} spectrum points flagged as spikes and "
                         "down-weighted")
-    fit = joint if method == "joint" else paper_fit
+    if method == "joint":
+        fit = joint
+    else:
+        assert paper_fit is not None  # computed whenever method == 'paper'
+        fit = paper_fit
     s = fit.series
     t_lo, t_hi = min(s.tau_s) / 10.0, max(s.tau_s) * 10.0
     t = np.r_[0.0, np.geomspace(t_lo, t_hi, max(2, n_creep_points - 1))]

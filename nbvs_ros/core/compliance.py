@@ -21,8 +21,9 @@ is -Im of jw J(jw).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -307,7 +308,7 @@ def compliance_spectrum(
     group = np.repeat(np.arange(starts.size), n_bins)
 
     Sxx = np.add.reduceat(pw, starts)
-    Sxy = np.add.reduceat(np.conj(Xb) * Yb, starts)
+    Sxy: NDArray[np.complex128] = np.add.reduceat(np.conj(Xb) * Yb, starts)
     Syy = np.add.reduceat(np.abs(Yb) ** 2, starts)
     value = Sxy / Sxx
     fc = np.add.reduceat(pw * fb, starts) / Sxx
@@ -323,7 +324,7 @@ def compliance_spectrum(
     cnum, cden = np.r_[0.0, np.cumsum(num)], np.r_[0.0, np.cumsum(den)]
     nt = num.size
     sigma2 = np.empty(starts.size)
-    for g, (a, m) in enumerate(zip(starts, n_bins, strict=True)):
+    for g, (a, m) in enumerate(zip(starts.tolist(), n_bins.tolist(), strict=True)):
         lo, hi = a - 1, a + m - 1  # triples centred on bins a..a+m-1
         need = max(min_noise_triples, hi - lo)
         mid = 0.5 * (lo + hi)
@@ -383,7 +384,7 @@ def static_offset_from_dc(
     from scipy.optimize import brentq
 
     hd = np.asarray(h_dyn_m, dtype=float)
-    target = C1_per_sqrt_m * J0_per_Pa * float(np.mean(force_N))
+    target = C1_per_sqrt_m * J0_per_Pa * float(np.mean(np.asarray(force_N, dtype=float)))
     if not target > 0:
         raise ValueError(f"DC identity needs C1 J0 mean(P) > 0, got {target:.3g}")
     lo = -float(hd.min())
@@ -439,7 +440,7 @@ def self_consistent_static(
     C1_per_sqrt_m: float,
     fit_J0: Callable[[ComplianceSpectrum], float],
     *,
-    spectrum_kwargs: dict | None = None,
+    spectrum_kwargs: Mapping[str, Any] | None = None,
     h0_initial_m: float | None = None,
     rtol: float = 1e-7,
     max_iter: int = 40,

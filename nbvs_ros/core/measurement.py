@@ -131,7 +131,7 @@ def simulate_measurement(
     the pair (Eq. 6-12).
     """
     from .analysis import analyze_deflections
-    from .plant import PlantConfig, simulate_run
+    from .plant import PlantConfig, check_surface, simulate_run
     from .trajectory import band_limited_white_noise
 
     cfg = plant if plant is not None else PlantConfig(seed=0)
@@ -146,7 +146,7 @@ def simulate_measurement(
     def play(u: NDArray[np.float64], surface: str, label: str) -> NDArray[np.float64]:
         run_index = 0 if label == "hold" else int(label[2:]) if label.startswith("it") else 99
         pre = 0.0 if label == "hold" else preroll_s
-        rec = simulate_run(cfg, surface, u, preroll_s=pre, run_index=run_index)
+        rec = simulate_run(cfg, check_surface(surface), u, preroll_s=pre, run_index=run_index)
         photodiode[label] = rec.photodiode_V
         if label.startswith("it"):
             runs[int(label[2:])] = (rec.drive_V, rec.photodiode_V)

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -296,7 +297,10 @@ class MIICLearner:
     # ---------------------------------------------------------------------------- properties
     @property
     def frequencies_Hz(self) -> NDArray[np.float64]:
-        return np.fft.rfftfreq(self.n_samples, d=1.0 / self.config.sample_rate_Hz)
+        """rfft bin frequencies k fs / n of a record (Hz)."""
+        # numpy's stubs type rfftfreq as floating[Any]; it returns float64
+        f = np.fft.rfftfreq(self.n_samples, d=1.0 / self.config.sample_rate_Hz)
+        return cast(NDArray[np.float64], f)
 
     @property
     def band_mask(self) -> NDArray[np.bool_]:

@@ -24,7 +24,7 @@ call, noise included (the numpy Generator draws sequentially).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, overload
+from typing import Literal, cast, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,10 +41,17 @@ Surface = Literal["soft", "hard"]
 SURFACES: tuple[str, ...] = ("soft", "hard")
 
 
-def _check_surface(surface: str) -> str:
+def check_surface(surface: str) -> Surface:
+    """Validate a surface name and narrow it to :data:`Surface` ('soft' or 'hard').
+
+    Raises
+    ------
+    ValueError
+        If ``surface`` is not one of :data:`SURFACES`.
+    """
     if surface not in SURFACES:
         raise ValueError(f"surface must be one of {SURFACES}, got {surface!r}")
-    return surface
+    return cast(Surface, surface)
 
 
 @dataclass(frozen=True)
@@ -150,7 +157,7 @@ class PlantSimulator:
         rng: np.random.Generator | None = None,
     ) -> None:
         self.config = config if config is not None else PlantConfig()
-        self._surface = _check_surface(surface)
+        self._surface = check_surface(surface)
         cfg = self.config
         self._rng = rng if rng is not None else np.random.default_rng(cfg.seed)
         self._thr = np.ascontiguousarray(cfg.hysteresis.thresholds_V, dtype=float)
@@ -186,7 +193,7 @@ class PlantSimulator:
 
     def select_surface(self, surface: Surface) -> None:
         """Retract, move to ``surface`` ('soft' sample or 'hard' reference) and reset."""
-        self._surface = _check_surface(surface)
+        self._surface = check_surface(surface)
         self.reset()
 
     # -- linear z dynamics, for tests and reports -----------------------------------------
@@ -260,7 +267,7 @@ def simulate_run(
     soft and the hard run (and repeated runs) get independent noise, reproducibly.
     """
     cfg = config if config is not None else PlantConfig()
-    _check_surface(surface)
+    check_surface(surface)
     run = compose_run(waveform_V, cfg.sample_rate_Hz, preroll_s=preroll_s, ramp_s=ramp_s)
     seq = np.random.SeedSequence(cfg.seed, spawn_key=(SURFACES.index(surface), int(run_index)))
     plant = PlantSimulator(cfg, surface, rng=np.random.default_rng(seq))

@@ -110,8 +110,8 @@ def _averaged_basis(
     """Group-averaged phi_i = jw tau_i/(1 + jw tau_i) and d phi_i / d log tau_i, shape (G, n)."""
     jwt = 1j * data.omega[:, None] * tau[None, :]
     D = 1.0 + jwt
-    inv = np.zeros_like(jwt)
-    dinv = np.zeros_like(jwt)
+    inv: NDArray[np.complex128] = np.zeros_like(jwt)
+    dinv: NDArray[np.complex128] = np.zeros_like(jwt)
     mjt = -1j * tau[None, :]
     r = jwt / D
     term = 1.0 / D  # m = 0
@@ -210,7 +210,7 @@ def _starts(n: int, lo: float, hi: float, warm: NDArray | None) -> list[NDArray[
     seg = (hi - lo) / n
     for shift, shrink in ((0.5, 1.0), (0.2, 1.0), (0.8, 1.0), (0.5, 0.6), (0.5, 0.3)):
         mid = 0.5 * (lo + hi)
-        pos = lo + seg * (np.arange(n) + shift)
+        pos = lo + seg * (np.arange(n, dtype=np.float64) + shift)
         starts.append(mid + shrink * (pos - mid))
     if warm is not None and warm.size == n - 1:
         pts = np.sort(np.r_[lo, warm, hi])
@@ -314,6 +314,8 @@ class _Inputs:
 
     def floored(self, eps2: float) -> _Data:
         """Weights 2 / (variance + eps^2 |y|^2) per part, times the spike factor."""
+        # inverse_variance checks for variances and 'auto' picks adaptive only with them
+        assert self.var is not None
         return self.data(self.factor * 2.0 / (self.var + eps2 * np.abs(self.y) ** 2))
 
 
@@ -323,6 +325,8 @@ def _inputs_from(
     value: ArrayLike | None,
     weight: ArrayLike | None,
 ) -> _Inputs:
+    var: NDArray[np.float64] | None
+    w_iv: NDArray[np.float64] | None
     if spectrum is not None:
         f = np.asarray(spectrum.freq_Hz, dtype=float)
         y = np.asarray(spectrum.value, dtype=complex)
@@ -465,18 +469,18 @@ def fit_prony(
         fits[n] = of
         crit[n] = _bic(of.rss, of.n_rows, 2 * n + 1, scale)
         warm = of.logtau
-    n_best = min(crit, key=crit.get) if order is None else order
+    n_best = min(crit, key=crit.__getitem__) if order is None else order
     of = fits[n_best]
     series, C = _series_from(of, True)
     model = _series_model(data, series)
     rel = float(np.sqrt(np.mean(np.abs(model - data.y) ** 2 / np.abs(data.y) ** 2)))
-    common = dict(criterion="bic", criterion_values=crit, n_points=G)
     info = {"weighting": mode, "model_error_rel": float(np.sqrt(eps2))}
     if method == "joint":
         return PronyFit(
             series=series, method="joint", order=n_best,
             rms_residual=float(np.sqrt(of.rss / of.n_rows)), relative_rms=rel, covariance=C,
-            cost=of.cost, success=of.success, extra=info, **common,
+            cost=of.cost, success=of.success, extra=info,
+            criterion="bic", criterion_values=crit, n_points=G,
         )
 
     # the paper's method: Re and Im separately, then the average (Table II)
@@ -508,5 +512,5 @@ def fit_prony(
         real=s_re, imag=s_im, average=avg,
         extra={"rms_real": float(np.sqrt(fre.rss / fre.n_rows)),
                "rms_imag": float(np.sqrt(fim.rss / fim.n_rows)), **info},
-        **common,
+        criterion="bic", criterion_values=crit, n_points=G,
     )

@@ -19,6 +19,7 @@ at least 8 segments.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -248,5 +249,6 @@ def amplitude_spectrum(x: ArrayLike, fs: float) -> tuple[NDArray[np.float64],
     """
     xa = np.asarray(x, dtype=float)
     X = np.fft.rfft(xa)
-    f = np.fft.rfftfreq(xa.size, 1.0 / fs)
+    # numpy's stubs type rfftfreq as floating[Any]; it returns float64
+    f = cast(NDArray[np.float64], np.fft.rfftfreq(xa.size, 1.0 / fs))
     return f[1:], 2.0 * np.abs(X[1:]) / xa.size

@@ -22,7 +22,7 @@ from __future__ import annotations
 import inspect
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -147,7 +147,8 @@ def _finish(x: NDArray[np.float64], rms_N: float, preload_N: float, what: str) -
 
 def record_frequencies_Hz(n_samples: int, sample_rate_Hz: float) -> NDArray[np.float64]:
     """Frequencies (Hz) of the rfft bins of an ``n_samples`` record: k * sample_rate / n."""
-    return np.fft.rfftfreq(int(n_samples), d=1.0 / float(sample_rate_Hz))
+    # numpy's stubs type rfftfreq as floating[Any]; it returns float64
+    return cast(NDArray[np.float64], np.fft.rfftfreq(int(n_samples), d=1.0 / float(sample_rate_Hz)))
 
 
 # --------------------------------------------------------------------------------------------

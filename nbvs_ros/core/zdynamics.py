@@ -82,7 +82,7 @@ class ZDynamics:
     def frequency_response(self, f_Hz: ArrayLike) -> NDArray[np.complex128]:
         """G(j 2 pi f) in m/V."""
         s = 2j * np.pi * np.asarray(f_Hz, dtype=float)
-        out = np.zeros(s.shape, dtype=complex)
+        out = np.zeros(s.shape, dtype=np.complex128)
         for g, m in zip(self.normalised_weights, self.modes, strict=True):
             w = 2.0 * np.pi * m.frequency_Hz
             out += g * w * w / (s * s + 2.0 * m.damping_ratio * w * s + w * w)
