@@ -26,13 +26,15 @@ from .compliance import (
 )
 from .prony import PronySeries
 from .prony_fit import METHODS, WEIGHTINGS, PronyFit, fit_prony
-from .rig import Calibration, Tip
+from .rig import Calibration, Sampling, Tip
 
 #: Fewest samples accepted for one record.
 MIN_SAMPLES = 256
 #: The band must span at least this many decades (from 3 record bins up to the cutoff).
 MIN_BAND_DECADES = 1.0
 STATIC_MODES = ("given", "self_consistent")
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+_SAMPLING = Sampling()
 
 
 class AnalysisInputError(ValueError):
@@ -213,7 +215,7 @@ def analyze_records(
     *,
     order: int | None = None,
     method: str = "joint",
-    cutoff_Hz: float = 4500.0,
+    cutoff_Hz: float = _SAMPLING.cutoff_Hz,
     f_min_Hz: float | None = None,
     bins_per_decade: float = 20.0,
     weighting: str = "auto",

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .rig import Sampling
+
 __all__ = [
     "HoldPlan",
     "HoldResult",
@@ -23,6 +25,9 @@ __all__ = [
     "hold_plan",
     "static_gain_from_hold",
 ]
+
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+_SAMPLING = Sampling()
 
 
 @dataclass(frozen=True)
@@ -113,7 +118,7 @@ def static_gain_from_hold(u_levels_V: ArrayLike, z_levels: ArrayLike) -> float:
 
 
 def hold_plan(max_V: float = 40.0, n_levels: int = 21, step_s: float = 0.1,
-              sample_rate_Hz: float = 50_000.0) -> HoldPlan:
+              sample_rate_Hz: float = _SAMPLING.sample_rate_Hz) -> HoldPlan:
     """Evenly spaced levels 0..``max_V`` (V), each held ``step_s`` (s)."""
     if not max_V > 0:
         raise ValueError(f"hold max_V = {max_V} V must be > 0")

@@ -28,7 +28,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .rig import Calibration
+from .rig import Calibration, Sampling
+
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+_SAMPLING = Sampling()
 
 #: Number of central frequency moments stored per group (orders 0..N_MOMENTS-1).  The Prony
 #: fit uses them to evaluate the model *averaged over the bins of each group* exactly (Taylor
@@ -154,7 +157,8 @@ def three_halves_power(
 
 
 def default_band(
-    n_samples: int, sample_rate_Hz: float, cutoff_Hz: float = 4500.0, min_bin: int = 3
+    n_samples: int, sample_rate_Hz: float, cutoff_Hz: float = _SAMPLING.cutoff_Hz,
+    min_bin: int = 3
 ) -> tuple[float, float]:
     """Default fit band (Hz): from ``min_bin`` record-resolution bins up to the cutoff."""
     df = sample_rate_Hz / n_samples
@@ -261,7 +265,7 @@ def compliance_spectrum(
     C1_per_sqrt_m: float,
     *,
     f_min_Hz: float | None = None,
-    f_max_Hz: float = 4500.0,
+    f_max_Hz: float = _SAMPLING.cutoff_Hz,
     bins_per_decade: float = 20.0,
     min_noise_triples: int = 64,
     spike_k: float = 5.0,
@@ -413,7 +417,8 @@ class StaticSolution:
 
 
 def initial_static_offset(
-    h_dyn_m: ArrayLike, force_N: ArrayLike, sample_rate_Hz: float, f_max_Hz: float = 4500.0
+    h_dyn_m: ArrayLike, force_N: ArrayLike, sample_rate_Hz: float,
+    f_max_Hz: float = _SAMPLING.cutoff_Hz
 ) -> float:
     """First guess h0 = 1.5 G_low mean(P) (m).
 
@@ -456,7 +461,7 @@ def self_consistent_static(
     p = np.asarray(force_N, dtype=float)
     kw = dict(spectrum_kwargs or {})
     kw.setdefault("detect", True)
-    f_max = kw.get("f_max_Hz", 4500.0)
+    f_max = kw.get("f_max_Hz", _SAMPLING.cutoff_Hz)
     h0 = h0_initial_m if h0_initial_m is not None else initial_static_offset(
         hd, p, sample_rate_Hz, f_max)
     h0 = max(h0, -float(hd.min()) * 1.001 + 1e-15)

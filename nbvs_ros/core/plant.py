@@ -33,9 +33,12 @@ from ._kernels import N_ST, plant_block
 from .contact import prony_step_coefficients
 from .hysteresis import HysteresisParams
 from .prony import PronySeries
-from .rig import TABLE_II_AVERAGE, Calibration, Tip
+from .rig import TABLE_II_AVERAGE, Calibration, Sampling, Tip
 from .waveform import ComposedRun, compose_run, validate_waveform
 from .zdynamics import ZDynamics
+
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+_SAMPLING = Sampling()
 
 Surface = Literal["soft", "hard"]
 SURFACES: tuple[str, ...] = ("soft", "hard")
@@ -66,7 +69,7 @@ class PlantConfig:
     (None = fresh entropy).
     """
 
-    sample_rate_Hz: float = 50_000.0
+    sample_rate_Hz: float = _SAMPLING.sample_rate_Hz
     oversampling: int = 8
     hysteresis: HysteresisParams = field(default_factory=HysteresisParams)
     z_dynamics: ZDynamics = field(default_factory=ZDynamics)

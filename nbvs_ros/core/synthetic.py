@@ -11,7 +11,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .prony import PronySeries
-from .rig import TABLE_II_AVERAGE, Tip
+from .rig import TABLE_II_AVERAGE, Sampling, Tip
+
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+_SAMPLING = Sampling()
 
 
 def periodic_indentation_m(force_N: NDArray[np.float64], sample_rate_Hz: float,
@@ -27,8 +30,10 @@ def periodic_indentation_m(force_N: NDArray[np.float64], sample_rate_Hz: float,
     return h32 ** (2.0 / 3.0)
 
 
-def synthetic_record(series: PronySeries = TABLE_II_AVERAGE, *, fs: float = 50_000.0,
-                     duration_s: float = 6.0, cutoff_Hz: float = 4500.0,
+def synthetic_record(series: PronySeries = TABLE_II_AVERAGE, *,
+                     fs: float = _SAMPLING.sample_rate_Hz,
+                     duration_s: float = _SAMPLING.duration_s,
+                     cutoff_Hz: float = _SAMPLING.cutoff_Hz,
                      preload_N: float = 3e-9, rms_N: float = 0.5e-9, tip: Tip | None = None,
                      seed: int = 0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(P, h): a Gaussian band-limited periodic force (N) and its exact indentation (m)."""

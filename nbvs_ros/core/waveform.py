@@ -20,6 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .rig import Sampling
+
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+_SAMPLING = Sampling()
+
 
 def _check_rate(sample_rate_Hz: float) -> None:
     if not (np.isfinite(sample_rate_Hz) and sample_rate_Hz > 0):
@@ -86,7 +91,7 @@ def validate_waveform(waveform_V: ArrayLike) -> NDArray[np.float64]:
 
 def compose_run(
     waveform_V: ArrayLike,
-    sample_rate_Hz: float = 50_000.0,
+    sample_rate_Hz: float = _SAMPLING.sample_rate_Hz,
     preroll_s: float = 1.0,
     ramp_s: float = 0.1,
 ) -> ComposedRun:
@@ -114,7 +119,8 @@ def compose_run(
     return ComposedRun(samples, float(sample_rate_Hz), n_ramp, n_pre, w.size)
 
 
-def ramp_down(last_V: float, sample_rate_Hz: float = 50_000.0, ramp_s: float = 0.1) -> NDArray:
+def ramp_down(last_V: float, sample_rate_Hz: float = _SAMPLING.sample_rate_Hz,
+              ramp_s: float = 0.1) -> NDArray:
     """Raised-cosine from ``last_V`` (already played) to exactly 0 V at the last sample."""
     if not np.isfinite(last_V):
         raise ValueError(f"last_V must be finite, got {last_V}")
