@@ -21,13 +21,17 @@ is -Im of jw J(jw).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .rig import Calibration
+from .rig import Calibration, Sampling
+
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+_SAMPLING = Sampling()
 
 #: Number of central frequency moments stored per group (orders 0..N_MOMENTS-1).  The Prony
 #: fit uses them to evaluate the model *averaged over the bins of each group* exactly (Taylor
@@ -174,7 +178,8 @@ def three_halves_power(
 
 
 def default_band(
-    n_samples: int, sample_rate_Hz: float, cutoff_Hz: float = 4500.0, min_bin: int = 3
+    n_samples: int, sample_rate_Hz: float, cutoff_Hz: float = _SAMPLING.cutoff_Hz,
+    min_bin: int = 3
 ) -> tuple[float, float]:
     """Default fit band (Hz): from ``min_bin`` record-resolution bins up to the cutoff."""
     df = sample_rate_Hz / n_samples
@@ -281,7 +286,7 @@ def compliance_spectrum(
     C1_per_sqrt_m: float,
     *,
     f_min_Hz: float | None = None,
-    f_max_Hz: float = 4500.0,
+    f_max_Hz: float = _SAMPLING.cutoff_Hz,
     bins_per_decade: float = 20.0,
     min_noise_triples: int = 64,
     spike_k: float = 5.0,
@@ -328,7 +333,7 @@ def compliance_spectrum(
     group = np.repeat(np.arange(starts.size), n_bins)
 
     Sxx = np.add.reduceat(pw, starts)
-    Sxy = np.add.reduceat(np.conj(Xb) * Yb, starts)
+    Sxy: NDArray[np.complex128] = np.add.reduceat(np.conj(Xb) * Yb, starts)
     Syy = np.add.reduceat(np.abs(Yb) ** 2, starts)
     value = Sxy / Sxx
     fc = np.add.reduceat(pw * fb, starts) / Sxx
@@ -344,7 +349,7 @@ def compliance_spectrum(
     cnum, cden = np.r_[0.0, np.cumsum(num)], np.r_[0.0, np.cumsum(den)]
     nt = num.size
     sigma2 = np.empty(starts.size)
-    for g, (a, m) in enumerate(zip(starts, n_bins, strict=True)):
+    for g, (a, m) in enumerate(zip(starts.tolist(), n_bins.tolist(), strict=True)):
         lo, hi = a - 1, a + m - 1  # triples centred on bins a..a+m-1
         need = max(min_noise_triples, hi - lo)
         mid = 0.5 * (lo + hi)
@@ -404,7 +409,7 @@ def static_offset_from_dc(
     from scipy.optimize import brentq
 
     hd = np.asarray(h_dyn_m, dtype=float)
-    target = C1_per_sqrt_m * J0_per_Pa * float(np.mean(force_N))
+    target = C1_per_sqrt_m * J0_per_Pa * float(np.mean(np.asarray(force_N, dtype=float)))
     if not target > 0:
         raise ValueError(f"DC identity needs C1 J0 mean(P) > 0, got {target:.3g}")
     lo = -float(hd.min())
@@ -433,7 +438,8 @@ class StaticSolution:
 
 
 def initial_static_offset(
-    h_dyn_m: ArrayLike, force_N: ArrayLike, sample_rate_Hz: float, f_max_Hz: float = 4500.0
+    h_dyn_m: ArrayLike, force_N: ArrayLike, sample_rate_Hz: float,
+    f_max_Hz: float = _SAMPLING.cutoff_Hz
 ) -> float:
     """First guess h0 = 1.5 G_low mean(P) (m).
 
@@ -460,7 +466,7 @@ def self_consistent_static(
     C1_per_sqrt_m: float,
     fit_J0: Callable[[ComplianceSpectrum], float],
     *,
-    spectrum_kwargs: dict | None = None,
+    spectrum_kwargs: Mapping[str, Any] | None = None,
     h0_initial_m: float | None = None,
     rtol: float = 1e-7,
     max_iter: int = 40,
@@ -476,7 +482,7 @@ def self_consistent_static(
     p = np.asarray(force_N, dtype=float)
     kw = dict(spectrum_kwargs or {})
     kw.setdefault("detect", True)
-    f_max = kw.get("f_max_Hz", 4500.0)
+    f_max = kw.get("f_max_Hz", _SAMPLING.cutoff_Hz)
     h0 = h0_initial_m if h0_initial_m is not None else initial_static_offset(
         hd, p, sample_rate_Hz, f_max)
     h0 = max(h0, -float(hd.min()) * 1.001 + 1e-15)
