@@ -129,8 +129,10 @@ def make_tip(radius_m: float, poisson_ratio: float) -> Tip:
     try:
         return Tip(radius_m=float(radius_m), poisson_ratio=float(poisson_ratio))
     except ValueError as exc:
-        raise AnalysisInputError(f"{exc}: pass a positive tip radius in metres "
-                                 "(e.g. 57e-9) and a Poisson ratio in (-1, 0.5]") from None
+        raise AnalysisInputError(
+            f"{exc}: pass a positive tip radius in metres "
+            "(e.g. 57e-9) and a Poisson ratio in (-1, 0.5]"
+        ) from None
 
 
 def make_calibration(spring_constant_N_per_m: float, sensitivity_m_per_V: float) -> Calibration:
@@ -138,8 +140,9 @@ def make_calibration(spring_constant_N_per_m: float, sensitivity_m_per_V: float)
     try:
         return Calibration(float(spring_constant_N_per_m), float(sensitivity_m_per_V))
     except ValueError as exc:
-        raise AnalysisInputError(f"{exc}: pass the calibrated cantilever constants "
-                                 "(e.g. 0.065 N/m and 85e-9 m/V)") from None
+        raise AnalysisInputError(
+            f"{exc}: pass the calibrated cantilever constants (e.g. 0.065 N/m and 85e-9 m/V)"
+        ) from None
 
 
 def _record(name: str, x: ArrayLike) -> NDArray[np.float64]:
@@ -148,8 +151,9 @@ def _record(name: str, x: ArrayLike) -> NDArray[np.float64]:
     except (TypeError, ValueError):
         raise AnalysisInputError(f"{name} is not numeric: pass an array of numbers") from None
     if a.ndim != 1:
-        raise AnalysisInputError(f"{name} must be a 1-D record, got shape {a.shape}: "
-                                 "pass one channel as a flat array")
+        raise AnalysisInputError(
+            f"{name} must be a 1-D record, got shape {a.shape}: pass one channel as a flat array"
+        )
     bad = ~np.isfinite(a)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
@@ -162,12 +166,16 @@ def _record(name: str, x: ArrayLike) -> NDArray[np.float64]:
 
 def _check_common(n: int, sample_rate_Hz: float, cutoff_Hz: float) -> None:
     if not (np.isfinite(sample_rate_Hz) and sample_rate_Hz > 0):
-        raise AnalysisInputError(f"sample rate must be a positive number of Hz, got "
-                                 f"{sample_rate_Hz}: pass the record's sampling rate")
+        raise AnalysisInputError(
+            f"sample rate must be a positive number of Hz, got "
+            f"{sample_rate_Hz}: pass the record's sampling rate"
+        )
     nyq = sample_rate_Hz / 2.0
     if not (np.isfinite(cutoff_Hz) and cutoff_Hz > 0):
-        raise AnalysisInputError(f"cutoff must be a positive frequency, got {cutoff_Hz} Hz: "
-                                 "pass the trajectory's cutoff (e.g. 4500)")
+        raise AnalysisInputError(
+            f"cutoff must be a positive frequency, got {cutoff_Hz} Hz: "
+            "pass the trajectory's cutoff (e.g. 4500)"
+        )
     if cutoff_Hz >= nyq:
         raise AnalysisInputError(
             f"cutoff {cutoff_Hz:g} Hz is not below the Nyquist frequency {nyq:g} Hz: "
@@ -248,16 +256,19 @@ def analyze_records(
     if method not in METHODS:
         raise AnalysisInputError(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
     if weighting not in WEIGHTINGS:
-        raise AnalysisInputError(f"unknown weighting {weighting!r}: use one of "
-                                 f"{', '.join(WEIGHTINGS)}")
+        raise AnalysisInputError(
+            f"unknown weighting {weighting!r}: use one of {', '.join(WEIGHTINGS)}"
+        )
     if static not in STATIC_MODES:
-        raise AnalysisInputError(f"unknown static mode {static!r}: use one of "
-                                 f"{', '.join(STATIC_MODES)}")
+        raise AnalysisInputError(
+            f"unknown static mode {static!r}: use one of {', '.join(STATIC_MODES)}"
+        )
     if negative not in ("raise", "clip"):
         raise AnalysisInputError(f"negative must be 'raise' or 'clip', got {negative!r}")
     if order is not None and not (isinstance(order, (int, np.integer)) and 1 <= order <= 12):
-        raise AnalysisInputError(f"order must be an integer in 1..12, got {order!r}: "
-                                 "omit it to choose the order by BIC")
+        raise AnalysisInputError(
+            f"order must be an integer in 1..12, got {order!r}: omit it to choose the order by BIC"
+        )
     if not np.any(p > 0):
         raise AnalysisInputError(
             "force is never positive: check the sign of the deflection, the calibration and "
@@ -274,22 +285,30 @@ def analyze_records(
         warnings.append(f"force <= 0 in {n_nonpos} samples (possible loss of contact)")
 
     C1 = tip.C1_per_sqrt_m
-    spec_kw = _SpectrumKwargs(f_min_Hz=f_min_Hz, f_max_Hz=float(cutoff_Hz),
-                              bins_per_decade=bins_per_decade, spike_k=spike_k,
-                              spike_rel_floor=spike_rel_floor)
+    spec_kw = _SpectrumKwargs(
+        f_min_Hz=f_min_Hz,
+        f_max_Hz=float(cutoff_Hz),
+        bins_per_decade=bins_per_decade,
+        spike_k=spike_k,
+        spike_rel_floor=spike_rel_floor,
+    )
     fit_kw = _FitKwargs(weighting=weighting, max_order=max_order)
     static_sol = None
     offset = 0.0
     if static == "self_consistent":
+
         def fit_J0(spec: ComplianceSpectrum) -> float:
             return fit_prony(spec, order=order, **fit_kw).series.J0_per_Pa
 
         try:
-            static_sol = self_consistent_static(h, p, float(sample_rate_Hz), C1, fit_J0,
-                                                spectrum_kwargs=spec_kw)
+            static_sol = self_consistent_static(
+                h, p, float(sample_rate_Hz), C1, fit_J0, spectrum_kwargs=spec_kw
+            )
         except ValueError as exc:
-            raise AnalysisInputError(f"self-consistent static indentation failed: {exc}; "
-                                     "check that force and indentation are in phase") from None
+            raise AnalysisInputError(
+                f"self-consistent static indentation failed: {exc}; "
+                "check that force and indentation are in phase"
+            ) from None
         offset = static_sol.offset_m
         if not static_sol.converged:
             warnings.append("self-consistent static indentation did not converge")
@@ -306,13 +325,15 @@ def analyze_records(
         raise AnalysisInputError(f"{exc}: use a longer record or a wider band") from None
     try:
         joint = fit_prony(spectrum, order=order, method="joint", **fit_kw)
-        paper_fit = (fit_prony(spectrum, order=joint.order, method="paper", **fit_kw)
-                     if (paper or method == "paper") else None)
+        paper_fit = (
+            fit_prony(spectrum, order=joint.order, method="paper", **fit_kw)
+            if (paper or method == "paper")
+            else None
+        )
     except ValueError as exc:
         raise AnalysisInputError(f"{exc}: lower the order or use a longer record") from None
     if spectrum.n_spikes:
-        warnings.append(f"{spectrum.n_spikes} spectrum points flagged as spikes and "
-                        "down-weighted")
+        warnings.append(f"{spectrum.n_spikes} spectrum points flagged as spikes and down-weighted")
     if method == "joint":
         fit = joint
     else:

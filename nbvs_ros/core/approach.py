@@ -117,8 +117,12 @@ def static_gain_from_hold(u_levels_V: ArrayLike, z_levels: ArrayLike) -> float:
     return hold_fit(u_levels_V, z_levels)[0]
 
 
-def hold_plan(max_V: float = 40.0, n_levels: int = 21, step_s: float = 0.1,
-              sample_rate_Hz: float = _SAMPLING.sample_rate_Hz) -> HoldPlan:
+def hold_plan(
+    max_V: float = 40.0,
+    n_levels: int = 21,
+    step_s: float = 0.1,
+    sample_rate_Hz: float = _SAMPLING.sample_rate_Hz,
+) -> HoldPlan:
     """Evenly spaced levels 0..``max_V`` (V), each held ``step_s`` (s)."""
     if not max_V > 0:
         raise ValueError(f"hold max_V = {max_V} V must be > 0")
@@ -139,9 +143,11 @@ def evaluate_hold(plan: HoldPlan, force_N: ArrayLike, preload_N: float) -> HoldR
     f = np.asarray(force_N, dtype=float)
     n = plan.step_samples
     if f.size != plan.levels_V.size * n:
-        raise ValueError(f"hold force has {f.size} samples, the plan played "
-                         f"{plan.levels_V.size * n}; pass the record of this plan")
-    steps = f.reshape(plan.levels_V.size, n)[:, n // 2:]
+        raise ValueError(
+            f"hold force has {f.size} samples, the plan played "
+            f"{plan.levels_V.size * n}; pass the record of this plan"
+        )
+    steps = f.reshape(plan.levels_V.size, n)[:, n // 2 :]
     means = steps.mean(axis=1)
     if not means.max() > preload_N:
         raise ValueError(

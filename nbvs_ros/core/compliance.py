@@ -178,8 +178,7 @@ def three_halves_power(
 
 
 def default_band(
-    n_samples: int, sample_rate_Hz: float, cutoff_Hz: float = _SAMPLING.cutoff_Hz,
-    min_bin: int = 3
+    n_samples: int, sample_rate_Hz: float, cutoff_Hz: float = _SAMPLING.cutoff_Hz, min_bin: int = 3
 ) -> tuple[float, float]:
     """Default fit band (Hz): from ``min_bin`` record-resolution bins up to the cutoff."""
     df = sample_rate_Hz / n_samples
@@ -363,7 +362,11 @@ def compliance_spectrum(
 
     if detect:
         spike, score, _ = detect_spikes(
-            fc, value, variance, half_window=spike_half_window, k=spike_k,
+            fc,
+            value,
+            variance,
+            half_window=spike_half_window,
+            k=spike_k,
             rel_floor=spike_rel_floor,
         )
     else:
@@ -438,8 +441,10 @@ class StaticSolution:
 
 
 def initial_static_offset(
-    h_dyn_m: ArrayLike, force_N: ArrayLike, sample_rate_Hz: float,
-    f_max_Hz: float = _SAMPLING.cutoff_Hz
+    h_dyn_m: ArrayLike,
+    force_N: ArrayLike,
+    sample_rate_Hz: float,
+    f_max_Hz: float = _SAMPLING.cutoff_Hz,
 ) -> float:
     """First guess h0 = 1.5 G_low mean(P) (m).
 
@@ -483,8 +488,11 @@ def self_consistent_static(
     kw = dict(spectrum_kwargs or {})
     kw.setdefault("detect", True)
     f_max = kw.get("f_max_Hz", _SAMPLING.cutoff_Hz)
-    h0 = h0_initial_m if h0_initial_m is not None else initial_static_offset(
-        hd, p, sample_rate_Hz, f_max)
+    h0 = (
+        h0_initial_m
+        if h0_initial_m is not None
+        else initial_static_offset(hd, p, sample_rate_Hz, f_max)
+    )
     h0 = max(h0, -float(hd.min()) * 1.001 + 1e-15)
 
     def step(h0_: float) -> tuple[float, float]:

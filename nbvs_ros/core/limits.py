@@ -131,14 +131,20 @@ def check_limits(
     if bad.any():
         i = _first(bad)
         raise LimitViolation(
-            "finite", float(u[i]), math.nan, i,
+            "finite",
+            float(u[i]),
+            math.nan,
+            i,
             f"u_V[{i}] = {u[i]} V is not finite; the learned input is corrupt, do not play it",
         )
     lo = u < v_min_V
     if lo.any():
         i = _first(lo)
         raise LimitViolation(
-            "v_min_V", float(u[i]), v_min_V, i,
+            "v_min_V",
+            float(u[i]),
+            v_min_V,
+            i,
             f"u_V[{i}] = {u[i]:.6g} V is below v_min_V = {v_min_V:g} V (min {u.min():.6g} V); "
             "lower the preload/rms of the trajectory or move the contact point",
         )
@@ -146,7 +152,10 @@ def check_limits(
     if hi.any():
         i = _first(hi)
         raise LimitViolation(
-            "v_max_V", float(u[i]), v_max_V, i,
+            "v_max_V",
+            float(u[i]),
+            v_max_V,
+            i,
             f"u_V[{i}] = {u[i]:.6g} V exceeds v_max_V = {v_max_V:g} V (max {u.max():.6g} V); "
             "lower the preload/rms of the trajectory or move the contact point",
         )
@@ -159,7 +168,10 @@ def check_limits(
         if fast.any():
             i = _first(fast)
             raise LimitViolation(
-                "max_slew_V_per_s", float(slew[i]), max_slew_V_per_s, i,
+                "max_slew_V_per_s",
+                float(slew[i]),
+                max_slew_V_per_s,
+                i,
                 f"slew |u_V[{i}] - u_V[{i - 1 if i else u.size - 1}]| * rate = {slew[i]:.6g} V/s "
                 f"exceeds max_slew_V_per_s = {max_slew_V_per_s:g} V/s; lower the trajectory "
                 "cutoff/rms or raise the limit",
@@ -204,7 +216,10 @@ def check_force_limits(
     if lo.any():
         i = _first(lo)
         raise LimitViolation(
-            "force_min_N", float(f[i]), force_min_N, i,
+            "force_min_N",
+            float(f[i]),
+            force_min_N,
+            i,
             f"{what}[{i}] = {f[i]:.6g} N is not above force_min_N = {force_min_N:g} N (contact "
             "would be lost); raise the preload or lower the rms",
         )
@@ -212,7 +227,10 @@ def check_force_limits(
     if hi.any():
         i = _first(hi)
         raise LimitViolation(
-            "force_max_N", float(f[i]), force_max_N, i,
+            "force_max_N",
+            float(f[i]),
+            force_max_N,
+            i,
             f"{what}[{i}] = {f[i]:.6g} N exceeds force_max_N = {force_max_N:g} N; lower the "
             "preload/rms or raise the limit",
         )

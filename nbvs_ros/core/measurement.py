@@ -62,8 +62,9 @@ def learn_input(
     zd = np.asarray(desired_force_N, dtype=float)
     plan = plan or hold_plan(sample_rate_Hz=config.sample_rate_Hz)
     hold = evaluate_hold(plan, play(plan.waveform_V, surface, "hold"), float(zd.mean()))
-    learner = MIICLearner(zd, config, static_gain=hold.static_gain_N_per_V,
-                          contact_offset_V=hold.contact_offset_V)
+    learner = MIICLearner(
+        zd, config, static_gain=hold.static_gain_N_per_V, contact_offset_V=hold.contact_offset_V
+    )
     u = learner.initial_input()
     played: list[tuple[float, NDArray[np.float64], NDArray[np.float64]]] = []
     labels: list[str] = []
@@ -87,8 +88,9 @@ def learn_input(
         u = u_next
     else:
         stop_reason = "max_iterations"
-    best = min(range(len(played)),
-               key=lambda i: played[i][0] if np.isfinite(played[i][0]) else np.inf)
+    best = min(
+        range(len(played)), key=lambda i: played[i][0] if np.isfinite(played[i][0]) else np.inf
+    )
     return LearnResult(played[best][1], history, hold, labels, stop_reason, best)
 
 
@@ -136,8 +138,9 @@ def simulate_measurement(
 
     cfg = plant if plant is not None else PlantConfig(seed=0)
     zd = band_limited_white_noise() if trajectory is None else np.asarray(trajectory, float)
-    miic = miic or MIICConfig(sample_rate_Hz=cfg.sample_rate_Hz, max_iterations=6,
-                              target_e2_percent=0.0)
+    miic = miic or MIICConfig(
+        sample_rate_Hz=cfg.sample_rate_Hz, max_iterations=6, target_e2_percent=0.0
+    )
     cal = cfg.calibration
     kc = cal.spring_constant_N_per_m * cal.sensitivity_m_per_V
     photodiode: dict[str, NDArray[np.float64]] = {}
@@ -154,9 +157,11 @@ def simulate_measurement(
 
     learned = learn_input(play, zd, miic, on_report=on_report)
     best_label = learned.best_label
-    hard = simulate_run(cfg, "hard", learned.learned_input_V, preroll_s=preroll_s,
-                        run_index=1000).photodiode_V
+    hard = simulate_run(
+        cfg, "hard", learned.learned_input_V, preroll_s=preroll_s, run_index=1000
+    ).photodiode_V
     soft = photodiode[best_label]
-    result = analyze_deflections(soft, hard, cfg.sample_rate_Hz, cal, cfg.tip, order=order,
-                                 method=method)
+    result = analyze_deflections(
+        soft, hard, cfg.sample_rate_Hz, cal, cfg.tip, order=order, method=method
+    )
     return SimulatedMeasurement(zd, learned, soft, hard, result, cfg, runs)

@@ -462,8 +462,10 @@ class MIICLearner:
             reason = "diverged"
         elif metric <= cfg.target_e2_percent:
             converged, reason = True, "target"
-        elif prev and metric <= prev[-1] * grow and (
-            (prev[-1] - metric) < cfg.min_relative_improvement * prev[-1]
+        elif (
+            prev
+            and metric <= prev[-1] * grow
+            and ((prev[-1] - metric) < cfg.min_relative_improvement * prev[-1])
         ):
             converged, reason = True, "stalled"
         elif k + 1 >= cfg.max_iterations:
@@ -499,10 +501,13 @@ class MIICLearner:
             )
         if cfg.limits is not None:
             lim = cfg.limits
-            check_limits(u_next, lim.v_min_V, lim.v_max_V, lim.max_slew_V_per_s,
-                         cfg.sample_rate_Hz)
-            check_force_limits(self.predict_output(u_next), lim.force_min_N, lim.force_max_N,
-                               what="predicted force")
+            check_limits(u_next, lim.v_min_V, lim.v_max_V, lim.max_slew_V_per_s, cfg.sample_rate_Hz)
+            check_force_limits(
+                self.predict_output(u_next),
+                lim.force_min_N,
+                lim.force_max_N,
+                what="predicted force",
+            )
         return u_next, report
 
     def predict_output(self, u_next: ArrayLike) -> NDArray[np.float64]:

@@ -120,8 +120,9 @@ def frequency_scaled_compliance(
     return J0 + np.sum(Ji * jwt / (1.0 + jwt), axis=-1)
 
 
-def creep_band(series: PronySeries, covariance: NDArray[np.float64] | None,
-               t_s: ArrayLike) -> NDArray[np.float64] | None:
+def creep_band(
+    series: PronySeries, covariance: NDArray[np.float64] | None, t_s: ArrayLike
+) -> NDArray[np.float64] | None:
     """Delta-method standard error of the creep compliance J(t) of a fitted Prony series.
 
     With the parameter vector p = (J0, J_1..J_n, tau_1..tau_n) the gradient of Eq. 10 is

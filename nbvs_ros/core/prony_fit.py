@@ -222,8 +222,13 @@ def _starts(n: int, lo: float, hi: float, warm: NDArray | None) -> list[NDArray[
 
 
 def _fit_order(
-    data: _Data, n: int, parts: str, with_J0: bool, bounds: tuple[float, float],
-    warm: NDArray | None, n_starts: int,
+    data: _Data,
+    n: int,
+    parts: str,
+    with_J0: bool,
+    bounds: tuple[float, float],
+    warm: NDArray | None,
+    n_starts: int,
 ) -> _OrderFit:
     prob = _Problem(data, parts, with_J0)
     lo, hi = bounds
@@ -236,8 +241,16 @@ def _fit_order(
         x0 = np.clip(x0, lo + eps, hi - eps)
         try:
             res = least_squares(
-                prob.residual, x0, jac=prob.jac, bounds=(np.full(n, lo), np.full(n, hi)),
-                method="trf", x_scale=1.0, xtol=1e-13, ftol=1e-14, gtol=1e-14, max_nfev=400,
+                prob.residual,
+                x0,
+                jac=prob.jac,
+                bounds=(np.full(n, lo), np.full(n, hi)),
+                method="trf",
+                x_scale=1.0,
+                xtol=1e-13,
+                ftol=1e-14,
+                gtol=1e-14,
+                max_nfev=400,
             )
         except (np.linalg.LinAlgError, ValueError):
             continue
@@ -253,8 +266,9 @@ def _fit_order(
     p = Jf.shape[1]
     s2 = rss / max(n_rows - p, 1)
     cov = s2 * _inv_normal(Jf)
-    return _OrderFit(x.copy(), prob.amplitudes(x), float(best.cost), rss, bool(best.success),
-                     cov, n_rows)
+    return _OrderFit(
+        x.copy(), prob.amplitudes(x), float(best.cost), rss, bool(best.success), cov, n_rows
+    )
 
 
 def _inv_normal(Jf: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -288,8 +302,8 @@ def _series_from(of: _OrderFit, with_J0: bool) -> tuple[PronySeries, NDArray[np.
         J_per_Pa=tuple(float(v) for v in Ji),
         tau_s=tuple(float(v) for v in tau),
         J0_stderr=float(sd[0]) if with_J0 else None,
-        J_stderr=tuple(float(v) for v in sd[off: off + n]),
-        tau_stderr=tuple(float(v) for v in sd[off + n:]),
+        J_stderr=tuple(float(v) for v in sd[off : off + n]),
+        tau_stderr=tuple(float(v) for v in sd[off + n :]),
     )
     return series, C
 
@@ -477,10 +491,18 @@ def fit_prony(
     info = {"weighting": mode, "model_error_rel": float(np.sqrt(eps2))}
     if method == "joint":
         return PronyFit(
-            series=series, method="joint", order=n_best,
-            rms_residual=float(np.sqrt(of.rss / of.n_rows)), relative_rms=rel, covariance=C,
-            cost=of.cost, success=of.success, extra=info,
-            criterion="bic", criterion_values=crit, n_points=G,
+            series=series,
+            method="joint",
+            order=n_best,
+            rms_residual=float(np.sqrt(of.rss / of.n_rows)),
+            relative_rms=rel,
+            covariance=C,
+            cost=of.cost,
+            success=of.success,
+            extra=info,
+            criterion="bic",
+            criterion_values=crit,
+            n_points=G,
         )
 
     # the paper's method: Re and Im separately, then the average (Table II)
@@ -502,15 +524,28 @@ def fit_prony(
         tau_stderr=tuple(float(t_sd[i]) for i in order_idx),
     )
     model = _series_model(data, avg)
-    r_avg = np.r_[np.sqrt(data.w_re) * (model - data.y).real,
-                  np.sqrt(data.w_im) * (model - data.y).imag]
+    r_avg = np.r_[
+        np.sqrt(data.w_re) * (model - data.y).real, np.sqrt(data.w_im) * (model - data.y).imag
+    ]
     rel = float(np.sqrt(np.mean(np.abs(model - data.y) ** 2 / np.abs(data.y) ** 2)))
     return PronyFit(
-        series=avg, method="paper", order=n_best,
-        rms_residual=float(np.sqrt(np.mean(r_avg**2))), relative_rms=rel, covariance=None,
-        cost=0.5 * float(r_avg @ r_avg), success=fre.success and fim.success,
-        real=s_re, imag=s_im, average=avg,
-        extra={"rms_real": float(np.sqrt(fre.rss / fre.n_rows)),
-               "rms_imag": float(np.sqrt(fim.rss / fim.n_rows)), **info},
-        criterion="bic", criterion_values=crit, n_points=G,
+        series=avg,
+        method="paper",
+        order=n_best,
+        rms_residual=float(np.sqrt(np.mean(r_avg**2))),
+        relative_rms=rel,
+        covariance=None,
+        cost=0.5 * float(r_avg @ r_avg),
+        success=fre.success and fim.success,
+        real=s_re,
+        imag=s_im,
+        average=avg,
+        extra={
+            "rms_real": float(np.sqrt(fre.rss / fre.n_rows)),
+            "rms_imag": float(np.sqrt(fim.rss / fim.n_rows)),
+            **info,
+        },
+        criterion="bic",
+        criterion_values=crit,
+        n_points=G,
     )

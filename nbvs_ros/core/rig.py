@@ -46,9 +46,7 @@ class Calibration:
 
     def __post_init__(self) -> None:
         if not self.spring_constant_N_per_m > 0:
-            raise ValueError(
-                f"spring constant must be > 0 N/m, got {self.spring_constant_N_per_m}"
-            )
+            raise ValueError(f"spring constant must be > 0 N/m, got {self.spring_constant_N_per_m}")
         if not self.sensitivity_m_per_V > 0:
             raise ValueError(f"sensitivity must be > 0 m/V, got {self.sensitivity_m_per_V}")
 

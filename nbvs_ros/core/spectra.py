@@ -58,8 +58,9 @@ def welch_nperseg(n: int, fs: float, resolution_Hz: float = 3.0) -> int:
     return int(max(256, min(target, 2 ** int(np.log2(max(n // 8, 256))))))
 
 
-def power_spectrum(x: ArrayLike, fs: float, nperseg: int | None = None
-                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def power_spectrum(
+    x: ArrayLike, fs: float, nperseg: int | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """One-sided Welch power spectral density without the DC bin.
 
     Parameters
@@ -84,8 +85,9 @@ def power_spectrum(x: ArrayLike, fs: float, nperseg: int | None = None
     return f[1:], p[1:]
 
 
-def in_band_power_ratio(freq_Hz: ArrayLike, psd_error: ArrayLike, psd_reference: ArrayLike,
-                        cutoff_Hz: float) -> float:
+def in_band_power_ratio(
+    freq_Hz: ArrayLike, psd_error: ArrayLike, psd_reference: ArrayLike, cutoff_Hz: float
+) -> float:
     """Ratio of the error power to the reference power in the band (0, cutoff_Hz].
 
     Parameters
@@ -148,8 +150,9 @@ class FrequencyResponse:
         return np.degrees(np.unwrap(np.angle(self.H)))
 
 
-def minus_3dB_crossing(freq_Hz: NDArray[np.float64], magnitude: NDArray[np.float64],
-                       reference: float, start: int = 1) -> float | None:
+def minus_3dB_crossing(
+    freq_Hz: NDArray[np.float64], magnitude: NDArray[np.float64], reference: float, start: int = 1
+) -> float | None:
     """First frequency at or after bin ``start`` where ``magnitude`` drops below -3 dB.
 
     The first bin k >= start with magnitude[k] < reference / sqrt(2) is found and the crossing
@@ -184,8 +187,9 @@ def minus_3dB_crossing(freq_Hz: NDArray[np.float64], magnitude: NDArray[np.float
     return float(freq_Hz[k - 1] + frac * (freq_Hz[k] - freq_Hz[k - 1]))
 
 
-def frequency_response(u: ArrayLike, y: ArrayLike, fs: float, nperseg: int | None = None,
-                       dc_band_Hz: float = 20.0) -> FrequencyResponse:
+def frequency_response(
+    u: ArrayLike, y: ArrayLike, fs: float, nperseg: int | None = None, dc_band_Hz: float = 20.0
+) -> FrequencyResponse:
     """H1 = S_uy / S_uu with Welch averaging (Hann, 50 % overlap, means removed).
 
     Parameters
@@ -212,8 +216,9 @@ def frequency_response(u: ArrayLike, y: ArrayLike, fs: float, nperseg: int | Non
     ua = np.asarray(u, dtype=float)
     ya = np.asarray(y, dtype=float)
     if ua.shape != ya.shape or ua.ndim != 1:
-        raise ValueError(f"input and output must be 1-D of equal length, got {ua.shape}, "
-                         f"{ya.shape}")
+        raise ValueError(
+            f"input and output must be 1-D of equal length, got {ua.shape}, {ya.shape}"
+        )
     nps = nperseg or welch_nperseg(ua.size, fs)
     f, puu = signal.welch(ua, fs=fs, nperseg=nps, detrend="constant")
     _, pyy = signal.welch(ya, fs=fs, nperseg=nps, detrend="constant")
@@ -229,8 +234,7 @@ def frequency_response(u: ArrayLike, y: ArrayLike, fs: float, nperseg: int | Non
     return FrequencyResponse(f, H, coh, dc, bw, nps)
 
 
-def amplitude_spectrum(x: ArrayLike, fs: float) -> tuple[NDArray[np.float64],
-                                                          NDArray[np.float64]]:
+def amplitude_spectrum(x: ArrayLike, fs: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Single-sided amplitude spectrum of the whole record, DC excluded.
 
     Parameters

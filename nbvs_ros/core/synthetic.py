@@ -17,9 +17,12 @@ from .rig import TABLE_II_AVERAGE, Sampling, Tip
 _SAMPLING = Sampling()
 
 
-def periodic_indentation_m(force_N: NDArray[np.float64], sample_rate_Hz: float,
-                           series: PronySeries = TABLE_II_AVERAGE,
-                           tip: Tip | None = None) -> NDArray[np.float64]:
+def periodic_indentation_m(
+    force_N: NDArray[np.float64],
+    sample_rate_Hz: float,
+    series: PronySeries = TABLE_II_AVERAGE,
+    tip: Tip | None = None,
+) -> NDArray[np.float64]:
     """Absolute indentation h (m) of a periodic force record P (N), Lee-Radok steady state."""
     tip = tip or Tip()
     p = np.asarray(force_N, dtype=float)
@@ -30,12 +33,17 @@ def periodic_indentation_m(force_N: NDArray[np.float64], sample_rate_Hz: float,
     return h32 ** (2.0 / 3.0)
 
 
-def synthetic_record(series: PronySeries = TABLE_II_AVERAGE, *,
-                     fs: float = _SAMPLING.sample_rate_Hz,
-                     duration_s: float = _SAMPLING.duration_s,
-                     cutoff_Hz: float = _SAMPLING.cutoff_Hz,
-                     preload_N: float = 3e-9, rms_N: float = 0.5e-9, tip: Tip | None = None,
-                     seed: int = 0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def synthetic_record(
+    series: PronySeries = TABLE_II_AVERAGE,
+    *,
+    fs: float = _SAMPLING.sample_rate_Hz,
+    duration_s: float = _SAMPLING.duration_s,
+    cutoff_Hz: float = _SAMPLING.cutoff_Hz,
+    preload_N: float = 3e-9,
+    rms_N: float = 0.5e-9,
+    tip: Tip | None = None,
+    seed: int = 0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(P, h): a Gaussian band-limited periodic force (N) and its exact indentation (m)."""
     n = int(round(fs * duration_s))
     f = np.fft.rfftfreq(n, 1.0 / fs)

@@ -123,9 +123,7 @@ def _levels(rms_N: float, preload_N: float) -> tuple[float, float]:
 
 def _seed(seed: int) -> int:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(
-            f"seed = {seed!r} is out of range: need an integer >= 0; pass e.g. seed=0"
-        )
+        raise ValueError(f"seed = {seed!r} is out of range: need an integer >= 0; pass e.g. seed=0")
     return int(seed)
 
 
@@ -218,7 +216,14 @@ def multisine(
     Same ``rms_N`` / ``preload_N`` semantics as :func:`band_limited_white_noise`.
     """
     return _multisine(
-        cutoff_Hz, duration_s, sample_rate_Hz, rms_N, preload_N, f_min_Hz, f_max_Hz, n_tones,
+        cutoff_Hz,
+        duration_s,
+        sample_rate_Hz,
+        rms_N,
+        preload_N,
+        f_min_Hz,
+        f_max_Hz,
+        n_tones,
         spacing,
     )[0]
 

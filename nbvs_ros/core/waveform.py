@@ -119,8 +119,9 @@ def compose_run(
     return ComposedRun(samples, float(sample_rate_Hz), n_ramp, n_pre, w.size)
 
 
-def ramp_down(last_V: float, sample_rate_Hz: float = _SAMPLING.sample_rate_Hz,
-              ramp_s: float = 0.1) -> NDArray:
+def ramp_down(
+    last_V: float, sample_rate_Hz: float = _SAMPLING.sample_rate_Hz, ramp_s: float = 0.1
+) -> NDArray:
     """Raised-cosine from ``last_V`` (already played) to exactly 0 V at the last sample."""
     if not np.isfinite(last_V):
         raise ValueError(f"last_V must be finite, got {last_V}")

@@ -38,12 +38,29 @@ _M = MIICConfig()
 PARAMS = (
     Param("ratio_min", _M.ratio_min, "lower clip of |z_d/z_{k-1}| per bin", "", 1e-3, 1.0),
     Param("ratio_max", _M.ratio_max, "upper clip of |z_d/z_{k-1}| per bin", "", 1.0, 1e3),
-    Param("noise_floor_factor", _M.noise_floor_factor,
-          "hold bins within this factor of the out-of-band noise floor", "", 0.0, 1e3),
-    Param("max_noise_probes", _M.max_noise_probes, "clipped steps before a noise bin is held",
-          min=0, max=100),
-    Param("min_relative_improvement", _M.min_relative_improvement,
-          "stalled when E2 improves by less than this fraction", "", 0.0, 1.0),
+    Param(
+        "noise_floor_factor",
+        _M.noise_floor_factor,
+        "hold bins within this factor of the out-of-band noise floor",
+        "",
+        0.0,
+        1e3,
+    ),
+    Param(
+        "max_noise_probes",
+        _M.max_noise_probes,
+        "clipped steps before a noise bin is held",
+        min=0,
+        max=100,
+    ),
+    Param(
+        "min_relative_improvement",
+        _M.min_relative_improvement,
+        "stalled when E2 improves by less than this fraction",
+        "",
+        0.0,
+        1.0,
+    ),
     Param("preroll_s", 1.0, "cyclic pre-roll before each record", "s", 0.0, 60.0),
     Param("ramp_s", 0.1, "ramp from 0 V to the first pre-roll sample", "s", 0.0, 10.0),
     Param("hold_max_v", 40.0, "highest level of the static hold staircase", "V", 0.1, 1000.0),
@@ -63,18 +80,32 @@ class MIICLearner(Node):
         self.p = declare(self, PARAMS)
         self.group = ReentrantCallbackGroup()
         # Blocks must be handled one at a time, in order: their own exclusive group.
-        self.force = RunCollector(self, Topics.FORCE, keep=4, only_expected=True,
-                                  callback_group=MutuallyExclusiveCallbackGroup())
-        self.driver = ActionClient(self, ExecuteWaveform, Topics.EXECUTE,
-                                   callback_group=self.group)
-        self.trajectories = self.create_client(GetTrajectory, Topics.GET_TRAJECTORY,
-                                               callback_group=self.group)
-        self.pub_iter = self.create_publisher(IterationReport, Topics.ITERATION, EVENT_QOS.profile())
-        self.pub_input = self.create_publisher(Waveform, Topics.LEARNED_INPUT, LATCHED_QOS.profile())
+        self.force = RunCollector(
+            self,
+            Topics.FORCE,
+            keep=4,
+            only_expected=True,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
+        self.driver = ActionClient(self, ExecuteWaveform, Topics.EXECUTE, callback_group=self.group)
+        self.trajectories = self.create_client(
+            GetTrajectory, Topics.GET_TRAJECTORY, callback_group=self.group
+        )
+        self.pub_iter = self.create_publisher(
+            IterationReport, Topics.ITERATION, EVENT_QOS.profile()
+        )
+        self.pub_input = self.create_publisher(
+            Waveform, Topics.LEARNED_INPUT, LATCHED_QOS.profile()
+        )
         self.server = ActionServer(
-            self, LearnTrajectory, Topics.LEARN, self.execute,
+            self,
+            LearnTrajectory,
+            Topics.LEARN,
+            self.execute,
             goal_callback=self.on_goal,
-            cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=self.group)
+            cancel_callback=lambda _g: CancelResponse.ACCEPT,
+            callback_group=self.group,
+        )
         self.learning = threading.Lock()  # one learning goal at a time: they share the rig
         self.stopping = threading.Event()  # set on SIGINT/SIGTERM: every wait gives up
         self.get_logger().info("ready: /nbvs/learn_trajectory")
@@ -87,8 +118,9 @@ class MIICLearner(Node):
 
     def on_goal(self, goal) -> GoalResponse:
         if self.learning.locked():
-            self.get_logger().warning(f"refusing learning goal of session {goal.session_id!r}: "
-                                      "another one is running")
+            self.get_logger().warning(
+                f"refusing learning goal of session {goal.session_id!r}: another one is running"
+            )
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
@@ -98,32 +130,43 @@ class MIICLearner(Node):
             raise MeasurementCancelled(f"miic_learner shutting down during {what}")
 
     def _await(self, future, timeout_s: float, what: str):
-        return wait_future(future, timeout_s, what, error=RunFailed,
-                           check=lambda: self._check_stopping(what))
+        return wait_future(
+            future, timeout_s, what, error=RunFailed, check=lambda: self._check_stopping(what)
+        )
 
     def get_trajectory(self, traj_id: str) -> Waveform:
         if not self.trajectories.wait_for_service(timeout_sec=5.0):
             raise RunFailed("trajectory_server is not running (/nbvs/get_trajectory)")
-        resp = self._await(self.trajectories.call_async(GetTrajectory.Request(
-            waveform_id=traj_id)), 10.0, "get_trajectory")
+        resp = self._await(
+            self.trajectories.call_async(GetTrajectory.Request(waveform_id=traj_id)),
+            10.0,
+            "get_trajectory",
+        )
         if not resp.success:
             raise RunFailed(resp.message)
         return resp.trajectory
 
-    def play(self, u: np.ndarray, surface: str, run_id: str, preroll_s: float,
-             handle, traj: Waveform) -> np.ndarray:
+    def play(
+        self, u: np.ndarray, surface: str, run_id: str, preroll_s: float, handle, traj: Waveform
+    ) -> np.ndarray:
         """Play ``u`` through the driver and return the force record (N) of the run."""
         if not self.driver.wait_for_server(timeout_sec=5.0):
             raise RunFailed("z_piezo_driver is not running (/nbvs/execute_waveform)")
         wf = input_waveform(run_id, u, traj.sample_rate_hz, traj.cutoff_hz)
-        goal = ExecuteWaveform.Goal(run_id=run_id, surface=surface, waveform=wf,
-                                    preroll_s=preroll_s, ramp_s=self.p["ramp_s"])
+        goal = ExecuteWaveform.Goal(
+            run_id=run_id,
+            surface=surface,
+            waveform=wf,
+            preroll_s=preroll_s,
+            ramp_s=self.p["ramp_s"],
+        )
         self.force.expect(run_id)
         timeout = self.p["run_timeout_s"]
         gh = self._await(self.driver.send_goal_async(goal), 10.0, f"run {run_id} goal")
         if not gh.accepted:
-            raise RunFailed(f"z_piezo_driver refused run {run_id}: is it configured and "
-                            "active (lifecycle)?")
+            raise RunFailed(
+                f"z_piezo_driver refused run {run_id}: is it configured and active (lifecycle)?"
+            )
         res_future = gh.get_result_async()
 
         def check() -> None:
@@ -139,8 +182,13 @@ class MIICLearner(Node):
             gh.cancel_goal_async()
             return RunFailed(msg)
 
-        wait_until(res_future.done, timeout, f"run {run_id} did not finish within {timeout:g} s",
-                   error=late, check=check)
+        wait_until(
+            res_future.done,
+            timeout,
+            f"run {run_id} did not finish within {timeout:g} s",
+            error=late,
+            check=check,
+        )
         result = res_future.result().result
         if not result.success:
             raise RunFailed(f"run {run_id} failed in z_piezo_driver: {result.message}")
@@ -162,13 +210,16 @@ class MIICLearner(Node):
             traj = self.get_trajectory(goal.trajectory_id)
             zd = waveform_samples(traj)
             config = MIICConfig(
-                cutoff_Hz=traj.cutoff_hz, sample_rate_Hz=traj.sample_rate_hz,
-                ratio_min=self.p["ratio_min"], ratio_max=self.p["ratio_max"],
+                cutoff_Hz=traj.cutoff_hz,
+                sample_rate_Hz=traj.sample_rate_hz,
+                ratio_min=self.p["ratio_min"],
+                ratio_max=self.p["ratio_max"],
                 noise_floor_factor=self.p["noise_floor_factor"],
                 max_noise_probes=self.p["max_noise_probes"],
                 max_iterations=max(1, goal.max_iterations),
                 target_e2_percent=goal.target_e2_percent,
-                min_relative_improvement=self.p["min_relative_improvement"])
+                min_relative_improvement=self.p["min_relative_improvement"],
+            )
             surface = goal.surface or "soft"
             run_ids: dict[str, str] = {}
             last_u: dict[str, np.ndarray] = {}
@@ -182,22 +233,31 @@ class MIICLearner(Node):
 
             def on_report(r: CoreReport) -> None:
                 label = f"it{r.iteration:02d}"
-                msg = report_message(r, run_ids.get(label, ""),
-                                     float(np.abs(last_u[label]).max()))
+                msg = report_message(r, run_ids.get(label, ""), float(np.abs(last_u[label]).max()))
                 result.history.append(msg)
                 self.pub_iter.publish(msg)
                 handle.publish_feedback(LearnTrajectory.Feedback(report=msg))
                 self.get_logger().info(
                     f"iteration {r.iteration}: E2 {r.e2_percent:.3f} %, Einf "
                     f"{r.einf_percent:.3f} % (AC: {r.e2_ac_percent:.2f} / "
-                    f"{r.einf_ac_percent:.2f} %), guarded {r.guarded_bins} bins")
+                    f"{r.einf_ac_percent:.2f} %), guarded {r.guarded_bins} bins"
+                )
 
-            plan = hold_plan(self.p["hold_max_v"], self.p["hold_levels"],
-                             self.p["hold_step_s"], traj.sample_rate_hz)
-            learned = learn_input(play, zd, config, surface=surface, plan=plan,
-                                  on_report=on_report,
-                                  cancelled=lambda: handle.is_cancel_requested
-                                  or self.stopping.is_set())
+            plan = hold_plan(
+                self.p["hold_max_v"],
+                self.p["hold_levels"],
+                self.p["hold_step_s"],
+                traj.sample_rate_hz,
+            )
+            learned = learn_input(
+                play,
+                zd,
+                config,
+                surface=surface,
+                plan=plan,
+                on_report=on_report,
+                cancelled=lambda: handle.is_cancel_requested or self.stopping.is_set(),
+            )
         except MeasurementCancelled as exc:
             result.success, result.message = False, str(exc)
             self.get_logger().warning(result.message)
@@ -212,18 +272,24 @@ class MIICLearner(Node):
             handle.abort()
             return result
         best, best_label = learned.best_index, learned.best_label
-        wf = input_waveform(f"{session}-learned", learned.learned_input_V, traj.sample_rate_hz,
-                            traj.cutoff_hz, {"trajectory_id": traj.waveform_id,
-                                             "best_iteration": best + 1})
+        wf = input_waveform(
+            f"{session}-learned",
+            learned.learned_input_V,
+            traj.sample_rate_hz,
+            traj.cutoff_hz,
+            {"trajectory_id": traj.waveform_id, "best_iteration": best + 1},
+        )
         self.pub_input.publish(wf)
         result.success = True
         result.learned_input = wf
         result.run_ids = [run_ids[k] for k in learned.run_labels]
         result.best_run_id = run_ids[best_label]
         h = learned.history[best]
-        result.message = (f"learned in {len(learned.history)} iterations ({learned.stop_reason}); "
-                          f"best iteration {best + 1}: E2 {h.e2_percent:.3f} %, Einf "
-                          f"{h.einf_percent:.3f} %")
+        result.message = (
+            f"learned in {len(learned.history)} iterations ({learned.stop_reason}); "
+            f"best iteration {best + 1}: E2 {h.e2_percent:.3f} %, Einf "
+            f"{h.einf_percent:.3f} %"
+        )
         self.get_logger().info(result.message)
         handle.succeed()
         return result

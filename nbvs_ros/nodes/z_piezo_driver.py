@@ -52,16 +52,22 @@ class ZPiezoDriver(LifecycleNode):
         self.abort = threading.Event()
         self.group = ReentrantCallbackGroup()
         self.server = ActionServer(
-            self, ExecuteWaveform, Topics.EXECUTE, self.execute,
-            goal_callback=self.on_goal, cancel_callback=lambda _g: CancelResponse.ACCEPT,
-            callback_group=self.group)
+            self,
+            ExecuteWaveform,
+            Topics.EXECUTE,
+            self.execute,
+            goal_callback=self.on_goal,
+            cancel_callback=lambda _g: CancelResponse.ACCEPT,
+            callback_group=self.group,
+        )
         self.get_logger().info("unconfigured; configure + activate to enable the output")
 
     # -- lifecycle -------------------------------------------------------------------------
     def on_configure(self, state) -> TransitionCallbackReturn:
         try:
-            self.backend = make_backend(self.p["backend"], self,
-                                        window_blocks=self.p["window_blocks"])
+            self.backend = make_backend(
+                self.p["backend"], self, window_blocks=self.p["window_blocks"]
+            )
         except BackendError as exc:
             self.get_logger().error(str(exc))
             return TransitionCallbackReturn.FAILURE
@@ -115,8 +121,7 @@ class ZPiezoDriver(LifecycleNode):
             return
         last = backend.last_output_V
         try:
-            backend.emergency_ramp(ramp_down(last, self.p["sample_rate_hz"],
-                                             self.p["ramp_down_s"]))
+            backend.emergency_ramp(ramp_down(last, self.p["sample_rate_hz"], self.p["ramp_down_s"]))
         except Exception as exc:  # noqa: BLE001 - report, the output state is what matters
             self.get_logger().error(f"ramp to 0 V after the failure failed: {exc}")
             return
@@ -160,17 +165,31 @@ class ZPiezoDriver(LifecycleNode):
         rate = self.p["sample_rate_hz"]
         wf = goal.waveform
         if abs(wf.sample_rate_hz - rate) > 1e-9 * rate:
-            raise ValueError(f"waveform {wf.waveform_id!r} is sampled at {wf.sample_rate_hz:g} "
-                             f"Hz, the driver runs at {rate:g} Hz; resample it")
+            raise ValueError(
+                f"waveform {wf.waveform_id!r} is sampled at {wf.sample_rate_hz:g} "
+                f"Hz, the driver runs at {rate:g} Hz; resample it"
+            )
         u = np.frombuffer(wf.samples, dtype=np.float64).copy()
         # The wrap-around step counts only when the waveform repeats (cyclic pre-roll).
-        check_limits(u, self.p["v_min"], self.p["v_max"], self.p["max_slew_v_per_s"], rate,
-                     periodic=goal.preroll_s > 0)
+        check_limits(
+            u,
+            self.p["v_min"],
+            self.p["v_max"],
+            self.p["max_slew_v_per_s"],
+            rate,
+            periodic=goal.preroll_s > 0,
+        )
         run = compose_run(u, rate, preroll_s=goal.preroll_s, ramp_s=goal.ramp_s)
         tail = ramp_down(float(run.samples_V[-1]), rate, self.p["ramp_down_s"])
         samples = np.concatenate([run.samples_V, tail])
-        check_limits(samples, self.p["v_min"], self.p["v_max"], self.p["max_slew_v_per_s"],
-                     rate, periodic=False)
+        check_limits(
+            samples,
+            self.p["v_min"],
+            self.p["v_max"],
+            self.p["max_slew_v_per_s"],
+            rate,
+            periodic=False,
+        )
         start = run.n_ramp + run.n_preroll
         info = RunInfo(goal.run_id, rate, samples.size, start, run.n_record, goal.surface)
         backend = self.backend
@@ -187,8 +206,7 @@ class ZPiezoDriver(LifecycleNode):
                 backend.finish_run(timeout)
                 result.message = "canceled"
                 result.samples_played = a + down.size
-                self.get_logger().warning(f"run {goal.run_id} stopped at sample {a}: ramped "
-                                          "to 0 V")
+                self.get_logger().warning(f"run {goal.run_id} stopped at sample {a}: ramped to 0 V")
                 return
             backend.write(samples[a:b], a, i == len(blocks) - 1, timeout)
             if i % 10 == 0:
@@ -196,12 +214,16 @@ class ZPiezoDriver(LifecycleNode):
                 handle.publish_feedback(fb)
         surface = backend.finish_run(timeout)
         if goal.surface and surface != goal.surface:
-            raise BackendError(f"run {goal.run_id} was meant for the {goal.surface} surface "
-                               f"but the rig is on {surface!r}; call /nbvs/select_surface")
+            raise BackendError(
+                f"run {goal.run_id} was meant for the {goal.surface} surface "
+                f"but the rig is on {surface!r}; call /nbvs/select_surface"
+            )
         result.record_start_index, result.record_length = start, run.n_record
         result.samples_played = samples.size
-        result.message = (f"played {samples.size} samples ({samples.size / rate:.2f} s), "
-                          f"record {run.n_record} from sample {start}")
+        result.message = (
+            f"played {samples.size} samples ({samples.size / rate:.2f} s), "
+            f"record {run.n_record} from sample {start}"
+        )
 
 
 def main() -> int:

@@ -49,108 +49,167 @@ def _best(session: SessionData) -> str:
     it = select_iteration(session)
     if it is None:
         return "the learned input's soft-sample record"
-    return (f"iteration {it.iteration} (lowest E2 = {it.e2_percent:.3g} %, "
-            f"E∞ = {it.einf_percent:.3g} %)")
+    return (
+        f"iteration {it.iteration} (lowest E2 = {it.e2_percent:.3g} %, "
+        f"E∞ = {it.einf_percent:.3g} %)"
+    )
 
 
 def _cap_tracking(s: SessionData, r: Mapping[str, Any]) -> str:
     t0, t1 = F.zoom_window(s.desired_force_N.size / s.sample_rate_Hz)
-    return (f"Paper Fig. 4. Force tracking of the band-limited white-noise trajectory "
-            f"({s.cutoff_Hz:g} Hz cutoff) by MIIC, {_best(s)}. (a) Desired force z_d and "
-            f"measured force F = K_t C_t d_S over the whole record, drawn as a min/max "
-            f"envelope (every extreme sample kept); the shaded bar marks the zoom window. "
-            f"(b) Zoom t in [{t0:g}, {t1:g}] s at the full sample rate. (c) Tracking error "
-            f"F - z_d in the zoom window.")
+    return (
+        f"Paper Fig. 4. Force tracking of the band-limited white-noise trajectory "
+        f"({s.cutoff_Hz:g} Hz cutoff) by MIIC, {_best(s)}. (a) Desired force z_d and "
+        f"measured force F = K_t C_t d_S over the whole record, drawn as a min/max "
+        f"envelope (every extreme sample kept); the shaded bar marks the zoom window. "
+        f"(b) Zoom t in [{t0:g}, {t1:g}] s at the full sample rate. (c) Tracking error "
+        f"F - z_d in the zoom window."
+    )
 
 
 def _cap_errors(s: SessionData, r: Mapping[str, Any]) -> str:
-    return ("Table I as a plot: relative rms error E2 and relative maximum error E∞ per MIIC "
-            "iteration (1 = the run of u_0). Solid: whole-signal definitions of the paper "
-            "(diluted by the preload in z_d); dashed: the same errors relative to the "
-            "fluctuating part z_d - mean(z_d). Labels: E2 values.")
+    return (
+        "Table I as a plot: relative rms error E2 and relative maximum error E∞ per MIIC "
+        "iteration (1 = the run of u_0). Solid: whole-signal definitions of the paper "
+        "(diluted by the preload in z_d); dashed: the same errors relative to the "
+        "fluctuating part z_d - mean(z_d). Labels: E2 values."
+    )
 
 
 def _cap_freq(s: SessionData, r: Mapping[str, Any]) -> str:
     z = r.get("z_axis") or {}
     bw = z.get("bandwidth_Hz")
-    bw_txt = (f"the first -3 dB crossing is at {bw:.0f} Hz (paper: 1.27 kHz)" if bw
-              else "the gain never falls 3 dB below its low-frequency value")
-    return ("Paper Fig. 5, identified from this session's own data: Welch H1 estimate of the "
-            "z-axis response from the piezo drive voltage to the cantilever deflection on the "
-            f"hard reference, magnitude in dB re 1 nm/V, unwrapped phase and coherence; "
-            f"{bw_txt}. Grey: coherence below 0.9; above the trajectory cutoff the drive "
-            "carries no power, so the response is not identifiable there. The estimate "
-            "includes the piezo hysteresis as distortion (coherence < 1) and the DAQ delay.")
+    bw_txt = (
+        f"the first -3 dB crossing is at {bw:.0f} Hz (paper: 1.27 kHz)"
+        if bw
+        else "the gain never falls 3 dB below its low-frequency value"
+    )
+    return (
+        "Paper Fig. 5, identified from this session's own data: Welch H1 estimate of the "
+        "z-axis response from the piezo drive voltage to the cantilever deflection on the "
+        f"hard reference, magnitude in dB re 1 nm/V, unwrapped phase and coherence; "
+        f"{bw_txt}. Grey: coherence below 0.9; above the trajectory cutoff the drive "
+        "carries no power, so the response is not identifiable there. The estimate "
+        "includes the piezo hysteresis as distortion (coherence < 1) and the DAQ delay."
+    )
 
 
 def _cap_psd(s: SessionData, r: Mapping[str, Any]) -> str:
-    return (f"Paper Fig. 6. (a) Welch power spectral density of the desired force and the "
-            f"tracked force ({_best(s)}); (b) PSD of the tracking error F - z_d with the "
-            f"desired PSD for reference (same axes).")
+    return (
+        f"Paper Fig. 6. (a) Welch power spectral density of the desired force and the "
+        f"tracked force ({_best(s)}); (b) PSD of the tracking error F - z_d with the "
+        f"desired PSD for reference (same axes)."
+    )
 
 
 def _cap_defl(s: SessionData, r: Mapping[str, Any]) -> str:
     h = s.indentation_m
-    return ("Paper Fig. 7. (a) Cantilever deflection on the soft sample d_S and on the hard "
-            "reference d_H under the same learned input (normal load included, min/max "
-            "envelope); (b) zoom at the full sample rate; (c) indentation Z_I = d_H - d_S "
-            f"(Eq. 7) in the zoom window. Over the whole record the indentation is "
-            f"{'always positive' if h.min() > 0 else 'NOT always positive'} "
-            f"(min {h.min() * 1e9:.4g} nm, mean {h.mean() * 1e9:.4g} nm).")
+    return (
+        "Paper Fig. 7. (a) Cantilever deflection on the soft sample d_S and on the hard "
+        "reference d_H under the same learned input (normal load included, min/max "
+        "envelope); (b) zoom at the full sample rate; (c) indentation Z_I = d_H - d_S "
+        f"(Eq. 7) in the zoom window. Over the whole record the indentation is "
+        f"{'always positive' if h.min() > 0 else 'NOT always positive'} "
+        f"(min {h.min() * 1e9:.4g} nm, mean {h.mean() * 1e9:.4g} nm)."
+    )
 
 
 def _cap_io(s: SessionData, r: Mapping[str, Any]) -> str:
-    return ("Paper Fig. 8. Amplitude spectra (single-sided, per rfft bin of the whole record, "
-            "min/max envelope on the log frequency axis) of (a) the applied force P(t) and "
-            "(b) the indentation h(t), the input and output of the identification.")
+    return (
+        "Paper Fig. 8. Amplitude spectra (single-sided, per rfft bin of the whole record, "
+        "min/max envelope on the log frequency axis) of (a) the applied force P(t) and "
+        "(b) the indentation h(t), the input and output of the identification."
+    )
 
 
 def _cap_compl(s: SessionData, r: Mapping[str, Any]) -> str:
     sp = s.analysis.spectrum  # type: ignore[union-attr]
-    spikes = (f"{sp.n_spikes} groups were flagged as spikes (circled) and down-weighted in "
-              "the fit" if sp.n_spikes else "no group was flagged as a spike")
-    return ("Paper Fig. 9. Frequency-scaled complex compliance jωJ(jω) = F[h^(3/2)]/(C1 F[P]) "
-            "(Eq. 8 multiplied by jω, numpy e^(-jωt) convention): (a) storage part "
-            "J'(ω) = Re, (b) loss part J''(ω) = -Im. Grey dots: every raw rfft bin; blue: "
-            f"log-binned H1 estimates ({len(sp)} groups) with ±1 standard error; {spikes}.")
+    spikes = (
+        f"{sp.n_spikes} groups were flagged as spikes (circled) and down-weighted in the fit"
+        if sp.n_spikes
+        else "no group was flagged as a spike"
+    )
+    return (
+        "Paper Fig. 9. Frequency-scaled complex compliance jωJ(jω) = F[h^(3/2)]/(C1 F[P]) "
+        "(Eq. 8 multiplied by jω, numpy e^(-jωt) convention): (a) storage part "
+        "J'(ω) = Re, (b) loss part J''(ω) = -Im. Grey dots: every raw rfft bin; blue: "
+        f"log-binned H1 estimates ({len(sp)} groups) with ±1 standard error; {spikes}."
+    )
 
 
 def _cap_fit(s: SessionData, r: Mapping[str, Any]) -> str:
     a = s.analysis
-    return (f"Paper Fig. 10. Prony-series fit (order n = {a.joint_fit.order}) of the "  # type: ignore[union-attr]
-            "frequency-scaled compliance over the log-binned data: (a) storage and (b) loss "
-            "part; red: joint fit of both parts, green dashed: the paper's method (separate "
-            "fits of the two parts, parameters averaged). Lower panels: relative residuals "
-            "(data - model)/|data| in percent.")
+    return (
+        f"Paper Fig. 10. Prony-series fit (order n = {a.joint_fit.order}) of the "  # type: ignore[union-attr]
+        "frequency-scaled compliance over the log-binned data: (a) storage and (b) loss "
+        "part; red: joint fit of both parts, green dashed: the paper's method (separate "
+        "fits of the two parts, parameters averaged). Lower panels: relative residuals "
+        "(data - model)/|data| in percent."
+    )
 
 
 def _cap_creep(s: SessionData, r: Mapping[str, Any]) -> str:
     a = s.analysis
-    return (f"Paper Fig. 11. Creep compliance J(t) (Eq. 10) of the {a.fit.method} fit with a "  # type: ignore[union-attr]
-            "±2 standard error band (delta method) and the paper-method curve; dotted lines: "
-            f"J(0) (instantaneous modulus 1/J(0) = {a.instantaneous_modulus_Pa / 1e3:.4g} kPa) "  # type: ignore[union-attr]
-            f"and J(∞) = J0 (relaxed modulus {a.relaxed_modulus_Pa / 1e3:.4g} kPa). "  # type: ignore[union-attr]
-            "Grey: times outside 1/(2π f) of the measured band (extrapolation).")
+    return (
+        f"Paper Fig. 11. Creep compliance J(t) (Eq. 10) of the {a.fit.method} fit with a "  # type: ignore[union-attr]
+        "±2 standard error band (delta method) and the paper-method curve; dotted lines: "
+        f"J(0) (instantaneous modulus 1/J(0) = {a.instantaneous_modulus_Pa / 1e3:.4g} kPa) "  # type: ignore[union-attr]
+        f"and J(∞) = J0 (relaxed modulus {a.relaxed_modulus_Pa / 1e3:.4g} kPa). "  # type: ignore[union-attr]
+        "Grey: times outside 1/(2π f) of the measured band (extrapolation)."
+    )
 
 
 SPECS: tuple[_Spec, ...] = (
     _Spec("tracking.png", "Force tracking", F.fig_tracking, _cap_tracking),
-    _Spec("iteration_errors.png", "Tracking errors per iteration", F.fig_iteration_errors,
-          _cap_errors),
-    _Spec("frequency_response.png", "z-axis frequency response", F.fig_frequency_response,
-          _cap_freq),
-    _Spec("force_spectra.png", "Power spectra of desired force, tracked force and error",
-          F.fig_force_spectra, _cap_psd),
-    _Spec("deflections.png", "Deflections on soft and hard samples and indentation",
-          F.fig_deflections, _cap_defl),
-    _Spec("input_output_spectra.png", "Force and indentation spectra",
-          F.fig_input_output_spectra, _cap_io, needs_runs=False),
-    _Spec("compliance.png", "Complex compliance, raw and log-binned", F.fig_compliance,
-          _cap_compl, needs_analysis=True, needs_runs=False),
-    _Spec("prony_fit.png", "Prony-series fit", F.fig_prony_fit, _cap_fit, needs_analysis=True,
-          needs_runs=False),
-    _Spec("creep.png", "Creep compliance", F.fig_creep, _cap_creep, needs_analysis=True,
-          needs_runs=False),
+    _Spec(
+        "iteration_errors.png", "Tracking errors per iteration", F.fig_iteration_errors, _cap_errors
+    ),
+    _Spec(
+        "frequency_response.png", "z-axis frequency response", F.fig_frequency_response, _cap_freq
+    ),
+    _Spec(
+        "force_spectra.png",
+        "Power spectra of desired force, tracked force and error",
+        F.fig_force_spectra,
+        _cap_psd,
+    ),
+    _Spec(
+        "deflections.png",
+        "Deflections on soft and hard samples and indentation",
+        F.fig_deflections,
+        _cap_defl,
+    ),
+    _Spec(
+        "input_output_spectra.png",
+        "Force and indentation spectra",
+        F.fig_input_output_spectra,
+        _cap_io,
+        needs_runs=False,
+    ),
+    _Spec(
+        "compliance.png",
+        "Complex compliance, raw and log-binned",
+        F.fig_compliance,
+        _cap_compl,
+        needs_analysis=True,
+        needs_runs=False,
+    ),
+    _Spec(
+        "prony_fit.png",
+        "Prony-series fit",
+        F.fig_prony_fit,
+        _cap_fit,
+        needs_analysis=True,
+        needs_runs=False,
+    ),
+    _Spec(
+        "creep.png",
+        "Creep compliance",
+        F.fig_creep,
+        _cap_creep,
+        needs_analysis=True,
+        needs_runs=False,
+    ),
 )
 
 
@@ -188,17 +247,22 @@ def software_versions() -> dict[str, str]:
 
     from .. import __version__
 
-    return {"nbvs_ros": __version__, "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__,
-            "matplotlib": matplotlib.__version__}
+    return {
+        "nbvs_ros": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "matplotlib": matplotlib.__version__,
+    }
 
 
 def _now() -> str:
     return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def session_results(session: SessionData, fr: FrequencyResponse | None = None,
-                    figures: Sequence[FigureEntry] = ()) -> dict[str, Any]:
+def session_results(
+    session: SessionData, fr: FrequencyResponse | None = None, figures: Sequence[FigureEntry] = ()
+) -> dict[str, Any]:
     """All numbers of one report (the ``results.json`` layout).
 
     Top level: the analysis summary of :meth:`AnalysisResult.to_dict` (order, method, prony,
@@ -211,41 +275,61 @@ def session_results(session: SessionData, fr: FrequencyResponse | None = None,
         out.update(a.to_dict())  # type: ignore[attr-defined]
     best = select_iteration(session)
     n = int(session.soft_run.force_N.size)
-    out.update({
-        "session_id": session.session_id,
-        "bag_path": session.bag_path,
-        "generated_utc": _now(),
-        "has_analysis": a is not None,
-        "record": {"sample_rate_Hz": session.sample_rate_Hz, "cutoff_Hz": session.cutoff_Hz,
-                   "n_samples": n, "duration_s": n / session.sample_rate_Hz},
-        "table_I": [
-            {"iteration": it.iteration, "e2_percent": it.e2_percent,
-             "einf_percent": it.einf_percent, "e2_ac_percent": it.e2_ac_percent,
-             "einf_ac_percent": it.einf_ac_percent, "has_run": it.run is not None}
-            for it in session.iterations
-        ],
-        "best_iteration": best.iteration if best is not None else None,
-        "calibration": {
-            "spring_constant_N_per_m": session.calibration.spring_constant_N_per_m,
-            "sensitivity_m_per_V": session.calibration.sensitivity_m_per_V,
-        },
-        "tip": {"radius_m": session.tip.radius_m, "poisson_ratio": session.tip.poisson_ratio,
-                "C1_per_sqrt_m": session.tip.C1_per_sqrt_m},
-        "rig_parameters": session.rig_parameters,
-        "software_versions": {"session": session.software_versions,
-                              "report": software_versions()},
-        "figures": [{"file": f.file, "title": f.title, "caption": f.caption} for f in figures],
-    })
+    out.update(
+        {
+            "session_id": session.session_id,
+            "bag_path": session.bag_path,
+            "generated_utc": _now(),
+            "has_analysis": a is not None,
+            "record": {
+                "sample_rate_Hz": session.sample_rate_Hz,
+                "cutoff_Hz": session.cutoff_Hz,
+                "n_samples": n,
+                "duration_s": n / session.sample_rate_Hz,
+            },
+            "table_I": [
+                {
+                    "iteration": it.iteration,
+                    "e2_percent": it.e2_percent,
+                    "einf_percent": it.einf_percent,
+                    "e2_ac_percent": it.e2_ac_percent,
+                    "einf_ac_percent": it.einf_ac_percent,
+                    "has_run": it.run is not None,
+                }
+                for it in session.iterations
+            ],
+            "best_iteration": best.iteration if best is not None else None,
+            "calibration": {
+                "spring_constant_N_per_m": session.calibration.spring_constant_N_per_m,
+                "sensitivity_m_per_V": session.calibration.sensitivity_m_per_V,
+            },
+            "tip": {
+                "radius_m": session.tip.radius_m,
+                "poisson_ratio": session.tip.poisson_ratio,
+                "C1_per_sqrt_m": session.tip.C1_per_sqrt_m,
+            },
+            "rig_parameters": session.rig_parameters,
+            "software_versions": {
+                "session": session.software_versions,
+                "report": software_versions(),
+            },
+            "figures": [{"file": f.file, "title": f.title, "caption": f.caption} for f in figures],
+        }
+    )
     if fr is not None:
-        out["z_axis"] = {"dc_gain_m_per_V": fr.dc_gain, "bandwidth_Hz": fr.bandwidth_Hz,
-                         "welch_nperseg": fr.nperseg,
-                         "source": "H1 of hard_run.drive_V -> hard_run.deflection_m"}
+        out["z_axis"] = {
+            "dc_gain_m_per_V": fr.dc_gain,
+            "bandwidth_Hz": fr.bandwidth_Hz,
+            "welch_nperseg": fr.nperseg,
+            "source": "H1 of hard_run.drive_V -> hard_run.deflection_m",
+        }
     return jsonable(out)
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    path.write_text(json.dumps(data, indent=2, allow_nan=False, ensure_ascii=False) + "\n",
-                    encoding="utf-8")
+    path.write_text(
+        json.dumps(data, indent=2, allow_nan=False, ensure_ascii=False) + "\n", encoding="utf-8"
+    )
 
 
 def _save(fig: Figure, path: Path) -> None:
@@ -296,25 +380,38 @@ def build_comparison(sessions: Sequence[SessionData], out_dir: str | Path) -> Pa
     if analysed:
         ids = ", ".join(s.session_id for s in analysed)
         _save(F.fig_compare_compliance(analysed), out / "compare_compliance.png")
-        entries.append(FigureEntry(
-            "compare_compliance.png", "Complex compliance of all sessions",
-            f"Storage J'(ω) = Re and loss J''(ω) = -Im of jωJ(jω), log-binned data with ±1 "
-            f"standard error and each session's headline Prony fit; sessions: {ids}."))
+        entries.append(
+            FigureEntry(
+                "compare_compliance.png",
+                "Complex compliance of all sessions",
+                f"Storage J'(ω) = Re and loss J''(ω) = -Im of jωJ(jω), log-binned data with ±1 "
+                f"standard error and each session's headline Prony fit; sessions: {ids}.",
+            )
+        )
         _save(F.fig_compare_creep(analysed), out / "compare_creep.png")
-        entries.append(FigureEntry(
-            "compare_creep.png", "Creep compliance of all sessions",
-            f"Creep compliance J(t) (Eq. 10) of each session's headline fit; sessions: {ids}."))
-    results = jsonable({
-        "schema": SCHEMA,
-        "generated_utc": _now(),
-        "sessions": [
-            {"session_id": s.session_id, "bag_path": s.bag_path,
-             **(s.analysis.to_dict() if s.analysis is not None else {})}  # type: ignore[attr-defined]
-            for s in sessions
-        ],
-        "software_versions": {"report": software_versions()},
-        "figures": [{"file": f.file, "title": f.title, "caption": f.caption} for f in entries],
-    })
+        entries.append(
+            FigureEntry(
+                "compare_creep.png",
+                "Creep compliance of all sessions",
+                f"Creep compliance J(t) (Eq. 10) of each session's headline fit; sessions: {ids}.",
+            )
+        )
+    results = jsonable(
+        {
+            "schema": SCHEMA,
+            "generated_utc": _now(),
+            "sessions": [
+                {
+                    "session_id": s.session_id,
+                    "bag_path": s.bag_path,
+                    **(s.analysis.to_dict() if s.analysis is not None else {}),
+                }  # type: ignore[attr-defined]
+                for s in sessions
+            ],
+            "software_versions": {"report": software_versions()},
+            "figures": [{"file": f.file, "title": f.title, "caption": f.caption} for f in entries],
+        }
+    )
     _write_json(out / RESULTS_JSON, results)
     page = out / REPORT_HTML
     page.write_text(render_comparison(sessions, results, entries), encoding="utf-8")

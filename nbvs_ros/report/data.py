@@ -26,8 +26,10 @@ def select_iteration(session: SessionData, iteration: int | None = None) -> Iter
                 if it.run is None:
                     raise ValueError(f"iteration {iteration} has no recorded run")
                 return it
-        raise ValueError(f"no iteration {iteration}: the session has "
-                         f"{[it.iteration for it in session.iterations]}")
+        raise ValueError(
+            f"no iteration {iteration}: the session has "
+            f"{[it.iteration for it in session.iterations]}"
+        )
     if not with_run:
         return None
     best = min(it.e2_percent for it in with_run)

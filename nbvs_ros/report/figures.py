@@ -73,8 +73,17 @@ _STYLE = {
     "legend.framealpha": 0.85,
 }
 
-_PREFIXES = ((1e-15, "f"), (1e-12, "p"), (1e-9, "n"), (1e-6, "µ"), (1e-3, "m"), (1.0, ""),
-             (1e3, "k"), (1e6, "M"), (1e9, "G"))
+_PREFIXES = (
+    (1e-15, "f"),
+    (1e-12, "p"),
+    (1e-9, "n"),
+    (1e-6, "µ"),
+    (1e-3, "m"),
+    (1.0, ""),
+    (1e3, "k"),
+    (1e6, "M"),
+    (1e9, "G"),
+)
 
 
 def _styled(func: Callable[..., Figure]) -> Callable[..., Figure]:
@@ -124,8 +133,9 @@ def inverse_prefix(values: ArrayLike) -> tuple[float, str]:
     return _PREFIXES[-1][0], _PREFIXES[-1][1]
 
 
-def envelope_indices(x: ArrayLike, y: ArrayLike, n_points: int = ENVELOPE_POINTS,
-                     log: bool = False) -> NDArray[np.int64]:
+def envelope_indices(
+    x: ArrayLike, y: ArrayLike, n_points: int = ENVELOPE_POINTS, log: bool = False
+) -> NDArray[np.int64]:
     """Indices of a min/max decimation of y(x) (x ascending) to about ``n_points`` points.
 
     x is cut into ``n_points // 2`` equal bins (in log10 x when ``log``); each bin keeps the
@@ -150,8 +160,9 @@ def envelope_indices(x: ArrayLike, y: ArrayLike, n_points: int = ENVELOPE_POINTS
     return keep
 
 
-def zoom_window(duration_s: float, start_s: float = ZOOM_START_S,
-                width_s: float = ZOOM_WIDTH_S) -> tuple[float, float]:
+def zoom_window(
+    duration_s: float, start_s: float = ZOOM_START_S, width_s: float = ZOOM_WIDTH_S
+) -> tuple[float, float]:
     """The paper's zoom window [2, 2.01] s, or a window of the same width centred in a
     record too short for it."""
     if start_s + width_s <= duration_s:
@@ -174,8 +185,9 @@ def _plot_envelope(ax: Axes, t: NDArray, y: NDArray, **kw: Any) -> None:
 
 def _mark_zoom(ax: Axes, t0: float, t1: float) -> None:
     """Mark the zoom window (a few pixels wide at most) with an edged span and a legend entry."""
-    ax.axvspan(t0, t1, fc=C_ERROR, ec=C_ERROR, lw=1.5, alpha=0.6,
-               label=f"zoom window (b), {t0:g}–{t1:g} s")
+    ax.axvspan(
+        t0, t1, fc=C_ERROR, ec=C_ERROR, lw=1.5, alpha=0.6, label=f"zoom window (b), {t0:g}–{t1:g} s"
+    )
 
 
 def _label(ax: Axes, x: str, y: str, title: str | None = None) -> None:
@@ -186,8 +198,15 @@ def _label(ax: Axes, x: str, y: str, title: str | None = None) -> None:
 
 
 def _panel(ax: Axes, letter: str) -> None:
-    ax.text(-0.01, 1.02, f"({letter})", transform=ax.transAxes, ha="right", va="bottom",
-            fontweight="bold")
+    ax.text(
+        -0.01,
+        1.02,
+        f"({letter})",
+        transform=ax.transAxes,
+        ha="right",
+        va="bottom",
+        fontweight="bold",
+    )
 
 
 def _tracked_run(session: SessionData, iteration: int | None) -> tuple[RunData, str]:
@@ -195,8 +214,9 @@ def _tracked_run(session: SessionData, iteration: int | None) -> tuple[RunData, 
     if it is None:
         return session.soft_run, "learned input on the soft sample"
     assert it.run is not None
-    return it.run, (f"iteration {it.iteration}: E₂ = {it.e2_percent:.3g} %, "
-                    f"E∞ = {it.einf_percent:.3g} %")
+    return it.run, (
+        f"iteration {it.iteration}: E₂ = {it.e2_percent:.3g} %, E∞ = {it.einf_percent:.3g} %"
+    )
 
 
 # --------------------------------------------------------------------------- z response
@@ -220,35 +240,62 @@ def fig_frequency_response(session: SessionData, coherence_min: float = 0.9) -> 
     # unwrap over the identifiable points only (noise would make the unwrap drift)
     ph = np.full(f.size, np.nan)
     ph[good] = np.degrees(np.unwrap(np.angle(H[good])))
-    axm.semilogx(f, mag, color=C_RAW, lw=0.7,
-                 label=f"coherence < {coherence_min:g} (not identifiable)")
-    axm.semilogx(f, np.where(good, mag, np.nan), color=C_MEASURED, lw=1.1,
-                 label=f"H1 estimate, coherence ≥ {coherence_min:g}")
+    axm.semilogx(
+        f, mag, color=C_RAW, lw=0.7, label=f"coherence < {coherence_min:g} (not identifiable)"
+    )
+    axm.semilogx(
+        f,
+        np.where(good, mag, np.nan),
+        color=C_MEASURED,
+        lw=1.1,
+        label=f"H1 estimate, coherence ≥ {coherence_min:g}",
+    )
     axp.semilogx(f, ph, color=C_MEASURED, lw=1.1)
     dc_db = 20 * np.log10(fr.dc_gain / 1e-9)
-    axm.axhline(dc_db - 3.0103, color="0.3", lw=0.7, ls="--",
-                label=f"−3 dB re low-frequency gain {fr.dc_gain * 1e9:.3g} nm/V")
+    axm.axhline(
+        dc_db - 3.0103,
+        color="0.3",
+        lw=0.7,
+        ls="--",
+        label=f"−3 dB re low-frequency gain {fr.dc_gain * 1e9:.3g} nm/V",
+    )
     if fr.bandwidth_Hz is not None:
         for ax in (axm, axp, axc):
             ax.axvline(fr.bandwidth_Hz, color=C_ERROR, lw=0.9, ls="--")
-        axm.annotate(f"first −3 dB crossing\n{fr.bandwidth_Hz:.0f} Hz",
-                     (fr.bandwidth_Hz, dc_db - 3.0103), xytext=(-10, -30),
-                     textcoords="offset points", ha="right", color=C_ERROR,
-                     arrowprops={"arrowstyle": "->", "color": C_ERROR, "lw": 0.8})
+        axm.annotate(
+            f"first −3 dB crossing\n{fr.bandwidth_Hz:.0f} Hz",
+            (fr.bandwidth_Hz, dc_db - 3.0103),
+            xytext=(-10, -30),
+            textcoords="offset points",
+            ha="right",
+            color=C_ERROR,
+            arrowprops={"arrowstyle": "->", "color": C_ERROR, "lw": 0.8},
+        )
     cut = session.cutoff_Hz
     for ax in (axm, axp, axc):
         ax.axvline(cut, color="0.4", lw=0.8, ls=":")
-    axc.text(cut, 0.5, f" trajectory\n cutoff\n {cut / 1e3:g} kHz", color="0.3", fontsize=7.5,
-             va="center", ha="left")
+    axc.text(
+        cut,
+        0.5,
+        f" trajectory\n cutoff\n {cut / 1e3:g} kHz",
+        color="0.3",
+        fontsize=7.5,
+        va="center",
+        ha="left",
+    )
     if good.any():
         lo, hi = float(np.min(mag[good])), float(np.max(mag[good]))
         axm.set_ylim(min(lo, dc_db - 6) - 3, hi + 3)
     axc.semilogx(f, coh, color=C_MEASURED, lw=0.9)
     axc.set_ylim(0, 1.05)
-    _label(axm, "", "|H| (dB re 1 nm/V)",
-           "z-axis frequency response, drive voltage → deflection on the hard reference\n"
-           f"(Welch H1 from the recorded run, {fr.nperseg}-sample Hann segments, "
-           f"Δf = {session.sample_rate_Hz / fr.nperseg:.2g} Hz)")
+    _label(
+        axm,
+        "",
+        "|H| (dB re 1 nm/V)",
+        "z-axis frequency response, drive voltage → deflection on the hard reference\n"
+        f"(Welch H1 from the recorded run, {fr.nperseg}-sample Hann segments, "
+        f"Δf = {session.sample_rate_Hz / fr.nperseg:.2g} Hz)",
+    )
     _label(axp, "", "phase (°)")
     _label(axc, "frequency f (Hz)", "coherence γ² (0–1)")
     axm.legend(loc="lower left")
@@ -285,24 +332,37 @@ def fig_tracking(session: SessionData, iteration: int | None = None) -> Figure:
     _plot_envelope(ax1, t, z * s, color=C_MEASURED, lw=0.4, label="measured $F$")
     _mark_zoom(ax1, t0, t1)
     ax1.set_xlim(0, t[-1])
-    _label(ax1, "time t (s)", f"force ({p}N)",
-           f"Force tracking, {what} (min/max envelope of {n} samples)")
+    _label(
+        ax1,
+        "time t (s)",
+        f"force ({p}N)",
+        f"Force tracking, {what} (min/max envelope of {n} samples)",
+    )
     ax1.legend(loc="upper right", ncols=3)
     tz = t[sl] * 1e3
     ax2.plot(tz, zd[sl] * s, color=C_DESIRED, lw=1.4, label="desired $z_d$")
-    ax2.plot(tz, z[sl] * s, color=C_MEASURED, lw=0.9, ls="--", marker=".", ms=2.5,
-             label="measured $F$")
+    ax2.plot(
+        tz, z[sl] * s, color=C_MEASURED, lw=0.9, ls="--", marker=".", ms=2.5, label="measured $F$"
+    )
     ax2.set_xlim(t0 * 1e3, t1 * 1e3)
-    _label(ax2, "time t (ms)", f"force ({p}N)",
-           f"Zoom t ∈ [{t0:g}, {t1:g}] s (every sample, {fs / 1e3:g} kHz)")
+    _label(
+        ax2,
+        "time t (ms)",
+        f"force ({p}N)",
+        f"Zoom t ∈ [{t0:g}, {t1:g}] s (every sample, {fs / 1e3:g} kHz)",
+    )
     ax2.legend(loc="upper right", ncols=2)
     ax3.plot(tz, err[sl] * se, color=C_ERROR, lw=0.9, marker=".", ms=2.5)
     ax3.axhline(0, color="0.3", lw=0.6)
     ax3.set_xlim(t0 * 1e3, t1 * 1e3)
     rms = float(np.sqrt(np.mean(err[sl] ** 2)))
-    _label(ax3, "time t (ms)", f"$F - z_d$ ({pe}N)",
-           f"Tracking error in the zoom window (rms {rms * se:.3g} {pe}N, "
-           f"whole record rms {np.sqrt(np.mean(err**2)) * se:.3g} {pe}N)")
+    _label(
+        ax3,
+        "time t (ms)",
+        f"$F - z_d$ ({pe}N)",
+        f"Tracking error in the zoom window (rms {rms * se:.3g} {pe}N, "
+        f"whole record rms {np.sqrt(np.mean(err**2)) * se:.3g} {pe}N)",
+    )
     for ax, letter in zip((ax1, ax2, ax3), "abc", strict=True):
         _panel(ax, letter)
     return fig
@@ -327,23 +387,44 @@ def fig_iteration_errors(session: SessionData) -> Figure:
     for attr, label, color, ls, mk in series:
         v = np.array([getattr(it, attr) for it in its], dtype=float)
         allv.append(v)
-        ax.plot(k, v, color=color, ls=ls, marker=mk, ms=5,
-                mfc=color if ls == "-" else "white", label=label)
+        ax.plot(
+            k,
+            v,
+            color=color,
+            ls=ls,
+            marker=mk,
+            ms=5,
+            mfc=color if ls == "-" else "white",
+            label=label,
+        )
     for it in its:
-        ax.annotate(f"{it.e2_percent:.3g}", (it.iteration, it.e2_percent), xytext=(0, -11),
-                    textcoords="offset points", ha="center", fontsize=7, color="tab:blue")
+        ax.annotate(
+            f"{it.e2_percent:.3g}",
+            (it.iteration, it.e2_percent),
+            xytext=(0, -11),
+            textcoords="offset points",
+            ha="center",
+            fontsize=7,
+            color="tab:blue",
+        )
     best = select_iteration(session)
     if best is not None:
-        ax.axvline(best.iteration, color="0.4", ls=":", lw=1.0,
-                   label=f"best E₂ (iteration {best.iteration}, shown in tracking figures)")
+        ax.axvline(
+            best.iteration,
+            color="0.4",
+            ls=":",
+            lw=1.0,
+            label=f"best E₂ (iteration {best.iteration}, shown in tracking figures)",
+        )
     v = np.concatenate(allv)
     v = v[np.isfinite(v) & (v > 0)]
     if v.size and v.max() / v.min() > 20:
         ax.set_yscale("log")
         ax.set_ylim(v.min() / 2.5, v.max() * 2.0)
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    _label(ax, "MIIC iteration (1 = run of u₀)", "relative error (%)",
-           "Tracking error per iteration")
+    _label(
+        ax, "MIIC iteration (1 = run of u₀)", "relative error (%)", "Tracking error per iteration"
+    )
     ax.legend(loc="upper right")
     return fig
 
@@ -366,22 +447,29 @@ def fig_deflections(session: SessionData) -> Figure:
     _plot_envelope(ax1, t, ds * s, color=C_SOFT, lw=0.5, label="$d_S$ on soft sample")
     _mark_zoom(ax1, t0, t1)
     ax1.set_xlim(0, t[-1])
-    _label(ax1, "time t (s)", f"deflection ({p}m)",
-           "Cantilever deflection under the same learned input (min/max envelope, "
-           "normal load included)")
+    _label(
+        ax1,
+        "time t (s)",
+        f"deflection ({p}m)",
+        "Cantilever deflection under the same learned input (min/max envelope, "
+        "normal load included)",
+    )
     ax1.legend(loc="center right", ncols=3, fontsize=7.5)
     tz = t[sl] * 1e3
     ax2.plot(tz, dh[sl] * s, color=C_HARD, lw=1.0, label="$d_H$ hard")
     ax2.plot(tz, ds[sl] * s, color=C_SOFT, lw=1.0, label="$d_S$ soft")
     ax2.set_xlim(t0 * 1e3, t1 * 1e3)
-    _label(ax2, "time t (ms)", f"deflection ({p}m)",
-           f"Zoom t ∈ [{t0:g}, {t1:g}] s (every sample)")
+    _label(ax2, "time t (ms)", f"deflection ({p}m)", f"Zoom t ∈ [{t0:g}, {t1:g}] s (every sample)")
     ax2.legend(loc="center right", ncols=2)
     ax3.plot(tz, h[sl] * sh, color=C_INDENT, lw=1.0)
     ax3.set_xlim(t0 * 1e3, t1 * 1e3)
-    _label(ax3, "time t (ms)", f"$Z_I = d_H - d_S$ ({ph}m)",
-           f"Indentation in the zoom window (whole record: min {h.min() * sh:.4g} {ph}m, "
-           f"mean {h.mean() * sh:.4g} {ph}m)")
+    _label(
+        ax3,
+        "time t (ms)",
+        f"$Z_I = d_H - d_S$ ({ph}m)",
+        f"Indentation in the zoom window (whole record: min {h.min() * sh:.4g} {ph}m, "
+        f"mean {h.mean() * sh:.4g} {ph}m)",
+    )
     for ax, letter in zip((ax1, ax2, ax3), "abc", strict=True):
         _panel(ax, letter)
     return fig
@@ -410,19 +498,28 @@ def fig_force_spectra(session: SessionData, iteration: int | None = None) -> Fig
     ax1.loglog(f, pz * s2, color=C_MEASURED, lw=1.0, label="tracked $F$")
     ax1.loglog(f, pd * s2, color=C_DESIRED, lw=0.8, ls="--", label="desired $z_d$")
     ax2.loglog(f, pe * s2, color=C_ERROR, lw=0.9, label="error $F - z_d$")
-    ax2.loglog(f, pd * s2, color=C_DESIRED, lw=0.6, ls="--", alpha=0.5,
-               label="desired $z_d$ (reference)")
+    ax2.loglog(
+        f, pd * s2, color=C_DESIRED, lw=0.6, ls="--", alpha=0.5, label="desired $z_d$ (reference)"
+    )
     for ax in (ax1, ax2):
         ax.axvline(session.cutoff_Hz, color="0.4", lw=0.8, ls=":")
         ax.legend(loc="center left")
     ratio = in_band_power_ratio(f, pe, pd, session.cutoff_Hz)
     unit = f"{p}N²/Hz"
-    _label(ax1, "", f"PSD ({unit})",
-           f"Power spectra of the desired and the tracked force\n({what}; Welch, "
-           f"Hann, Δf = {fs / nps:.2g} Hz; dotted: cutoff {session.cutoff_Hz:g} Hz)")
-    _label(ax2, "frequency f (Hz)", f"PSD ({unit})",
-           f"Power spectrum of the tracking error $F - z_d$ (in-band error/desired power "
-           f"ratio {ratio:.2g})")
+    _label(
+        ax1,
+        "",
+        f"PSD ({unit})",
+        f"Power spectra of the desired and the tracked force\n({what}; Welch, "
+        f"Hann, Δf = {fs / nps:.2g} Hz; dotted: cutoff {session.cutoff_Hz:g} Hz)",
+    )
+    _label(
+        ax2,
+        "frequency f (Hz)",
+        f"PSD ({unit})",
+        f"Power spectrum of the tracking error $F - z_d$ (in-band error/desired power "
+        f"ratio {ratio:.2g})",
+    )
     lo = max(np.nanmin(pe[pe > 0]) * s2 * 0.3, np.nanmax(pd * s2) * 1e-12)
     ax1.set_ylim(lo, np.nanmax(np.r_[pd, pz]) * s2 * 5)
     ax2.set_xlim(f[0], f[-1])
@@ -439,19 +536,28 @@ def fig_input_output_spectra(session: SessionData) -> Figure:
     _, A_h = amplitude_spectrum(session.indentation_m, fs)
     fig = new_figure(8.0, 6.0)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    for ax, A, color, name, sym, unit in ((ax1, A_p, C_MEASURED, "force", "P", "N"),
-                                          (ax2, A_h, C_INDENT, "indentation", "h", "m")):
+    for ax, A, color, name, sym, unit in (
+        (ax1, A_p, C_MEASURED, "force", "P", "N"),
+        (ax2, A_h, C_INDENT, "indentation", "h", "m"),
+    ):
         s, p = si_prefix(A)
         idx = envelope_indices(f, A, log=True)
         ax.loglog(f[idx], A[idx] * s, color=color, lw=0.7)
         ax.axvline(session.cutoff_Hz, color="0.4", lw=0.8, ls=":")
         inband = A[(f <= session.cutoff_Hz)]
-        floor = np.percentile(A[f > 1.2 * session.cutoff_Hz], 50) if np.any(
-            f > 1.2 * session.cutoff_Hz) else inband.min()
+        floor = (
+            np.percentile(A[f > 1.2 * session.cutoff_Hz], 50)
+            if np.any(f > 1.2 * session.cutoff_Hz)
+            else inband.min()
+        )
         ax.set_ylim(max(floor * s * 0.1, inband.max() * s * 1e-6), A.max() * s * 3)
-        _label(ax, "", f"|{sym}(f)| amplitude ({p}{unit})",
-               f"Spectrum of the {name} {sym}(t) (amplitude per rfft bin, Δf = "
-               f"{fs / (2 * f.size):.2g} Hz, min/max envelope)")
+        _label(
+            ax,
+            "",
+            f"|{sym}(f)| amplitude ({p}{unit})",
+            f"Spectrum of the {name} {sym}(t) (amplitude per rfft bin, Δf = "
+            f"{fs / (2 * f.size):.2g} Hz, min/max envelope)",
+        )
     ax2.set_xlabel("frequency f (Hz)")
     ax2.set_xlim(f[0], f[-1])
     _panel(ax1, "a")
@@ -477,8 +583,9 @@ def _analysis(session: SessionData) -> AnalysisResult:
     return session.analysis  # type: ignore[return-value]
 
 
-def _robust_limits(values: Sequence[NDArray[np.float64]], core: NDArray[np.float64],
-                   q: float = 1.0) -> tuple[float, float]:
+def _robust_limits(
+    values: Sequence[NDArray[np.float64]], core: NDArray[np.float64], q: float = 1.0
+) -> tuple[float, float]:
     """Limits covering ``core`` fully and the central (100 - 2q) % of ``values``."""
     allv = np.concatenate([np.asarray(v, float) for v in values])
     allv = allv[np.isfinite(allv)]
@@ -505,23 +612,51 @@ def fig_compliance(session: SessionData) -> Figure:
     for ax, r, b, label, letter in zip(axes, raw, binned, _PART_LABEL, "ab", strict=True):
         lo, hi = _robust_limits([r * s], np.r_[(b - se) * s, (b + se) * s])
         n_out = int(np.count_nonzero((r * s < lo) | (r * s > hi)))
-        ax.semilogx(sp.bin_freq_Hz, r * s, ls="none", marker=".", ms=1.2, color=C_RAW,
-                    alpha=0.5, rasterized=True,
-                    label=f"raw, every rfft bin ({r.size}; {n_out} outside the plot)")
-        ax.errorbar(sp.freq_Hz, b * s, yerr=se * s, ls="-", lw=0.8, marker="o", ms=3,
-                    color=C_BINNED, ecolor=C_BINNED, capsize=0,
-                    label=f"log-binned H1 ({len(sp)} groups, ±1 s.e.)")
+        ax.semilogx(
+            sp.bin_freq_Hz,
+            r * s,
+            ls="none",
+            marker=".",
+            ms=1.2,
+            color=C_RAW,
+            alpha=0.5,
+            rasterized=True,
+            label=f"raw, every rfft bin ({r.size}; {n_out} outside the plot)",
+        )
+        ax.errorbar(
+            sp.freq_Hz,
+            b * s,
+            yerr=se * s,
+            ls="-",
+            lw=0.8,
+            marker="o",
+            ms=3,
+            color=C_BINNED,
+            ecolor=C_BINNED,
+            capsize=0,
+            label=f"log-binned H1 ({len(sp)} groups, ±1 s.e.)",
+        )
         if sp.n_spikes:
-            ax.plot(sp.freq_Hz[sp.spike], b[sp.spike] * s, ls="none", marker="o", ms=9,
-                    mfc="none", mec=C_SPIKE, mew=1.4,
-                    label=f"flagged spikes ({sp.n_spikes}, down-weighted)")
+            ax.plot(
+                sp.freq_Hz[sp.spike],
+                b[sp.spike] * s,
+                ls="none",
+                marker="o",
+                ms=9,
+                mfc="none",
+                mec=C_SPIKE,
+                mew=1.4,
+                label=f"flagged spikes ({sp.n_spikes}, down-weighted)",
+            )
         ax.set_ylim(lo, hi)
         _label(ax, "", f"{label} ({p}Pa⁻¹)")
         ax.legend(loc="best")
         _panel(ax, letter)
-    axes[0].set_title(f"Frequency-scaled complex compliance jωJ(jω) = F[h³ᐟ²]/(C₁ F[P]) "
-                      f"(Eq. 8 × jω), band {sp.band_Hz[0]:.3g}–{sp.band_Hz[1]:.4g} Hz",
-                      loc="left")
+    axes[0].set_title(
+        f"Frequency-scaled complex compliance jωJ(jω) = F[h³ᐟ²]/(C₁ F[P]) "
+        f"(Eq. 8 × jω), band {sp.band_Hz[0]:.3g}–{sp.band_Hz[1]:.4g} Hz",
+        loc="left",
+    )
     axes[1].set_xlabel("frequency f (Hz)")
     axes[1].set_xlim(sp.bin_freq_Hz[0] / 1.15, sp.bin_freq_Hz[-1] * 1.15)
     return fig
@@ -543,36 +678,69 @@ def fig_prony_fit(session: SessionData) -> Figure:
     s, p = inverse_prefix(sp.value)
     fm = _model_grid(sp)
     models: list[tuple[str, PronySeries, str, str]] = [
-        (f"joint fit (n = {a.joint_fit.order})", a.joint_fit.series, C_JOINT, "-")]
+        (f"joint fit (n = {a.joint_fit.order})", a.joint_fit.series, C_JOINT, "-")
+    ]
     if a.paper_fit is not None:
-        models.append(("paper method: average of Re and Im fits", a.paper_fit.series,
-                       C_PAPER, "--"))
+        models.append(
+            ("paper method: average of Re and Im fits", a.paper_fit.series, C_PAPER, "--")
+        )
     binned = _parts(sp.value)
     se = sp.stderr
     fig = new_figure(9.0, 6.6)
     axes = fig.subplots(2, 2, sharex=True, height_ratios=(2.2, 1.0))
     for col, (b, label) in enumerate(zip(binned, _PART_LABEL, strict=True)):
         ax, axr = axes[0, col], axes[1, col]
-        ax.errorbar(sp.freq_Hz, b * s, yerr=se * s, ls="none", marker="o", ms=3.5,
-                    mfc="white", color=C_BINNED, label="data (log-binned H1, ±1 s.e.)")
+        ax.errorbar(
+            sp.freq_Hz,
+            b * s,
+            yerr=se * s,
+            ls="none",
+            marker="o",
+            ms=3.5,
+            mfc="white",
+            color=C_BINNED,
+            label="data (log-binned H1, ±1 s.e.)",
+        )
         if sp.n_spikes:
-            ax.plot(sp.freq_Hz[sp.spike], b[sp.spike] * s, ls="none", marker="x", ms=7,
-                    color=C_SPIKE, label="flagged spikes")
+            ax.plot(
+                sp.freq_Hz[sp.spike],
+                b[sp.spike] * s,
+                ls="none",
+                marker="x",
+                ms=7,
+                color=C_SPIKE,
+                label="flagged spikes",
+            )
         for name, ser, color, ls in models:
-            ax.semilogx(fm, _parts(ser.scaled_complex(2 * np.pi * fm))[col] * s, color=color,
-                        ls=ls, lw=1.3, label=name)
+            ax.semilogx(
+                fm,
+                _parts(ser.scaled_complex(2 * np.pi * fm))[col] * s,
+                color=color,
+                ls=ls,
+                lw=1.3,
+                label=name,
+            )
             at = _parts(ser.scaled_complex(2 * np.pi * sp.freq_Hz))[col]
-            axr.semilogx(sp.freq_Hz, (b - at) / np.abs(sp.value) * 100, color=color, ls=ls,
-                         marker=".", ms=3, lw=0.8)
+            axr.semilogx(
+                sp.freq_Hz,
+                (b - at) / np.abs(sp.value) * 100,
+                color=color,
+                ls=ls,
+                marker=".",
+                ms=3,
+                lw=0.8,
+            )
         axr.axhline(0, color="0.3", lw=0.6)
         ax.set_xscale("log")
-        _label(ax, "", f"{label} ({p}Pa⁻¹)", ("(a) storage part" if col == 0
-                                              else "(b) loss part"))
+        _label(ax, "", f"{label} ({p}Pa⁻¹)", ("(a) storage part" if col == 0 else "(b) loss part"))
         _label(axr, "frequency f (Hz)", "(data − model)/|data| (%)")
     axes[0, 0].legend(loc="best")
     axes[0, 1].set_xlim(sp.freq_Hz[0] / 1.3, sp.freq_Hz[-1] * 1.3)
-    fig.suptitle(f"Prony-series fit of jωJ(jω) (Eq. 12 × jω): relative rms misfit "
-                 f"{a.joint_fit.relative_rms * 100:.2g} % (joint)", fontsize=9.5)
+    fig.suptitle(
+        f"Prony-series fit of jωJ(jω) (Eq. 12 × jω): relative rms misfit "
+        f"{a.joint_fit.relative_rms * 100:.2g} % (joint)",
+        fontsize=9.5,
+    )
     return fig
 
 
@@ -595,26 +763,62 @@ def fig_creep(session: SessionData) -> Figure:
     ax = fig.subplots()
     sd = creep_band(ser, a.fit.covariance, t)
     if sd is not None:
-        ax.fill_between(t, (J - 2 * sd) * s, (J + 2 * sd) * s, color=C_MEASURED, alpha=0.3,
-                        lw=0, label="±2 s.e. (delta method)")
-    ax.semilogx(t, J * s, color=C_MEASURED, lw=1.6, label=f"J(t), {a.fit.method} fit, "
-                f"n = {a.fit.order}")
+        ax.fill_between(
+            t,
+            (J - 2 * sd) * s,
+            (J + 2 * sd) * s,
+            color=C_MEASURED,
+            alpha=0.3,
+            lw=0,
+            label="±2 s.e. (delta method)",
+        )
+    ax.semilogx(
+        t, J * s, color=C_MEASURED, lw=1.6, label=f"J(t), {a.fit.method} fit, n = {a.fit.order}"
+    )
     if a.paper_fit is not None and a.fit.method != "paper":
-        ax.semilogx(t, a.paper_fit.series.creep(t) * s, color=C_PAPER, ls="--", lw=1.1,
-                    label="paper method (average column)")
+        ax.semilogx(
+            t,
+            a.paper_fit.series.creep(t) * s,
+            color=C_PAPER,
+            ls="--",
+            lw=1.1,
+            label="paper method (average column)",
+        )
     E0, Einf = a.instantaneous_modulus_Pa, a.relaxed_modulus_Pa
     e0s, e0p = si_prefix(E0)
     eis, eip = si_prefix(Einf)
     ax.axhline(j0 * s, color="tab:purple", ls=":", lw=1.0)
     ax.axhline(jinf * s, color="tab:brown", ls=":", lw=1.0)
     box = {"fc": "white", "ec": "none", "alpha": 0.8, "pad": 1.5}
-    ax.text(t[-1], j0 * s, f"J(0) = {j0 * s:.4g} {p}Pa⁻¹ → instantaneous modulus 1/J(0) = "
-            f"{E0 * e0s:.4g} {e0p}Pa ", va="bottom", ha="right", color="tab:purple", bbox=box)
-    ax.text(t[0], jinf * s, f" J(∞) = J₀ = {jinf * s:.4g} {p}Pa⁻¹ → relaxed modulus 1/J(∞) = "
-            f"{Einf * eis:.4g} {eip}Pa", va="top", ha="left", color="tab:brown", bbox=box)
+    ax.text(
+        t[-1],
+        j0 * s,
+        f"J(0) = {j0 * s:.4g} {p}Pa⁻¹ → instantaneous modulus 1/J(0) = {E0 * e0s:.4g} {e0p}Pa ",
+        va="bottom",
+        ha="right",
+        color="tab:purple",
+        bbox=box,
+    )
+    ax.text(
+        t[0],
+        jinf * s,
+        f" J(∞) = J₀ = {jinf * s:.4g} {p}Pa⁻¹ → relaxed modulus 1/J(∞) = {Einf * eis:.4g} {eip}Pa",
+        va="top",
+        ha="left",
+        color="tab:brown",
+        bbox=box,
+    )
     tau = np.asarray(ser.tau_s)
-    ax.plot(tau, ser.creep(tau) * s, ls="none", marker="|", ms=12, mew=1.5, color="k",
-            label="retardation times τᵢ")
+    ax.plot(
+        tau,
+        ser.creep(tau) * s,
+        ls="none",
+        marker="|",
+        ms=12,
+        mew=1.5,
+        color="k",
+        label="retardation times τᵢ",
+    )
     f_lo, f_hi = a.spectrum.band_Hz
     t_lo, t_hi = 1 / (2 * np.pi * f_hi), 1 / (2 * np.pi * f_lo)
     if t[0] < t_lo:
@@ -624,8 +828,12 @@ def fig_creep(session: SessionData) -> Figure:
     pad = 0.08 * (jinf - j0) * s
     ax.set_ylim(j0 * s - pad, jinf * s + pad)
     ax.set_xlim(t[0], t[-1])
-    _label(ax, "time t (s)", f"creep compliance J(t) ({p}Pa⁻¹)",
-           "Creep compliance J(t) = J₀ + Σ Jᵢ exp(−t/τᵢ) (Eq. 10)")
+    _label(
+        ax,
+        "time t (s)",
+        f"creep compliance J(t) ({p}Pa⁻¹)",
+        "Creep compliance J(t) = J₀ + Σ Jᵢ exp(−t/τᵢ) (Eq. 10)",
+    )
     ax.legend(loc="lower right", bbox_to_anchor=(1.0, 0.1))
     return fig
 
@@ -650,18 +858,33 @@ def fig_compare_compliance(sessions: Sequence[SessionData]) -> Figure:
     s, p = inverse_prefix(np.concatenate([a.spectrum.value for a in ans]))
     fig = new_figure(8.0, 6.4)
     axes = fig.subplots(2, 1, sharex=True)
-    for k, (sess, a, color) in enumerate(zip(sessions, ans, _session_colors(len(sessions)),
-                                             strict=True)):
+    for k, (sess, a, color) in enumerate(
+        zip(sessions, ans, _session_colors(len(sessions)), strict=True)
+    ):
         sp = a.spectrum
         fm = _model_grid(sp)
         model = _parts(a.fit.series.scaled_complex(2 * np.pi * fm))
         for col, ax in enumerate(axes):
             b = _parts(sp.value)[col]
-            ax.errorbar(sp.freq_Hz, b * s, yerr=sp.stderr * s, ls="none", marker="o", ms=3,
-                        mfc="white", color=color)
-            ax.semilogx(fm, model[col] * s, color=color, lw=1.1, ls=_LINESTYLES[k % 4],
-                        label=f"{sess.session_id}: data ±1 s.e. (o), {a.fit.method} fit "
-                        f"n = {a.fit.order} (line)")
+            ax.errorbar(
+                sp.freq_Hz,
+                b * s,
+                yerr=sp.stderr * s,
+                ls="none",
+                marker="o",
+                ms=3,
+                mfc="white",
+                color=color,
+            )
+            ax.semilogx(
+                fm,
+                model[col] * s,
+                color=color,
+                lw=1.1,
+                ls=_LINESTYLES[k % 4],
+                label=f"{sess.session_id}: data ±1 s.e. (o), {a.fit.method} fit "
+                f"n = {a.fit.order} (line)",
+            )
     for ax, label, letter in zip(axes, _PART_LABEL, "ab", strict=True):
         ax.set_xscale("log")
         _label(ax, "", f"{label} ({p}Pa⁻¹)")
@@ -681,15 +904,27 @@ def fig_compare_creep(sessions: Sequence[SessionData]) -> Figure:
     s, p = inverse_prefix(np.concatenate([a.creep_J_per_Pa for a in ans]))
     fig = new_figure(8.0, 4.8)
     ax = fig.subplots()
-    for k, (sess, a, color) in enumerate(zip(sessions, ans, _session_colors(len(sessions)),
-                                             strict=True)):
+    for k, (sess, a, color) in enumerate(
+        zip(sessions, ans, _session_colors(len(sessions)), strict=True)
+    ):
         t = np.asarray(a.creep_time_s)
         pos = t > 0
-        ax.semilogx(t[pos], np.asarray(a.creep_J_per_Pa)[pos] * s, color=color, lw=1.4,
-                    ls=_LINESTYLES[k % 4],
-                    label=(f"{sess.session_id}: 1/J(0) = {a.instantaneous_modulus_Pa / 1e3:.4g}"
-                           f" kPa, 1/J(∞) = {a.relaxed_modulus_Pa / 1e3:.4g} kPa"))
-    _label(ax, "time t (s)", f"creep compliance J(t) ({p}Pa⁻¹)",
-           "Creep compliance J(t) (Eq. 10), session comparison")
+        ax.semilogx(
+            t[pos],
+            np.asarray(a.creep_J_per_Pa)[pos] * s,
+            color=color,
+            lw=1.4,
+            ls=_LINESTYLES[k % 4],
+            label=(
+                f"{sess.session_id}: 1/J(0) = {a.instantaneous_modulus_Pa / 1e3:.4g}"
+                f" kPa, 1/J(∞) = {a.relaxed_modulus_Pa / 1e3:.4g} kPa"
+            ),
+        )
+    _label(
+        ax,
+        "time t (s)",
+        f"creep compliance J(t) ({p}Pa⁻¹)",
+        "Creep compliance J(t) (Eq. 10), session comparison",
+    )
     ax.legend(loc="lower right")
     return fig

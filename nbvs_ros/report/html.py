@@ -72,8 +72,9 @@ def fmt_sci(x: float | None, digits: int = 4, sci: bool | None = None) -> str:
     if sci is None:
         sci = not 1e-3 <= abs(x) < 1e4
     if not sci:
-        txt = np.format_float_positional(x, precision=digits, unique=False, fractional=False,
-                                         trim="k").rstrip(".")
+        txt = np.format_float_positional(
+            x, precision=digits, unique=False, fractional=False, trim="k"
+        ).rstrip(".")
         return txt.replace("-", _MINUS)
     mant, exp = f"{x:.{digits - 1}e}".split("e")
     exp_txt = str(int(exp)).replace("-", _MINUS)
@@ -95,8 +96,13 @@ def fmt_quantity(x: float | None, unit: str, digits: int = 4) -> str:
     return f"{x * s:.{digits}g} {esc(p + unit)}".replace("-", _MINUS)
 
 
-def num_cell(x: float | None, se: float | None = None, digits: int = 4,
-             text: str | None = None, sci: bool | None = None) -> str:
+def num_cell(
+    x: float | None,
+    se: float | None = None,
+    digits: int = 4,
+    text: str | None = None,
+    sci: bool | None = None,
+) -> str:
     """``<td class="num">`` with the formatted value and full-precision data attributes."""
     attrs = ""
     if x is not None and _finite(x):
@@ -149,26 +155,37 @@ def table_i(session: SessionData, best_iteration: int | None) -> str:
         cls = ' class="best"' if it.iteration == best_iteration else ""
         rows.append(
             f"<tr{cls}><td>{it.iteration}</td>"
-            + num_cell(it.e2_percent, digits=4) + num_cell(it.einf_percent, digits=4)
-            + num_cell(it.e2_ac_percent, digits=4) + num_cell(it.einf_ac_percent, digits=4)
+            + num_cell(it.e2_percent, digits=4)
+            + num_cell(it.einf_percent, digits=4)
+            + num_cell(it.e2_ac_percent, digits=4)
+            + num_cell(it.einf_ac_percent, digits=4)
             + f"<td>{'yes' if it.run is not None else 'no'}</td></tr>"
         )
-    return _table(["Iter. No.", "E<sub>2</sub> (%)", "E<sub>∞</sub> (%)",
-                   "E<sub>2</sub> re AC (%)", "E<sub>∞</sub> re AC (%)", "run recorded"],
-                  rows, "table-i")
+    return _table(
+        [
+            "Iter. No.",
+            "E<sub>2</sub> (%)",
+            "E<sub>∞</sub> (%)",
+            "E<sub>2</sub> re AC (%)",
+            "E<sub>∞</sub> re AC (%)",
+            "run recorded",
+        ],
+        rows,
+        "table-i",
+    )
 
 
 def _param_rows(order: int) -> list[tuple[str, str, str, int | None]]:
     """(label, attribute, unit, index) for J0, J_1..J_n, tau_1..tau_n."""
-    rows: list[tuple[str, str, str, int | None]] = [("J<sub>0</sub>", "J", "Pa<sup>−1</sup>",
-                                                     None)]
+    rows: list[tuple[str, str, str, int | None]] = [("J<sub>0</sub>", "J", "Pa<sup>−1</sup>", None)]
     rows += [(f"J<sub>{i + 1}</sub>", "J", "Pa<sup>−1</sup>", i) for i in range(order)]
     rows += [(f"τ<sub>{i + 1}</sub>", "tau", "s", i) for i in range(order)]
     return rows
 
 
-def _series_value(s: PronySeries | None, attr: str, i: int | None
-                  ) -> tuple[float | None, float | None]:
+def _series_value(
+    s: PronySeries | None, attr: str, i: int | None
+) -> tuple[float | None, float | None]:
     if s is None:
         return None, None
     if attr == "J" and i is None:
@@ -196,8 +213,11 @@ def table_ii(analysis: Any) -> str:
             v, se = _series_value(c, attr, i)
             cells.append(num_cell(v, se, sci=True))
         rows.append(f"<tr><th>{label} ({unit})</th>{''.join(cells)}</tr>")
-    return _table(["Param.", "Real part fit", "Imag. part fit", "Average (paper method)",
-                   "Joint fit"], rows, "table-ii")
+    return _table(
+        ["Param.", "Real part fit", "Imag. part fit", "Average (paper method)", "Joint fit"],
+        rows,
+        "table-ii",
+    )
 
 
 def moduli_table(analysis: Any) -> str:
@@ -205,17 +225,28 @@ def moduli_table(analysis: Any) -> str:
     pf = analysis.paper_fit
     rows = []
     for name, val, se, pval in (
-        ("instantaneous 1/J(0)", analysis.instantaneous_modulus_Pa,
-         analysis.instantaneous_modulus_stderr_Pa,
-         pf.series.instantaneous_modulus_Pa if pf is not None else None),
-        ("relaxed 1/J(∞) = 1/J<sub>0</sub>", analysis.relaxed_modulus_Pa,
-         analysis.relaxed_modulus_stderr_Pa,
-         pf.series.relaxed_modulus_Pa if pf is not None else None),
+        (
+            "instantaneous 1/J(0)",
+            analysis.instantaneous_modulus_Pa,
+            analysis.instantaneous_modulus_stderr_Pa,
+            pf.series.instantaneous_modulus_Pa if pf is not None else None,
+        ),
+        (
+            "relaxed 1/J(∞) = 1/J<sub>0</sub>",
+            analysis.relaxed_modulus_Pa,
+            analysis.relaxed_modulus_stderr_Pa,
+            pf.series.relaxed_modulus_Pa if pf is not None else None,
+        ),
     ):
-        rows.append(f"<tr><th>{name}</th>{num_cell(val, se)}"
-                    f"<td>{fmt_quantity(val, 'Pa')}</td>{num_cell(pval)}</tr>")
-    return _table(["Modulus (Pa)", f"{esc(analysis.fit.method)} fit ± s.e.", "",
-                   "paper method (average)"], rows, "moduli")
+        rows.append(
+            f"<tr><th>{name}</th>{num_cell(val, se)}"
+            f"<td>{fmt_quantity(val, 'Pa')}</td>{num_cell(pval)}</tr>"
+        )
+    return _table(
+        ["Modulus (Pa)", f"{esc(analysis.fit.method)} fit ± s.e.", "", "paper method (average)"],
+        rows,
+        "moduli",
+    )
 
 
 def fit_summary(analysis: Any) -> str:
@@ -243,8 +274,10 @@ def _rig_section(session: SessionData, results: Mapping[str, Any]) -> str:
     cal, tip = session.calibration, session.tip
     n = session.soft_run.force_N.size
     items = [
-        ("cantilever spring constant K<sub>t</sub>",
-         fmt_quantity(cal.spring_constant_N_per_m, "N/m")),
+        (
+            "cantilever spring constant K<sub>t</sub>",
+            fmt_quantity(cal.spring_constant_N_per_m, "N/m"),
+        ),
         ("deflection sensitivity C<sub>t</sub>", fmt_quantity(cal.sensitivity_m_per_V, "m/V")),
         ("tip radius R", fmt_quantity(tip.radius_m, "m")),
         ("Poisson ratio ν", fmt_sci(tip.poisson_ratio)),
@@ -255,16 +288,19 @@ def _rig_section(session: SessionData, results: Mapping[str, Any]) -> str:
     ]
     z = results.get("z_axis") or {}
     if z:
-        items.append(("z-axis low-frequency gain (hard run)",
-                      fmt_quantity(z.get("dc_gain_m_per_V"), "m/V")))
-        items.append(("z-axis first −3 dB crossing (hard run)",
-                      fmt_quantity(z.get("bandwidth_Hz"), "Hz")))
+        items.append(
+            ("z-axis low-frequency gain (hard run)", fmt_quantity(z.get("dc_gain_m_per_V"), "m/V"))
+        )
+        items.append(
+            ("z-axis first −3 dB crossing (hard run)", fmt_quantity(z.get("bandwidth_Hz"), "Hz"))
+        )
     out = _table(["Quantity", "Value"], _kv_rows(items))
     rig = _flatten(session.rig_parameters or {})
     if rig:
         out += "<h3>Rig parameters (recorded)</h3>" + _table(
-            ["Parameter", "Value"], [f"<tr><th>{esc(k)}</th><td>{_value_text(v)}</td></tr>"
-                                     for k, v in rig])
+            ["Parameter", "Value"],
+            [f"<tr><th>{esc(k)}</th><td>{_value_text(v)}</td></tr>" for k, v in rig],
+        )
     else:
         out += '<p class="muted">No rig parameters were recorded with this session.</p>'
     return out
@@ -272,13 +308,19 @@ def _rig_section(session: SessionData, results: Mapping[str, Any]) -> str:
 
 def _versions_section(versions: Mapping[str, Any]) -> str:
     parts = []
-    for title, key in (("recorded with the session", "session"),
-                       ("used to build this report", "report")):
+    for title, key in (
+        ("recorded with the session", "session"),
+        ("used to build this report", "report"),
+    ):
         d = _flatten(versions.get(key) or {})
         if d:
-            parts.append(f"<h3>Software {esc(title)}</h3>" + _table(
-                ["Package", "Version"],
-                [f"<tr><th>{esc(k)}</th><td>{_value_text(v)}</td></tr>" for k, v in d]))
+            parts.append(
+                f"<h3>Software {esc(title)}</h3>"
+                + _table(
+                    ["Package", "Version"],
+                    [f"<tr><th>{esc(k)}</th><td>{_value_text(v)}</td></tr>" for k, v in d],
+                )
+            )
         else:
             parts.append(f'<p class="muted">No software versions {esc(title)}.</p>')
     return "".join(parts)
@@ -297,72 +339,98 @@ def _figures_section(figures: Sequence[FigureEntry]) -> str:
 
 def _page(title: str, body: str) -> str:
     return (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>{esc(title)}</title><style>{_CSS}</style></head>"
         f"<body>{body}</body></html>\n"
     )
 
 
-def render_report(session: SessionData, results: Mapping[str, Any],
-                  figures: Sequence[FigureEntry]) -> str:
+def render_report(
+    session: SessionData, results: Mapping[str, Any], figures: Sequence[FigureEntry]
+) -> str:
     """The full report page of one session."""
     a = session.analysis
     best = results.get("best_iteration")
     head = [
         ("session id", f"<code>{esc(session.session_id)}</code>"),
-        ("bag", f"<code>{esc(session.bag_path)}</code>" if session.bag_path
-         else '<span class="muted">none (not recorded from a bag)</span>'),
+        (
+            "bag",
+            f"<code>{esc(session.bag_path)}</code>"
+            if session.bag_path
+            else '<span class="muted">none (not recorded from a bag)</span>',
+        ),
         ("generated (UTC)", esc(results.get("generated_utc", ""))),
     ]
-    body = [f"<h1>NBVS report: {esc(session.session_id)}</h1>",
-            _table(["", ""], _kv_rows(head), "meta")]
+    body = [
+        f"<h1>NBVS report: {esc(session.session_id)}</h1>",
+        _table(["", ""], _kv_rows(head), "meta"),
+    ]
     if a is None:
-        body.append('<p class="warn">This session has no analysis result: only the '
-                    "measurement figures are shown.</p>")
+        body.append(
+            '<p class="warn">This session has no analysis result: only the '
+            "measurement figures are shown.</p>"
+        )
     else:
         if a.warnings:
-            body.append('<div class="warn"><b>Analysis warnings</b><ul>'
-                        + "".join(f"<li>{esc(w)}</li>" for w in a.warnings) + "</ul></div>")
+            body.append(
+                '<div class="warn"><b>Analysis warnings</b><ul>'
+                + "".join(f"<li>{esc(w)}</li>" for w in a.warnings)
+                + "</ul></div>"
+            )
         body.append("<h2>Moduli</h2>" + moduli_table(a))
     if not session.has_runs:
-        body.append("<h2>Table I: tracking performance of MIIC</h2><p>Not available: this "
-                    "report is of a force/indentation record without the MIIC runs (CSV "
-                    "input); tracking and z-axis figures are left out.</p>")
+        body.append(
+            "<h2>Table I: tracking performance of MIIC</h2><p>Not available: this "
+            "report is of a force/indentation record without the MIIC runs (CSV "
+            "input); tracking and z-axis figures are left out.</p>"
+        )
     else:
-        body.append("<h2>Table I: tracking performance of MIIC</h2>"
-                "<p>E<sub>2</sub> = ‖z − z<sub>d</sub>‖<sub>2</sub>/‖z<sub>d</sub>‖<sub>2</sub>, "
-                "E<sub>∞</sub> = ‖z − z<sub>d</sub>‖<sub>∞</sub>/‖z<sub>d</sub>‖<sub>∞</sub> "
-                "on the whole signals (paper definitions; diluted by the preload); "
-                "the 're AC' columns divide by the norms of z<sub>d</sub> − mean(z<sub>d</sub>)."
-                + (f" Highlighted: iteration {esc(best)}, shown in the tracking figures."
-                   if best is not None else "") + "</p>"
-                + table_i(session, best))
+        body.append(
+            "<h2>Table I: tracking performance of MIIC</h2>"
+            "<p>E<sub>2</sub> = ‖z − z<sub>d</sub>‖<sub>2</sub>/‖z<sub>d</sub>‖<sub>2</sub>, "
+            "E<sub>∞</sub> = ‖z − z<sub>d</sub>‖<sub>∞</sub>/‖z<sub>d</sub>‖<sub>∞</sub> "
+            "on the whole signals (paper definitions; diluted by the preload); "
+            "the 're AC' columns divide by the norms of z<sub>d</sub> − mean(z<sub>d</sub>)."
+            + (
+                f" Highlighted: iteration {esc(best)}, shown in the tracking figures."
+                if best is not None
+                else ""
+            )
+            + "</p>"
+            + table_i(session, best)
+        )
     if a is not None:
-        body.append("<h2>Table II: Prony-series parameters</h2>"
-                    "<p>Values ± standard errors. Real/imaginary part fits and their average "
-                    "follow the paper's procedure (J<sub>0</sub> is not identifiable from the "
-                    "imaginary part: NA); the joint fit fits both parts together.</p>"
-                    + table_ii(a))
+        body.append(
+            "<h2>Table II: Prony-series parameters</h2>"
+            "<p>Values ± standard errors. Real/imaginary part fits and their average "
+            "follow the paper's procedure (J<sub>0</sub> is not identifiable from the "
+            "imaginary part: NA); the joint fit fits both parts together.</p>" + table_ii(a)
+        )
         body.append("<h2>Fit summary</h2>" + fit_summary(a))
     body.append("<h2>Calibration and rig</h2>" + _rig_section(session, results))
     body.append("<h2>Figures</h2>" + _figures_section(figures))
-    body.append("<h2>Software versions</h2>"
-                + _versions_section(results.get("software_versions") or {}))
-    body.append('<p class="muted">All numbers of this page are in <code>results.json</code> '
-                "next to it.</p>")
+    body.append(
+        "<h2>Software versions</h2>" + _versions_section(results.get("software_versions") or {})
+    )
+    body.append(
+        '<p class="muted">All numbers of this page are in <code>results.json</code> next to it.</p>'
+    )
     return _page(f"NBVS report {session.session_id}", "".join(body))
 
 
-def render_comparison(sessions: Sequence[SessionData], results: Mapping[str, Any],
-                      figures: Sequence[FigureEntry]) -> str:
+def render_comparison(
+    sessions: Sequence[SessionData], results: Mapping[str, Any], figures: Sequence[FigureEntry]
+) -> str:
     """Comparison page of several sessions: summary table and overlay figures."""
     rows = []
     for s in sessions:
         a = s.analysis
         if a is None:
-            rows.append(f"<tr><td><code>{esc(s.session_id)}</code></td>"
-                        f"<td><code>{esc(s.bag_path)}</code></td>"
-                        '<td colspan="5" class="muted">no analysis</td></tr>')
+            rows.append(
+                f"<tr><td><code>{esc(s.session_id)}</code></td>"
+                f"<td><code>{esc(s.bag_path)}</code></td>"
+                '<td colspan="5" class="muted">no analysis</td></tr>'
+            )
             continue
         rows.append(
             f"<tr><td><code>{esc(s.session_id)}</code></td>"
@@ -370,13 +438,30 @@ def render_comparison(sessions: Sequence[SessionData], results: Mapping[str, Any
             + num_cell(a.fit.series.J0_per_Pa, a.fit.series.J0_stderr)
             + num_cell(a.instantaneous_modulus_Pa, a.instantaneous_modulus_stderr_Pa)
             + num_cell(a.relaxed_modulus_Pa, a.relaxed_modulus_stderr_Pa)
-            + num_cell(a.fit.relative_rms) + "</tr>"
+            + num_cell(a.fit.relative_rms)
+            + "</tr>"
         )
-    table = _table(["session", "bag", "order", "J<sub>0</sub> (Pa<sup>−1</sup>)",
-                    "1/J(0) (Pa)", "1/J(∞) (Pa)", "relative rms misfit"], rows, "compare")
-    body = (f"<h1>NBVS comparison of {len(sessions)} sessions</h1>"
-            f"<p>generated (UTC) {esc(results.get('generated_utc', ''))}</p>"
-            "<h2>Summary</h2>" + table + "<h2>Figures</h2>" + _figures_section(figures)
-            + "<h2>Software versions</h2>"
-            + _versions_section(results.get("software_versions") or {}))
+    table = _table(
+        [
+            "session",
+            "bag",
+            "order",
+            "J<sub>0</sub> (Pa<sup>−1</sup>)",
+            "1/J(0) (Pa)",
+            "1/J(∞) (Pa)",
+            "relative rms misfit",
+        ],
+        rows,
+        "compare",
+    )
+    body = (
+        f"<h1>NBVS comparison of {len(sessions)} sessions</h1>"
+        f"<p>generated (UTC) {esc(results.get('generated_utc', ''))}</p>"
+        "<h2>Summary</h2>"
+        + table
+        + "<h2>Figures</h2>"
+        + _figures_section(figures)
+        + "<h2>Software versions</h2>"
+        + _versions_section(results.get("software_versions") or {})
+    )
     return _page("NBVS comparison", body)

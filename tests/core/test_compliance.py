@@ -40,12 +40,23 @@ def make_record(
     seed: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact periodic force P (N) and absolute indentation h (m) for ``series``."""
-    return synthetic_record(series, fs=fs, duration_s=duration_s, cutoff_Hz=cutoff_Hz,
-                            preload_N=preload_N, rms_N=rms_N, tip=tip, seed=seed)
+    return synthetic_record(
+        series,
+        fs=fs,
+        duration_s=duration_s,
+        cutoff_Hz=cutoff_Hz,
+        preload_N=preload_N,
+        rms_N=rms_N,
+        tip=tip,
+        seed=seed,
+    )
 
 
 def make_deflections(
-    p: np.ndarray, h: np.ndarray, cal: Calibration | None = None, noise_V: float = NOISE_V,
+    p: np.ndarray,
+    h: np.ndarray,
+    cal: Calibration | None = None,
+    noise_V: float = NOISE_V,
     seed: int = 1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Soft and hard deflections (V) giving P and h by Eq. 6-7, plus photodiode noise."""
@@ -87,12 +98,12 @@ def test_spectrum_noise_free_equals_group_average_of_truth(record):
     np.testing.assert_allclose(sp.bin_value, truth_bins, rtol=1e-9)
     # H1 of a group = |X|^2-weighted average of the truth over its bins
     avg = np.bincount(sp.bin_group, sp.bin_power * truth_bins.real) + 1j * np.bincount(
-        sp.bin_group, sp.bin_power * truth_bins.imag)
+        sp.bin_group, sp.bin_power * truth_bins.imag
+    )
     avg /= np.bincount(sp.bin_group, sp.bin_power)
     np.testing.assert_allclose(sp.value, avg, rtol=1e-9)
     # and close to the truth at the group centre (binning bias < 0.1 %)
-    np.testing.assert_allclose(sp.value, TABLE_II_AVERAGE.scaled_complex(sp.omega_rad_s),
-                               rtol=1e-3)
+    np.testing.assert_allclose(sp.value, TABLE_II_AVERAGE.scaled_complex(sp.omega_rad_s), rtol=1e-3)
     # band: DC excluded, from 3 record bins to the cutoff, ~20 points per decade
     assert sp.bin_freq_Hz.min() == pytest.approx(3 * FS / p.size)
     assert sp.bin_freq_Hz.max() <= 4500.0
@@ -151,7 +162,8 @@ def test_self_consistent_static_converges(record):
     C1 = Tip().C1_per_sqrt_m
     offset = 0.8 * h.min()
     sol = self_consistent_static(
-        h - offset, p, FS, C1, lambda s: fit_prony(s, order=4).series.J0_per_Pa)
+        h - offset, p, FS, C1, lambda s: fit_prony(s, order=4).series.J0_per_Pa
+    )
     assert sol.converged
     assert sol.n_iterations <= 12
     assert sol.offset_m == pytest.approx(offset, rel=1e-6)

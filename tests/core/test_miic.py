@@ -37,8 +37,15 @@ def resonant_plant(n: int, fs: float = FS) -> np.ndarray:
 class Plant:
     """z = irfft(G rfft(u - u_c)) + white noise (sigma N rms, fresh per run); records noise."""
 
-    def __init__(self, G: np.ndarray, n: int, sigma_N: float = 0.0, u_c_V: float = 0.0,
-                 sign: float = 1.0, seed: int = 1) -> None:
+    def __init__(
+        self,
+        G: np.ndarray,
+        n: int,
+        sigma_N: float = 0.0,
+        u_c_V: float = 0.0,
+        sign: float = 1.0,
+        seed: int = 1,
+    ) -> None:
         self.G, self.n, self.sigma, self.u_c, self.sign = G, n, sigma_N, u_c_V, sign
         self.rng = np.random.default_rng(seed)
         self.noises: list[np.ndarray] = []
@@ -50,8 +57,9 @@ class Plant:
         return z + noise
 
 
-def learn(learner: MIICLearner, plant: Plant, u: np.ndarray, n_iter: int
-          ) -> tuple[np.ndarray, list[IterationReport]]:
+def learn(
+    learner: MIICLearner, plant: Plant, u: np.ndarray, n_iter: int
+) -> tuple[np.ndarray, list[IterationReport]]:
     reports = []
     for _ in range(n_iter):
         u_next, rep = learner.update(u, plant(u))
@@ -177,8 +185,9 @@ def test_ratio_at_dc_diverges_with_large_contact_offset() -> None:
     n = zd.size
     u_c = 20.0
     plant = Plant(resonant_plant(n), n, sigma_N=0.01e-9, u_c_V=u_c)
-    learner = MIICLearner(zd, MIICConfig(dc_mode="ratio"), static_gain=G0_N_PER_V,
-                          contact_offset_V=u_c - 0.1)
+    learner = MIICLearner(
+        zd, MIICConfig(dc_mode="ratio"), static_gain=G0_N_PER_V, contact_offset_V=u_c - 0.1
+    )
     with pytest.raises(MIICDivergedError, match="grew two iterations in a row") as info:
         learn(learner, plant, learner.initial_input(), 10)
     assert info.value.report.diverged and info.value.report.stop_reason == "diverged"

@@ -32,7 +32,7 @@ def test_creep_band_matches_finite_differences() -> None:
     p0 = np.r_[ser.J0_per_Pa, ser.J_per_Pa, ser.tau_s]
 
     def J(p: np.ndarray) -> np.ndarray:
-        return creep_compliance(t, p[0], p[1:n + 1], p[n + 1:])
+        return creep_compliance(t, p[0], p[1 : n + 1], p[n + 1 :])
 
     g = np.empty((t.size, p0.size))
     for k in range(p0.size):

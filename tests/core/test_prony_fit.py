@@ -72,8 +72,10 @@ def test_eq12_times_jw_matches_model():
     J, tau = np.array(T2.J_per_Pa), np.array(T2.tau_s)
     wt = w[:, None] * tau
     # Eq. 12: J(jw) = (sum J tau w/(1+tau^2w^2))/w + [J0 + sum J tau^2 w^2/(1+...)](-1/w) j
-    eq12 = (np.sum(J * wt / (1 + wt**2), 1) / w
-            - 1j * (T2.J0_per_Pa + np.sum(J * wt**2 / (1 + wt**2), 1)) / w)
+    eq12 = (
+        np.sum(J * wt / (1 + wt**2), 1) / w
+        - 1j * (T2.J0_per_Pa + np.sum(J * wt**2 / (1 + wt**2), 1)) / w
+    )
     jw_eq12 = 1j * w * eq12
     np.testing.assert_allclose(jw_eq12, T2.scaled_complex(w), rtol=1e-12)
     assert np.all(T2.scaled_complex(w).imag < 0)  # e^{-jwt} convention
@@ -88,10 +90,14 @@ def test_eq11_is_fourier_transform_of_eq10():
         return float(T2.creep(t)) - T2.J0_per_Pa
 
     edges = np.r_[0.0, np.geomspace(1e-6, 2.0, 60)]  # J(t) - J0 < 1e-40 beyond 2 s
-    re = sum(quad(g, a, b, weight="cos", wvar=w, epsabs=1e-22, epsrel=1e-10, limit=200)[0]
-             for a, b in zip(edges[:-1], edges[1:], strict=True))
-    im = -sum(quad(g, a, b, weight="sin", wvar=w, epsabs=1e-22, epsrel=1e-10, limit=200)[0]
-              for a, b in zip(edges[:-1], edges[1:], strict=True))
+    re = sum(
+        quad(g, a, b, weight="cos", wvar=w, epsabs=1e-22, epsrel=1e-10, limit=200)[0]
+        for a, b in zip(edges[:-1], edges[1:], strict=True)
+    )
+    im = -sum(
+        quad(g, a, b, weight="sin", wvar=w, epsabs=1e-22, epsrel=1e-10, limit=200)[0]
+        for a, b in zip(edges[:-1], edges[1:], strict=True)
+    )
     assert re + 1j * im == pytest.approx(np.sum(J / (1j * w + 1 / tau)), rel=1e-7)
 
 
@@ -167,9 +173,9 @@ def test_paper_method_three_columns(noisy):
     assert np.isnan(fit.imag.J0_per_Pa) and fit.imag.J0_stderr is None  # "NA" in Table II
     assert fit.average.J0_per_Pa == fit.real.J0_per_Pa
     np.testing.assert_allclose(
-        fit.average.J_per_Pa, 0.5 * (np.array(fit.real.J_per_Pa) + fit.imag.J_per_Pa))
-    np.testing.assert_allclose(
-        fit.average.tau_s, 0.5 * (np.array(fit.real.tau_s) + fit.imag.tau_s))
+        fit.average.J_per_Pa, 0.5 * (np.array(fit.real.J_per_Pa) + fit.imag.J_per_Pa)
+    )
+    np.testing.assert_allclose(fit.average.tau_s, 0.5 * (np.array(fit.real.tau_s) + fit.imag.tau_s))
     for s in (fit.real, fit.average):
         err = params(s) / TRUTH - 1
         assert np.all(np.abs(err) < 0.03), dict(zip(NAMES, err, strict=True))

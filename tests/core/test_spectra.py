@@ -40,7 +40,8 @@ def test_minus_3dB_crossing_interpolates_in_dB() -> None:
     assert minus_3dB_crossing(f, mag, ref) == pytest.approx(10.0 + 10.0 * -thr_dB / 4.0)
     # bins before ``start`` are not searched: next crossing between 40 Hz and 50 Hz
     assert minus_3dB_crossing(f, mag, ref, start=3) == pytest.approx(
-        40.0 + 10.0 * (-1.0 - thr_dB) / 4.0)
+        40.0 + 10.0 * (-1.0 - thr_dB) / 4.0
+    )
     assert minus_3dB_crossing(f, np.full(5, ref), ref) is None
     with pytest.raises(ValueError, match="start = 0"):
         minus_3dB_crossing(f, mag, ref, start=0)

@@ -17,8 +17,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 class Echo(Node):
     def __init__(self) -> None:
         super().__init__("echo")
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                         history=HistoryPolicy.KEEP_LAST)
+        qos = QoSProfile(
+            depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+        )
         self.pub = self.create_publisher(SignalBlock, "/test/echo_out", qos)
         self.sub = self.create_subscription(SignalBlock, "/test/echo_in", self.on_block, qos)
         self.srv = self.create_service(SelectSurface, "/test/select_surface", self.on_select)

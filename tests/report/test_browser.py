@@ -29,9 +29,19 @@ def chromium() -> str:
 
 
 def run_chromium(tmp: Path, *args: str) -> str:
-    argv = [chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-            "--no-first-run", "--disable-background-networking", "--disable-component-update",
-            "--disable-sync", f"--user-data-dir={tmp / 'profile'}", *args]
+    argv = [
+        chromium(),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp / 'profile'}",
+        *args,
+    ]
     out = subprocess.run(argv, capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr[-2000:]
     return out.stdout
@@ -73,8 +83,13 @@ def test_report_renders_with_every_figure_and_the_numbers(demo_run, tmp_path):
     results = json.loads((folder / "results.json").read_text())
     values = set(cells.values)
     p = results["prony"]
-    for v in [p["J0"], *p["J"], *p["tau"], results["instantaneous_modulus_Pa"],
-              results["relaxed_modulus_Pa"]]:
+    for v in [
+        p["J0"],
+        *p["J"],
+        *p["tau"],
+        results["instantaneous_modulus_Pa"],
+        results["relaxed_modulus_Pa"],
+    ]:
         assert v in values, f"{v} missing from the tables"
     assert len(results["table_I"]) == len(session["miic"]["iterations"]) >= 5
     for row in results["table_I"]:

@@ -92,8 +92,9 @@ def test_tracking_selects_iteration() -> None:
 
 def test_tracking_falls_back_to_soft_run() -> None:
     s = example_session()
-    bare = dataclasses.replace(s, iterations=[dataclasses.replace(it, run=None)
-                                              for it in s.iterations])
+    bare = dataclasses.replace(
+        s, iterations=[dataclasses.replace(it, run=None) for it in s.iterations]
+    )
     fig = F.fig_tracking(bare)
     assert "learned input" in fig.get_axes()[0].get_title(loc="left")
 

@@ -156,10 +156,13 @@ def test_html_table_i_and_moduli(report: Path) -> None:
 
 
 def test_html_escapes_text(tmp_path: Path) -> None:
-    s = dataclasses.replace(example_session(), session_id="<script>x</script>",
-                            bag_path="/bags/a&b <1>",
-                            rig_parameters={"piezo": {"<gain>": 1.5}},
-                            software_versions={"ros": "jazzy <x>"})
+    s = dataclasses.replace(
+        example_session(),
+        session_id="<script>x</script>",
+        bag_path="/bags/a&b <1>",
+        rig_parameters={"piezo": {"<gain>": 1.5}},
+        software_versions={"ros": "jazzy <x>"},
+    )
     page = build_report(s, tmp_path)
     raw = page.read_text(encoding="utf-8")
     assert "<script>" not in raw
