@@ -12,11 +12,12 @@ import signal
 import subprocess
 import tempfile
 import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
+
+from .waiting import wait_until
 
 #: Domain ids handed out by ``allocate_domain_id``; 0 (the ROS default) is never used, so a
 #: test graph never talks to a real rig left on the default domain.
@@ -163,9 +164,15 @@ class ProcessGroup:
                     os.killpg(c.popen.pid, sig)
                 except ProcessLookupError:
                     pass
-            deadline = time.monotonic() + (grace_s if sig != signal.SIGKILL else 10.0)
-            while time.monotonic() < deadline and any(c.returncode is None for c in alive):
-                time.sleep(0.05)
+            try:  # escalate to the next signal when the grace period passes
+                wait_until(
+                    lambda alive=alive: all(c.returncode is not None for c in alive),
+                    grace_s if sig != signal.SIGKILL else 10.0,
+                    "",
+                    poll_s=0.05,
+                )
+            except TimeoutError:
+                pass
         codes = {}
         for c in self.children:
             c.popen.wait()

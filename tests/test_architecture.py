@@ -25,7 +25,7 @@ ALLOWED: dict[str, set[str]] = {
     "graph": set(),
     "stream": set(),
     "waiting": set(),
-    "procs": set(),
+    "procs": {"waiting"},
     "msgconv": {"core", "stream", "graph"},
     "session_data": {"core"},
     "io": {"core"},
