@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import threading
@@ -87,3 +88,125 @@ def demo_run(tmp_path_factory):
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     result = json.loads((work / "session.json").read_text())
     return work, result, Path(result["bag"]), work / result["report"]
+
+
+# ----------------------------------------------------------------------- fault injection
+# Tests marked `fault` inject a fault (a kill, SIGSTOP, a concurrent session, a hostile
+# request, a crafted bag, a full disk) and record what happened in the session-wide ledger;
+# the totals are printed at the end of the run (and written to $NBVS_FAULT_REPORT as JSON).
+
+
+class FaultLedger:
+    """Counts of the fault-injection tests: faults, clean failures, bytes lost, orphans."""
+
+    def __init__(self) -> None:
+        self.faults: dict[str, int] = {}
+        self.failed_cleanly = 0
+        self.not_clean: list[str] = []
+        self.bytes_lost = 0
+        self.orphans = 0
+
+    def record(self, kind: str, *, clean: bool, bytes_lost: int = 0, what: str = "") -> None:
+        """One injected fault of ``kind``; ``clean``: the system failed (or refused) cleanly."""
+        self.faults[kind] = self.faults.get(kind, 0) + 1
+        if clean:
+            self.failed_cleanly += 1
+        else:
+            self.not_clean.append(f"{kind}: {what}")
+        self.bytes_lost += int(bytes_lost)
+
+    @contextlib.contextmanager
+    def inject(self, kind: str, what: str = "") -> Iterator[dict]:
+        """Record one fault around the test's checks: clean if they all pass.
+
+        ``box["bytes_lost"]`` may be set by the test (e.g. what a crash cost a bag)."""
+        box = {"bytes_lost": 0}
+        try:
+            yield box
+        except BaseException as exc:
+            self.record(
+                kind, clean=False, bytes_lost=box["bytes_lost"], what=f"{what} {exc!r}"[:200]
+            )
+            raise
+        self.record(kind, clean=True, bytes_lost=box["bytes_lost"])
+
+    def summary(self) -> dict:
+        return {
+            "faults_injected": sum(self.faults.values()),
+            "by_kind": dict(sorted(self.faults.items())),
+            "failed_cleanly": self.failed_cleanly,
+            "not_clean": self.not_clean,
+            "bytes_lost": self.bytes_lost,
+            "orphans_left": self.orphans,
+        }
+
+
+LEDGER = FaultLedger()
+
+
+@pytest.fixture
+def fault_ledger() -> FaultLedger:
+    return LEDGER
+
+
+def processes_on_domain(domain: int) -> list[int]:
+    """PIDs (other than this one) whose environment has ROS_DOMAIN_ID=<domain>."""
+    want = f"ROS_DOMAIN_ID={domain}".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            env = (entry / "environ").read_bytes().split(b"\0")
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        if want in env and state != "Z":
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.fixture(autouse=True)
+def _no_orphans_after_faults(request):
+    """After a `fault` test: no process of its DDS domain may survive it (checked, counted)."""
+    yield
+    if request.node.get_closest_marker("fault") is None:
+        return
+    if "domain_id" not in request.fixturenames:
+        return
+    import signal
+    import time
+
+    domain = request.getfixturevalue("domain_id")
+    deadline = time.monotonic() + 10.0
+    left = processes_on_domain(domain)
+    while left and time.monotonic() < deadline:
+        time.sleep(0.2)
+        left = processes_on_domain(domain)
+    for pid in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    LEDGER.orphans += len(left)
+    assert not left, f"{len(left)} orphan process(es) on domain {domain}: {left}"
+
+
+def pytest_terminal_summary(terminalreporter):
+    s = LEDGER.summary()
+    if not s["faults_injected"]:
+        return
+    import json
+
+    terminalreporter.section("fault injection")
+    kinds = ", ".join(f"{k} {v}" for k, v in s["by_kind"].items())
+    terminalreporter.write_line(
+        f"faults injected: {s['faults_injected']} ({kinds}); "
+        f"failed cleanly: {s['failed_cleanly']}; bytes lost: {s['bytes_lost']}; "
+        f"orphans left: {s['orphans_left']}"
+    )
+    for line in s["not_clean"]:
+        terminalreporter.write_line(f"  not clean: {line}")
+    out = os.environ.get("NBVS_FAULT_REPORT")
+    if out:
+        Path(out).write_text(json.dumps(s, indent=2) + "\n")
