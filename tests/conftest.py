@@ -169,15 +169,17 @@ def processes_on_domain(domain: int) -> list[int]:
 @pytest.fixture(autouse=True)
 def _no_orphans_after_faults(request):
     """After a `fault` test: no process of its DDS domain may survive it (checked, counted)."""
+    watch = request.node.get_closest_marker("fault") is not None and (
+        "domain_id" in request.fixturenames
+    )
+    # Asked for here, the domain lease outlives this fixture's teardown below.
+    domain = request.getfixturevalue("domain_id") if watch else None
     yield
-    if request.node.get_closest_marker("fault") is None:
-        return
-    if "domain_id" not in request.fixturenames:
+    if domain is None:
         return
     import signal
     import time
 
-    domain = request.getfixturevalue("domain_id")
     deadline = time.monotonic() + 10.0
     left = processes_on_domain(domain)
     while left and time.monotonic() < deadline:

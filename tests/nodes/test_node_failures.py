@@ -14,11 +14,16 @@ from nbvs_ros.graph import LAUNCHED_NODES
 from nbvs_ros.session import SessionOptions
 from tests.nodes.graph_helpers import Graph, run_session_in_thread
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
 
 
 @pytest.mark.parametrize("victim", LAUNCHED_NODES)
-def test_killing_a_node_fails_the_session(victim, ros_context, executor, domain_id):
+def test_killing_a_node_fails_the_session(victim, ros_context, executor, domain_id, fault_ledger):
+    with fault_ledger.inject("kill", victim):
+        _kill_and_check(victim, ros_context, executor, domain_id)
+
+
+def _kill_and_check(victim, ros_context, executor, domain_id):
     from nbvs_msgs.msg import SignalBlock
 
     from nbvs_ros.graph import COMMAND_QOS, Topics

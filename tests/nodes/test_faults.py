@@ -1,0 +1,64 @@
+"""Fault injection on a running graph: a node frozen by SIGSTOP mid-session.
+
+A frozen process is worse than a dead one: its DDS participant stays alive, so nothing in
+the graph says it is gone.  The session must still fail within its timeouts, name the node
+that stopped answering, ramp the piezo to 0 V, and leave no process behind.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+from rclpy.node import Node
+
+from nbvs_ros.session import SessionOptions
+from tests.nodes.graph_helpers import Graph, run_session_in_thread
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
+
+#: victim -> what the session's error must name, and the longest it may take to say so (s):
+#: the driver's ack timeout (5 s) for the plant, the learner's force wait (10 s) for the
+#: sensor, plus scheduling slack on a loaded 2-core machine.
+CASES = {
+    "sim_plant": ("sim_plant", 20.0),
+    "deflection_sensor": ("deflection_sensor", 30.0),
+}
+
+
+@pytest.mark.parametrize("victim", sorted(CASES))
+def test_sigstop_of_a_node_fails_the_session(
+    victim, ros_context, executor, domain_id, fault_ledger
+):
+    named, limit_s = CASES[victim]
+    node = Node("test_sigstop", context=ros_context)
+    executor.add_node(node)
+    graph = Graph(domain_id, node)
+    pid = graph.child(victim).popen.pid
+    with fault_ledger.inject("sigstop", victim):
+        try:
+            th, box = run_session_in_thread(graph, SessionOptions(session_id=f"stop-{victim}"))
+            deadline = time.monotonic() + 90
+            while not box["reports"] and "error" not in box and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert box["reports"], f"learning never reported an iteration: {box.get('error')}"
+            os.kill(pid, signal.SIGSTOP)
+            t_stop = time.monotonic()
+            th.join(timeout=limit_s + 10)
+            assert not th.is_alive(), "the session hangs on a frozen node"
+            assert "error" in box, "the session succeeded with a frozen node"
+            assert named in box["error"], box["error"]
+            assert box["error_t"] - t_stop < limit_s, box["error_t"] - t_stop
+        finally:
+            os.kill(pid, signal.SIGCONT)
+            codes = graph.stop()
+        # Every process of the graph is gone (SIGINT, or the stop escalation for the one
+        # that was frozen), and the driver left its output at 0 V.
+        for c in graph.group.children:
+            with pytest.raises(ProcessLookupError):
+                os.killpg(c.popen.pid, 0)
+        assert codes, "no process was started"
+        driver = graph.log("z_piezo_driver")
+        assert "output idle at 0 V" in driver, driver[-1500:]
