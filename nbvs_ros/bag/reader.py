@@ -2,9 +2,12 @@
 
 ``BagReader(bag_dir)`` reads metadata.yaml (if any) and each MCAP file's summary; a file without
 a valid footer (an interrupted recording) is scanned chunk by chunk instead, keeping every
-complete chunk whose CRC checks.  Degraded reads are listed in ``warnings`` (and issued as
-:class:`BagWarning`); anything unreadable raises :class:`BagError` with one line naming the file,
-the problem and the fix.
+complete chunk whose CRC checks.  A file with a valid summary is trusted until its chunks are
+read: :meth:`BagReader.verify` (and any full pass of :meth:`BagReader.records`) checks every
+chunk's CRC, and a file with damaged chunks is then no longer ``complete`` (its counts become
+the readable ones; the summary's are kept as ``expected_counts``).  Degraded reads are listed
+in ``warnings`` (and issued as :class:`BagWarning`); anything unreadable raises
+:class:`BagError` with one line naming the file, the problem and the fix.
 """
 
 from __future__ import annotations
@@ -66,6 +69,12 @@ class FileInfo:
     end_ns: int = 0
     library: str = ""
     profile: str = ""
+    summary: bool = False  # a valid footer and summary were read
+    verified: bool = False  # every chunk was read and CRC-checked
+    damage: list[str] = field(default_factory=list)  # what a full read skipped
+    expected_counts: dict[str, int] | None = None  # per topic, from the summary
+    _schemas: dict[int, Schema] = field(default_factory=dict, repr=False)
+    _channels: dict[int, Channel] = field(default_factory=dict, repr=False)
 
 
 class BagReader:
@@ -188,11 +197,11 @@ class BagReader:
         st = ScanState()
         for _ in scan_records(path, st, None, want_messages=False):
             pass
-        if st.header is None:
+        if st.header is None and not st.chunks:
             raise BagError(path, "has no readable MCAP header", "this is not a recorded bag file")
         problem = st.stop if not st.footer else "has a damaged summary"
         if st.bad_chunks:
-            problem += f"; {st.bad_chunks} chunk(s) failed their CRC check"
+            problem += f"; {st.bad_chunks} damaged chunk(s) skipped ({'; '.join(st.damage)})"
         self._warning(
             f"{path}: {problem}; read {sum(st.counts.values())} messages from "
             f"{st.chunks} complete chunk(s) — {recover_hint(self.bag_dir)}"
@@ -208,8 +217,10 @@ class BagReader:
             st.readable_bytes,
             st.start_ns or 0,
             st.end_ns,
-            st.header.library,
-            st.header.profile,
+            st.header.library if st.header else "",
+            st.header.profile if st.header else "",
+            verified=True,
+            damage=list(st.damage),
         )
         self._add_channels(st.schemas, st.channels, st.counts)
         return fi
@@ -229,6 +240,9 @@ class BagReader:
         stats = summary.statistics
         counts = dict(stats.channel_message_counts)
         self._add_channels(summary.schemas, summary.channels, counts)
+        expected: dict[str, int] = {}
+        for cid, chan in summary.channels.items():
+            expected[chan.topic] = expected.get(chan.topic, 0) + counts.get(cid, 0)
         return FileInfo(
             path,
             size,
@@ -242,6 +256,10 @@ class BagReader:
             stats.message_end_time,
             header.library,
             header.profile,
+            summary=True,
+            expected_counts=expected,
+            _schemas=dict(summary.schemas),
+            _channels=dict(summary.channels),
         )
 
     def _add_channels(
@@ -386,10 +404,13 @@ class BagReader:
         return wanted
 
     def records(self, topics: Iterable[str] | str | None = None) -> Iterator[RawMessage]:
-        """Every readable message in file order, with publish time and sequence."""
+        """Every readable message in file order, with publish time and sequence.
+
+        A full pass also verifies the files read from their summary (see :meth:`verify`).
+        """
         wanted = self._check_topics(topics)
         for fi in self.files:
-            st = ScanState()
+            st = self._seeded_state(fi)
             for chan, msg in scan_records(fi.path, st, wanted, want_messages=True):
                 schema = st.schemas.get(chan.schema_id)
                 yield RawMessage(
@@ -400,14 +421,59 @@ class BagReader:
                     msg.publish_time,
                     msg.sequence,
                 )
-            if fi.complete and (st.bad_chunks or not st.footer):
-                fi.bad_chunks = max(fi.bad_chunks, st.bad_chunks)
-                why = (
-                    f"{st.bad_chunks} chunk(s) failed their CRC check and were skipped"
-                    if st.bad_chunks
-                    else st.stop
-                )
-                self._warning(f"{fi.path}: {why} — {recover_hint(self.bag_dir)}")
+            self._checked(fi, st)
+
+    def verify(self) -> bool:
+        """Read every chunk of the files read from their summary and check its CRC.
+
+        A file with a damaged chunk (or one the summary promises but the data does not hold)
+        becomes incomplete: ``problem`` says which chunks and how many messages, the counts
+        become the readable ones.  True if every file is intact.  Done once per file.
+        """
+        for fi in self.files:
+            if not fi.verified:
+                st = self._seeded_state(fi)
+                for _ in scan_records(fi.path, st, None, want_messages=False):
+                    pass
+                self._checked(fi, st)
+        return not any(fi.damage for fi in self.files)
+
+    def _seeded_state(self, fi: FileInfo) -> ScanState:
+        st = ScanState()
+        st.schemas.update(fi._schemas)
+        st.channels.update(fi._channels)
+        return st
+
+    def _checked(self, fi: FileInfo, st: ScanState) -> None:
+        """After a full scan of ``fi``: a summarised file that reads short is damaged."""
+        if fi.verified:
+            return
+        fi.verified = True
+        scanned: dict[str, int] = {}
+        for cid, n in st.counts.items():
+            chan = st.channels.get(cid)
+            if chan is not None:
+                scanned[chan.topic] = scanned.get(chan.topic, 0) + n
+        expected = fi.expected_counts or {}
+        short = {t: n - scanned.get(t, 0) for t, n in expected.items() if n > scanned.get(t, 0)}
+        if not (st.bad_chunks or short or not st.footer):
+            return
+        fi.damage = list(st.damage) or [st.stop or "the data section reads short of the summary"]
+        lost = sum(short.values())
+        fi.complete = False
+        fi.problem = (
+            f"damaged, {lost} of {sum(expected.values())} messages unreadable: "
+            + "; ".join(fi.damage)
+        )
+        fi.bad_chunks = max(fi.bad_chunks, st.bad_chunks)
+        fi.chunks = st.chunks
+        fi.message_count = sum(scanned.values())
+        fi.start_ns = st.start_ns or 0
+        fi.end_ns = st.end_ns
+        for name, t in self.topics.items():
+            if name in expected:
+                t.count += scanned.get(name, 0) - expected[name]
+        self._warning(f"{fi.path}: {fi.problem} — {recover_hint(self.bag_dir)}")
 
     def messages(
         self, topics: Iterable[str] | str | None = None

@@ -6,7 +6,9 @@ a new, complete ``<name>.mcap`` with the original schemas, channels and timestam
 ``metadata.yaml`` is rewritten.  A complete MCAP without (valid) metadata.yaml only gets a new
 metadata.yaml.  Lost messages are counted from the writer's progress hint
 (``custom_data['nbvs.accepted_counts']`` of the in-progress metadata.yaml): a lower bound, since
-messages accepted after the last metadata update are not in the hint.
+messages accepted after the last metadata update are not in the hint.  A file with a valid
+summary but damaged chunks (see :meth:`BagReader.verify`) is rebuilt the same way; its lost
+count is exact (the summary's counts minus what was readable).
 """
 
 from __future__ import annotations
@@ -121,6 +123,7 @@ def recover(bag_dir: str | Path) -> RecoveryReport:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", BagWarning)
         reader = BagReader(bag_dir, warn=False)
+        reader.verify()
     if reader.path.is_file():
         raise BagError(
             bag_dir,
@@ -128,6 +131,11 @@ def recover(bag_dir: str | Path) -> RecoveryReport:
             f"run `nbvs bag recover {reader.bag_dir}`",
         )
     hint = reader.accepted_counts
+    for f in reader.files:  # a closed file whose chunks are damaged: the summary is exact
+        if f.expected_counts is not None and f.damage:
+            hint = dict(hint or {})
+            for topic, n in f.expected_counts.items():
+                hint[topic] = max(hint.get(topic, 0), n)
     custom = {k: v for k, v in reader.custom_data.items() if k not in PROGRESS_KEYS}
     report = RecoveryReport(bag_dir, "none")
 
@@ -182,7 +190,9 @@ def recover(bag_dir: str | Path) -> RecoveryReport:
     if hint is not None:
         report.lost = {t: max(0, n - report.recovered.get(t, 0)) for t, n in hint.items()}
     if fi.bad_chunks:
-        report.notes.append(f"{fi.bad_chunks} chunk(s) failed their CRC check and were skipped")
+        report.notes.append(
+            f"{fi.bad_chunks} damaged chunk(s) skipped: {'; '.join(fi.damage) or 'CRC mismatch'}"
+        )
     return report
 
 

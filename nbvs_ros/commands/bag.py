@@ -145,8 +145,15 @@ def _scan_content(
 
 
 def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
-    """The text of ``bag info``."""
-    status = "complete" if reader.complete else "INCOMPLETE"
+    """The text of ``bag info``.
+
+    Every chunk is read and CRC-checked (the content scan does it, or ``reader.verify()``), so
+    a bag with a damaged chunk is reported DAMAGED even if its summary is intact.
+    """
+    runs, iterations, sessions, events, notes = _scan_content(reader, with_runs)
+    reader.verify()
+    damaged = any(fi.damage for fi in reader.files)
+    status = "complete" if reader.complete else "DAMAGED" if damaged else "INCOMPLETE"
     out = [f"bag:        {reader.bag_dir}  ({status})"]
     for fi in reader.files:
         state = "ok" if fi.complete else f"DAMAGED: {fi.problem}"
@@ -163,8 +170,6 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
             f"metadata:   version {meta.get('version')}, ros_distro "
             f"{meta.get('ros_distro', '?')}, writer state {reader.state}"
         )
-
-    runs, iterations, sessions, events, notes = _scan_content(reader, with_runs)
     custom = reader.custom_data
     for key in ("session_id", "session"):
         if custom.get(key):
@@ -217,7 +222,14 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
 
     missing: list[str] = []
     for fi in reader.files:
-        if not fi.complete:
+        if fi.complete:
+            continue
+        if fi.summary:
+            missing.append(
+                f"{fi.path.name}: {fi.problem}; {fi.message_count} messages in "
+                f"{fi.chunks} intact chunks are readable"
+            )
+        else:
             missing.append(
                 f"{fi.path.name}: footer and summary ({fi.problem}); "
                 f"{fi.message_count} messages in {fi.chunks} complete chunks are "
@@ -261,9 +273,10 @@ def run(args: argparse.Namespace) -> int:
             warnings.simplefilter("ignore", BagWarning)
             if args.bag_command == "info":
                 reader = BagReader(args.bag_dir, warn=False)
+                lines = info_lines(reader, with_runs=not args.no_runs)
                 for w in reader.warnings:
                     print(f"warning: {w}", file=sys.stderr)
-                print("\n".join(info_lines(reader, with_runs=not args.no_runs)))
+                print("\n".join(lines))
                 return 0
             from ..bag.recover import recover
 
