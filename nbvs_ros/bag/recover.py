@@ -9,15 +9,20 @@ metadata.yaml.  Lost messages are counted from the writer's progress hint
 messages accepted after the last metadata update are not in the hint.  A file with a valid
 summary but damaged chunks (see :meth:`BagReader.verify`) is rebuilt the same way; its lost
 count is exact (the summary's counts minus what was readable).
+
+A bag whose ``.mcap`` is held by a live writer (its ``flock``, :mod:`.lock`) is refused and
+left untouched.
 """
 
 from __future__ import annotations
 
 import warnings
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import BagError, BagWarning
+from .lock import exclusive
 from .metadata import PROGRESS_KEYS, STATE_KEY, bag_info, topic_entry, write_metadata
 from .reader import BagReader, TopicInfo
 from .schema import message_definition, type_hash
@@ -123,13 +128,22 @@ def recover(bag_dir: str | Path) -> RecoveryReport:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", BagWarning)
         reader = BagReader(bag_dir, warn=False)
-        reader.verify()
-    if reader.path.is_file():
-        raise BagError(
-            bag_dir,
-            "recover needs the bag directory, not a file",
-            f"run `nbvs bag recover {reader.bag_dir}`",
-        )
+        if reader.path.is_file():
+            raise BagError(
+                bag_dir,
+                "recover needs the bag directory, not a file",
+                f"run `nbvs bag recover {reader.bag_dir}`",
+            )
+        with ExitStack() as locks:
+            for fi in reader.files:
+                locks.enter_context(exclusive(fi.path, bag_dir))
+            # Read again under the locks: a writer may have closed the bag since.
+            reader = BagReader(bag_dir, warn=False)
+            reader.verify()
+            return _recover(reader, bag_dir)
+
+
+def _recover(reader: BagReader, bag_dir: Path) -> RecoveryReport:
     hint = reader.accepted_counts
     for f in reader.files:  # a closed file whose chunks are damaged: the summary is exact
         if f.expected_counts is not None and f.damage:

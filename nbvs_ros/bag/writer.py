@@ -13,6 +13,10 @@ far per topic (``nbvs.accepted_counts``).  Between metadata updates the same cou
 small sidecar ``<file>.progress`` (overwritten in place with one ``pwrite`` per message, a few
 microseconds), so ``recover`` can count the messages lost in the unfinished chunk; ``close``
 removes the sidecar.
+
+Live-writer signal: while the writer is open it holds an exclusive ``flock`` on the ``.mcap``
+file (:mod:`nbvs_ros.bag.lock`); ``recover`` refuses a bag whose file is locked.  The kernel
+releases the lock when the process dies, so a crashed recording is recoverable at once.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from .errors import BagError
+from .lock import lock_writer
 from .metadata import (
     ACCEPTED_KEY,
     PROGRESS_KEYS,
@@ -70,6 +75,7 @@ class _FdSink:
 
     def __init__(self, path: Path) -> None:
         self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        lock_writer(self.fd)  # a new file: nobody else can hold it
         self.pos = 0
 
     def write(self, data: bytes | bytearray | memoryview) -> int:

@@ -17,6 +17,7 @@ from datetime import UTC, datetime
 
 from ..bag.cdr import deserialize, signal_block_info
 from ..bag.errors import BagError, BagWarning, recover_hint
+from ..bag.lock import being_recorded
 from ..bag.reader import BagReader
 
 EXIT_INPUT_ERROR = 2
@@ -152,11 +153,17 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
     """
     runs, iterations, sessions, events, notes = _scan_content(reader, with_runs)
     reader.verify()
+    live = {fi.path.name: being_recorded(fi.path) for fi in reader.files}
     damaged = any(fi.damage for fi in reader.files)
     status = "complete" if reader.complete else "DAMAGED" if damaged else "INCOMPLETE"
+    if any(v is not None for v in live.values()):
+        status += ", being recorded"
     out = [f"bag:        {reader.bag_dir}  ({status})"]
     for fi in reader.files:
         state = "ok" if fi.complete else f"DAMAGED: {fi.problem}"
+        pid = live[fi.path.name]
+        if pid is not None:
+            state = "open for writing" + (f" by PID {pid}" if pid else "")
         out.append(
             f"file:       {fi.path.name}  {_fmt_bytes(fi.size)}, {fi.chunks} chunks, {state}"
         )
@@ -222,7 +229,7 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
 
     missing: list[str] = []
     for fi in reader.files:
-        if fi.complete:
+        if fi.complete or live[fi.path.name] is not None:
             continue
         if fi.summary:
             missing.append(
@@ -257,7 +264,9 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
     if missing:
         out.append("missing:")
         out.extend(f"  - {m}" for m in missing)
-        if not reader.complete:
+        if any(v is not None for v in live.values()):
+            out.append("  (the recorder is still writing; run recover only after it has ended)")
+        elif not reader.complete:
             out.append(f"  fix: {recover_hint(reader.bag_dir)}")
     out.extend(f"note: {n}" for n in notes)
     return out
