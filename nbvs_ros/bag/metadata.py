@@ -197,8 +197,12 @@ def bag_info(
 def write_metadata(path: Path, info: Mapping[str, Any]) -> None:
     """Atomically (re)write ``path`` (a ``metadata.yaml``) with ``info``."""
     tmp = path.with_name(".metadata.yaml.tmp")
-    tmp.write_text(dump_yaml({ROOT_KEY: dict(info)}), encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(dump_yaml({ROOT_KEY: dict(info)}), encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # a full disk must not leave a partial temporary file
+        raise
 
 
 def bag_info_of(doc: Any) -> dict[str, Any] | None:

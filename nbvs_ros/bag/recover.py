@@ -10,13 +10,19 @@ messages accepted after the last metadata update are not in the hint.  A file wi
 summary but damaged chunks (see :meth:`BagReader.verify`) is rebuilt the same way; its lost
 count is exact (the summary's counts minus what was readable).
 
-A bag whose ``.mcap`` is held by a live writer (its ``flock``, :mod:`.lock`) is refused and
-left untouched.
+Safety: a bag whose ``.mcap`` is held by a live writer (its ``flock``, :mod:`.lock`) is refused
+and left untouched.  The new files are written into a temporary directory inside the bag
+directory and only renamed into place once complete, so a failure (a full disk) leaves the
+directory exactly as it was.
 """
 
 from __future__ import annotations
 
+import errno
+import shutil
+import tempfile
 import warnings
+from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +35,7 @@ from .schema import message_definition, type_hash
 from .writer import PROGRESS_SUFFIX, BagWriter
 
 RECOVERED_KEY = "nbvs.recovered_from"
+STAGING_PREFIX = ".nbvs-recover-"
 
 
 @dataclass
@@ -91,12 +98,6 @@ def _free_name(path: Path) -> Path:
     return cand
 
 
-def _retire_progress(mcap_path: Path) -> None:
-    side = mcap_path.with_name(mcap_path.name + PROGRESS_SUFFIX)
-    if side.exists():
-        side.rename(_free_name(side))
-
-
 def _add(writer: BagWriter, t: TopicInfo) -> bool:
     """Declare ``t`` on ``writer`` with its original channel; False if no schema exists."""
     if t.in_file:
@@ -139,8 +140,80 @@ def recover(bag_dir: str | Path) -> RecoveryReport:
                 locks.enter_context(exclusive(fi.path, bag_dir))
             # Read again under the locks: a writer may have closed the bag since.
             reader = BagReader(bag_dir, warn=False)
+            for stale in bag_dir.glob(f"{STAGING_PREFIX}*"):  # left by a killed recover
+                shutil.rmtree(stale, ignore_errors=True)
             reader.verify()
-            return _recover(reader, bag_dir)
+            try:
+                return _recover(reader, bag_dir)
+            except OSError as exc:
+                raise _write_error(bag_dir, exc) from None
+
+
+def _write_error(bag_dir: Path, exc: OSError) -> BagError:
+    why = exc.strerror or str(exc)
+    where = ""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        what, fix = "cannot write the recovered bag", "free disk space"
+    else:
+        what, fix = "recovery failed", "fix the cause (permissions, file system)"
+        if exc.filename and STAGING_PREFIX not in str(exc.filename):
+            where = f" at {exc.filename}"
+    return BagError(
+        bag_dir,
+        f"{what} ({why}{where}); the bag directory was left as it was",
+        f"{fix} and run `nbvs bag recover {bag_dir}` again",
+    )
+
+
+class _Staging:
+    """A temporary directory in the bag directory; :meth:`commit` renames its files into place.
+
+    Renames within one file system need no space, so once the new files are complete the
+    swap cannot fail for want of it; if a rename fails anyway, the ones done are undone.
+    """
+
+    def __init__(self, bag_dir: Path) -> None:
+        self.bag_dir = bag_dir
+        self.path = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=bag_dir))
+
+    def commit(self, retire: list[Path]) -> dict[Path, Path]:
+        """Rename each of ``retire`` (if it exists) to a free ``.damaged`` name, then move the
+        staged files into the bag directory; returns old -> new name of what was retired."""
+        done: list[tuple[Path, Path]] = []
+        retired: dict[Path, Path] = {}
+        try:
+            for p in retire:
+                if p.exists():
+                    to = _free_name(p)
+                    p.rename(to)
+                    done.append((p, to))
+                    retired[p] = to
+            for staged in sorted(self.path.iterdir()):
+                to = self.bag_dir / staged.name
+                if to.exists():
+                    raise FileExistsError(errno.EEXIST, "would overwrite", str(to))
+                staged.rename(to)
+                done.append((staged, to))
+        except OSError:
+            for src, dst in reversed(done):
+                dst.rename(src)
+            raise
+        self.discard()
+        return retired
+
+    def discard(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def _staged(bag_dir: Path, build: Callable[[Path], None], retire: list[Path]) -> dict[Path, Path]:
+    """Run ``build(staging_dir)``, then commit (see :class:`_Staging`); on error discard."""
+    staging = _Staging(bag_dir)
+    try:
+        build(staging.path)
+        return staging.commit(retire)
+    finally:
+        if staging.path.exists():
+            staging.discard()
 
 
 def _recover(reader: BagReader, bag_dir: Path) -> RecoveryReport:
@@ -163,44 +236,50 @@ def _recover(reader: BagReader, bag_dir: Path) -> RecoveryReport:
             "recover each file in its own directory",
         )
     fi = reader.files[0]
+    meta = bag_dir / "metadata.yaml"
+    progress = fi.path.with_name(fi.path.name + PROGRESS_SUFFIX)
 
     if fi.complete:
         report.action = "metadata"
-        _retire_progress(fi.path)
-        _rewrite_metadata_only(reader, custom)
+        _staged(bag_dir, lambda tmp: _write_metadata_only(reader, custom, tmp), [meta, progress])
         report.recovered = reader.counts
-        report.new_files.append(bag_dir / "metadata.yaml")
+        report.new_files.append(meta)
         if hint is not None:
             report.lost = {t: max(0, n - reader.counts.get(t, 0)) for t, n in hint.items()}
         return report
 
     report.action = "rewritten"
-    damaged = _free_name(fi.path)
-    fi.path.rename(damaged)
-    report.damaged_files.append(damaged)
     report.discarded_bytes = max(0, fi.size - fi.readable_bytes)
     original_name = fi.path.name
-    fi.path = damaged
-    meta = bag_dir / "metadata.yaml"
-    if meta.exists():
-        meta.rename(_free_name(meta))
-    _retire_progress(bag_dir / original_name)
-    writer = BagWriter(bag_dir, file_name=original_name, exist_ok=True, progress_file=False)
-    try:
-        skipped: set[str] = set()
-        for t in reader.topics.values():
-            if not _add(writer, t):
-                skipped.add(t.name)
-                report.notes.append(f"{t.name}: no schema of {t.type} available; not declared")
-        for k, v in custom.items():
-            writer.set_custom_data(k, v)
-        writer.set_custom_data(RECOVERED_KEY, damaged.name)
-        for r in reader.records():
-            writer.write(r.topic, r.data, r.log_time_ns, r.publish_time_ns, r.sequence)
-    finally:
-        writer.close()
-    report.new_files.append(writer.file_path)
-    report.recovered = {name: n for name, n in writer.counts.items() if name not in skipped}
+    damaged_name = _free_name(fi.path).name
+    skipped: set[str] = set()
+    counts: dict[str, int] = {}
+
+    def build(tmp: Path) -> None:
+        writer = BagWriter(tmp, file_name=original_name, progress_file=False)
+        try:
+            for t in reader.topics.values():
+                if not _add(writer, t):
+                    skipped.add(t.name)
+                    report.notes.append(f"{t.name}: no schema of {t.type} available; not declared")
+            for k, v in custom.items():
+                writer.set_custom_data(k, v)
+            writer.set_custom_data(RECOVERED_KEY, damaged_name)
+            for r in reader.records():
+                writer.write(r.topic, r.data, r.log_time_ns, r.publish_time_ns, r.sequence)
+            writer.close()
+        finally:
+            if not writer.closed:
+                try:
+                    writer.close()
+                except OSError:
+                    pass  # the first error is the one to report
+        counts.update(writer.counts)
+
+    retired = _staged(bag_dir, build, [fi.path, meta, progress])
+    report.damaged_files.append(retired[fi.path])
+    report.new_files.append(bag_dir / original_name)
+    report.recovered = {name: n for name, n in counts.items() if name not in skipped}
     if hint is not None:
         report.lost = {t: max(0, n - report.recovered.get(t, 0)) for t, n in hint.items()}
     if fi.bad_chunks:
@@ -210,8 +289,8 @@ def _recover(reader: BagReader, bag_dir: Path) -> RecoveryReport:
     return report
 
 
-def _rewrite_metadata_only(reader: BagReader, custom: dict[str, str]) -> None:
-    """metadata.yaml for a complete MCAP file (from its summary)."""
+def _write_metadata_only(reader: BagReader, custom: dict[str, str], out_dir: Path) -> None:
+    """metadata.yaml for a complete MCAP file (from its summary), written into ``out_dir``."""
     fi = reader.files[0]
     custom = dict(custom)
     custom[STATE_KEY] = "complete"
@@ -229,7 +308,4 @@ def _rewrite_metadata_only(reader: BagReader, custom: dict[str, str]) -> None:
         ],
         custom=custom,
     )
-    meta = reader.bag_dir / "metadata.yaml"
-    if meta.exists():
-        meta.rename(_free_name(meta))
-    write_metadata(meta, info)
+    write_metadata(out_dir / "metadata.yaml", info)

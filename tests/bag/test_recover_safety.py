@@ -1,5 +1,6 @@
 """``nbvs bag recover`` must never make things worse: it refuses a bag that is still being
-recorded (the writer's flock)."""
+recorded (the writer's flock), and a failure while writing (a full disk) leaves the bag
+directory exactly as it was."""
 
 from __future__ import annotations
 
@@ -7,13 +8,15 @@ import os
 import signal
 import subprocess
 import sys
+import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from nbvs_ros.bag import BagReader
 
-from . import REPO
+from . import REPO, write_sample_bag
 
 pytestmark = pytest.mark.fault
 
@@ -97,3 +100,80 @@ def test_recover_refuses_a_bag_that_is_being_recorded(tmp_path: Path) -> None:
     fixed = BagReader(d, warn=False)
     assert fixed.complete and fixed.counts == {"/nbvs/session": N_MESSAGES}
     assert (d / "live_0.mcap.damaged").read_bytes() == before["live_0.mcap"]
+
+
+# --------------------------------------------------------------------------- full disk
+
+
+@pytest.fixture
+def small_fs(tmp_path: Path) -> Iterator[Path]:
+    """A 1 MiB tmpfs (tests run as root in CI; skipped where mounting is not permitted)."""
+    mnt = tmp_path / f"fs-{uuid.uuid4().hex[:8]}"
+    mnt.mkdir()
+    proc = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)],
+        capture_output=True,
+        text=True,
+    )
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs to fill ({proc.stderr.strip()})")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def _fill(fs: Path, leave_bytes: int) -> None:
+    """Fill ``fs`` with a file outside the bag, leaving about ``leave_bytes`` free."""
+    filler = fs / "filler"
+    block = b"\xa5" * 65536
+    with filler.open("wb", buffering=0) as f:
+        try:
+            while True:
+                f.write(block)
+        except OSError:
+            pass
+    size = filler.stat().st_size
+    os.truncate(filler, max(0, size - leave_bytes))
+
+
+@pytest.mark.parametrize("leave_bytes", [0, 64 * 1024, 128 * 1024])
+def test_recover_on_a_full_disk_leaves_the_bag_as_it_was(
+    tmp_path: Path, small_fs: Path, leave_bytes: int
+) -> None:
+    d = small_fs / "bag"
+    write_sample_bag(d, chunk_size_bytes=20_000)  # about 230 kB
+    mcap = d / "bag_0.mcap"
+    with mcap.open("r+b") as f:  # an interrupted recording: no footer
+        f.truncate(int(mcap.stat().st_size * 0.8))
+    n_readable = BagReader(d, warn=False).message_count
+    assert 0 < n_readable
+    _fill(small_fs, leave_bytes)
+    before = _snapshot(d)
+    listing = sorted(os.listdir(d))
+
+    proc = _cli("recover", str(d))
+    assert sorted(os.listdir(d)) == listing and _snapshot(d) == before
+    line = _one_error_line(proc)
+    assert "No space left on device" in line and "free disk space" in line
+    assert "left as it was" in line
+
+    (small_fs / "filler").unlink()  # with space again, recovery works
+    proc = _cli("recover", str(d))
+    assert proc.returncode == 0, proc.stderr
+    fixed = BagReader(d, warn=False)
+    assert fixed.complete and fixed.message_count == n_readable
+    assert sorted(os.listdir(d)) == sorted(
+        ["bag_0.mcap", "bag_0.mcap.damaged", "metadata.yaml", "metadata.yaml.damaged"]
+    )
+
+
+def test_metadata_rebuild_on_a_full_disk_leaves_the_bag_as_it_was(small_fs: Path) -> None:
+    d = small_fs / "bag"
+    write_sample_bag(d, chunk_size_bytes=20_000)
+    (d / "metadata.yaml").write_text("rosbag2_bagfile_information: [broken\n")
+    _fill(small_fs, 0)
+    before = _snapshot(d)
+    proc = _cli("recover", str(d))
+    assert _snapshot(d) == before
+    assert "No space left on device" in _one_error_line(proc)
