@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import shutil
 import struct
+import warnings
 from pathlib import Path
 
 import pytest
@@ -15,7 +16,7 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from nbvs_ros.bag import BagReader, BagWriter, recover
+from nbvs_ros.bag import BagReader, BagWarning, BagWriter, recover
 from nbvs_ros.commands import bag as bag_cmd
 
 from . import run_interop
@@ -141,10 +142,12 @@ def test_recover_keeps_every_intact_chunk(
     assert f"messages:   {total - n_lost}" in out
     assert err.startswith("warning: ") and "damaged" in err
 
-    # the reader agrees with info
+    # the reader agrees with info, also on the path analyze/report take (messages(), warning)
     r = BagReader(d, warn=False)
     assert not r.verify() and not r.complete
     assert sum(r.counts.values()) == total - n_lost
+    with pytest.warns(BagWarning, match=f"{n_lost} of {total} messages unreadable"):
+        assert len(list(BagReader(d).messages())) == total - n_lost
 
     assert bag_cmd.main(["recover", str(d)]) == 0
     out, _ = capsys.readouterr()
@@ -154,6 +157,9 @@ def test_recover_keeps_every_intact_chunk(
 
     fixed = BagReader(d, warn=False)
     assert fixed.verify() and fixed.complete and not fixed.warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BagWarning)  # what analyze reads now warns of nothing
+        assert len(list(BagReader(d).messages())) == total - n_lost
     ext = run_interop(d)  # an independent reader of the result
     want = {t: sum(1 for m in _expected(chunks, lost) if m[0] == t) for t in TOPICS}
     assert ext["counts"] == want and ext["decoded"] == {t: n for t, n in want.items() if n}
