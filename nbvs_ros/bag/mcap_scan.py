@@ -42,6 +42,7 @@ class ScanState:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     counts: dict[int, int] = field(default_factory=dict)
+    orphans: dict[int, int] = field(default_factory=dict)  # messages of channels never seen
     metadata: list[Metadata] = field(default_factory=list)
     chunks: int = 0
     bad_chunks: int = 0  # chunks failing their CRC + damaged regions skipped by resync
@@ -258,6 +259,7 @@ def _walk(
             elif isinstance(rec, Message):
                 chan = st.channels.get(rec.channel_id)
                 if chan is None:
+                    st.orphans[rec.channel_id] = st.orphans.get(rec.channel_id, 0) + 1
                     continue
                 st.counts[rec.channel_id] = st.counts.get(rec.channel_id, 0) + 1
                 if st.start_ns is None or rec.log_time < st.start_ns:

@@ -197,11 +197,26 @@ class BagReader:
         st = ScanState()
         for _ in scan_records(path, st, None, want_messages=False):
             pass
+        seeds = self._infer_channels(st) if st.orphans else None
+        if seeds is not None:  # scan again, now knowing the channels of the damaged chunk
+            damage = st.damage
+            st = ScanState(schemas=dict(seeds[0]), channels=dict(seeds[1]))
+            for _ in scan_records(path, st, None, want_messages=False):
+                pass
+            st.damage = damage + [
+                f"the channels of {len(seeds[1])} topic(s) were defined in a damaged chunk; "
+                "taken from metadata.yaml"
+            ]
+        orphaned = sum(st.orphans.values())
         if st.header is None and not st.chunks:
             raise BagError(path, "has no readable MCAP header", "this is not a recorded bag file")
         problem = st.stop if not st.footer else "has a damaged summary"
         if st.bad_chunks:
             problem += f"; {st.bad_chunks} damaged chunk(s) skipped ({'; '.join(st.damage)})"
+        if orphaned:
+            problem += (
+                f"; {orphaned} messages of channels defined in a damaged chunk are unreadable"
+            )
         self._warning(
             f"{path}: {problem}; read {sum(st.counts.values())} messages from "
             f"{st.chunks} complete chunk(s) — {recover_hint(self.bag_dir)}"
@@ -221,9 +236,68 @@ class BagReader:
             st.header.profile if st.header else "",
             verified=True,
             damage=list(st.damage),
+            _schemas=dict(seeds[0]) if seeds else {},
+            _channels=dict(seeds[1]) if seeds else {},
         )
         self._add_channels(st.schemas, st.channels, st.counts)
         return fi
+
+    def _infer_channels(self, st: ScanState) -> tuple[dict[int, Schema], dict[int, Channel]] | None:
+        """Schemas and channels for messages whose Channel record was in a damaged chunk.
+
+        Only for bags of this project's writer (``nbvs.state`` in metadata.yaml): it registers
+        channel ``k`` for the ``k``-th topic of metadata.yaml.  Every channel that *was* read
+        must agree with that order, else nothing is inferred.  The schema is a readable one of
+        the same type, or the installed definition; a type with neither stays unreadable.
+        """
+        from .metadata import qos_text
+        from .schema import message_definition
+
+        if STATE_KEY not in self.custom_data or self.metadata is None:
+            return None
+        if st.header is not None and not st.header.library.startswith("nbvs_ros"):
+            return None
+        entries = [
+            (e or {}).get("topic_metadata") or {}
+            for e in self.metadata.get("topics_with_message_count") or []
+        ]
+        for cid, chan in st.channels.items():
+            if not 1 <= cid <= len(entries) or entries[cid - 1].get("name") != chan.topic:
+                return None
+        by_type = {sch.name: sch for sch in st.schemas.values()}
+        next_schema = max(st.schemas, default=0) + 1
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        for cid in sorted(st.orphans):
+            if not 1 <= cid <= len(entries) or not entries[cid - 1].get("name"):
+                return None
+            tm = entries[cid - 1]
+            typ = str(tm.get("type", ""))
+            schema = by_type.get(typ)
+            if schema is None:
+                try:
+                    text = message_definition(typ)
+                except BagError:
+                    continue
+                schema = Schema(
+                    id=next_schema, name=typ, encoding="ros2msg", data=text.encode("utf-8")
+                )
+                next_schema += 1
+                by_type[typ] = schema
+            schemas[schema.id] = schema
+            qos = tm.get("offered_qos_profiles")
+            qos_list = parse_qos_text(qos) if isinstance(qos, str) else qos or []
+            channels[cid] = Channel(
+                id=cid,
+                topic=str(tm["name"]),
+                message_encoding=str(tm.get("serialization_format", "cdr")),
+                schema_id=schema.id,
+                metadata={
+                    "offered_qos_profiles": qos_text(qos_list),
+                    "topic_type_hash": str(tm.get("type_description_hash", "")),
+                },
+            )
+        return (schemas, channels) if channels else None
 
     def _from_summary(self, path: Path, size: int) -> FileInfo | None:
         from mcap.reader import make_reader

@@ -171,17 +171,28 @@ def test_recover_keeps_every_intact_chunk(
     assert "nothing to recover" in capsys.readouterr().out
 
 
-def test_truncation_after_a_damaged_length_still_resyncs(original, tmp_path: Path) -> None:
-    """An interrupted recording (no footer) with a broken record in the middle."""
+@pytest.mark.parametrize(("how", "chunk"), [("length", 5), ("flip", 0), ("length", 0)])
+def test_interrupted_bag_with_a_damaged_chunk_keeps_the_others(
+    original, tmp_path: Path, how: str, chunk: int
+) -> None:
+    """An interrupted recording (no footer, no summary) with a damaged chunk in the middle.
+
+    Chunk 0 also holds the only Schema and Channel records of the file; the channels are then
+    taken from metadata.yaml (same order as the writer registered them)."""
     src, chunks = original
     _LAYOUTS.setdefault(0, _chunk_layout(src / "orig_0.mcap"))
     d = tmp_path / "cut"
     mcap = _copy(src, d)
-    _damage(mcap, "length", 5)
+    _damage(mcap, how, chunk)
     start_20, _ = _LAYOUTS[0][20]
     with mcap.open("r+b") as f:
         f.truncate(start_20 + 40)  # chunk 20 cut off: chunks 20.. are gone
+    lost = {chunk} | set(range(20, N_CHUNKS))
     report = recover(d)
     assert report.action == "rewritten"
-    assert _read(d) == _expected(chunks, {5} | set(range(20, N_CHUNKS)))
-    assert report.recovered_total == (N_CHUNKS - 11) * PER_CHUNK
+    assert _read(d) == _expected(chunks, lost)
+    assert report.recovered_total == (N_CHUNKS - len(lost)) * PER_CHUNK
+    fixed = BagReader(d, warn=False)
+    assert fixed.verify() and fixed.complete
+    ext = run_interop(d)  # self-describing: rosbags decodes every message from its schema
+    assert sum(ext["decoded"].values()) == (N_CHUNKS - len(lost)) * PER_CHUNK
