@@ -18,6 +18,8 @@ from pathlib import Path
 
 from .errors import BagError
 
+_NO_FLOCK = (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL)  # a file system without flock
+
 
 def lock_writer(fd: int) -> bool:
     """Take the writer's lock on the open ``.mcap`` descriptor ``fd`` (never blocks).
@@ -27,7 +29,7 @@ def lock_writer(fd: int) -> bool:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as exc:
-        if exc.errno in (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL):
+        if exc.errno in _NO_FLOCK:
             return False
         raise
     return True
@@ -74,12 +76,18 @@ def being_recorded(path: Path) -> int | None:
 
 @contextmanager
 def exclusive(path: Path, bag_dir: Path) -> Iterator[None]:
-    """Hold ``path`` exclusively (no writer may have it open); BagError if one does."""
+    """Hold ``path`` exclusively (no writer may have it open); BagError if one does.
+
+    Without flock support no writer can hold the lock either: then nothing is checked.
+    """
     fd = os.open(path, os.O_RDONLY)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
+            if exc.errno in _NO_FLOCK:
+                yield
+                return
             if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
                 raise
             pid = holder(path)

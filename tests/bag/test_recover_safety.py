@@ -177,3 +177,23 @@ def test_metadata_rebuild_on_a_full_disk_leaves_the_bag_as_it_was(small_fs: Path
     proc = _cli("recover", str(d))
     assert _snapshot(d) == before
     assert "No space left on device" in _one_error_line(proc)
+
+
+def test_file_system_without_flock_still_records_and_recovers(tmp_path: Path, monkeypatch) -> None:
+    import errno
+    import fcntl
+
+    def no_flock(fd: int, op: int) -> None:
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_flock)
+    d = tmp_path / "nolock"
+    write_sample_bag(d, chunk_size_bytes=20_000)
+    mcap = d / "nolock_0.mcap"
+    with mcap.open("r+b") as f:
+        f.truncate(mcap.stat().st_size // 2)
+    n = BagReader(d, warn=False).message_count
+    from nbvs_ros.bag import recover
+
+    assert recover(d).recovered_total == n > 0
+    assert BagReader(d, warn=False).complete
