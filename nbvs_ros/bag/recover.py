@@ -194,7 +194,7 @@ class _Staging:
                     raise FileExistsError(errno.EEXIST, "would overwrite", str(to))
                 staged.rename(to)
                 done.append((staged, to))
-        except OSError:
+        except BaseException:  # also Ctrl-C between two renames
             for src, dst in reversed(done):
                 dst.rename(src)
             raise

@@ -197,3 +197,38 @@ def test_file_system_without_flock_still_records_and_recovers(tmp_path: Path, mo
 
     assert recover(d).recovered_total == n > 0
     assert BagReader(d, warn=False).complete
+
+
+@pytest.mark.parametrize("fault", [OSError, KeyboardInterrupt])
+def test_a_failed_rename_while_committing_is_undone(
+    tmp_path: Path, monkeypatch, fault: type[BaseException]
+) -> None:
+    """The last step (renaming the new files in) fails or is interrupted: all is put back."""
+    import errno
+
+    from nbvs_ros.bag import BagError, recover
+
+    d = tmp_path / "commit"
+    write_sample_bag(d, chunk_size_bytes=20_000)
+    mcap = d / "commit_0.mcap"
+    with mcap.open("r+b") as f:
+        f.truncate(mcap.stat().st_size // 2)
+    before = _snapshot(d)
+    real_rename = Path.rename
+
+    def rename(self: Path, target):  # type: ignore[no-untyped-def]
+        if ".nbvs-recover-" in str(self) and self.name == "metadata.yaml":
+            if fault is KeyboardInterrupt:
+                raise KeyboardInterrupt
+            raise OSError(errno.EIO, "Input/output error", str(self))
+        return real_rename(self, target)
+
+    monkeypatch.setattr(Path, "rename", rename)
+    if fault is KeyboardInterrupt:
+        with pytest.raises(KeyboardInterrupt):
+            recover(d)
+    else:
+        with pytest.raises(BagError, match="left as it was") as info:
+            recover(d)
+        assert "\n" not in str(info.value) and "Input/output error" in str(info.value)
+    assert _snapshot(d) == before
