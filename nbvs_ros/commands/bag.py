@@ -17,6 +17,7 @@ from datetime import UTC, datetime
 
 from ..bag.cdr import deserialize, signal_block_info
 from ..bag.errors import BagError, BagWarning, recover_hint
+from ..bag.lock import being_recorded
 from ..bag.reader import BagReader
 
 EXIT_INPUT_ERROR = 2
@@ -145,11 +146,24 @@ def _scan_content(
 
 
 def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
-    """The text of ``bag info``."""
-    status = "complete" if reader.complete else "INCOMPLETE"
+    """The text of ``bag info``.
+
+    Every chunk is read and CRC-checked (the content scan does it, or ``reader.verify()``), so
+    a bag with a damaged chunk is reported DAMAGED even if its summary is intact.
+    """
+    runs, iterations, sessions, events, notes = _scan_content(reader, with_runs)
+    reader.verify()
+    live = {fi.path.name: being_recorded(fi.path) for fi in reader.files}
+    damaged = any(fi.damage for fi in reader.files)
+    status = "complete" if reader.complete else "DAMAGED" if damaged else "INCOMPLETE"
+    if any(v is not None for v in live.values()):
+        status += ", being recorded"
     out = [f"bag:        {reader.bag_dir}  ({status})"]
     for fi in reader.files:
         state = "ok" if fi.complete else f"DAMAGED: {fi.problem}"
+        pid = live[fi.path.name]
+        if pid is not None:
+            state = "open for writing" + (f" by PID {pid}" if pid else "")
         out.append(
             f"file:       {fi.path.name}  {_fmt_bytes(fi.size)}, {fi.chunks} chunks, {state}"
         )
@@ -163,8 +177,6 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
             f"metadata:   version {meta.get('version')}, ros_distro "
             f"{meta.get('ros_distro', '?')}, writer state {reader.state}"
         )
-
-    runs, iterations, sessions, events, notes = _scan_content(reader, with_runs)
     custom = reader.custom_data
     for key in ("session_id", "session"):
         if custom.get(key):
@@ -217,7 +229,14 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
 
     missing: list[str] = []
     for fi in reader.files:
-        if not fi.complete:
+        if fi.complete or live[fi.path.name] is not None:
+            continue
+        if fi.summary:
+            missing.append(
+                f"{fi.path.name}: {fi.problem}; {fi.message_count} messages in "
+                f"{fi.chunks} intact chunks are readable"
+            )
+        else:
             missing.append(
                 f"{fi.path.name}: footer and summary ({fi.problem}); "
                 f"{fi.message_count} messages in {fi.chunks} complete chunks are "
@@ -245,7 +264,9 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
     if missing:
         out.append("missing:")
         out.extend(f"  - {m}" for m in missing)
-        if not reader.complete:
+        if any(v is not None for v in live.values()):
+            out.append("  (the recorder is still writing; run recover only after it has ended)")
+        elif not reader.complete:
             out.append(f"  fix: {recover_hint(reader.bag_dir)}")
     out.extend(f"note: {n}" for n in notes)
     return out
@@ -261,9 +282,10 @@ def run(args: argparse.Namespace) -> int:
             warnings.simplefilter("ignore", BagWarning)
             if args.bag_command == "info":
                 reader = BagReader(args.bag_dir, warn=False)
+                lines = info_lines(reader, with_runs=not args.no_runs)
                 for w in reader.warnings:
                     print(f"warning: {w}", file=sys.stderr)
-                print("\n".join(info_lines(reader, with_runs=not args.no_runs)))
+                print("\n".join(lines))
                 return 0
             from ..bag.recover import recover
 
