@@ -212,3 +212,17 @@ def pytest_terminal_summary(terminalreporter):
     out = os.environ.get("NBVS_FAULT_REPORT")
     if out:
         Path(out).write_text(json.dumps(s, indent=2) + "\n")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A `fault` test that does not keep its own ledger entry counts as one fault of its
+    module's kind (e.g. `integrity`, `recover_safety`), clean when it passed."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.when != "call" or item.get_closest_marker("fault") is None:
+        return
+    if "fault_ledger" in getattr(item, "fixturenames", ()):
+        return
+    kind = item.module.__name__.rsplit(".", 1)[-1].removeprefix("test_")
+    LEDGER.record(kind, clean=report.passed, what=item.name)
