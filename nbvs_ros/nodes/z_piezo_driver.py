@@ -3,14 +3,16 @@
 configure: builds the backend (``backend`` parameter; ``sim`` = the sim_plant over topics),
 whose outputs are the node's managed entities; cleanup destroys it.  activate: output
 enabled, goals accepted.  deactivate / shutdown / cancel: the output is ramped to 0 V first,
-then disabled.  Action ``/nbvs/execute_waveform`` (ExecuteWaveform): checks voltage and
-slew limits *before* anything is played (:func:`nbvs_ros.core.limits.check_limits`), composes
-ramp + cyclic pre-roll + waveform + ramp-down (:mod:`nbvs_ros.core.waveform`) and streams it
-in blocks, with feedback.
+then disabled.  Action ``/nbvs/execute_waveform`` (ExecuteWaveform): composes ramp + cyclic
+pre-roll + waveform + ramp-down (:mod:`nbvs_ros.core.waveform`), checks voltage and slew
+limits *before* anything is played (:func:`nbvs_ros.core.limits.check_limits` and
+:meth:`ZPiezoDriver.check_run`: the step from the present output to the first sample, the
+ramps in and out and the ramp a cancel would play) and streams it in blocks, with feedback.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -22,7 +24,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 
 from ..backends import BACKENDS, Backend, BackendError, make_backend
 from ..backends.base import RunInfo
-from ..core.limits import check_limits
+from ..core.limits import LimitViolation, check_limits
 from ..core.rig import Sampling
 from ..core.waveform import compose_run, ramp_down
 from ..graph import Topics
@@ -48,6 +50,7 @@ class ZPiezoDriver(LifecycleNode):
         super().__init__("z_piezo_driver")
         self.p = declare(self, PARAMS)
         self.backend: Backend | None = None
+        self.run_params: dict = dict(self.p)  # the parameters of the run in progress
         self.busy = threading.Lock()
         self.abort = threading.Event()
         self.group = ReentrantCallbackGroup()
@@ -120,8 +123,9 @@ class ZPiezoDriver(LifecycleNode):
         if backend is None or backend.last_output_V == 0.0:
             return
         last = backend.last_output_V
+        p = self.run_params  # the run's rate and ramp, checked against the slew limit
         try:
-            backend.emergency_ramp(ramp_down(last, self.p["sample_rate_hz"], self.p["ramp_down_s"]))
+            backend.emergency_ramp(ramp_down(last, p["sample_rate_hz"], p["ramp_down_s"]))
         except Exception as exc:  # noqa: BLE001 - report, the output state is what matters
             self.get_logger().error(f"ramp to 0 V after the failure failed: {exc}")
             return
@@ -161,8 +165,67 @@ class ZPiezoDriver(LifecycleNode):
             handle.succeed()
         return result
 
+    def check_run(self, samples: np.ndarray, n_ramp: int, n_tail: int, p: dict) -> None:
+        """Refuse a composed run that would break a voltage or slew limit anywhere.
+
+        Checked against ``max_slew_v_per_s``: the step from the present output
+        (``backend.last_output_V``) to the first played sample, the ramp in (``n_ramp``
+        samples), every step of the run, the ramp to 0 V after it (the last ``n_tail``), and
+        the ramp to 0 V a cancel or a failure would play from any sample (its slope grows
+        with the voltage it starts from, so the largest |sample| bounds them all).
+        """
+        rate, slew = p["sample_rate_hz"], p["max_slew_v_per_s"]
+        check_limits(samples, p["v_min"], p["v_max"], math.inf, rate, periodic=False)
+        present = self.backend.last_output_V if self.backend is not None else 0.0
+        played = np.concatenate(([present], samples))
+        steps_V_per_s = np.abs(np.diff(played)) * rate
+        fast = np.flatnonzero(steps_V_per_s > slew)
+        if fast.size:
+            i = int(fast[0])  # the step into samples[i]
+            first = float(samples[min(n_ramp, samples.size - 1)]) - present
+            if i == 0:
+                where = f"the step from the present output {present:.6g} V to the first sample"
+                fix = (
+                    f"raise ramp_s (>= {_ramp_needed_s(first, slew, rate):.3g} s)"
+                    if n_ramp == 0
+                    else "bring the output to 0 V first (the ramp in starts there)"
+                )
+            elif i < n_ramp:
+                where = "the ramp in"
+                fix = f"raise ramp_s (>= {_ramp_needed_s(first, slew, rate):.3g} s)"
+            elif i >= samples.size - n_tail:
+                where = "the ramp to 0 V after the run"
+                need_s = _ramp_needed_s(played[-n_tail - 1], slew, rate)
+                fix = f"raise ramp_down_s (>= {need_s:.3g} s)"
+            else:
+                where = "the run"
+                fix = "lower the trajectory cutoff/rms or raise the limit"
+            raise LimitViolation(
+                "max_slew_v_per_s",
+                float(steps_V_per_s[i]),
+                slew,
+                i,
+                f"{where} slews at {steps_V_per_s[i]:.6g} V/s (sample {i}, {played[i]:.6g} -> "
+                f"{played[i + 1]:.6g} V), above max_slew_v_per_s = {slew:g} V/s; {fix}",
+            )
+        worst_V = float(np.max(np.abs(samples)))
+        down = np.concatenate(([worst_V], ramp_down(worst_V, rate, p["ramp_down_s"])))
+        down_V_per_s = float(np.max(np.abs(np.diff(down)))) * rate
+        if down_V_per_s > slew:
+            raise LimitViolation(
+                "max_slew_v_per_s",
+                down_V_per_s,
+                slew,
+                None,
+                f"a cancel at {worst_V:.6g} V would ramp to 0 V at {down_V_per_s:.6g} V/s, above "
+                f"max_slew_v_per_s = {slew:g} V/s; raise ramp_down_s "
+                f"(>= {_ramp_needed_s(worst_V, slew, rate):.3g} s)",
+            )
+
     def play(self, handle, goal, result) -> None:
-        rate = self.p["sample_rate_hz"]
+        p = dict(self.p)  # one run, one set of limits: a parameter set mid-run waits for the next
+        self.run_params = p
+        rate = p["sample_rate_hz"]
         wf = goal.waveform
         if abs(wf.sample_rate_hz - rate) > 1e-9 * rate:
             raise ValueError(
@@ -173,35 +236,28 @@ class ZPiezoDriver(LifecycleNode):
         # The wrap-around step counts only when the waveform repeats (cyclic pre-roll).
         check_limits(
             u,
-            self.p["v_min"],
-            self.p["v_max"],
-            self.p["max_slew_v_per_s"],
+            p["v_min"],
+            p["v_max"],
+            p["max_slew_v_per_s"],
             rate,
             periodic=goal.preroll_s > 0,
         )
         run = compose_run(u, rate, preroll_s=goal.preroll_s, ramp_s=goal.ramp_s)
-        tail = ramp_down(float(run.samples_V[-1]), rate, self.p["ramp_down_s"])
+        tail = ramp_down(float(run.samples_V[-1]), rate, p["ramp_down_s"])
         samples = np.concatenate([run.samples_V, tail])
-        check_limits(
-            samples,
-            self.p["v_min"],
-            self.p["v_max"],
-            self.p["max_slew_v_per_s"],
-            rate,
-            periodic=False,
-        )
+        self.check_run(samples, run.n_ramp, tail.size, p)
         start = run.n_ramp + run.n_preroll
         info = RunInfo(goal.run_id, rate, samples.size, start, run.n_record, goal.surface)
         backend = self.backend
         backend.begin_run(info)
-        blocks = split_blocks(samples.size, self.p["block_samples"])
-        timeout = self.p["ack_timeout_s"]
+        blocks = split_blocks(samples.size, p["block_samples"])
+        timeout = p["ack_timeout_s"]
         fb = ExecuteWaveform.Feedback()
         for i, (a, b) in enumerate(blocks):
             stop = handle.is_cancel_requested or self.abort.is_set()
             if stop:
                 # Finish the run with a ramp from the last played sample to 0 V.
-                down = ramp_down(backend.last_output_V, rate, self.p["ramp_down_s"])
+                down = ramp_down(backend.last_output_V, rate, p["ramp_down_s"])
                 backend.write(down, a, True, timeout)
                 backend.finish_run(timeout)
                 result.message = "canceled"
@@ -224,6 +280,13 @@ class ZPiezoDriver(LifecycleNode):
             f"played {samples.size} samples ({samples.size / rate:.2f} s), "
             f"record {run.n_record} from sample {start}"
         )
+
+
+def _ramp_needed_s(step_V: float, max_slew_V_per_s: float, sample_rate_Hz: float) -> float:
+    """Shortest raised-cosine ramp over ``step_V`` within the slew limit (s), in whole samples:
+    an n-sample ramp steps by at most pi/2 * |step_V| / n per sample."""
+    n = math.ceil(math.pi / 2.0 * abs(float(step_V)) * sample_rate_Hz / max_slew_V_per_s)
+    return max(n, 1) / sample_rate_Hz
 
 
 def main() -> int:
