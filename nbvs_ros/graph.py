@@ -134,6 +134,7 @@ class Topics:
     RIG = "/nbvs/rig_parameters"  # RigParameters, latched
     SESSION = "/nbvs/session"  # std_msgs/String JSON events
     RECORDER_STATUS = "/nbvs/recorder/status"  # std_msgs/String JSON, latched
+    RIG_FAULT = "/nbvs/rig/fault"  # std_msgs/String JSON {run_id, node, message}: rig -> driver
     GENERATE_TRAJECTORY = "/nbvs/generate_trajectory"  # srv GenerateTrajectory
     GET_TRAJECTORY = "/nbvs/get_trajectory"  # srv GetTrajectory
     SELECT_SURFACE = "/nbvs/select_surface"  # srv SelectSurface

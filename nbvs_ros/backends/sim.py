@@ -2,18 +2,22 @@
 
 Flow control: at most ``window_blocks`` blocks are in flight; ``write`` waits until the
 plant has answered block ``i - window``.  If the plant stops answering for ``timeout_s``,
-``write``/``finish_run`` raise :class:`BackendError` naming the sim_plant.
+``write``/``finish_run`` raise :class:`BackendError` naming the sim_plant; if it refuses the
+run (``/nbvs/rig/fault``: wrong sample rate, sample gap, watchdog), they raise at once with
+its reason.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 
 import numpy as np
 from nbvs_msgs.msg import SignalBlock
 from numpy.typing import NDArray
+from std_msgs.msg import String
 
-from ..graph import BLOCK_QOS, COMMAND_QOS, Topics
+from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
 from ..msgconv import make_block
 from ..waiting import wait_until
 from .base import Backend, BackendError, RunInfo
@@ -31,8 +35,12 @@ class SimBackend(Backend):
         self.sub = node.create_subscription(
             SignalBlock, Topics.PHOTODIODE, self._on_ack, BLOCK_QOS.profile()
         )
+        self.fault_sub = node.create_subscription(
+            String, Topics.RIG_FAULT, self._on_fault, EVENT_QOS.profile()
+        )
         self.cond = threading.Condition()
         self.info: RunInfo | None = None
+        self.fault = ""  # why the rig refused the current run (from /nbvs/rig/fault)
         self.sent_blocks = 0
         self.acked_blocks = 0
         self.acked_last = False
@@ -68,6 +76,7 @@ class SimBackend(Backend):
             self._cancelled = False
             self.acked_last = False
             self.surface_seen = ""
+            self.fault = ""
 
     def _on_ack(self, msg: SignalBlock) -> None:
         with self.cond:
@@ -78,10 +87,24 @@ class SimBackend(Backend):
             self.surface_seen = msg.surface
             self.cond.notify_all()
 
+    def _on_fault(self, msg: String) -> None:
+        try:
+            fault = json.loads(msg.data)
+            run_id, node, why = str(fault["run_id"]), str(fault["node"]), str(fault["message"])
+        except (ValueError, KeyError, TypeError):
+            return  # not ours to interpret
+        with self.cond:
+            if self.info is None or run_id != self.info.run_id:
+                return
+            self.fault = f"{node} refused run {run_id}: {why}"
+            self.cond.notify_all()
+
     def _wait(self, pred, timeout_s: float, what: str) -> None:
         run = self.info.run_id if self.info else "?"
 
         def check() -> None:
+            if self.fault:
+                raise BackendError(self.fault)
             if self._cancelled:
                 raise BackendError(f"run {run} cancelled while waiting for the sim_plant")
 
@@ -91,7 +114,7 @@ class SimBackend(Backend):
             lambda: (
                 f"sim_plant stopped answering: {what} not acknowledged within "
                 f"{timeout_s:g} s (run {run}, {self.acked_blocks}/{self.sent_blocks} blocks "
-                "acknowledged)"
+                "acknowledged; the sim_plant log says why)"
             ),
             error=BackendError,
             check=check,
@@ -159,3 +182,4 @@ class SimBackend(Backend):
         destroy = getattr(self.node, "destroy_lifecycle_publisher", self.node.destroy_publisher)
         destroy(self.pub)
         self.node.destroy_subscription(self.sub)
+        self.node.destroy_subscription(self.fault_sub)

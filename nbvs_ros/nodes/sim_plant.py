@@ -6,22 +6,27 @@ blocks (V) on ``/nbvs/raw/photodiode``, sample for sample with the same run id a
 Block 0 of a run starts from rest (retract and re-approach).  ``/nbvs/select_surface``
 moves the tip to the soft sample or the hard reference.  Runs as fast as blocks arrive, or
 paced at real time (``realtime: true``).  A watchdog ramps the simulated piezo to 0 V when
-the command stream stops mid-run (the driver died), as a DAQ output watchdog would.
+the command stream stops mid-run (the driver died), as a DAQ output watchdog would.  A run
+commanded at another sample rate than the plant's, or with a sample gap, is refused; every
+refusal is published on ``/nbvs/rig/fault`` (JSON: run_id, node, message), so the driver
+fails the run at once with the cause instead of waiting for acknowledgements.
 """
 
 from __future__ import annotations
 
+import json
 import time
 
 from nbvs_msgs.msg import SignalBlock
 from nbvs_msgs.srv import SelectSurface
 from rclpy.node import Node
+from std_msgs.msg import String
 
 from ..core.plant import SURFACES, PlantConfig, PlantSimulator
 from ..core.prony import PronySeries
 from ..core.rig import TABLE_II_AVERAGE, Calibration, Tip
 from ..core.waveform import ramp_down
-from ..graph import BLOCK_QOS, COMMAND_QOS, Topics
+from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
 from ..msgconv import make_block
 from ..stream import block_data
 from .params import Param, core_kwargs, declare, field_param
@@ -102,6 +107,7 @@ class SimPlant(Node):
         self.last_u = 0.0
         self.t0 = 0.0
         self.pub = self.create_publisher(SignalBlock, Topics.PHOTODIODE, BLOCK_QOS.profile())
+        self.pub_fault = self.create_publisher(String, Topics.RIG_FAULT, EVENT_QOS.profile())
         self.create_subscription(
             SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS.profile()
         )
@@ -123,6 +129,16 @@ class SimPlant(Node):
                 self.get_logger().warning(
                     f"ignoring run {msg.run_id}: commanded before this node started"
                 )
+            return
+        rate = self.config.sample_rate_Hz
+        if abs(msg.sample_rate_hz - rate) > 1e-9 * rate:
+            # Simulating at another rate would stretch time: every tau off by the ratio.
+            self.refuse(
+                msg.run_id,
+                f"run {msg.run_id} is commanded at {msg.sample_rate_hz:g} Hz but sim_plant "
+                f"runs at {rate:g} Hz; set the same sample_rate_hz for z_piezo_driver and "
+                "sim_plant",
+            )
             return
         if msg.block_index == 0:
             self.plant.reset()
@@ -173,6 +189,15 @@ class SimPlant(Node):
         if self.in_run:
             self.end_run(f"shutting down during run {self.run_id}")
 
+    def refuse(self, run_id: str, why: str) -> None:
+        """Refuse every block of ``run_id``: end it if it is playing, tell the driver."""
+        if self.in_run and run_id == self.run_id:
+            self.end_run(why)
+            return
+        self.broken_run = run_id
+        self.get_logger().error(f"{why}; nothing of this run is played")
+        self.publish_fault(run_id, why)
+
     def end_run(self, why: str) -> None:
         """Ramp the simulated piezo to 0 V and refuse the rest of the current run."""
         self.in_run = False
@@ -182,6 +207,12 @@ class SimPlant(Node):
             f"{why}: piezo ramped from {self.last_u:.3g} V to 0 V; the rest of this run is refused"
         )
         self.last_u = 0.0
+        self.publish_fault(self.run_id, why)
+
+    def publish_fault(self, run_id: str, why: str) -> None:
+        """The driver's backend fails the run at once with this message (no ack timeout)."""
+        text = json.dumps({"run_id": run_id, "node": self.get_name(), "message": why})
+        self.pub_fault.publish(String(data=text))
 
     def on_select(self, req, resp):
         if req.surface not in SURFACES:

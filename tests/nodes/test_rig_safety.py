@@ -134,3 +134,21 @@ def test_step_from_the_present_output_is_slew_checked(rig):
     assert probe.max_slew_V_per_s("ramped") <= SLEW_LIMIT_V_PER_S
     assert probe.max_slew_V_per_s("step") <= SLEW_LIMIT_V_PER_S  # nothing of it was played
     assert not probe.command["step"]
+
+
+def test_plant_refuses_a_run_at_another_sample_rate(ros_context, executor, processes):
+    # The plant simulates at 25 kHz, the driver plays at 50 kHz: simulating the blocks would
+    # halve every time constant.  The run must fail naming both rates, with nothing measured.
+    client, probe = start_rig(ros_context, executor, processes, ("-p", "sample_rate_hz:=25000.0"))
+    t0 = time.monotonic()
+    res = execute(client, constant_goal("mismatch", 10.0, ramp_s=0.1, n=50_000))
+    took_s = time.monotonic() - t0
+    assert not res.success, res.message
+    assert "50000 Hz" in res.message and "25000 Hz" in res.message, res.message
+    assert "sample_rate_hz" in res.message, res.message
+    assert took_s < 4.0, f"failed only after {took_s:.1f} s (the ack timeout, not the cause)"
+    time.sleep(1.0)
+    assert probe.command["mismatch"], "the probe saw no commands at all"
+    assert not probe.photodiode["mismatch"]  # no photodiode block of the refused run
+    plant = "\n".join(next(c for c in processes.children if c.name == "sim_plant").lines)
+    assert "25000 Hz" in plant and "50000 Hz" in plant, plant[-1500:]
