@@ -10,10 +10,12 @@ run time (``ros2 param set``).
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
+import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -129,14 +131,22 @@ def core_kwargs(cls: type, params: Sequence[Param], values: Mapping[str, Any]) -
     return {p.field: values[p.name] for p in params if p.field in names}
 
 
+#: Overrides rclpy itself consumes (besides the parameters it has declared by the time
+#: :func:`declare` runs, such as ``use_sim_time`` and ``start_type_description_service``).
+ROS_INTERNAL_PREFIXES = ("qos_overrides.",)
+
+
 def declare(node, params: Sequence[Param]) -> dict[str, Any]:
     """Declare ``params`` on ``node`` and return their values; raise ParameterError if bad.
 
-    Also installs a set-parameters callback that refuses invalid changes with the same
-    message, so a running node never holds an invalid value.
+    A parameter given to the node (params file, ``-p``) that is not among ``params`` - a
+    misspelt ``vmax`` for ``v_max`` - is refused too: silently ignored, the node would run on
+    the default.  Also installs a set-parameters callback that refuses invalid changes with
+    the same message, so a running node never holds an invalid value.
     """
     table = {p.name: p for p in params}
     values: dict[str, Any] = {}
+    _refuse_unknown(node, table)
     for p in params:
         override = getattr(node, "_parameter_overrides", {}).get(p.name)
         given = override.value if override is not None else p.default
@@ -168,6 +178,58 @@ def declare(node, params: Sequence[Param]) -> dict[str, Any]:
 
     node.add_on_set_parameters_callback(on_set)
     return values
+
+
+def _refuse_unknown(node, table: Mapping[str, Param]) -> None:
+    """ParameterError naming the node, the unknown keys, their file and the allowed names."""
+    given = getattr(node, "_parameter_overrides", {})
+    unknown = [
+        name
+        for name in given
+        if name not in table
+        and not node.has_parameter(name)  # declared by rclpy itself (use_sim_time, ...)
+        and not name.startswith(ROS_INTERNAL_PREFIXES)
+    ]
+    if not unknown:
+        return
+    keys = []
+    for name in unknown:
+        where = _given_where(node.get_name(), name)
+        keys.append(f"{name} ({where})" if where else name)
+    raise ParameterError(
+        f"{node.get_name()} has no parameter{'s' if len(unknown) > 1 else ''} "
+        f"{', '.join(keys)}; allowed: {', '.join(table)}. Fix the name or remove it"
+    )
+
+
+def _given_where(node_name: str, key: str, argv: Sequence[str] | None = None) -> str:
+    """Where ``key`` was given to the node: 'in <params file>', 'on the command line' or ''."""
+    args = list(sys.argv if argv is None else argv)
+    files = [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--params-file"]
+    for path in files:
+        try:
+            with open(path, encoding="utf-8") as f:
+                doc = yaml.safe_load(f)
+        except (OSError, yaml.YAMLError):
+            continue
+        for section in (doc or {}).values() if isinstance(doc, dict) else ():
+            ros = section.get("ros__parameters") if isinstance(section, dict) else None
+            if isinstance(ros, dict) and key in _flatten(ros):
+                return f"in {path}"
+    if any(a.startswith(f"{key}:=") or a.startswith(f"{node_name}:{key}:=") for a in args):
+        return "on the command line"
+    return ""
+
+
+def _flatten(tree: Mapping[str, Any], prefix: str = "") -> set[str]:
+    """Dotted names of a nested ``ros__parameters`` mapping (as rclpy names them)."""
+    names: set[str] = set()
+    for k, v in tree.items():
+        if isinstance(v, dict):
+            names |= _flatten(v, f"{prefix}{k}.")
+        else:
+            names.add(f"{prefix}{k}")
+    return names
 
 
 def _message(node, p: Param, value: Any, reason: str) -> str:
