@@ -1,7 +1,8 @@
 """The node graph as separate processes (``ros2 launch`` is not on PyPI, so this is ours).
 
 ``start_graph`` starts every node executable with ``--ros-args --params-file
-<config_dir>/<node>.yaml`` on one DDS domain, prefixes their output with the node name and
+<config_dir>/<node>.yaml`` (every file must exist: a missing one is refused before any node
+starts) on one DDS domain, prefixes their output with the node name and
 returns the :class:`~nbvs_ros.procs.ProcessGroup` that stops and reaps them all.
 """
 
@@ -39,12 +40,29 @@ def node_executable(name: str) -> str:
     return found
 
 
+def params_file(name: str, config_dir: Path) -> Path:
+    """``<config_dir>/<name>.yaml``; FileNotFoundError naming it and the fix when missing.
+
+    A missing file is never skipped: the node would run on its defaults (e.g. the driver's
+    150 V limit) while the user believes their file is in force.
+    """
+    path = Path(config_dir) / f"{name}.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"params file {path} is missing (the {name} node would run on its defaults); "
+            f"copy {default_config_dir() / path.name} into {path.parent} and edit it"
+        )
+    return path
+
+
 def node_argv(name: str, config_dir: Path) -> list[str]:
-    argv = [node_executable(name), "--ros-args"]
-    params = config_dir / f"{name}.yaml"
-    if params.is_file():
-        argv += ["--params-file", str(params)]
-    return argv
+    """The command line of node ``name`` with ``--params-file <config_dir>/<name>.yaml``."""
+    return [
+        node_executable(name),
+        "--ros-args",
+        "--params-file",
+        str(params_file(name, config_dir)),
+    ]
 
 
 def start_graph(
@@ -63,11 +81,12 @@ def start_graph(
     cdir = Path(config_dir) if config_dir is not None else default_config_dir()
     if not cdir.is_dir():
         raise FileNotFoundError(f"config directory {cdir} does not exist; pass --config-dir")
-    group = ProcessGroup(env=ros_env(domain_id), sink=sink)
     names = (RIG_NODES if sim else ()) + GRAPH_NODES + tuple(extra)
+    argvs = {name: node_argv(name, cdir) for name in names}  # refuse before starting anything
+    group = ProcessGroup(env=ros_env(domain_id), sink=sink)
     try:
         for name in names:
-            group.start(name, node_argv(name, cdir), cwd=cwd)
+            group.start(name, argvs[name], cwd=cwd)
     except BaseException:
         group.stop()
         raise
