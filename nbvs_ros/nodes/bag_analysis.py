@@ -21,14 +21,28 @@ from ..msgconv import prony_message, spectrum_message
 from .params import Param, ParameterError, declare
 from .runner import run_node
 
+#: All read-only: the node analyses its bag once, right after start-up.
 PARAMS = (
-    Param("bag_path", "", "session bag directory to re-analyse"),
-    Param("order", -1, "Prony order: -1 = as recorded, 0 = choose by BIC", min=-1, max=12),
-    Param("method", "", "'' = as recorded, or 'joint' / 'paper'", choices=("", "joint", "paper")),
-    Param("tip_radius_m", 0.0, "tip radius R; 0 = as recorded", "m", 0.0, 1e-3),
-    Param("poisson_ratio", -1.0, "Poisson ratio; -1 = as recorded", "", -1.0, 0.5),
-    Param("report_dir", "", "write the report here ('' = no report)"),
-    Param("keep_alive", False, "stay up after publishing the result"),
+    Param("bag_path", "", "session bag directory to re-analyse", read_only=True),
+    Param(
+        "order",
+        -1,
+        "Prony order: -1 = as recorded, 0 = choose by BIC",
+        min=-1,
+        max=12,
+        read_only=True,
+    ),
+    Param(
+        "method",
+        "",
+        "'' = as recorded, or 'joint' / 'paper'",
+        choices=("", "joint", "paper"),
+        read_only=True,
+    ),
+    Param("tip_radius_m", 0.0, "tip radius R; 0 = as recorded", "m", 0.0, 1e-3, read_only=True),
+    Param("poisson_ratio", -1.0, "Poisson ratio; -1 = as recorded", "", -1.0, 0.5, read_only=True),
+    Param("report_dir", "", "write the report here ('' = no report)", read_only=True),
+    Param("keep_alive", False, "stay up after publishing the result", read_only=True),
 )
 PRONY_TOPIC = "/nbvs/offline/prony"
 SPECTRUM_TOPIC = "/nbvs/offline/spectrum"

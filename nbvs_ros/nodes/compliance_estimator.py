@@ -40,7 +40,7 @@ PARAMS = (
         "absolute indentation ('given') or solve the static offset from the DC identity",
         choices=("given", "self_consistent"),
     ),
-    Param("keep_runs", 24, "runs kept in memory", min=2, max=1000),
+    Param("keep_runs", 24, "runs kept in memory", min=2, max=1000, read_only=True),
 )
 
 

@@ -21,6 +21,7 @@ from .params import core_kwargs, declare, field_param
 from .runner import run_node
 
 _C = Calibration()
+#: Read-only: the calibration is built once (a change mid-run would mix two scales in a run).
 PARAMS = (
     field_param(
         _C,
@@ -29,6 +30,7 @@ PARAMS = (
         "N/m",
         1e-4,
         1e3,
+        read_only=True,
     ),
     field_param(
         _C,
@@ -37,6 +39,7 @@ PARAMS = (
         "m/V",
         1e-12,
         1e-3,
+        read_only=True,
     ),
 )
 

@@ -75,8 +75,11 @@ class Param:
     def descriptor(self) -> ParameterDescriptor:
         unit = f" [{self.unit}]" if self.unit else ""
         extra = f" ({self.allowed()})" if self.choices else ""
+        frozen = " (read-only while running: set it in the params file, restart the node)"
         d = ParameterDescriptor(
-            name=self.name, description=f"{self.description}{unit}{extra}", read_only=self.read_only
+            name=self.name,
+            description=f"{self.description}{unit}{extra}{frozen if self.read_only else ''}",
+            read_only=self.read_only,
         )
         if isinstance(self.default, bool) or self.choices is not None:
             return d
@@ -142,7 +145,10 @@ def declare(node, params: Sequence[Param]) -> dict[str, Any]:
     A parameter given to the node (params file, ``-p``) that is not among ``params`` - a
     misspelt ``vmax`` for ``v_max`` - is refused too: silently ignored, the node would run on
     the default.  Also installs a set-parameters callback that refuses invalid changes with
-    the same message, so a running node never holds an invalid value.
+    the same message, so a running node never holds an invalid value, and keeps the returned
+    dict up to date after every accepted change: a node reads ``values[name]`` when it uses
+    the value, so a change applies from then on.  A parameter consumed once (at start-up or
+    configure) must be declared ``read_only``: ROS then refuses to change it.
     """
     table = {p.name: p for p in params}
     values: dict[str, Any] = {}
@@ -176,7 +182,15 @@ def declare(node, params: Sequence[Param]) -> dict[str, Any]:
                 )
         return SetParametersResult(successful=True)
 
+    def after_set(changes) -> None:
+        # The returned dict stays live: nodes read ``self.p[...]`` when they use a value,
+        # so every accepted change applies (values used once at start-up are read_only).
+        for change in changes:
+            if change.name in table:
+                values[change.name] = change.value
+
     node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(after_set)
     return values
 
 

@@ -29,8 +29,18 @@ from .params import Param, ParameterError, declare
 from .runner import run_node
 
 PARAMS = (
-    Param("bag_root", "bags", "directory that receives one bag directory per session"),
-    Param("topic_regex", r"^/nbvs/", "topics to record (Python regex on the full name)"),
+    Param(
+        "bag_root",
+        "bags",
+        "directory that receives one bag directory per session",
+        read_only=True,
+    ),
+    Param(
+        "topic_regex",
+        r"^/nbvs/",
+        "topics to record (Python regex on the full name)",
+        read_only=True,
+    ),
     Param(
         "chunk_size_bytes",
         2 * 1024 * 1024,
@@ -39,7 +49,15 @@ PARAMS = (
         4096,
         1 << 30,
     ),
-    Param("discovery_period_s", 1.0, "how often to look for new topics", "s", 0.05, 60.0),
+    Param(
+        "discovery_period_s",
+        1.0,
+        "how often to look for new topics",
+        "s",
+        0.05,
+        60.0,
+        read_only=True,
+    ),
     Param(
         "flush_period_s",
         0.1,
@@ -47,6 +65,7 @@ PARAMS = (
         "s",
         0.05,
         60.0,
+        read_only=True,
     ),
     Param(
         "drain_s",

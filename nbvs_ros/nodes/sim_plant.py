@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 
 from nbvs_msgs.msg import SignalBlock
 from nbvs_msgs.srv import SelectSurface
@@ -33,7 +34,7 @@ from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
 
 _D = PlantConfig()
-PARAMS = (
+_PARAMS = (
     field_param(_D, "sample_rate_Hz", "DAC/ADC sample rate", "Hz", 1.0, 1e8),
     field_param(
         _D, "oversampling", "internal substeps M per sample (>= 8 advised)", min=1, max=1024
@@ -73,6 +74,10 @@ PARAMS = (
     Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
     Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s", 0.05, 600.0),
 )
+#: Read at every block or timer tick; every other parameter builds the simulated rig once at
+#: start-up and is read-only (restart the node to change the rig).
+LIVE_PARAMS = ("realtime", "watchdog_s")
+PARAMS = tuple(p if p.name in LIVE_PARAMS else replace(p, read_only=True) for p in _PARAMS)
 
 
 def plant_config(p: dict) -> PlantConfig:

@@ -33,13 +33,20 @@ from .params import Param, declare, field_param
 from .runner import run_node
 
 PARAMS = (
-    Param("backend", "sim", "hardware backend", choices=BACKENDS),
+    Param("backend", "sim", "hardware backend", choices=BACKENDS, read_only=True),
     field_param(Sampling(), "sample_rate_Hz", "output sample rate", "Hz", 1.0, 1e8),
     Param("v_min", -10.0, "lowest drive voltage allowed", "V", -1000.0, 1000.0),
     Param("v_max", 150.0, "highest drive voltage allowed", "V", -1000.0, 1000.0),
     Param("max_slew_v_per_s", 5.0e6, "largest drive slew rate allowed", "V/s", 1.0, 1e12),
     Param("block_samples", 5000, "samples per command block", min=16, max=1_000_000),
-    Param("window_blocks", 8, "blocks in flight before waiting for the rig", min=1, max=1000),
+    Param(
+        "window_blocks",
+        8,
+        "blocks in flight before waiting for the rig",
+        min=1,
+        max=1000,
+        read_only=True,
+    ),
     Param("ack_timeout_s", 5.0, "rig silence after which a run fails", "s", 0.1, 600.0),
     Param("ramp_down_s", 0.05, "ramp to 0 V after each run and on abort", "s", 0.0, 10.0),
 )

@@ -67,19 +67,20 @@ def test_invalid_runtime_set_is_refused(ros_context, executor, processes):
     from rcl_interfaces.srv import SetParameters
     from rclpy.node import Node
 
-    processes.start("deflection_sensor", node_argv("deflection_sensor", default_config_dir()))
+    # tip_radius_m may change at run time (deflection_sensor's calibration is read-only now).
+    processes.start("compliance_estimator", node_argv("compliance_estimator", default_config_dir()))
     node = Node("param_probe", context=ros_context)
     executor.add_node(node)
-    cli = node.create_client(SetParameters, "/deflection_sensor/set_parameters")
+    cli = node.create_client(SetParameters, "/compliance_estimator/set_parameters")
     assert cli.wait_for_service(timeout_sec=30)
     p = Parameter(
-        name="sensitivity_m_per_v",
+        name="tip_radius_m",
         value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0),
     )
     resp = cli.call(SetParameters.Request(parameters=[p]), timeout_sec=10)
     assert resp is not None and not resp.results[0].successful
     reason = resp.results[0].reason
-    assert "sensitivity_m_per_v" in reason and "-1.0" in reason
+    assert "tip_radius_m" in reason and "-1.0" in reason, reason
 
 
 def children_of(pid: int) -> list[int]:

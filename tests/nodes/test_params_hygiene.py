@@ -88,3 +88,119 @@ def test_launch_refuses_a_config_dir_with_a_missing_file(missing, domain_id, tmp
     assert len(errors) == 1 and str(cdir / f"{missing}.yaml") in errors[0], out.stderr
     assert "Traceback" not in out.stderr
     assert not processes_mentioning(str(cdir)), "a node was started from the refused config dir"
+
+
+# -- runtime changes: applied, or refused as read-only ------------------------------------
+
+
+def set_param(node, executor_node_name: str, name: str, value):
+    """SetParameters on ``/<node>/set_parameters``; the SetParametersResult."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    cli = node.create_client(SetParameters, f"/{executor_node_name}/set_parameters")
+    assert cli.wait_for_service(timeout_sec=30.0)
+    req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    resp = cli.call(req, timeout_sec=10.0)
+    assert resp is not None, "no answer from set_parameters"
+    return resp.results[0]
+
+
+@pytest.fixture
+def probe(ros_context, executor):
+    from rclpy.node import Node
+
+    node = Node("param_probe", context=ros_context)
+    executor.add_node(node)
+    return node
+
+
+def publish_run(node, topic: str, run_id: str, signal: str, unit: str, data, fs: float) -> None:
+    from nbvs_msgs.msg import SignalBlock
+
+    from nbvs_ros.graph import BLOCK_QOS
+    from nbvs_ros.msgconv import make_block
+    from nbvs_ros.stream import split_blocks
+
+    pub = node.create_publisher(SignalBlock, topic, BLOCK_QOS.profile())
+    deadline = time.monotonic() + 30.0
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    blocks = split_blocks(data.size, 5000)
+    for k, (a, b) in enumerate(blocks):
+        pub.publish(
+            make_block(
+                run_id,
+                signal,
+                unit,
+                data[a:b],
+                first_sample_index=a,
+                sample_rate_hz=fs,
+                block_index=k,
+                last=k == len(blocks) - 1,
+                record_start_index=0,
+                record_length=data.size,
+                surface="soft" if run_id == "soft" else "hard",
+                stamp=node.get_clock().now().to_msg(),
+            )
+        )
+
+
+@pytest.mark.slow
+def test_runtime_tip_radius_applies_to_the_next_estimate(processes, probe):
+    import numpy as np
+    from nbvs_msgs.srv import EstimateCompliance
+
+    from nbvs_ros.core.rig import TABLE_II_AVERAGE, Tip
+    from nbvs_ros.core.synthetic import synthetic_record
+    from nbvs_ros.graph import Topics
+    from nbvs_ros.launch import node_argv
+
+    processes.start("compliance_estimator", node_argv("compliance_estimator", default_config_dir()))
+    # Exact records of the Table II sample indented by a tip 4x the configured radius.
+    fs = 50e3
+    radius_m = 4.0 * Tip().radius_m
+    p_N, h_m = synthetic_record(fs=fs, duration_s=2.0, tip=Tip(radius_m=radius_m))
+    publish_run(probe, Topics.FORCE, "soft", "force", "N", p_N, fs)
+    publish_run(probe, Topics.DEFLECTION, "soft", "deflection", "m", np.zeros_like(h_m), fs)
+    publish_run(probe, Topics.DEFLECTION, "hard", "deflection", "m", h_m, fs)
+    cli = probe.create_client(EstimateCompliance, Topics.ESTIMATE)
+    assert cli.wait_for_service(timeout_sec=30.0)
+
+    def estimate():
+        req = EstimateCompliance.Request(soft_run_id="soft", hard_run_id="hard", order=4)
+        deadline = time.monotonic() + 30.0
+        while True:  # the published blocks may still be on their way to the estimator
+            resp = cli.call(req, timeout_sec=120.0)
+            assert resp is not None, "no answer from estimate_compliance"
+            if "never received" not in resp.message or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+        assert resp.success, resp.message
+        return resp.prony
+
+    truth = TABLE_II_AVERAGE
+    before = estimate()  # configured radius: Hertz gives E ~ 1/sqrt(R), so 2x too stiff
+    assert before.relaxed_modulus_pa == pytest.approx(2.0 * truth.relaxed_modulus_Pa, rel=5e-3)
+    result = set_param(probe, "compliance_estimator", "tip_radius_m", radius_m)
+    assert result.successful, result.reason
+    after = estimate()
+    assert after.relaxed_modulus_pa == pytest.approx(truth.relaxed_modulus_Pa, rel=5e-3)
+    assert after.instantaneous_modulus_pa == pytest.approx(truth.instantaneous_modulus_Pa, rel=5e-3)
+
+
+@pytest.mark.parametrize(
+    ("name", "param", "value"),
+    [
+        ("compliance_estimator", "keep_runs", 3),
+        ("sim_plant", "sample_rate_hz", 25000.0),
+        ("z_piezo_driver", "window_blocks", 2),
+    ],
+)
+def test_parameter_used_only_at_start_is_read_only(name, param, value, processes, probe):
+    from nbvs_ros.launch import node_argv
+
+    processes.start(name, node_argv(name, default_config_dir()))
+    result = set_param(probe, name, param, value)
+    assert not result.successful
+    assert param in result.reason and "read-only" in result.reason, result.reason

@@ -152,3 +152,25 @@ def test_plant_refuses_a_run_at_another_sample_rate(ros_context, executor, proce
     assert not probe.photodiode["mismatch"]  # no photodiode block of the refused run
     plant = "\n".join(next(c for c in processes.children if c.name == "sim_plant").lines)
     assert "25000 Hz" in plant and "50000 Hz" in plant, plant[-1500:]
+
+
+def test_cancel_ramp_too_steep_for_the_slew_limit_is_refused(rig):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    client, probe = rig
+    # A 1-sample ramp down from 150 V would slew at 7.5e6 V/s when the run ends or is cut.
+    cli = client.node.create_client(SetParameters, "/z_piezo_driver/set_parameters")
+    assert cli.wait_for_service(timeout_sec=30.0)
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)
+    resp = wait_future(
+        cli.call_async(
+            SetParameters.Request(parameters=[Parameter(name="ramp_down_s", value=value)])
+        )
+    )
+    assert resp.results[0].successful, resp.results[0].reason
+    res = execute(client, constant_goal("abrupt-end", 150.0, ramp_s=0.1))
+    assert not res.success, res.message
+    assert "max_slew_v_per_s" in res.message and "ramp_down_s" in res.message, res.message
+    time.sleep(1.0)
+    assert probe.max_slew_V_per_s("abrupt-end") <= SLEW_LIMIT_V_PER_S
