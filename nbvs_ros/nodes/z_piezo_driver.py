@@ -197,7 +197,7 @@ class ZPiezoDriver(LifecycleNode):
                     if n_ramp == 0
                     else "bring the output to 0 V first (the ramp in starts there)"
                 )
-            elif i < n_ramp:
+            elif i <= n_ramp:  # up to the step from the ramp's end into the run
                 where = "the ramp in"
                 fix = f"raise ramp_s (>= {_ramp_needed_s(first, slew, rate):.3g} s)"
             elif i >= samples.size - n_tail:
