@@ -13,7 +13,7 @@ from nbvs_ros.graph import LAUNCHED_NODES
 from nbvs_ros.launch import default_config_dir, node_executable
 from nbvs_ros.procs import ros_env
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.fault]
 
 
 def start_with_params(name: str, params: Path, domain_id: int, timeout_s: float = 30.0):
