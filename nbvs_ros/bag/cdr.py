@@ -13,7 +13,7 @@ import struct
 from typing import Any, NamedTuple
 
 from .errors import BagError
-from .schema import split_type_name
+from .schema import action_part, split_type_name
 
 # --------------------------------------------------------------------------- rclpy round trip
 
@@ -21,8 +21,14 @@ from .schema import split_type_name
 def message_class(type_name: str) -> Any:
     """The Python class of ``pkg/msg/Type`` (what rosidl_runtime_py's get_message returns)."""
     pkg, kind, name = split_type_name(type_name)
+    part = action_part(type_name)
     try:
-        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+        module = importlib.import_module(f"{pkg}.{kind}")
+        if part is None:
+            return getattr(module, name)
+        # pkg.action exports only the action; its parts hang off it (FeedbackMessage: Impl).
+        action = getattr(module, part[0])
+        return getattr(action.Impl if part[1] == "FeedbackMessage" else action, part[1])
     except (ImportError, AttributeError):
         raise BagError(
             None,

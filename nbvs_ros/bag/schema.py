@@ -95,8 +95,38 @@ def _dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)
 
 
+#: Message types rosidl derives from ``pkg/action/Name.action`` (``pkg/action/Name_<part>``).
+ACTION_PARTS = ("FeedbackMessage", "Feedback", "Goal", "Result")
+
+
+def action_part(type_name: str) -> tuple[str, str] | None:
+    """``('Name', 'Feedback')`` for ``pkg/action/Name_Feedback`` (a part of an action), or None."""
+    _pkg, kind, name = split_type_name(type_name)
+    if kind != "action":
+        return None
+    for part in ACTION_PARTS:
+        if name.endswith(f"_{part}") and len(name) > len(part) + 1:
+            return name[: -len(part) - 1], part
+    return None
+
+
+def _action_text(type_name: str, action: str, part: str) -> str:
+    """The .msg text of an action's part, as rosidl generates it from the .action file."""
+    pkg = split_type_name(type_name)[0]
+    if part == "FeedbackMessage":
+        return f"unique_identifier_msgs/UUID goal_id\n{pkg}/action/{action}_Feedback feedback\n"
+    path = interface_file(f"{pkg}/action/{action}", "action")
+    sections = re.split(r"^---[ \t]*$\n?", path.read_text(encoding="utf-8"), flags=re.M)
+    if len(sections) != 3:
+        raise BagError(path, "is not an action definition (3 sections separated by ---)")
+    return sections[("Goal", "Result", "Feedback").index(part)]
+
+
 @functools.cache
 def _msg_text(type_name: str) -> str:
+    part = action_part(type_name)
+    if part is not None:
+        return _action_text(type_name, *part)
     return interface_file(type_name, "msg").read_text(encoding="utf-8")
 
 
@@ -127,7 +157,10 @@ def message_definition(type_name: str) -> str:
 def type_hash(type_name: str) -> str:
     """``RIHS01_<hex>`` of ``type_name`` from the rosidl type description JSON."""
     full = full_type_name(type_name)
-    path = interface_file(full, "json")
+    part = action_part(full)
+    # An action's parts are described in the action's own JSON file.
+    owner = full if part is None else f"{split_type_name(full)[0]}/action/{part[0]}"
+    path = interface_file(owner, "json")
     try:
         entries = json.loads(path.read_text(encoding="utf-8"))["type_hashes"]
         for entry in entries:

@@ -90,3 +90,42 @@ def test_type_hash_equals_what_rclpy_reports(ros_context) -> None:
             assert f"RIHS{th.version:02d}_{th.value.hex()}" == str(th) == type_hash(full)
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize(
+    "full",
+    [
+        "nbvs_msgs/action/LearnTrajectory_FeedbackMessage",
+        "nbvs_msgs/action/ExecuteWaveform_FeedbackMessage",
+        "action_msgs/msg/GoalStatusArray",
+    ],
+)
+def test_action_topic_types_parse_in_rosbags_with_rosidls_hash(full: str) -> None:
+    """Action feedback/status topics: schema text from the .action file, hash from its JSON."""
+    store = get_typestore(Stores.EMPTY)
+    parts = message_definition(full).split(f"\n{SEPARATOR}\n")
+    store.register(get_types_from_msg(parts[0], full))
+    for part in parts[1:]:
+        head, _, body = part.partition("\n")
+        name = head.removeprefix("MSG: ").split("/")
+        dep = "/".join(name) if len(name) == 3 else f"{name[0]}/msg/{name[1]}"
+        store.register(get_types_from_msg(body, dep))
+    assert store.hash_rihs01(full) == type_hash(full)
+
+
+@pytest.mark.ros
+def test_action_feedback_class_and_hash_match_rclpy(ros_context) -> None:
+    import rclpy
+
+    from nbvs_ros.bag.cdr import message_class
+
+    full = "nbvs_msgs/action/LearnTrajectory_FeedbackMessage"
+    cls = message_class(full)
+    node = rclpy.create_node("action_hash_probe", context=ros_context)
+    try:
+        node.create_publisher(cls, "/action_hash_probe/feedback", 10)
+        (info,) = node.get_publishers_info_by_topic("/action_hash_probe/feedback")
+        assert info.topic_type == full
+        assert str(info.topic_type_hash) == type_hash(full)
+    finally:
+        node.destroy_node()
