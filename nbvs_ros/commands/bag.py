@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 
 from ..bag.cdr import deserialize, signal_block_info
+from ..bag.completeness import incomplete_of
 from ..bag.errors import BagError, BagWarning, recover_hint
 from ..bag.reader import BagReader
 
@@ -146,7 +147,10 @@ def _scan_content(
 
 def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
     """The text of ``bag info``."""
+    recorded_missing = incomplete_of(reader.custom_data)  # what the recorder saw missing
     status = "complete" if reader.complete else "INCOMPLETE"
+    if recorded_missing:
+        status += ", data missing"
     out = [f"bag:        {reader.bag_dir}  ({status})"]
     for fi in reader.files:
         state = "ok" if fi.complete else f"DAMAGED: {fi.problem}"
@@ -215,7 +219,7 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
                 + ("  converged" if it.converged else "")
             )
 
-    missing: list[str] = []
+    missing: list[str] = list(recorded_missing)
     for fi in reader.files:
         if not fi.complete:
             missing.append(
@@ -247,6 +251,11 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
         out.extend(f"  - {m}" for m in missing)
         if not reader.complete:
             out.append(f"  fix: {recover_hint(reader.bag_dir)}")
+        elif recorded_missing:
+            out.append(
+                "  fix: the recorder did not receive these messages (nothing to recover); "
+                "repeat the affected runs or the session"
+            )
     out.extend(f"note: {n}" for n in notes)
     return out
 
