@@ -21,3 +21,13 @@ def test_version_and_help() -> None:
 def test_unknown_subcommand_fails() -> None:
     out = subprocess.run([str(NBVS), "frobnicate"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "invalid choice" in out.stderr
+
+
+def test_measure_no_record_flag_turns_recording_off() -> None:
+    from nbvs_ros.cli import build_parser
+    from nbvs_ros.commands.graph import _options
+
+    parser = build_parser()
+    assert _options(parser.parse_args(["measure"])).record is True
+    assert _options(parser.parse_args(["measure", "--no-record"])).record is False
+    assert _options(parser.parse_args(["demo"])).record is True  # a demo always records

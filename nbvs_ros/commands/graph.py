@@ -50,6 +50,12 @@ def register(sub) -> None:
         p.add_argument("--seed", type=_uint32, default=0, help="trajectory seed (0..2^32-1)")
         p.add_argument("--session-id", default=None)
         p.add_argument("--no-report", action="store_true", help="skip the HTML report at the end")
+        if name == "measure":
+            p.add_argument(
+                "--no-record",
+                action="store_true",
+                help="the graph has no recorder: measure without a bag (default: wait for it)",
+            )
         if name == "demo":
             p.add_argument(
                 "--config-dir",
@@ -124,6 +130,7 @@ def _options(args: argparse.Namespace):
         target_e2_percent=args.target_e2,
         order=args.order,
         method=args.method,
+        record=not getattr(args, "no_record", False),
     )
 
 

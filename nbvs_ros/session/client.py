@@ -178,6 +178,7 @@ class SessionClient(GraphClient):
                     "method": opts.method,
                     "preroll_s": opts.preroll_s,
                 },
+                required=opts.record,
             )
             self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
             traj = self.generate(opts.spec)
@@ -195,6 +196,7 @@ class SessionClient(GraphClient):
         if bag:
             st = self.recorder.stop(opts.session_id, result)
             result["bag_messages"] = st.get("messages", 0)
+            result["bag_incomplete"] = st.get("incomplete", [])
         return result
 
     def _abandon(self, session_id: str, bag: str, exc: BaseException) -> None:

@@ -21,3 +21,6 @@ class SessionOptions:
     method: str = "joint"
     preroll_s: float = 1.0
     step_timeout_s: float = 300.0
+    #: Record the session: a recorder must answer (waited for up to RECORDER_WAIT_S).  False
+    #: (``nbvs measure --no-record``) for a graph known to have no recorder.
+    record: bool = True

@@ -8,10 +8,16 @@ import threading
 from nbvs_msgs.msg import RigParameters
 from std_msgs.msg import String
 
-from ..graph import EVENT_QOS, LATCHED_QOS, LAUNCHED_NODES, Topics
+from ..graph import EVENT_QOS, LATCHED_QOS, LAUNCHED_NODES, QosSpec, Topics
 from ..waiting import wait_until
 from .graph_client import GraphClient
 from .options import SessionError
+
+#: How long a session waits for the recorder to be discovered and to subscribe its events.
+RECORDER_WAIT_S = 15.0
+#: The recorder's status is latched (depth 1 on its side); our reader keeps a few, so a status
+#: for another session arriving right after ours does not replace ours before it is read.
+STATUS_QOS = QosSpec(depth=20, transient_local=True)
 
 
 class RecorderLink:
@@ -25,7 +31,7 @@ class RecorderLink:
         self.recorder_status: dict = {}
         self._status_cond = threading.Condition()
         node.create_subscription(
-            String, Topics.RECORDER_STATUS, self._on_status, LATCHED_QOS.profile()
+            String, Topics.RECORDER_STATUS, self._on_status, STATUS_QOS.profile()
         )
 
     def _on_status(self, msg) -> None:
@@ -52,15 +58,22 @@ class RecorderLink:
             poll_s=0.2,
         )
 
-    def start(self, session_id: str, options: dict) -> str:
-        """Open the session's bag (if a recorder runs); returns the bag path or ''."""
-        if not self.graph.has_recorder():
-            self.graph.say("no recorder in the graph: this session is not recorded")
+    def start(self, session_id: str, options: dict, required: bool = True) -> str:
+        """Open the session's bag; returns the bag path ('' when ``required`` is False).
+
+        A recorder is waited for (discovery can hide a running node from one look at the
+        graph); none within RECORDER_WAIT_S fails the session.  The recorder refuses (status
+        ``error``) a second session while a bag is open: that fails at once, naming it.
+        """
+        if not required:
+            self.graph.say("recording off (--no-record): this session is not recorded")
             return ""
         wait_until(
-            lambda: self.pub_session.get_subscription_count() > 0,
-            15.0,
-            "recorder does not subscribe /nbvs/session",
+            lambda: self.graph.has_recorder() and self.pub_session.get_subscription_count() > 0,
+            RECORDER_WAIT_S,
+            f"no recorder in the graph after {RECORDER_WAIT_S:g} s (node 'recorder' subscribing "
+            f"{Topics.SESSION}): start it (`nbvs launch` does), or run `nbvs measure "
+            "--no-record` to measure without a bag",
             error=SessionError,
             check=self.graph.check_alive,
             poll_s=0.05,
@@ -83,7 +96,14 @@ class RecorderLink:
 
     def stop(self, session_id: str, summary: dict) -> dict:
         self.event("end", session_id, summary=summary)
-        return self._wait_status(session_id, "closed", 30.0)
+        st = self._wait_status(session_id, "closed", 30.0)
+        missing = st.get("incomplete") or []
+        if missing:
+            self.graph.say(
+                f"warning: the bag misses data ({len(missing)} items; `nbvs bag info "
+                f"{st.get('bag', '')}` lists them), e.g. {missing[0]}"
+            )
+        return st
 
     def event(self, kind: str, session_id: str, **data) -> None:
         self.pub_session.publish(
