@@ -75,6 +75,27 @@ class Completeness:
         """(topic, run id) of runs begun but without their last block yet."""
         return sorted(k for k, t in self.tracks.items() if not t.last)
 
+    def awaited(self, summary: Mapping | None = None, latched: bool = True) -> list[str]:
+        """What a closing bag still waits for (empty: close).
+
+        Runs begun without their last block; the summary's runs not yet complete on every
+        block topic that recorded runs; with ``latched``, latched outputs without a message.
+        Messages of different writers are not ordered: the 'end' event can overtake the
+        estimator's outputs, and a large latched message whose fragments DDS repairs (after a
+        heartbeat period) arrives late - closing on silence alone lost them.
+        """
+        out = [f"{t} run {r}" for t, r in self.open_runs()]
+        topics = sorted({t for t, _r in self.tracks})
+        for run in _summary_runs(summary):
+            out.extend(
+                f"{t} run {run}"
+                for t in topics
+                if (t, run) not in self.tracks  # begun ones are in open_runs
+            )
+        if latched:
+            out.extend(t for t in self.latched_topics if not self.counts.get(t))
+        return out
+
     def problems(self, summary: Mapping | None = None, latched: bool = True) -> list[str]:
         """What is missing, one line per topic and run (empty: nothing is).
 

@@ -6,7 +6,15 @@ durability its publishers offer.  A session opens with a ``start`` event on ``/n
 (std_msgs/String, JSON) and closes with ``end``: the bag is ``<bag_root>/<session_id>/``
 (:class:`nbvs_ros.bag.BagWriter`; metadata.yaml from the first chunk on, crash-safe to the
 last chunk).  ``/nbvs/recorder/status`` (latched JSON) says which bag is open and, after
-``end``, how many messages it holds.
+``end``, how many messages it holds and what it misses (``incomplete``: gaps per block topic
+and run, latched outputs without a message; also in the bag's ``custom_data``
+``nbvs.incomplete``).
+
+A graph runs one session at a time: a ``start`` for another session while a bag is open is
+refused (status ``error`` for that session id, naming the session being recorded); the open
+bag is never closed by it.  A bag that cannot be created or written (an unwritable
+``bag_root``, a full disk) gives status ``error`` for the session and one log line; the node
+keeps running.
 """
 
 from __future__ import annotations
@@ -22,8 +30,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
-from ..bag import BagError, BagWriter, signal_block_info
+from ..bag import BagError, BagWriter, message_definition, signal_block_info, type_hash
 from ..bag.cdr import message_class
+from ..bag.completeness import INCOMPLETE_KEY, Completeness
 from ..graph import BLOCK_TOPICS, EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
 from .params import Param, ParameterError, declare
 from .runner import run_node
@@ -59,6 +68,17 @@ PARAMS = (
 )
 QUIET_S = 0.3  # after 'end', every run complete and the topics silent this long: close
 STATUS = Topics.RECORDER_STATUS
+#: Latched outputs a finished session must have in its bag.
+EXPECTED_LATCHED = (
+    Topics.TRAJECTORY,
+    Topics.RIG,
+    Topics.LEARNED_INPUT,
+    Topics.SPECTRUM,
+    Topics.PRONY,
+)
+#: The recorder's readers keep at least this many messages per topic: a latched topic
+#: published twice before the executor takes the first (depth 1) would lose that one.
+MIN_READER_DEPTH = 100
 
 
 class Recorder(Node):
@@ -79,10 +99,10 @@ class Recorder(Node):
         self.subs: dict[str, object] = {}
         self.closing: tuple[dict, float] | None = None
         self.last_data_t = 0.0
-        # (topic, run id) of block streams begun but without their last block yet / finished:
-        # after the session's end event the bag closes only when nothing is open.
-        self.open_runs: set[tuple[str, str]] = set()
-        self.closed_runs: set[tuple[str, str]] = set()
+        # Per (block topic, run) continuity and per-topic counts of the open bag: after the
+        # session's end event the bag closes only when every run begun has its last block.
+        self.track = Completeness(BLOCK_TOPICS, EXPECTED_LATCHED)
+        self.warned: set[str] = set()  # each warning once per process
         self.types: dict[str, str] = {}
         self.qos: dict[str, QoSProfile] = {}
         self.group = MutuallyExclusiveCallbackGroup()
@@ -107,18 +127,22 @@ class Recorder(Node):
         if topic in self.subs or topic in (STATUS, Topics.SESSION):
             return
         cls = message_class(type_name)
-        self.types[topic], self.qos[topic] = type_name, qos
+        message_definition(type_name), type_hash(type_name)  # BagError now, not in open()
+        self.types[topic], self.qos[topic] = type_name, qos  # the bag keeps the graph's QoS
         self.subs[topic] = self.create_subscription(
             cls,
             topic,
             lambda data, t=topic: self.on_message(t, data),
-            qos,
+            _deep(qos),
             raw=True,
             callback_group=self.group,
         )
-        with self.lock:
-            if self.writer is not None:
-                self.writer.add_topic(topic, type_name, [qos])
+        try:
+            with self.lock:
+                if self.writer is not None:
+                    self.writer.add_topic(topic, type_name, [qos])
+        except (OSError, BagError) as exc:
+            self.fail(exc)
 
     def discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
@@ -142,48 +166,74 @@ class Recorder(Node):
             try:
                 self.subscribe(topic, types[0], qos)
                 self.get_logger().info(f"recording {topic} ({types[0]})")
-            except (BagError, ValueError):
-                self.get_logger().warning(f"cannot record {topic}: type {types[0]} unknown")
+            except (BagError, ValueError) as exc:
+                self.warn_once(f"cannot record {topic}: {exc}")
+
+    def warn_once(self, text: str) -> None:
+        if text not in self.warned:
+            self.warned.add(text)
+            self.get_logger().warning(text)
 
     # -- hot path ---------------------------------------------------------------------------
     def on_message(self, topic: str, data: bytes) -> None:
         with self.lock:
             if self.writer is None:
                 return
-            self.writer.write(topic, data, time.time_ns())
-            self.last_data_t = time.monotonic()
-            if topic in BLOCK_TOPICS:
-                # Cheap CDR header parse (no data copy): which runs are still open per topic.
-                info = signal_block_info(data)
-                key = (topic, info.run_id)
-                if info.last:
-                    self.open_runs.discard(key)
-                elif info.block_index == 0 or key not in self.closed_runs:
-                    self.open_runs.add(key)
-                if info.last:
-                    self.closed_runs.add(key)
+            try:
+                self.writer.write(topic, data, time.time_ns())
+            except (OSError, BagError) as exc:
+                failed = exc
+            else:
+                self.last_data_t = time.monotonic()
+                if topic in BLOCK_TOPICS:
+                    # Cheap CDR header parse (no data copy): continuity per topic and run.
+                    try:
+                        self.track.block(topic, signal_block_info(data))
+                    except BagError as exc:
+                        self.warn_once(f"{topic}: {exc}")
+                else:
+                    self.track.message(topic)
+                return
+        self.fail(failed)
+
+    def fail(self, exc: BaseException) -> None:
+        """The open bag cannot be written: drop it, say why (log and status); keep running."""
+        with self.lock:
+            writer, self.writer = self.writer, None
+        self.closing = None
+        if writer is None:
+            return
+        try:
+            writer.close()
+        except (OSError, BagError):
+            pass  # what reached the disk stays readable (`nbvs bag recover`)
+        text = (
+            f"cannot write bag {self.bag_dir} ({_why(exc)}); recording of session "
+            f"{self.session_id} stopped: free space or set recorder.bag_root to a writable "
+            "directory"
+        )
+        self.get_logger().error(text)
+        self.publish_status("error", session_id=self.session_id, error=text)
 
     def flush(self) -> None:
-        with self.lock:
-            if self.writer is not None:
-                self.writer.maybe_flush()
+        try:
+            with self.lock:
+                if self.writer is not None:
+                    self.writer.maybe_flush()
+        except (OSError, BagError) as exc:
+            self.fail(exc)
+            return
         if self.closing is not None:
             event, deadline = self.closing
             now = time.monotonic()
             with self.lock:
-                pending = sorted(self.open_runs)
+                pending = self.track.awaited(*_expectations(event))
             if (not pending and now - self.last_data_t > QUIET_S) or now > deadline:
                 if pending:
                     self.get_logger().error(
                         f"session {self.session_id}: closing after {self.p['drain_s']:g} s "
-                        f"with {len(pending)} runs still missing their last block, e.g. "
-                        f"{pending[0][1]} on {pending[0][0]}"
+                        f"still waiting for {len(pending)} items, e.g. {pending[0]}"
                     )
-                    with self.lock:
-                        if self.writer is not None:
-                            self.writer.set_custom_data(
-                                "incomplete_runs", ",".join(f"{t}:{r}" for t, r in pending)
-                            )
                 self.closing = None
                 self.close(event)
 
@@ -194,49 +244,101 @@ class Recorder(Node):
         except json.JSONDecodeError:
             self.get_logger().warning(f"ignoring a non-JSON session event: {msg.data[:80]!r}")
             return
+        if not isinstance(event, dict):
+            self.warn_once(f"ignoring a session event that is not a JSON object: {msg.data[:80]!r}")
+            return
         kind, sid = event.get("event"), str(event.get("session_id", ""))
-        if kind == "start" and sid == self.session_id and self.writer is not None:
-            return  # a repeated start of the session being recorded
+        if kind == "start" and sid and self.writer is not None:
+            if sid == self.session_id:
+                # A repeated start of the session being recorded (the client repeats it until
+                # it sees this status, which another session's refusal may have replaced).
+                self.publish_status("recording", session_id=sid)
+            else:
+                self.refuse(sid)
+            return
         if kind == "start" and sid:
             self.open(sid)
+        if self.writer is None or sid != self.session_id:
+            return  # no bag, or another session's event: not this bag's
         self.on_message(Topics.SESSION, _serialized_string(msg.data))
-        if kind == "end" and sid == self.session_id:
+        if kind == "end":
             # Blocks travel on other topics and may still be queued (or being repaired by
             # DDS) behind this event: close once every run begun has its last block on every
             # block topic (at most drain_s).
             self.closing = (event, time.monotonic() + self.p["drain_s"])
 
+    def refuse(self, session_id: str) -> None:
+        """A start while another session's bag is open: refuse it, keep recording that one."""
+        text = (
+            f"session {self.session_id} is being recorded (bag {self.bag_dir}); a graph runs "
+            f"one session at a time: start session {session_id} after it has ended"
+        )
+        self.get_logger().warning(f"refused session {session_id}: {text}")
+        self.publish_status("error", session_id=session_id, error=text, bag="")
+
     def open(self, session_id: str) -> None:
         self.closing = None
-        self.close({"event": "superseded"})
         bag_dir = self.root / session_id
+        writer = None
         try:
             writer = BagWriter(bag_dir, chunk_size_bytes=self.p["chunk_size_bytes"])
-        except BagError as exc:
-            self.get_logger().error(f"cannot open bag for session {session_id}: {exc}")
-            self.publish_status("error", error=str(exc), session_id=session_id)
+            writer.set_custom_data("session_id", session_id)
+            writer.set_custom_data("software_versions", json.dumps(software_versions()))
+            for topic, type_name in self.types.items():
+                writer.add_topic(topic, type_name, [self.qos[topic]])
+        except (BagError, OSError) as exc:
+            if isinstance(exc, OSError):
+                text = (
+                    f"cannot create bag {bag_dir} ({exc.strerror or exc}): set "
+                    f"recorder.bag_root (now {self.root}) to a writable directory"
+                )
+            else:
+                text = f"cannot open bag for session {session_id}: {exc}"
+            self.get_logger().error(text)
+            self.publish_status("error", error=text, session_id=session_id, bag="")
+            if writer is not None:
+                try:
+                    writer.close()
+                except (BagError, OSError):
+                    pass
             return
-        writer.set_custom_data("session_id", session_id)
-        writer.set_custom_data("software_versions", json.dumps(software_versions()))
-        for topic, type_name in self.types.items():
-            writer.add_topic(topic, type_name, [self.qos[topic]])
         with self.lock:
             self.writer, self.session_id, self.bag_dir = writer, session_id, bag_dir
-            self.open_runs, self.closed_runs = set(), set()
+            self.track = Completeness(BLOCK_TOPICS, EXPECTED_LATCHED)
         self.get_logger().info(f"session {session_id}: recording to {bag_dir}")
         self.publish_status("recording", session_id=session_id)
 
     def close(self, event: dict) -> None:
         with self.lock:
             writer, self.writer = self.writer, None
+            track = self.track
         if writer is None:
             return
-        writer.set_custom_data("session_end", event.get("event", ""))
-        counts = writer.counts
-        writer.close()
+        missing = track.problems(*_expectations(event))
+        try:
+            writer.set_custom_data("session_end", str(event.get("event", "")))
+            if missing:
+                writer.set_custom_data(INCOMPLETE_KEY, json.dumps(missing))
+            counts = writer.counts
+            writer.close()
+        except (OSError, BagError) as exc:
+            self.writer = writer
+            self.fail(exc)
+            return
         total = sum(counts.values())
         self.get_logger().info(f"session {self.session_id}: bag closed, {total} messages")
-        self.publish_status("closed", session_id=self.session_id, messages=total, counts=counts)
+        if missing:
+            self.get_logger().error(
+                f"session {self.session_id}: the bag misses data ({len(missing)} items, see "
+                f"`nbvs bag info {self.bag_dir}`), e.g. {missing[0]}"
+            )
+        self.publish_status(
+            "closed",
+            session_id=self.session_id,
+            messages=total,
+            counts=counts,
+            incomplete=missing,
+        )
 
     def publish_status(self, state: str, **extra) -> None:
         info = {"state": state, "bag": str(getattr(self, "bag_dir", "")), **extra}
@@ -244,6 +346,33 @@ class Recorder(Node):
 
     def before_shutdown(self) -> None:
         self.close({"event": "shutdown"})
+
+
+def _expectations(event: dict) -> tuple[dict | None, bool]:
+    """(summary, expect latched outputs) of a closing event: only a session that finished
+    (an 'end' with a summary and no error) must have all its runs and latched outputs."""
+    summary = event.get("summary")
+    if event.get("event") == "end" and isinstance(summary, dict) and "error" not in summary:
+        return summary, True
+    return None, False
+
+
+def _deep(qos: QoSProfile) -> QoSProfile:
+    """``qos`` with a reader history of at least MIN_READER_DEPTH (durability kept)."""
+    if qos.depth >= MIN_READER_DEPTH:
+        return qos
+    return QoSProfile(
+        depth=MIN_READER_DEPTH,
+        history=qos.history,
+        reliability=qos.reliability,
+        durability=qos.durability,
+    )
+
+
+def _why(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        return f"{exc.strerror}: {exc.filename}" if exc.filename else exc.strerror
+    return str(exc)
 
 
 def software_versions() -> dict[str, str]:

@@ -1,0 +1,149 @@
+"""Whole sessions over DDS recorded by the recorder node: what the bag holds and what it says.
+
+* A demo-like session: every latched output (learned input included) and the action
+  feedback/status topics are in the bag, ``rosbags`` alone decodes all of it, the bag is not
+  marked incomplete, and the recorder's log has no warning.
+* Tiny blocks (z_piezo_driver block_samples 16, thousands of messages per second): the bag
+  either holds every run without gaps or says exactly which runs and topics have them, and
+  ``nbvs bag info`` prints it.  The truth is recomputed from the bag's own blocks.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from nbvs_ros.bag import BagReader, deserialize
+from nbvs_ros.graph import BLOCK_TOPICS, Topics
+from nbvs_ros.launch import default_config_dir
+from nbvs_ros.session import SessionError, SessionOptions
+from tests.bag import run_interop
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(400)]
+NBVS = str(Path(sys.executable).parent / "nbvs")
+FEEDBACK = (
+    "/nbvs/learn_trajectory/_action/feedback",
+    "/nbvs/execute_waveform/_action/feedback",
+)
+LATCHED = (Topics.TRAJECTORY, Topics.RIG, Topics.LEARNED_INPUT, Topics.SPECTRUM, Topics.PRONY)
+
+
+def run_session(tmp_path: Path, node, domain_id: int, opts, config_dir: Path | None = None):
+    from tests.nodes.graph_helpers import Graph
+
+    graph = Graph(domain_id, node, config_dir=config_dir, workdir=tmp_path)
+    try:
+        try:
+            result, error = graph.client.run(opts, lambda _r: None), ""
+        except SessionError as exc:
+            result, error = None, str(exc)
+        recorder_log = graph.log("recorder")
+    finally:
+        graph.stop()
+    return result, error, recorder_log, tmp_path / "bags" / opts.session_id
+
+
+def test_demo_like_session_records_every_output_quietly(tmp_path, ros_context, executor, domain_id):
+    from rclpy.node import Node
+
+    node = Node("rec_demo", context=ros_context)
+    executor.add_node(node)
+    opts = SessionOptions(session_id="recdemo", max_iterations=2)
+    result, error, log, bag = run_session(tmp_path, node, domain_id, opts)
+    assert result is not None, error
+    reader = BagReader(bag)
+    for topic in LATCHED:
+        assert reader.counts.get(topic, 0) >= 1, (topic, reader.counts)
+    assert reader.counts[Topics.LEARNED_INPUT] == 1
+    for topic in FEEDBACK:
+        assert reader.counts.get(topic, 0) > 0, (topic, reader.counts)
+    assert reader.topics[FEEDBACK[0]].type == "nbvs_msgs/action/LearnTrajectory_FeedbackMessage"
+    # rosbags decodes every message (feedback included) from the bag's own schemas.
+    got = run_interop(bag)
+    assert got["decoded"] == {k: v for k, v in reader.counts.items() if v}
+    # The learned input recorded is the one the session learned.
+    (wf,) = [deserialize(t, d) for _, t, _, d in reader.messages(Topics.LEARNED_INPUT)]
+    assert wf.waveform_id == "recdemo-learned"
+    # Happy path: nothing on the recorder's warning/error channels.
+    noisy = [line for line in log.splitlines() if "[WARN]" in line or "[ERROR]" in line]
+    assert noisy == [], noisy
+    assert reader.complete and "nbvs.incomplete" not in reader.custom_data
+    assert result["bag_incomplete"] == [], result["bag_incomplete"]
+
+
+def _small_block_config(tmp_path: Path) -> Path:
+    cdir = tmp_path / "config"
+    shutil.copytree(default_config_dir(), cdir)
+
+    def patch(name: str, **values) -> None:
+        path = cdir / f"{name}.yaml"
+        doc = yaml.safe_load(path.read_text())
+        doc[name]["ros__parameters"].update(values)
+        path.write_text(yaml.safe_dump(doc))
+
+    patch("z_piezo_driver", block_samples=16)
+    patch("miic_learner", preroll_s=0.1, hold_levels=3, hold_step_s=0.02)
+    return cdir
+
+
+def _gaps_in_bag(reader: BagReader) -> set[tuple[str, str]]:
+    """(topic, run) whose blocks in the bag are not one contiguous stream from block 0 to last."""
+    seen: dict[tuple[str, str], list] = {}
+    for topic, typ, _t, data in reader.messages(sorted(BLOCK_TOPICS)):
+        m = deserialize(typ, data)
+        seen.setdefault((topic, m.run_id), []).append(
+            (m.block_index, m.first_sample_index, len(m.data), m.last)
+        )
+    bad = set()
+    for key, blocks in seen.items():
+        nxt_block, nxt_sample = 0, 0
+        for b, first, n, _last in blocks:
+            if b != nxt_block or first != nxt_sample:
+                bad.add(key)
+            nxt_block, nxt_sample = b + 1, first + n
+        if not blocks[-1][3]:
+            bad.add(key)
+    runs = {r for _t, r in seen}
+    topics = {t for t, _r in seen}
+    bad |= {(t, r) for t in topics for r in runs if (t, r) not in seen}
+    return bad
+
+
+@pytest.mark.fault
+def test_tiny_blocks_record_without_gaps_or_say_which(tmp_path, ros_context, executor, domain_id):
+    from rclpy.node import Node
+
+    node = Node("rec_b16", context=ros_context)
+    executor.add_node(node)
+    opts = SessionOptions(session_id="b16", max_iterations=1, preroll_s=0.1)
+    opts.spec.duration_s = 0.2
+    result, error, _log, bag = run_session(
+        tmp_path, node, domain_id, opts, config_dir=_small_block_config(tmp_path)
+    )
+    assert (bag / "metadata.yaml").is_file(), error
+    reader = BagReader(bag)
+    assert reader.complete
+    truth = _gaps_in_bag(reader)
+    said = json.loads(reader.custom_data.get("nbvs.incomplete", "[]"))
+    said_runs = {
+        (line.split(" run ")[0], line.split(" run ")[1].split(":")[0])
+        for line in said
+        if " run " in line
+    }
+    assert said_runs == truth, (sorted(said_runs), sorted(truth))
+    if result is not None:
+        assert result["bag_incomplete"] == said
+    info = subprocess.run(
+        [NBVS, "bag", "info", "--no-runs", str(bag)], capture_output=True, text=True, timeout=120
+    )
+    assert info.returncode == 0 and "Traceback" not in info.stderr, info.stderr
+    for line in said:
+        assert f"  - {line}" in info.stdout
+    if said:
+        assert "data missing" in info.stdout.splitlines()[0]

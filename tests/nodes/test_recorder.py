@@ -1,0 +1,364 @@
+"""The recorder node alone over DDS: one session at a time, unwritable bag roots, completeness.
+
+The recorder runs as its own process on the test's domain; the test plays the session client
+(the project's RecorderLink) and the publishing nodes, so every fault is injected exactly.
+Bags are read back with the project's BagReader and with ``rosbags`` (tests/bag interop).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nbvs_ros.bag import BagReader, deserialize
+from nbvs_ros.graph import BLOCK_QOS, LATCHED_QOS, Topics
+from nbvs_ros.launch import node_executable
+from nbvs_ros.session import SessionError
+from tests.bag import run_interop
+
+pytestmark = [pytest.mark.ros]
+NBVS = str(Path(sys.executable).parent / "nbvs")
+N = 100  # samples per test block
+
+
+class Rig:
+    """The recorder process plus in-process session links and publishers."""
+
+    def __init__(self, processes, ros_context, executor, bag_root: Path, drain_s: float = 1.0):
+        from rclpy.node import Node
+
+        self.processes = processes
+        self.child = processes.start(
+            "recorder",
+            [
+                node_executable("recorder"),
+                "--ros-args",
+                "-p",
+                f"bag_root:={bag_root}",
+                "-p",
+                f"drain_s:={drain_s}",
+            ],
+        )
+        self.ctx, self.executor = ros_context, executor
+        self.node = Node("recorder_test", context=ros_context)
+        executor.add_node(self.node)
+        self.said: list[str] = []
+
+    def check_alive(self) -> None:
+        dead = self.processes.first_dead()
+        if dead is not None:
+            raise SessionError(
+                f"node {dead.name} died (exit status {dead.returncode}): "
+                + " | ".join(dead.lines[-3:])
+            )
+
+    def link(self, name: str):
+        """A RecorderLink on its own node (one per session client, as two `nbvs measure`)."""
+        from rclpy.node import Node
+
+        from nbvs_ros.session.graph_client import GraphClient
+        from nbvs_ros.session.recording import RecorderLink
+
+        node = Node(name, context=self.ctx)
+        self.executor.add_node(node)
+        link = RecorderLink(GraphClient(node, self.check_alive, say=self.said.append))
+        # Both clients see the recorder before either starts (as in a running graph).
+        deadline = time.monotonic() + 20
+        while link.pub_session.get_subscription_count() == 0:
+            assert time.monotonic() < deadline, "recorder never subscribed /nbvs/session"
+            self.check_alive()
+            time.sleep(0.05)
+        return link
+
+    def publisher(self, msg_type, topic: str, qos):
+        pub = self.node.create_publisher(msg_type, topic, qos.profile())
+        deadline = time.monotonic() + 20
+        while pub.get_subscription_count() == 0:
+            assert time.monotonic() < deadline, f"recorder never subscribed {topic}"
+            time.sleep(0.05)
+        return pub
+
+    def log(self) -> str:
+        return "\n".join(self.child.lines)
+
+
+@pytest.fixture
+def rig_factory(processes, ros_context, executor):
+    def make(bag_root: Path, drain_s: float = 1.0) -> Rig:
+        return Rig(processes, ros_context, executor, bag_root, drain_s)
+
+    return make
+
+
+def blocks(run_id: str, signal: str, n_blocks: int, skip=(), drop_last=False):
+    """SignalBlocks of one run (N samples each); block indices in ``skip`` are not sent."""
+    from nbvs_ros.msgconv import make_block
+
+    out = []
+    for i in range(n_blocks):
+        if i in skip or (drop_last and i == n_blocks - 1):
+            continue
+        out.append(
+            make_block(
+                run_id,
+                signal,
+                "N",
+                np.full(N, float(i)),
+                first_sample_index=i * N,
+                sample_rate_hz=50_000.0,
+                block_index=i,
+                last=i == n_blocks - 1,
+                record_start_index=0,
+                record_length=n_blocks * N,
+                surface="soft",
+            )
+        )
+    return out
+
+
+def waveform(wid: str):
+    from nbvs_msgs.msg import Waveform
+
+    wf = Waveform(waveform_id=wid, kind="test", unit="N", sample_rate_hz=50_000.0)
+    wf.samples = [0.0, 1.0, 2.0]
+    return wf
+
+
+def test_second_session_is_refused_and_the_first_bag_stays_open(tmp_path, rig_factory):
+    """Two session starts 0.3 s apart: A records on, B fails at once naming A."""
+    from nbvs_msgs.msg import SignalBlock
+
+    rig = rig_factory(tmp_path / "bags")
+    link_a, link_b = rig.link("client_a"), rig.link("client_b")
+    force = rig.publisher(SignalBlock, Topics.FORCE, BLOCK_QOS)
+    box: dict = {}
+
+    def start_a() -> None:
+        box["bag_a"] = link_a.start("sess-a", {})
+
+    th = threading.Thread(target=start_a, daemon=True)
+    th.start()
+    time.sleep(0.3)
+    t0 = time.monotonic()
+    with pytest.raises(SessionError) as refused:
+        link_b.start("sess-b", {})
+    assert time.monotonic() - t0 < 3.0, "the second session must fail at once"
+    th.join(timeout=20)
+    assert box.get("bag_a", "").endswith("sess-a"), box
+    msg = str(refused.value)
+    assert "sess-a is being recorded" in msg and "one session at a time" in msg, msg
+    assert "\n" not in msg
+
+    # A records on into its still open bag; B's events are not written into it.
+    for b in blocks("sess-a-it01-soft", "force", 5):
+        force.publish(b)
+    link_b.event("end", "sess-b", summary={"error": "refused"})
+    st = link_a.stop("sess-a", {"note": "A finished"})
+    assert st["state"] == "closed" and st["counts"][Topics.FORCE] == 5, st
+    assert not (tmp_path / "bags" / "sess-b").exists()
+
+    reader = BagReader(tmp_path / "bags" / "sess-a")
+    assert reader.complete and reader.custom_data["session_end"] == "end"
+    events = [json.loads(deserialize(t, d).data) for _, t, _, d in reader.messages(Topics.SESSION)]
+    assert [(e["event"], e["session_id"]) for e in events] == [
+        ("start", "sess-a"),
+        ("end", "sess-a"),
+    ]
+    got = run_interop(tmp_path / "bags" / "sess-a")
+    assert got["runs"] == {"sess-a-it01-soft": 5 * N}
+    assert "Traceback" not in rig.log()
+    rig.check_alive()
+
+
+def test_unwritable_bag_root_fails_the_session_at_once_and_recorder_lives(tmp_path, rig_factory):
+    """bag_root below a regular file (root ignores chmod): status error naming the cause."""
+    afile = tmp_path / "afile"
+    afile.write_text("not a directory\n")
+    rig = rig_factory(afile / "bags")
+    link = rig.link("client")
+    for sid in ("s-first", "s-second"):  # the recorder answers every time: it stays alive
+        t0 = time.monotonic()
+        with pytest.raises(SessionError) as info:
+            link.start(sid, {})
+        assert time.monotonic() - t0 < 5.0
+        msg = str(info.value)
+        assert str(afile / "bags") in msg and "recorder.bag_root" in msg, msg
+        assert "writable directory" in msg and "\n" not in msg
+    rig.check_alive()
+    time.sleep(1.5)  # a dead spin thread would end the process within ~0.2 s
+    rig.check_alive()
+    log = rig.log()
+    assert "Traceback" not in log
+    assert log.count("cannot create bag") == 2, log
+
+
+@pytest.mark.fault
+def test_bag_says_which_runs_and_topics_miss_data(tmp_path, rig_factory):
+    """Injected gaps, a missing last block, a missing run and missing latched outputs."""
+    from nbvs_msgs.msg import RigParameters, SignalBlock, Waveform
+
+    rig = rig_factory(tmp_path / "bags", drain_s=1.0)
+    link = rig.link("client")
+    force = rig.publisher(SignalBlock, Topics.FORCE, BLOCK_QOS)
+    command = rig.publisher(SignalBlock, Topics.COMMAND, BLOCK_QOS)
+    traj = rig.publisher(Waveform, Topics.TRAJECTORY, LATCHED_QOS)
+    rigp = rig.publisher(RigParameters, Topics.RIG, LATCHED_QOS)
+    link.start("s3", {})
+    traj.publish(waveform("s3-traj"))
+    rigp.publish(RigParameters(session_id="s3"))
+    sent = {
+        (Topics.FORCE, "s3-it01-soft"): blocks("s3-it01-soft", "force", 8, skip=(3, 4)),
+        (Topics.COMMAND, "s3-it01-soft"): blocks("s3-it01-soft", "command", 8),
+        (Topics.FORCE, "s3-replay-hard"): blocks("s3-replay-hard", "force", 6),
+        (Topics.COMMAND, "s3-replay-hard"): blocks("s3-replay-hard", "command", 6, drop_last=True),
+    }
+    for (topic, _run), msgs in sent.items():
+        pub = force if topic == Topics.FORCE else command
+        for m in msgs:
+            pub.publish(m)
+    summary = {
+        "miic": {"iterations": [{"run_id": "s3-it01-soft"}, {"run_id": "s3-it02-soft"}]},
+        "hard_run_id": "s3-replay-hard",
+    }
+    st = link.stop("s3", summary)
+    want = [
+        f"{Topics.FORCE} run s3-it01-soft: 1 gap(s), 2 blocks / {2 * N} samples lost "
+        "(first: blocks 3-4)",
+        f"{Topics.FORCE} run s3-it02-soft: not recorded",
+        f"{Topics.COMMAND} run s3-it02-soft: not recorded",
+        f"{Topics.COMMAND} run s3-replay-hard: no last block (after block 4)",
+        f"{Topics.LEARNED_INPUT}: no message",
+        f"{Topics.SPECTRUM}: no message",
+        f"{Topics.PRONY}: no message",
+    ]
+    assert sorted(st["incomplete"]) == sorted(want), st["incomplete"]
+    assert any("the bag misses data (7 items" in s for s in rig.said), rig.said
+
+    bag = tmp_path / "bags" / "s3"
+    reader = BagReader(bag)
+    assert json.loads(reader.custom_data["nbvs.incomplete"]) == st["incomplete"]
+    # The independent truth: what the bag holds, read back block by block.
+    held: dict[tuple[str, str], list[int]] = {}
+    for topic, typ, _t, data in reader.messages([Topics.FORCE, Topics.COMMAND]):
+        m = deserialize(typ, data)
+        held.setdefault((topic, m.run_id), []).append(m.block_index)
+    assert held == {k: [m.block_index for m in v] for k, v in sent.items()}
+
+    info = subprocess.run(
+        [NBVS, "bag", "info", str(bag)], capture_output=True, text=True, timeout=60
+    )
+    assert info.returncode == 0 and "Traceback" not in info.stderr, info.stderr
+    assert "data missing" in info.stdout.splitlines()[0], info.stdout
+    for line in want:
+        assert f"  - {line}" in info.stdout, info.stdout
+
+
+def test_complete_session_has_no_incomplete_marker(tmp_path, rig_factory):
+    from nbvs_msgs.msg import SignalBlock
+
+    rig = rig_factory(tmp_path / "bags")
+    link = rig.link("client")
+    force = rig.publisher(SignalBlock, Topics.FORCE, BLOCK_QOS)
+    link.start("s4", {})
+    for b in blocks("s4-it01-soft", "force", 4):
+        force.publish(b)
+    st = link.stop("s4", {"error": "a failed session: latched outputs are not expected"})
+    assert st["incomplete"] == []
+    reader = BagReader(tmp_path / "bags" / "s4")
+    assert "nbvs.incomplete" not in reader.custom_data
+    assert "misses data" not in rig.log()
+
+
+@pytest.mark.fault
+def test_outputs_arriving_after_the_end_event_are_still_recorded(tmp_path, rig_factory):
+    """The 'end' event overtakes the latched outputs and the hard run (other writers; a big
+    message repaired by DDS comes late): the bag waits for what the summary implies."""
+    from nbvs_msgs.msg import ComplianceSpectrum, PronySeries, RigParameters, SignalBlock, Waveform
+
+    rig = rig_factory(tmp_path / "bags", drain_s=8.0)
+    link = rig.link("client")
+    force = rig.publisher(SignalBlock, Topics.FORCE, BLOCK_QOS)
+    pubs = {
+        topic: rig.publisher(typ, topic, LATCHED_QOS)
+        for topic, typ in (
+            (Topics.TRAJECTORY, Waveform),
+            (Topics.RIG, RigParameters),
+            (Topics.LEARNED_INPUT, Waveform),
+            (Topics.SPECTRUM, ComplianceSpectrum),
+            (Topics.PRONY, PronySeries),
+        )
+    }
+    link.start("s6", {})
+    pubs[Topics.TRAJECTORY].publish(waveform("s6-traj"))
+    pubs[Topics.RIG].publish(RigParameters(session_id="s6"))
+    for b in blocks("s6-it01-soft", "force", 4):
+        force.publish(b)
+    summary = {"miic": {"iterations": [{"run_id": "s6-it01-soft"}]}, "hard_run_id": "s6-hard"}
+    box: dict = {}
+    th = threading.Thread(target=lambda: box.update(st=link.stop("s6", summary)), daemon=True)
+    th.start()
+    time.sleep(1.0)  # well past the recorder's 0.3 s of silence after 'end'
+    pubs[Topics.LEARNED_INPUT].publish(waveform("s6-learned"))
+    for b in blocks("s6-hard", "force", 3):
+        force.publish(b)
+    pubs[Topics.SPECTRUM].publish(ComplianceSpectrum(session_id="s6"))
+    pubs[Topics.PRONY].publish(PronySeries(session_id="s6"))
+    th.join(timeout=30)
+    reader = BagReader(tmp_path / "bags" / "s6")
+    for topic in pubs:
+        assert reader.counts.get(topic) == 1, (topic, reader.counts)
+    assert reader.counts[Topics.FORCE] == 7
+    (wf,) = [deserialize(t, d) for _, t, _, d in reader.messages(Topics.LEARNED_INPUT)]
+    assert wf.waveform_id == "s6-learned"
+    assert box["st"]["incomplete"] == [], box["st"]["incomplete"]
+
+
+def _bare_link(ros_context, executor, said: list[str], check_alive=lambda: None):
+    from rclpy.node import Node
+
+    from nbvs_ros.session.graph_client import GraphClient
+    from nbvs_ros.session.recording import RecorderLink
+
+    node = Node("bare_client", context=ros_context)
+    executor.add_node(node)
+    return RecorderLink(GraphClient(node, check_alive, say=said.append))
+
+
+def test_session_waits_for_a_recorder_still_being_discovered(
+    tmp_path, processes, ros_context, executor
+):
+    """The session starts while the recorder is still starting: it waits, it is recorded."""
+    said: list[str] = []
+    link = _bare_link(ros_context, executor, said)
+    processes.start(
+        "recorder", [node_executable("recorder"), "--ros-args", "-p", f"bag_root:={tmp_path}"]
+    )
+    assert "recorder" not in link.graph.node.get_node_names()  # not discovered yet
+    bag = link.start("s-late", {})
+    assert bag == str(tmp_path / "s-late"), said
+    assert not any("not recorded" in s for s in said), said
+    st = link.stop("s-late", {"error": "test"})
+    assert st["state"] == "closed"
+
+
+def test_no_recorder_fails_clearly_unless_recording_is_off(ros_context, executor, monkeypatch):
+    from nbvs_ros.session import recording
+
+    monkeypatch.setattr(recording, "RECORDER_WAIT_S", 1.5)
+    said: list[str] = []
+    link = _bare_link(ros_context, executor, said)
+    t0 = time.monotonic()
+    with pytest.raises(SessionError) as info:
+        link.start("s-none", {})
+    assert time.monotonic() - t0 < 5.0
+    msg = str(info.value)
+    assert "no recorder in the graph" in msg and "--no-record" in msg and "\n" not in msg, msg
+    assert link.start("s-none", {}, required=False) == ""
+    assert said == ["recording off (--no-record): this session is not recorded"]
