@@ -147,3 +147,75 @@ def test_tiny_blocks_record_without_gaps_or_say_which(tmp_path, ros_context, exe
         assert f"  - {line}" in info.stdout
     if said:
         assert "data missing" in info.stdout.splitlines()[0]
+
+
+def test_two_sessions_started_together_one_is_refused_at_once(
+    tmp_path, ros_context, executor, domain_id
+):
+    """A second `nbvs measure` while the first records: it fails at once naming the first;
+    the first bag holds only its own session, complete."""
+    import threading
+    import time
+
+    from rclpy.node import Node
+
+    from nbvs_ros.session import SessionClient
+    from tests.nodes.graph_helpers import Graph
+
+    nodes = [Node(f"client_{k}", context=ros_context) for k in "ab"]
+    for n in nodes:
+        executor.add_node(n)
+    graph = Graph(domain_id, nodes[0], workdir=tmp_path)
+    clients = {"ta": graph.client, "tb": SessionClient(nodes[1], graph.check_alive, say=print)}
+    box: dict[str, dict] = {sid: {} for sid in clients}
+
+    def run(sid: str) -> None:
+        t0 = time.monotonic()
+        try:
+            box[sid]["result"] = clients[sid].run(
+                SessionOptions(session_id=sid, max_iterations=2), lambda _r: None
+            )
+        except SessionError as exc:
+            box[sid]["error"] = str(exc)
+        box[sid]["t"] = time.monotonic() - t0
+
+    try:
+        threads = {sid: threading.Thread(target=run, args=(sid,), daemon=True) for sid in clients}
+        threads["ta"].start()
+        # B starts once A records (two clients configuring the lifecycle nodes at the same
+        # moment is another matter: see the report of this branch).
+        deadline = time.monotonic() + 120
+        while not any(line.startswith("recording to") for line in graph.lines):
+            assert time.monotonic() < deadline and "error" not in box["ta"], box
+            time.sleep(0.05)
+        time.sleep(0.3)
+        threads["tb"].start()
+        for th in threads.values():
+            th.join(timeout=300)
+        recorder_log = graph.log("recorder")
+    finally:
+        graph.stop()
+    done = [sid for sid in box if "result" in box[sid]]
+    assert len(done) == 1, box
+    (winner,) = done
+    loser = "tb" if winner == "ta" else "ta"
+    err = box[loser]["error"]
+    assert f"session {winner} is being recorded" in err and "one session at a time" in err, err
+    assert box[loser]["t"] < 30.0, box  # failed at its recorder start, not after a timeout
+    assert not (tmp_path / "bags" / loser).exists()
+
+    bag = tmp_path / "bags" / winner
+    reader = BagReader(bag)
+    assert reader.complete and reader.custom_data["session_end"] == "end"
+    assert "nbvs.incomplete" not in reader.custom_data, reader.custom_data
+    sessions = {
+        json.loads(deserialize(t, d).data)["session_id"]
+        for _, t, _, d in reader.messages(Topics.SESSION)
+    }
+    assert sessions == {winner}
+    runs = {deserialize(t, d).run_id for _, t, _, d in reader.messages(Topics.FORCE)}
+    assert runs and all(r.startswith(f"{winner}-") for r in runs), runs
+    result = box[winner]["result"]
+    assert {it["run_id"] for it in result["miic"]["iterations"]} <= runs
+    assert result["bag_incomplete"] == []
+    assert "superseded" not in recorder_log
