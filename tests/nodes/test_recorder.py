@@ -23,7 +23,7 @@ from nbvs_ros.launch import node_executable
 from nbvs_ros.session import SessionError
 from tests.bag import run_interop
 
-pytestmark = [pytest.mark.ros]
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 NBVS = str(Path(sys.executable).parent / "nbvs")
 N = 100  # samples per test block
 
@@ -177,6 +177,7 @@ def test_second_session_is_refused_and_the_first_bag_stays_open(tmp_path, rig_fa
     rig.check_alive()
 
 
+@pytest.mark.fault
 def test_unwritable_bag_root_fails_the_session_at_once_and_recorder_lives(tmp_path, rig_factory):
     """bag_root below a regular file (root ignores chmod): status error naming the cause."""
     afile = tmp_path / "afile"
