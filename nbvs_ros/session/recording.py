@@ -16,7 +16,7 @@ from .options import SessionError
 #: How long a session waits for the recorder to be discovered and to subscribe its events.
 RECORDER_WAIT_S = 15.0
 #: The recorder's status is latched (depth 1 on its side); our reader keeps a few, so a status
-#: for another session arriving right after ours does not replace ours before it is read.
+#: for another session arriving right after ours does not replace ours before it is taken.
 STATUS_QOS = QosSpec(depth=20, transient_local=True)
 
 
@@ -29,6 +29,7 @@ class RecorderLink:
         self.pub_session = node.create_publisher(String, Topics.SESSION, EVENT_QOS.profile())
         self.pub_rig = node.create_publisher(RigParameters, Topics.RIG, LATCHED_QOS.profile())
         self.recorder_status: dict = {}
+        self._by_session: dict[str, dict] = {}  # last status per session id
         self._status_cond = threading.Condition()
         node.create_subscription(
             String, Topics.RECORDER_STATUS, self._on_status, STATUS_QOS.profile()
@@ -37,12 +38,14 @@ class RecorderLink:
     def _on_status(self, msg) -> None:
         with self._status_cond:
             self.recorder_status = json.loads(msg.data)
+            # Kept per session: another session's status right after ours must not hide it.
+            self._by_session[str(self.recorder_status.get("session_id", ""))] = self.recorder_status
             self._status_cond.notify_all()
 
     def _wait_status(self, session_id: str, state: str, timeout_s: float) -> dict:
         def reported() -> dict | None:
-            st = self.recorder_status
-            if st.get("session_id") != session_id or st.get("state") not in (state, "error"):
+            st = self._by_session.get(session_id, {})
+            if st.get("state") not in (state, "error"):
                 return None
             if st["state"] == "error":
                 raise SessionError(f"recorder: {st.get('error')}")

@@ -363,3 +363,15 @@ def test_no_recorder_fails_clearly_unless_recording_is_off(ros_context, executor
     assert "no recorder in the graph" in msg and "--no-record" in msg and "\n" not in msg, msg
     assert link.start("s-none", {}, required=False) == ""
     assert said == ["recording off (--no-record): this session is not recorded"]
+
+
+def test_a_status_for_another_session_does_not_hide_ours(ros_context, executor):
+    """closed(A) then at once error(B) (B refused as A closes): A still sees its closed."""
+    from std_msgs.msg import String
+
+    link = _bare_link(ros_context, executor, [])
+    link._on_status(String(data=json.dumps({"state": "closed", "session_id": "A", "bag": "x"})))
+    link._on_status(String(data=json.dumps({"state": "error", "session_id": "B", "error": "no"})))
+    assert link._wait_status("A", "closed", 1.0)["bag"] == "x"
+    with pytest.raises(SessionError, match="recorder: no"):
+        link._wait_status("B", "recording", 1.0)
