@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 
 from ..bag.cdr import deserialize, signal_block_info
+from ..bag.completeness import incomplete_of
 from ..bag.errors import BagError, BagWarning, recover_hint
 from ..bag.lock import being_recorded
 from ..bag.reader import BagReader
@@ -149,13 +150,17 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
     """The text of ``bag info``.
 
     Every chunk is read and CRC-checked (the content scan does it, or ``reader.verify()``), so
-    a bag with a damaged chunk is reported DAMAGED even if its summary is intact.
+    a bag with a damaged chunk is reported DAMAGED even if its summary is intact; what the
+    recorder saw missing (custom_data ``nbvs.incomplete``) is listed too.
     """
     runs, iterations, sessions, events, notes = _scan_content(reader, with_runs)
     reader.verify()
+    recorded_missing = incomplete_of(reader.custom_data)  # what the recorder saw missing
     live = {fi.path.name: being_recorded(fi.path) for fi in reader.files}
     damaged = any(fi.damage for fi in reader.files)
     status = "complete" if reader.complete else "DAMAGED" if damaged else "INCOMPLETE"
+    if recorded_missing:
+        status += ", data missing"
     if any(v is not None for v in live.values()):
         status += ", being recorded"
     out = [f"bag:        {reader.bag_dir}  ({status})"]
@@ -227,7 +232,7 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
                 + ("  converged" if it.converged else "")
             )
 
-    missing: list[str] = []
+    missing: list[str] = list(recorded_missing)
     for fi in reader.files:
         if fi.complete or live[fi.path.name] is not None:
             continue
@@ -268,6 +273,11 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
             out.append("  (the recorder is still writing; run recover only after it has ended)")
         elif not reader.complete:
             out.append(f"  fix: {recover_hint(reader.bag_dir)}")
+        elif recorded_missing:
+            out.append(
+                "  fix: the recorder did not receive these messages (nothing to recover); "
+                "repeat the affected runs or the session"
+            )
     out.extend(f"note: {n}" for n in notes)
     return out
 
