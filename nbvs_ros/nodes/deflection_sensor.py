@@ -17,6 +17,7 @@ from ..core.rig import Calibration
 from ..graph import BLOCK_QOS, Topics
 from ..msgconv import derived_block
 from ..stream import block_data
+from .lifecycle import guard_transitions
 from .params import core_kwargs, declare, field_param
 from .runner import run_node
 
@@ -47,6 +48,7 @@ PARAMS = (
 class DeflectionSensor(LifecycleNode):
     def __init__(self) -> None:
         super().__init__("deflection_sensor")
+        guard_transitions(self)
         self.p = declare(self, PARAMS)
         self.calibration = Calibration(**core_kwargs(Calibration, PARAMS, self.p))
         self.pub_d: LifecyclePublisher | None = None

@@ -29,6 +29,7 @@ from ..core.rig import Sampling
 from ..core.waveform import compose_run, ramp_down
 from ..graph import Topics
 from ..stream import split_blocks
+from .lifecycle import guard_transitions
 from .params import Param, declare, field_param
 from .runner import run_node
 
@@ -55,6 +56,7 @@ PARAMS = (
 class ZPiezoDriver(LifecycleNode):
     def __init__(self) -> None:
         super().__init__("z_piezo_driver")
+        guard_transitions(self)
         self.p = declare(self, PARAMS)
         self.backend: Backend | None = None
         self.run_params: dict = dict(self.p)  # the parameters of the run in progress

@@ -133,9 +133,13 @@ class GraphClient:
                 except SessionError:
                     continue  # no answer: look at the state again
                 if not ok.success:
-                    raise SessionError(
-                        f"{name} refused lifecycle transition {req.transition.id} (see its log)"
-                    )
+                    now = self.call(get, GetState.Request(), f"{name} get_state").current_state
+                    if now.id == state.id:  # refused in this very state: a real failure
+                        raise SessionError(
+                            f"{name} refused lifecycle transition {req.transition.id} (see its log)"
+                        )
+                    # Another client moved the node meanwhile (e.g. a second session
+                    # activating the same graph): carry on from the new state.
             raise SessionError(f"{name} did not become active")
         finally:
             self.node.destroy_client(get)

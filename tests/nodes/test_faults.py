@@ -62,3 +62,37 @@ def test_sigstop_of_a_node_fails_the_session(
         assert codes, "no process was started"
         driver = graph.log("z_piezo_driver")
         assert "output idle at 0 V" in driver, driver[-1500:]
+
+
+@pytest.mark.parametrize("name", ["deflection_sensor", "z_piezo_driver"])
+def test_invalid_lifecycle_transition_is_refused_not_fatal(
+    name, ros_context, executor, processes, fault_ledger
+):
+    """A second `configure` (state inactive) - what two sessions activating one fresh graph
+    send - is answered success = false; the node keeps running and can still be activated."""
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    from nbvs_ros.launch import default_config_dir, node_argv
+    from nbvs_ros.waiting import wait_future
+
+    processes.start(name, node_argv(name, default_config_dir()))
+    node = Node("lifecycle_probe", context=ros_context)
+    executor.add_node(node)
+    change = node.create_client(ChangeState, f"/{name}/change_state")
+    get = node.create_client(GetState, f"/{name}/get_state")
+    assert change.wait_for_service(timeout_sec=30.0) and get.wait_for_service(timeout_sec=30.0)
+
+    def transition(tid: int) -> bool:
+        req = ChangeState.Request()
+        req.transition.id = tid
+        return wait_future(change.call_async(req), 15.0, f"{name} change_state").success
+
+    with fault_ledger.inject("hostile_request", f"{name} configure twice"):
+        assert transition(Transition.TRANSITION_CONFIGURE)
+        assert not transition(Transition.TRANSITION_CONFIGURE)  # invalid in inactive
+        time.sleep(0.5)
+        assert processes.first_dead() is None, processes.first_dead().lines[-10:]
+        assert transition(Transition.TRANSITION_ACTIVATE)
+        state = wait_future(get.call_async(GetState.Request()), 15.0, "get_state")
+        assert state.current_state.id == State.PRIMARY_STATE_ACTIVE
