@@ -41,7 +41,18 @@ def test_rosbags_alone_decodes_every_message(demo):
     want = {
         t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]
     }
-    assert got["decoded"] == got["counts"] == {k: v for k, v in want.items() if v}
+    # Topics the recorder declared but that carried nothing (e.g. /nbvs/rig/fault on a
+    # fault-free run) are channels without messages for every reader alike.
+    nonzero = {k: v for k, v in got["counts"].items() if v}
+    assert got["decoded"] == nonzero == {k: v for k, v in want.items() if v}
+    for latched in (
+        Topics.TRAJECTORY,
+        Topics.LEARNED_INPUT,
+        Topics.SPECTRUM,
+        Topics.PRONY,
+        Topics.RIG,
+    ):
+        assert want.get(latched, 0) >= 1, f"{latched} missing from the bag"
     assert sum(want.values()) == meta["message_count"] == result["bag_messages"]
 
 
