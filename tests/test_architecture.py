@@ -26,12 +26,13 @@ ALLOWED: dict[str, set[str]] = {
     "stream": set(),
     "waiting": set(),
     "procs": set(),
+    "ids": set(),
     "msgconv": {"core", "stream", "graph"},
     "session_data": {"core"},
     "io": {"core"},
-    "bag": {"core", "graph", "stream", "session_data"},
+    "bag": {"core", "graph", "stream", "session_data", "ids"},
     "backends": {"core", "graph", "stream", "msgconv", "waiting"},
-    "report": {"core", "session_data"},
+    "report": {"core", "session_data", "ids"},
     "nodes": {
         "core",
         "graph",
@@ -44,9 +45,10 @@ ALLOWED: dict[str, set[str]] = {
         "report",
         "session_data",
         "procs",
+        "ids",
     },
     "launch": {"graph", "procs"},
-    "session": {"core", "graph", "stream", "msgconv", "waiting", "nodes"},
+    "session": {"core", "graph", "stream", "msgconv", "waiting", "nodes", "ids"},
     "commands": {"*"},
     "cli": {"*"},
 }
@@ -59,6 +61,7 @@ ROS_FREE = (
     "nbvs_ros.stream",
     "nbvs_ros.waiting",
     "nbvs_ros.session_data",
+    "nbvs_ros.ids",
 )
 
 
