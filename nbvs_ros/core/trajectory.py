@@ -108,6 +108,20 @@ def _record(duration_s: float, sample_rate_Hz: float, cutoff_Hz: float) -> tuple
     return n, cutoff_Hz
 
 
+def _check_size(duration_s: float, sample_rate_Hz: float, max_samples: int) -> None:
+    """ValueError unless ``duration_s * sample_rate_Hz`` is at most ``max_samples`` samples."""
+    duration_s = _positive("duration_s", duration_s, "s")
+    sample_rate_Hz = _positive("sample_rate_Hz", sample_rate_Hz, "Hz")
+    n = duration_s * sample_rate_Hz
+    if n > max_samples:
+        raise ValueError(
+            f"duration_s * sample_rate_Hz = {duration_s:g} s * {sample_rate_Hz:g} Hz = {n:.4g} "
+            f"samples ({n * 8 / 2**20:.4g} MiB) exceeds max_samples = {max_samples}; allowed "
+            f"duration_s <= {max_samples / sample_rate_Hz:g} s at this rate; shorten duration_s "
+            "or lower sample_rate_Hz"
+        )
+
+
 def _levels(rms_N: float, preload_N: float) -> tuple[float, float]:
     rms_N = _positive("rms_N", rms_N, "N")
     preload_N = _finite("preload_N", preload_N, "N")
@@ -392,12 +406,16 @@ def canonical_kind(kind: str) -> str:
     return _ALIASES.get(kind, kind)
 
 
-def make_trajectory(kind: str = "white_noise", **params: Any) -> Trajectory:
+def make_trajectory(
+    kind: str = "white_noise", *, max_samples: int | None = None, **params: Any
+) -> Trajectory:
     """Build a :class:`Trajectory` of ``kind`` ('white_noise', 'multisine', 'log_chirp').
 
     ``params`` are the generator's keyword arguments; a value of None means "use the default"
     (convenient for ROS service requests with optional fields).  Unknown kinds or parameter
-    names raise ValueError naming the allowed ones.
+    names raise ValueError naming the allowed ones.  With ``max_samples`` a record longer than
+    that (``duration_s * sample_rate_Hz`` samples) is refused with ValueError *before*
+    anything is allocated.
     """
     params = {k: v for k, v in params.items() if k not in _DERIVED_KEYS}
     canonical = canonical_kind(kind)
@@ -417,6 +435,8 @@ def make_trajectory(kind: str = "white_noise", **params: Any) -> Trajectory:
         name: (params[name] if params.get(name) is not None else p.default)
         for name, p in sig.parameters.items()
     }
+    if max_samples is not None:
+        _check_size(resolved["duration_s"], resolved["sample_rate_Hz"], max_samples)
     if canonical == "multisine":
         samples, k = _multisine(**resolved)
         resolved["n_tones_actual"] = int(k.size)

@@ -20,9 +20,11 @@ from ..core.compliance import indentation_m
 from ..core.prony_fit import METHODS
 from ..core.rig import Sampling, Tip
 from ..graph import LATCHED_QOS, Topics
+from ..ids import check_id
 from ..msgconv import prony_message, spectrum_message
 from ..stream import StreamError
 from .collector import RunCollector
+from .guard import guarded_service
 from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
 
@@ -74,9 +76,20 @@ class ComplianceEstimator(Node):
             )
         return collector.wait(run_id, 10.0).record()
 
+    @guarded_service("estimate_compliance")
     def on_estimate(self, req, resp):
         method = req.method or "joint"
         try:
+            if req.session_id:
+                check_id(req.session_id, "session_id")
+            check_id(req.soft_run_id, "soft_run_id")
+            check_id(req.hard_run_id, "hard_run_id")
+            if req.soft_run_id == req.hard_run_id:
+                raise AnalysisInputError(
+                    f"soft_run_id and hard_run_id are the same run {req.soft_run_id!r}: the "
+                    "indentation d_H - d_S (Eq. 7) needs the soft run and the replay of its "
+                    "input on the hard reference; pass the hard run's id"
+                )
             if method not in METHODS:
                 raise AnalysisInputError(
                     f"unknown method {method!r}: use one of {', '.join(METHODS)}"

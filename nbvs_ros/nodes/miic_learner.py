@@ -26,11 +26,13 @@ from ..core.measurement import MeasurementCancelled, learn_input
 from ..core.miic import IterationReport as CoreReport
 from ..core.miic import MIICConfig, MIICDivergedError
 from ..graph import EVENT_QOS, LATCHED_QOS, Topics
+from ..ids import check_id, check_session_id
 from ..msgconv import input_waveform, report_message, waveform_samples
 from ..stream import StreamError
 from ..waiting import wait_future, wait_until
 from .actions import SafeActionClient as ActionClient
 from .collector import RunCollector
+from .guard import guarded_action
 from .params import Param, declare
 from .runner import run_node
 
@@ -198,6 +200,7 @@ class MIICLearner(Node):
             raise RunFailed(f"force stream of run {run_id} from deflection_sensor: {exc}") from None
 
     # -- the action ------------------------------------------------------------------------
+    @guarded_action("learn_trajectory", LearnTrajectory.Result)
     def execute(self, handle):
         with self.learning:
             return self._execute(handle)
@@ -207,6 +210,9 @@ class MIICLearner(Node):
         result = LearnTrajectory.Result()
         session = goal.session_id or "session"
         try:
+            check_session_id(session, "session_id")
+            if goal.trajectory_id:
+                check_id(goal.trajectory_id, "trajectory_id")
             traj = self.get_trajectory(goal.trajectory_id)
             zd = waveform_samples(traj)
             config = MIICConfig(

@@ -24,6 +24,7 @@ from ..core.waveform import ramp_down
 from ..graph import BLOCK_QOS, COMMAND_QOS, Topics
 from ..msgconv import make_block
 from ..stream import block_data
+from .guard import guarded_service
 from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
 
@@ -183,6 +184,7 @@ class SimPlant(Node):
         )
         self.last_u = 0.0
 
+    @guarded_service("select_surface")
     def on_select(self, req, resp):
         if req.surface not in SURFACES:
             resp.success = False

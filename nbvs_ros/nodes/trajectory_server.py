@@ -16,10 +16,32 @@ from rclpy.node import Node
 from ..core.trajectory import make_trajectory
 from ..graph import LATCHED_QOS, Topics
 from ..msgconv import spec_to_params, trajectory_message
+from .guard import guarded_service
 from .params import Param, declare
 from .runner import run_node
 
-PARAMS = (Param("max_stored", 16, "trajectories kept for get_trajectory", min=1, max=1000),)
+PARAMS = (
+    Param(
+        "max_samples",
+        10_000_000,
+        "longest trajectory served (duration x sample rate; 8 bytes each)",
+        min=64,
+        max=200_000_000,
+    ),
+    Param(
+        "max_stored_bytes",
+        256 * 2**20,
+        "sample bytes of the trajectories kept for get_trajectory (oldest dropped first; "
+        "the current one is always kept)",
+        "B",
+        2**20,
+        2**34,
+    ),
+)
+
+
+def _nbytes(msg: Waveform) -> int:
+    return len(msg.samples) * 8
 
 
 class TrajectoryServer(Node):
@@ -34,10 +56,11 @@ class TrajectoryServer(Node):
         self.create_service(GetTrajectory, Topics.GET_TRAJECTORY, self.on_get)
         self.get_logger().info("ready: /nbvs/generate_trajectory, /nbvs/get_trajectory")
 
+    @guarded_service("generate_trajectory")
     def on_generate(self, req, resp):
-        kind, params = spec_to_params(req.spec)
         try:
-            traj = make_trajectory(kind, **params)
+            kind, params = spec_to_params(req.spec)
+            traj = make_trajectory(kind, max_samples=self.p["max_samples"], **params)
         except ValueError as exc:
             resp.success, resp.message = False, f"trajectory refused: {exc}"
             self.get_logger().warning(resp.message)
@@ -46,8 +69,10 @@ class TrajectoryServer(Node):
         traj_id = f"traj-{self.counter:04d}-{traj.kind}"
         msg = trajectory_message(traj_id, traj)
         self.store[traj_id] = msg
-        while len(self.store) > self.p["max_stored"]:
-            self.store.popitem(last=False)
+        stored = sum(_nbytes(m) for m in self.store.values())
+        while len(self.store) > 1 and stored > self.p["max_stored_bytes"]:
+            _, old = self.store.popitem(last=False)
+            stored -= _nbytes(old)
         self.current_id = traj_id
         self.pub.publish(msg)
         resp.success, resp.trajectory = True, msg
@@ -59,6 +84,7 @@ class TrajectoryServer(Node):
         self.get_logger().info(resp.message)
         return resp
 
+    @guarded_service("get_trajectory")
     def on_get(self, req, resp):
         traj_id = req.waveform_id or self.current_id
         if traj_id not in self.store:

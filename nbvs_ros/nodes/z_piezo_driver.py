@@ -26,7 +26,9 @@ from ..core.limits import check_limits
 from ..core.rig import Sampling
 from ..core.waveform import compose_run, ramp_down
 from ..graph import Topics
+from ..ids import check_id
 from ..stream import split_blocks
+from .guard import guarded_action
 from .params import Param, declare, field_param
 from .runner import run_node
 
@@ -134,6 +136,7 @@ class ZPiezoDriver(LifecycleNode):
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
+    @guarded_action("execute_waveform", ExecuteWaveform.Result)
     def execute(self, handle):
         goal = handle.request
         result = ExecuteWaveform.Result(run_id=goal.run_id)
@@ -162,6 +165,7 @@ class ZPiezoDriver(LifecycleNode):
         return result
 
     def play(self, handle, goal, result) -> None:
+        check_id(goal.run_id, "run_id")
         rate = self.p["sample_rate_hz"]
         wf = goal.waveform
         if abs(wf.sample_rate_hz - rate) > 1e-9 * rate:
