@@ -25,6 +25,7 @@ from std_msgs.msg import String
 from ..bag import BagError, BagWriter, signal_block_info
 from ..bag.cdr import message_class
 from ..graph import BLOCK_TOPICS, EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
+from ..ids import InvalidIdError, check_session_id
 from .params import Param, ParameterError, declare
 from .runner import run_node
 
@@ -194,11 +195,16 @@ class Recorder(Node):
         except json.JSONDecodeError:
             self.get_logger().warning(f"ignoring a non-JSON session event: {msg.data[:80]!r}")
             return
+        if not isinstance(event, dict):
+            self.get_logger().warning(
+                f"ignoring a session event that is not an object: {msg.data[:80]!r}"
+            )
+            return
         kind, sid = event.get("event"), str(event.get("session_id", ""))
         if kind == "start" and sid == self.session_id and self.writer is not None:
             return  # a repeated start of the session being recorded
-        if kind == "start" and sid:
-            self.open(sid)
+        if kind == "start" and sid and not self.open(sid):
+            return  # refused: neither opened nor written into the bag being recorded
         self.on_message(Topics.SESSION, _serialized_string(msg.data))
         if kind == "end" and sid == self.session_id:
             # Blocks travel on other topics and may still be queued (or being repaired by
@@ -206,7 +212,13 @@ class Recorder(Node):
             # block topic (at most drain_s).
             self.closing = (event, time.monotonic() + self.p["drain_s"])
 
-    def open(self, session_id: str) -> None:
+    def open(self, session_id: str) -> bool:
+        try:  # the id becomes a directory name: it must stay one path component
+            check_session_id(session_id)
+        except InvalidIdError as exc:
+            self.get_logger().error(f"refusing to open a bag: {exc}")
+            self.publish_status("error", error=str(exc), session_id=session_id)
+            return False
         self.closing = None
         self.close({"event": "superseded"})
         bag_dir = self.root / session_id
@@ -215,7 +227,7 @@ class Recorder(Node):
         except BagError as exc:
             self.get_logger().error(f"cannot open bag for session {session_id}: {exc}")
             self.publish_status("error", error=str(exc), session_id=session_id)
-            return
+            return False
         writer.set_custom_data("session_id", session_id)
         writer.set_custom_data("software_versions", json.dumps(software_versions()))
         for topic, type_name in self.types.items():
@@ -225,6 +237,7 @@ class Recorder(Node):
             self.open_runs, self.closed_runs = set(), set()
         self.get_logger().info(f"session {session_id}: recording to {bag_dir}")
         self.publish_status("recording", session_id=session_id)
+        return True
 
     def close(self, event: dict) -> None:
         with self.lock:
