@@ -18,6 +18,7 @@ import numpy as np
 
 from ..core.rig import Calibration, Tip
 from ..graph import Topics
+from ..ids import InvalidIdError, check_id, check_session_id, sanitize_id
 from ..session_data import IterationData, RunData, SessionData
 from ..stream import RunAssembler, StreamError
 from .cdr import deserialize
@@ -81,7 +82,8 @@ def _events(other: dict) -> dict[str, dict]:
             ev = json.loads(msg.data)
         except json.JSONDecodeError:
             continue
-        out[ev.get("event", "")] = ev
+        if isinstance(ev, dict):
+            out[str(ev.get("event", ""))] = ev
     return out
 
 
@@ -93,8 +95,25 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
     runs, other = _assemble(reader, bag_dir)
     events = _events(other)
     start, end = events.get("start"), events.get("end")
-    sid = (start or end or {}).get("session_id") or bag_dir.name
+    sid = (start or end or {}).get("session_id") or sanitize_id(bag_dir.resolve().name)
     summary = (end or {}).get("summary")
+    if summary is not None and not isinstance(summary, dict):
+        summary = None
+    try:  # ids from the bag's contents name report folders and select runs: safe ones only
+        check_session_id(sid, "session id")
+        for key, value in (
+            ("hard_run_id", (summary or {}).get("hard_run_id")),
+            ("best_run_id", ((summary or {}).get("miic") or {}).get("best_run_id")),
+        ):
+            if value:
+                check_id(value, key)
+    except InvalidIdError as exc:
+        raise BagError(
+            bag_dir,
+            f"its /nbvs/session events are not usable: {exc}",
+            "the recorder refuses such ids, so this bag was altered or not written by it; "
+            "fix the id in the bag's events or repeat the session",
+        ) from None
     if summary is None:
         warnings.append(
             "no session 'end' event: the session did not finish; using the runs found in the bag"

@@ -255,11 +255,18 @@ def format_table(result: AnalysisResult) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``analyze``; returns the exit status (0 ok, 2 bad input)."""
+    from ..bag import BagError
+
     try:
         result = _analyze(args)
-    except AnalysisInputError as exc:
+        return _output(args, result)
+    except (AnalysisInputError, BagError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT_ERROR
+
+
+def _output(args: argparse.Namespace, result: AnalysisResult) -> int:
+    """Print the tables and write the report and the JSON of ``result``; exit status."""
     print(format_table(result))
     out = result.to_dict()
     loaded = getattr(args, "_loaded", None)
@@ -301,6 +308,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _record_report(args: argparse.Namespace, result: AnalysisResult) -> Path:
     """Report of a CSV record: the analysis figures and tables (no runs to show)."""
+    from ..ids import confined
     from ..report import build_report
     from ..session_data import from_record
     from .report import REPORTS
@@ -314,7 +322,7 @@ def _record_report(args: argparse.Namespace, result: AnalysisResult) -> Path:
         cal, force, h = None, rec.force_N, rec.indentation_m
     session = from_record(path.stem, force, h, rec.sample_rate_Hz, args._tip, cal, result.cutoff_Hz)
     session.analysis = result
-    return build_report(session, args.report or REPORTS / path.stem)
+    return build_report(session, args.report or confined(REPORTS, path.stem))
 
 
 def main(argv: list[str] | None = None) -> int:

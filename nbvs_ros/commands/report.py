@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from ..ids import confined
+
 REPORTS = Path("reports")
 
 
@@ -35,7 +37,7 @@ def session_report(bag: Path, out: Path | None = None, analysis=None) -> Path:
 
     loaded = load_session(bag)
     loaded.session.analysis = analysis if analysis is not None else reanalyze(loaded)
-    return build_report(loaded.session, out or REPORTS / loaded.session.session_id)
+    return build_report(loaded.session, out or confined(REPORTS, loaded.session.session_id))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
                 loaded.session.analysis = reanalyze(loaded)
                 sessions.append(loaded.session)
             ids = "-".join(s.session_id for s in sessions)
-            page = build_comparison(sessions, args.out or REPORTS / f"compare-{ids}"[:120])
+            name = f"compare-{ids}"[:120]
+            page = build_comparison(sessions, args.out or confined(REPORTS, name))
     except (BagError, AnalysisInputError, StreamError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
