@@ -17,8 +17,19 @@ from . import __version__
 COMMANDS: tuple[str, ...] = ("graph", "analyze", "bag", "report")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (no usage dump): flag, value, fix.
+
+    Subparsers inherit the class, so every ``nbvs`` subcommand reports the same way, with
+    exit status 2 before anything is started.
+    """
+
+    def error(self, message: str):  # type: ignore[override]  # NoReturn in typeshed
+        self.exit(2, f"{self.prog}: error: {message}; see `{self.prog} --help`\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="nbvs",
         description=(
             "Nanoscale broadband viscoelastic spectroscopy on ROS 2: learn a band-limited "

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from ..launch import default_config_dir, start_graph, supervise
 from ..procs import ProcessGroup, allocate_domain_id, interrupt_on_termination
+from . import argtypes
 
 
 def register(sub) -> None:
@@ -28,7 +29,10 @@ def register(sub) -> None:
     p.add_argument("--sim", action="store_true", help="include the simulated plant")
     p.add_argument("--config-dir", type=Path, default=None, help="params YAML directory")
     p.add_argument(
-        "--domain-id", type=int, default=None, help="DDS domain (default: $ROS_DOMAIN_ID or 0)"
+        "--domain-id",
+        type=argtypes.domain_id,
+        default=None,
+        help="DDS domain 0..232 (default: $ROS_DOMAIN_ID or 0)",
     )
     p.set_defaults(func=run_launch)
 
@@ -38,17 +42,28 @@ def register(sub) -> None:
     ):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--json", type=Path, default=None, help="write the session summary")
-        p.add_argument("--iterations", type=int, default=6, help="max MIIC iterations")
+        p.add_argument(
+            "--iterations", type=argtypes.iterations, default=6, help="max MIIC iterations (1..100)"
+        )
         p.add_argument(
             "--target-e2",
-            type=float,
+            type=argtypes.target_e2_percent,
             default=0.0,
-            help="stop learning below this E2 (%%); 0 = until it stalls",
+            help="stop learning below this E2 (0..100 %%); 0 = until it stalls",
         )
-        p.add_argument("--order", type=int, default=4, help="Prony order (0 = BIC)")
+        p.add_argument(
+            "--order", type=argtypes.prony_order, default=4, help="Prony order (0..12, 0 = BIC)"
+        )
         p.add_argument("--method", choices=("joint", "paper"), default="joint")
-        p.add_argument("--seed", type=_uint32, default=0, help="trajectory seed (0..2^32-1)")
-        p.add_argument("--session-id", default=None)
+        p.add_argument(
+            "--seed", type=argtypes.seed, default=0, help="trajectory seed (0..4294967295)"
+        )
+        p.add_argument(
+            "--session-id",
+            type=argtypes.session_id,
+            default=None,
+            help="bag and report folder name (letters, digits, '.', '_', '-')",
+        )
         p.add_argument("--no-report", action="store_true", help="skip the HTML report at the end")
         if name == "demo":
             p.add_argument(
@@ -64,13 +79,6 @@ def register(sub) -> None:
                 help="node log file (default: <json dir or .>/nbvs-demo-nodes.log)",
             )
         p.set_defaults(func=run_demo if name == "demo" else run_measure)
-
-
-def _uint32(text: str) -> int:
-    value = int(text)
-    if not 0 <= value < 2**32:
-        raise argparse.ArgumentTypeError(f"{value} is not in 0..4294967295")
-    return value
 
 
 def _env_domain() -> int:

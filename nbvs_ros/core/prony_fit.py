@@ -41,6 +41,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from .compliance import ComplianceSpectrum
 
 METHODS = ("joint", "paper")
+#: Highest Prony order a fit accepts.
+MAX_ORDER = 12
 WEIGHTINGS = ("auto", "adaptive", "inverse_variance", "relative", "uniform")
 
 
@@ -439,8 +441,8 @@ def fit_prony(
         raise ValueError(f"tau bounds must be increasing, got {tau_bounds_s}")
     n_max_points = (2 * G - 2) // 2  # p = 2n + 1 < N = 2G
     if order is not None:
-        if not 1 <= order <= 12:
-            raise ValueError(f"order must be in 1..12, got {order}")
+        if not 1 <= order <= MAX_ORDER:
+            raise ValueError(f"order must be in 1..{MAX_ORDER}, got {order}")
         if 2 * order + 1 >= 2 * G:
             raise ValueError(f"order {order} needs more than {G} spectrum points")
         orders = [order]

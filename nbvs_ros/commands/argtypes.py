@@ -1,0 +1,72 @@
+"""argparse ``type=`` functions with ranges: bad values are refused at parse time.
+
+Each returns a converter that raises ``argparse.ArgumentTypeError`` with the value and the
+allowed range; argparse prefixes the flag (``argument --iterations: ...``) and exits with
+status 2 before anything is launched.  The ranges come from where the values are used
+(the Prony fit's order limit, DDS domain ids, uint32 seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+from ..ids import InvalidIdError, check_session_id
+
+#: Highest DDS domain id ROS 2 accepts with the default port mapping.
+MAX_DOMAIN_ID = 232
+
+
+def int_in(lo: int, hi: int, what: str = "an integer") -> Callable[[str], int]:
+    """Converter to an int in ``lo..hi`` (both included)."""
+
+    def convert(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {what}; allowed: {lo}..{hi}"
+            ) from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{value} is out of range; allowed: {lo}..{hi}")
+        return value
+
+    convert.__name__ = "integer"  # argparse's fallback message says 'invalid integer value'
+    return convert
+
+
+def float_in(lo: float, hi: float, unit: str = "") -> Callable[[str], float]:
+    """Converter to a finite float in ``[lo, hi]``."""
+    suffix = f" {unit}" if unit else ""
+
+    def convert(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a number; allowed: {lo:g}..{hi:g}{suffix}"
+            ) from None
+        if not math.isfinite(value) or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(
+                f"{value:g}{suffix} is out of range; allowed: {lo:g}..{hi:g}{suffix}"
+            )
+        return value
+
+    convert.__name__ = "number"
+    return convert
+
+
+def session_id(text: str) -> str:
+    """A session id that is safe as a directory name (:func:`nbvs_ros.ids.check_session_id`)."""
+    try:
+        return check_session_id(text, "session id")
+    except InvalidIdError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+iterations = int_in(1, 100)
+prony_order = int_in(0, 12)  # 0 = choose by BIC; core.prony_fit.MAX_ORDER
+seed = int_in(0, 2**32 - 1)
+domain_id = int_in(0, MAX_DOMAIN_ID)
+target_e2_percent = float_in(0.0, 100.0, "%")
