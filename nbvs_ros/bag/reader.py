@@ -68,6 +68,35 @@ class FileInfo:
     profile: str = ""
 
 
+def _metadata_problem(info: dict[str, Any]) -> str | None:
+    """Why the fields this reader uses have the wrong types (None if they are usable)."""
+
+    def kind(x: Any) -> str:
+        return type(x).__name__
+
+    storage = info.get("storage_identifier")
+    if storage is not None and not isinstance(storage, str):
+        return f"storage_identifier is a {kind(storage)}, not a string"
+    rel = info.get("relative_file_paths")
+    if rel is not None and not (isinstance(rel, list) and all(isinstance(r, str) for r in rel)):
+        return f"relative_file_paths is a {kind(rel)}, not a list of file names"
+    topics = info.get("topics_with_message_count")
+    if topics is None:
+        return None
+    if not isinstance(topics, list):
+        return f"topics_with_message_count is a {kind(topics)}, not a list"
+    for i, entry in enumerate(topics):
+        tm = entry.get("topic_metadata") if isinstance(entry, dict) else entry
+        if not isinstance(tm, dict):
+            return f"topics_with_message_count[{i}] has no topic_metadata mapping"
+        name, qos = tm.get("name"), tm.get("offered_qos_profiles")
+        if name is not None and not isinstance(name, str):
+            return f"topics_with_message_count[{i}].topic_metadata.name is a {kind(name)}"
+        if qos is not None and not isinstance(qos, str | list):
+            return f"topics_with_message_count[{i}] offered_qos_profiles is a {kind(qos)}"
+    return None
+
+
 class BagReader:
     """A rosbag2 bag directory (or a single ``.mcap`` file) opened for reading."""
 
@@ -167,6 +196,10 @@ class BagReader:
         info = bag_info_of(doc)
         if info is None:
             self._warning(f"{meta}: no rosbag2_bagfile_information; ignoring it")
+            return None
+        problem = _metadata_problem(info)
+        if problem:
+            self._warning(f"{meta}: {problem}; ignoring it")
             return None
         return info
 

@@ -97,13 +97,14 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
     start, end = events.get("start"), events.get("end")
     sid = (start or end or {}).get("session_id") or sanitize_id(bag_dir.resolve().name)
     summary = (end or {}).get("summary")
-    if summary is not None and not isinstance(summary, dict):
+    if not isinstance(summary, dict):
         summary = None
+    miic = _mapping((summary or {}).get("miic"))
     try:  # ids from the bag's contents name report folders and select runs: safe ones only
         check_session_id(sid, "session id")
         for key, value in (
             ("hard_run_id", (summary or {}).get("hard_run_id")),
-            ("best_run_id", ((summary or {}).get("miic") or {}).get("best_run_id")),
+            ("best_run_id", miic.get("best_run_id")),
         ):
             if value:
                 check_id(value, key)
@@ -127,10 +128,19 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
             "record with the recorder started by `nbvs demo`/`nbvs launch`",
         )
     rigmsg = rig[-1]
-    params = json.loads(rigmsg.parameters_json or "{}")
+    try:
+        params = json.loads(rigmsg.parameters_json or "{}")
+    except json.JSONDecodeError as exc:
+        params = exc  # reported below
+    if not isinstance(params, dict):
+        raise BagError(
+            bag_dir,
+            "its /nbvs/rig_parameters parameters_json is not a JSON object",
+            "the recorder writes one; this bag was altered or not written by it",
+        )
     cal = Calibration(rigmsg.spring_constant_n_per_m, rigmsg.sensitivity_m_per_v)
     tip = Tip(rigmsg.tip_radius_m, rigmsg.poisson_ratio)
-    settings = params.get("compliance_estimator", {})
+    settings = _mapping(params.get("compliance_estimator"))
 
     hard_ids = [r for r, t in runs.items() if _surface(t) == "hard" and _complete(t)]
     hard_id = (summary or {}).get("hard_run_id") or (hard_ids[-1] if hard_ids else None)
@@ -140,9 +150,7 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
             "the bag has no hard-reference run, so there is no indentation",
             "the session ended before the replay on the hard reference; repeat it",
         )
-    soft_id = ((summary or {}).get("miic") or {}).get("best_run_id") or _matching_soft(
-        runs, hard_id
-    )
+    soft_id = miic.get("best_run_id") or _matching_soft(runs, hard_id)
     if not soft_id:
         raise BagError(
             bag_dir,
@@ -206,10 +214,15 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
         settings,
         summary,
         pr[-1] if pr else None,
-        (start or {}).get("options") or {},
+        _mapping((start or {}).get("options")),
         runs,
         warnings,
     )
+
+
+def _mapping(value: object) -> dict:
+    """``value`` if it is a dict (JSON object), else an empty dict (crafted or foreign events)."""
+    return value if isinstance(value, dict) else {}
 
 
 def _surface(topics: dict[str, RunAssembler]) -> str:

@@ -18,6 +18,7 @@ from ..core.analysis import AnalysisInputError
 from ..core.rig import Tip
 from ..graph import LATCHED_QOS
 from ..msgconv import prony_message, spectrum_message
+from .guard import one_line
 from .params import Param, ParameterError, declare
 from .runner import run_node
 
@@ -53,24 +54,29 @@ class BagAnalysis(Node):
 
     def run_once(self) -> None:
         self.timer.cancel()
-        from ..bag.session import load_session, reanalyze
-
         try:
-            loaded = load_session(self.p["bag_path"])
-            tip = loaded.session.tip
-            if self.p["tip_radius_m"] > 0 or self.p["poisson_ratio"] >= -0.99:
-                tip = Tip(
-                    self.p["tip_radius_m"] or tip.radius_m,
-                    tip.poisson_ratio
-                    if self.p["poisson_ratio"] < -0.99
-                    else self.p["poisson_ratio"],
-                )
-            order = self.p["order"] if self.p["order"] != 0 else None
-            result = reanalyze(loaded, order=order, method=self.p["method"] or None, tip=tip)
-        except (BagError, AnalysisInputError, ValueError) as exc:
+            self.analyse()
+        except (BagError, AnalysisInputError, ValueError, OSError) as exc:
             self.get_logger().error(f"re-analysis failed: {exc}")
             self.failed = self.done = True
-            return
+        except Exception as exc:  # noqa: BLE001 - a crafted bag must not hang the node
+            # An exception escaping this timer callback is only logged by the executor
+            # ("exception was never retrieved") and the node would never exit.
+            self.get_logger().error(f"re-analysis failed: {one_line(exc)}")
+            self.failed = self.done = True
+
+    def analyse(self) -> None:
+        from ..bag.session import load_session, reanalyze
+
+        loaded = load_session(self.p["bag_path"])
+        tip = loaded.session.tip
+        if self.p["tip_radius_m"] > 0 or self.p["poisson_ratio"] >= -0.99:
+            tip = Tip(
+                self.p["tip_radius_m"] or tip.radius_m,
+                tip.poisson_ratio if self.p["poisson_ratio"] < -0.99 else self.p["poisson_ratio"],
+            )
+        order = self.p["order"] if self.p["order"] != 0 else None
+        result = reanalyze(loaded, order=order, method=self.p["method"] or None, tip=tip)
         sid = loaded.session.session_id
         self.pub_prony.publish(
             prony_message(result.fit.series, result.fit.method, sid, result.fit.rms_residual)
