@@ -279,6 +279,11 @@ def analyze_records(
             f"mean force {p.mean():.3g} N is not positive: the tip must be pressed on the "
             "sample (use a preload larger than the force amplitude)"
         )
+    if not np.any(h != 0):
+        raise AnalysisInputError(
+            "indentation is 0 in every sample: the soft and hard deflection records are "
+            "identical (the same run twice?); pass the run replayed on the hard reference"
+        )
     warnings: list[str] = []
     n_nonpos = int(np.count_nonzero(p <= 0))
     if n_nonpos:

@@ -105,6 +105,7 @@ SHORT = np.full(100, 1e-9)
         ({"method": "nlinfit"}, "unknown method"),
         ({"order": 0}, "order must be an integer"),
         ({"static": "guess"}, "unknown static mode"),
+        ({"indentation_m": "zero"}, "indentation is 0 in every sample"),
     ],
 )
 def test_bad_input_messages(kwargs, pattern):
@@ -130,6 +131,8 @@ def test_bad_input_messages(kwargs, pattern):
                 a = a - 4e-9
             elif v == "shorter":
                 a = a[:4000]
+            elif v == "zero":  # d_H - d_S of one run with itself
+                a = np.zeros_like(a)
             args[key] = a
         else:
             args[key] = v
