@@ -88,10 +88,25 @@ def _events(other: dict) -> dict[str, dict]:
 
 
 def load_session(bag_dir: str | Path) -> LoadedSession:
-    """Read a session bag; BagError (one line, with the fix) when something needed is missing."""
+    """Read a session bag; BagError (one line, with the fix) when something needed is missing.
+
+    The reader's warnings (damaged file, unusable metadata.yaml) are returned in
+    ``LoadedSession.warnings`` for the caller to show; when the bag is refused, the first of
+    them is part of the error, since the damage is usually why something is missing.
+    """
     bag_dir = Path(bag_dir)
-    reader = BagReader(bag_dir)
-    warnings = list(getattr(reader, "warnings", []))
+    reader = BagReader(bag_dir, warn=False)
+    try:
+        return _load(reader, bag_dir, list(reader.warnings))
+    except BagError as exc:
+        if not reader.warnings:
+            raise
+        raise BagError(
+            bag_dir, f"{exc.problem} (the bag is damaged: {reader.warnings[0]})", exc.fix
+        ) from None
+
+
+def _load(reader: BagReader, bag_dir: Path, warnings: list[str]) -> LoadedSession:
     runs, other = _assemble(reader, bag_dir)
     events = _events(other)
     start, end = events.get("start"), events.get("end")

@@ -36,8 +36,15 @@ def session_report(bag: Path, out: Path | None = None, analysis=None) -> Path:
     from ..report import build_report
 
     loaded = load_session(bag)
+    if analysis is None:  # with an analysis given, the caller has shown the warnings
+        _say_warnings(loaded)
     loaded.session.analysis = analysis if analysis is not None else reanalyze(loaded)
     return build_report(loaded.session, out or confined(REPORTS, loaded.session.session_id))
+
+
+def _say_warnings(loaded) -> None:
+    for warning in loaded.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
             sessions = []
             for bag in args.bags:
                 loaded = load_session(bag)
+                _say_warnings(loaded)
                 loaded.session.analysis = reanalyze(loaded)
                 sessions.append(loaded.session)
             ids = "-".join(s.session_id for s in sessions)

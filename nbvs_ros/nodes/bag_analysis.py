@@ -69,6 +69,8 @@ class BagAnalysis(Node):
         from ..bag.session import load_session, reanalyze
 
         loaded = load_session(self.p["bag_path"])
+        for warning in loaded.warnings:
+            self.get_logger().warning(warning)
         tip = loaded.session.tip
         if self.p["tip_radius_m"] > 0 or self.p["poisson_ratio"] >= -0.99:
             tip = Tip(
