@@ -27,6 +27,7 @@ from ..core.analysis import (
 )
 from ..core.rig import Sampling, Tip
 from ..io.csv_input import read_csv_record
+from . import argtypes
 
 EXIT_INPUT_ERROR = 2
 _TIP = Tip()
@@ -38,9 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="INPUT", help="CSV record or session bag directory")
     parser.add_argument(
         "--order",
-        type=int,
+        type=argtypes.prony_order,
         default=None,
-        help="Prony order n (default: chosen by BIC over 1..6; bags: as live)",
+        help="Prony order n in 0..12, 0 = BIC (default: BIC over 1..6; bags: as live)",
     )
     parser.add_argument(
         "--method",

@@ -51,6 +51,21 @@ def test_bad_value_is_refused_before_anything_starts(tmp_path, command, flag, va
     assert list(tmp_path.iterdir()) == []  # no node log, no bags, no reports
 
 
+@pytest.mark.parametrize("value", ["-1", "50"])
+def test_analyze_order_is_checked_before_reading_the_input(tmp_path, value):
+    out = subprocess.run(
+        [NBVS, "analyze", "missing.csv", f"--order={value}"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 2
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "argument --order:" in lines[0] and "0..12" in lines[0], lines
+    assert value in lines[0] and "missing.csv" not in lines[0]
+
+
 def test_argument_ranges_match_the_core_limits():
     from nbvs_ros.commands import argtypes
     from nbvs_ros.core.prony_fit import MAX_ORDER
