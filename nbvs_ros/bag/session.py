@@ -18,6 +18,7 @@ import numpy as np
 
 from ..core.rig import Calibration, Tip
 from ..graph import Topics
+from ..ids import InvalidIdError, check_id, check_session_id, sanitize_id
 from ..session_data import IterationData, RunData, SessionData
 from ..stream import RunAssembler, StreamError
 from .cdr import deserialize
@@ -81,20 +82,54 @@ def _events(other: dict) -> dict[str, dict]:
             ev = json.loads(msg.data)
         except json.JSONDecodeError:
             continue
-        out[ev.get("event", "")] = ev
+        if isinstance(ev, dict):
+            out[str(ev.get("event", ""))] = ev
     return out
 
 
 def load_session(bag_dir: str | Path) -> LoadedSession:
-    """Read a session bag; BagError (one line, with the fix) when something needed is missing."""
+    """Read a session bag; BagError (one line, with the fix) when something needed is missing.
+
+    The reader's warnings (damaged file, unusable metadata.yaml) are returned in
+    ``LoadedSession.warnings`` for the caller to show; when the bag is refused, the first of
+    them is part of the error, since the damage is usually why something is missing.
+    """
     bag_dir = Path(bag_dir)
-    reader = BagReader(bag_dir)
-    warnings = list(getattr(reader, "warnings", []))
+    reader = BagReader(bag_dir, warn=False)
+    try:
+        return _load(reader, bag_dir, list(reader.warnings))
+    except BagError as exc:
+        if not reader.warnings:
+            raise
+        raise BagError(
+            bag_dir, f"{exc.problem} (the bag is damaged: {reader.warnings[0]})", exc.fix
+        ) from None
+
+
+def _load(reader: BagReader, bag_dir: Path, warnings: list[str]) -> LoadedSession:
     runs, other = _assemble(reader, bag_dir)
     events = _events(other)
     start, end = events.get("start"), events.get("end")
-    sid = (start or end or {}).get("session_id") or bag_dir.name
+    sid = (start or end or {}).get("session_id") or sanitize_id(bag_dir.resolve().name)
     summary = (end or {}).get("summary")
+    if not isinstance(summary, dict):
+        summary = None
+    miic = _mapping((summary or {}).get("miic"))
+    try:  # ids from the bag's contents name report folders and select runs: safe ones only
+        check_session_id(sid, "session id")
+        for key, value in (
+            ("hard_run_id", (summary or {}).get("hard_run_id")),
+            ("best_run_id", miic.get("best_run_id")),
+        ):
+            if value:
+                check_id(value, key)
+    except InvalidIdError as exc:
+        raise BagError(
+            bag_dir,
+            f"its /nbvs/session events are not usable: {exc}",
+            "the recorder refuses such ids, so this bag was altered or not written by it; "
+            "fix the id in the bag's events or repeat the session",
+        ) from None
     if summary is None:
         warnings.append(
             "no session 'end' event: the session did not finish; using the runs found in the bag"
@@ -108,10 +143,19 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
             "record with the recorder started by `nbvs demo`/`nbvs launch`",
         )
     rigmsg = rig[-1]
-    params = json.loads(rigmsg.parameters_json or "{}")
+    try:
+        params = json.loads(rigmsg.parameters_json or "{}")
+    except json.JSONDecodeError as exc:
+        params = exc  # reported below
+    if not isinstance(params, dict):
+        raise BagError(
+            bag_dir,
+            "its /nbvs/rig_parameters parameters_json is not a JSON object",
+            "the recorder writes one; this bag was altered or not written by it",
+        )
     cal = Calibration(rigmsg.spring_constant_n_per_m, rigmsg.sensitivity_m_per_v)
     tip = Tip(rigmsg.tip_radius_m, rigmsg.poisson_ratio)
-    settings = params.get("compliance_estimator", {})
+    settings = _mapping(params.get("compliance_estimator"))
 
     hard_ids = [r for r, t in runs.items() if _surface(t) == "hard" and _complete(t)]
     hard_id = (summary or {}).get("hard_run_id") or (hard_ids[-1] if hard_ids else None)
@@ -121,9 +165,7 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
             "the bag has no hard-reference run, so there is no indentation",
             "the session ended before the replay on the hard reference; repeat it",
         )
-    soft_id = ((summary or {}).get("miic") or {}).get("best_run_id") or _matching_soft(
-        runs, hard_id
-    )
+    soft_id = miic.get("best_run_id") or _matching_soft(runs, hard_id)
     if not soft_id:
         raise BagError(
             bag_dir,
@@ -187,10 +229,15 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
         settings,
         summary,
         pr[-1] if pr else None,
-        (start or {}).get("options") or {},
+        _mapping((start or {}).get("options")),
         runs,
         warnings,
     )
+
+
+def _mapping(value: object) -> dict:
+    """``value`` if it is a dict (JSON object), else an empty dict (crafted or foreign events)."""
+    return value if isinstance(value, dict) else {}
 
 
 def _surface(topics: dict[str, RunAssembler]) -> str:

@@ -27,6 +27,7 @@ from ..core.analysis import (
 )
 from ..core.rig import Sampling, Tip
 from ..io.csv_input import read_csv_record
+from . import argtypes
 
 EXIT_INPUT_ERROR = 2
 _TIP = Tip()
@@ -38,9 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="INPUT", help="CSV record or session bag directory")
     parser.add_argument(
         "--order",
-        type=int,
+        type=argtypes.prony_order,
         default=None,
-        help="Prony order n (default: chosen by BIC over 1..6; bags: as live)",
+        help="Prony order n in 0..12, 0 = BIC (default: BIC over 1..6; bags: as live)",
     )
     parser.add_argument(
         "--method",
@@ -255,11 +256,18 @@ def format_table(result: AnalysisResult) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``analyze``; returns the exit status (0 ok, 2 bad input)."""
+    from ..bag import BagError
+
     try:
         result = _analyze(args)
-    except AnalysisInputError as exc:
+        return _output(args, result)
+    except (AnalysisInputError, BagError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT_ERROR
+
+
+def _output(args: argparse.Namespace, result: AnalysisResult) -> int:
+    """Print the tables and write the report and the JSON of ``result``; exit status."""
     print(format_table(result))
     out = result.to_dict()
     loaded = getattr(args, "_loaded", None)
@@ -301,6 +309,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _record_report(args: argparse.Namespace, result: AnalysisResult) -> Path:
     """Report of a CSV record: the analysis figures and tables (no runs to show)."""
+    from ..ids import confined
     from ..report import build_report
     from ..session_data import from_record
     from .report import REPORTS
@@ -314,7 +323,7 @@ def _record_report(args: argparse.Namespace, result: AnalysisResult) -> Path:
         cal, force, h = None, rec.force_N, rec.indentation_m
     session = from_record(path.stem, force, h, rec.sample_rate_Hz, args._tip, cal, result.cutoff_Hz)
     session.analysis = result
-    return build_report(session, args.report or REPORTS / path.stem)
+    return build_report(session, args.report or confined(REPORTS, path.stem))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -34,6 +34,7 @@ from ..bag import BagError, BagWriter, message_definition, signal_block_info, ty
 from ..bag.cdr import message_class
 from ..bag.completeness import INCOMPLETE_KEY, Completeness
 from ..graph import BLOCK_TOPICS, EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
+from ..ids import InvalidIdError, check_session_id
 from .params import Param, ParameterError, declare
 from .runner import run_node
 
@@ -275,8 +276,8 @@ class Recorder(Node):
             else:
                 self.refuse(sid)
             return
-        if kind == "start" and sid:
-            self.open(sid)
+        if kind == "start" and sid and not self.open(sid):
+            return  # refused (unsafe id, unwritable root): nothing written anywhere
         if self.writer is None or sid != self.session_id:
             return  # no bag, or another session's event: not this bag's
         self.on_message(Topics.SESSION, _serialized_string(msg.data))
@@ -295,7 +296,14 @@ class Recorder(Node):
         self.get_logger().warning(f"refused session {session_id}: {text}")
         self.publish_status("error", session_id=session_id, error=text, bag="")
 
-    def open(self, session_id: str) -> None:
+    def open(self, session_id: str) -> bool:
+        """Open the session's bag; False (status ``error`` published) when it cannot."""
+        try:  # the id becomes a directory name: it must stay one path component
+            check_session_id(session_id)
+        except InvalidIdError as exc:
+            self.get_logger().error(f"refusing to open a bag: {exc}")
+            self.publish_status("error", error=str(exc), session_id=session_id, bag="")
+            return False
         self.closing = None
         bag_dir = self.root / session_id
         writer = None
@@ -320,12 +328,13 @@ class Recorder(Node):
                     writer.close()
                 except (BagError, OSError):
                     pass
-            return
+            return False
         with self.lock:
             self.writer, self.session_id, self.bag_dir = writer, session_id, bag_dir
             self.track = Completeness(BLOCK_TOPICS, EXPECTED_LATCHED)
         self.get_logger().info(f"session {session_id}: recording to {bag_dir}")
         self.publish_status("recording", session_id=session_id)
+        return True
 
     def close(self, event: dict) -> None:
         with self.lock:

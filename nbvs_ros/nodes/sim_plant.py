@@ -30,6 +30,7 @@ from ..core.waveform import ramp_down
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
 from ..msgconv import make_block
 from ..stream import block_data
+from .guard import guarded_service
 from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
 
@@ -219,6 +220,7 @@ class SimPlant(Node):
         text = json.dumps({"run_id": run_id, "node": self.get_name(), "message": why})
         self.pub_fault.publish(String(data=text))
 
+    @guarded_service("select_surface")
     def on_select(self, req, resp):
         if req.surface not in SURFACES:
             resp.success = False

@@ -28,7 +28,9 @@ from ..core.limits import LimitViolation, check_limits
 from ..core.rig import Sampling
 from ..core.waveform import compose_run, ramp_down
 from ..graph import Topics
+from ..ids import check_id
 from ..stream import split_blocks
+from .guard import guarded_action
 from .lifecycle import guard_transitions
 from .params import Param, declare, field_param
 from .runner import run_node
@@ -147,6 +149,7 @@ class ZPiezoDriver(LifecycleNode):
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
+    @guarded_action("execute_waveform", ExecuteWaveform.Result)
     def execute(self, handle):
         goal = handle.request
         result = ExecuteWaveform.Result(run_id=goal.run_id)
@@ -232,6 +235,7 @@ class ZPiezoDriver(LifecycleNode):
             )
 
     def play(self, handle, goal, result) -> None:
+        check_id(goal.run_id, "run_id")
         p = dict(self.p)  # one run, one set of limits: a parameter set mid-run waits for the next
         self.run_params = p
         rate = p["sample_rate_hz"]
