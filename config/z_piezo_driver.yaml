@@ -10,3 +10,4 @@ z_piezo_driver:
     window_blocks: 8  # blocks in flight before waiting for the rig; [1, 1000]
     ack_timeout_s: 5.0  # rig silence after which a run fails; [0.1, 600] s
     ramp_down_s: 0.05  # ramp to 0 V after each run and on abort; [0, 10] s
+    max_run_s: 600.0  # longest run (ramp + pre-roll + record) a goal may ask; [0.001, 86400] s

@@ -52,6 +52,14 @@ PARAMS = (
     ),
     Param("ack_timeout_s", 5.0, "rig silence after which a run fails", "s", 0.1, 600.0),
     Param("ramp_down_s", 0.05, "ramp to 0 V after each run and on abort", "s", 0.0, 10.0),
+    Param(
+        "max_run_s",
+        600.0,
+        "longest run (ramp + pre-roll + record) a goal may ask",
+        "s",
+        0.001,
+        86400.0,
+    ),
 )
 
 
@@ -244,6 +252,19 @@ class ZPiezoDriver(LifecycleNode):
             raise ValueError(
                 f"waveform {wf.waveform_id!r} is sampled at {wf.sample_rate_hz:g} "
                 f"Hz, the driver runs at {rate:g} Hz; resample it"
+            )
+        n_wf = len(wf.samples)
+        if n_wf == 0:
+            raise ValueError(f"waveform {wf.waveform_id!r} has no samples; send the input to play")
+        for name, value in (("ramp_s", goal.ramp_s), ("preroll_s", goal.preroll_s)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} = {value!r} must be a finite duration >= 0 s")
+        run_s = goal.ramp_s + goal.preroll_s + n_wf / rate + p["ramp_down_s"]
+        if run_s > p["max_run_s"]:  # checked before anything is allocated or played
+            raise ValueError(
+                f"run {goal.run_id} would last {run_s:.4g} s (ramp_s {goal.ramp_s:g} + preroll_s "
+                f"{goal.preroll_s:g} + {n_wf / rate:.4g} s of waveform), above max_run_s = "
+                f"{p['max_run_s']:g} s; shorten the goal or raise z_piezo_driver.max_run_s"
             )
         u = np.frombuffer(wf.samples, dtype=np.float64).copy()
         # The wrap-around step counts only when the waveform repeats (cyclic pre-roll).

@@ -174,3 +174,19 @@ def test_cancel_ramp_too_steep_for_the_slew_limit_is_refused(rig):
     assert "max_slew_v_per_s" in res.message and "ramp_down_s" in res.message, res.message
     time.sleep(1.0)
     assert probe.max_slew_V_per_s("abrupt-end") <= SLEW_LIMIT_V_PER_S
+
+
+def test_goal_longer_than_max_run_s_is_refused_before_allocating(rig):
+    # ramp_s = 1e4 s would compose a 5e8-sample (4 GB) run and play it for hours.
+    client, probe = rig
+    t0 = time.monotonic()
+    res = execute(client, constant_goal("endless", 1.0, ramp_s=1.0e4))
+    assert not res.success and "max_run_s" in res.message, res.message
+    assert time.monotonic() - t0 < 10.0
+    for bad in (float("nan"), -1.0):
+        res = execute(client, constant_goal(f"bad{bad!s}".replace(".", ""), 1.0, ramp_s=bad))
+        assert not res.success and "ramp_s" in res.message, res.message
+    time.sleep(0.5)
+    assert not probe.command["endless"]
+    ok = execute(client, constant_goal("after", 1.0, ramp_s=0.1))  # the driver still serves
+    assert ok.success, ok.message
