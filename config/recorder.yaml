@@ -1,6 +1,7 @@
 # recorder parameters, SI units; defaults are the paper's rig.
 recorder:
   ros__parameters:
+    client_timeout_s: 5.0  # close the bag (session_end client_lost) when the session's client has been gone from the graph this long; [0.5, 3600] s
     bag_root: bags  # directory that receives one bag directory per session; [-inf, inf]
     topic_regex: ^/nbvs/  # topics to record (Python regex on the full name); [-inf, inf]
     chunk_size_bytes: 2097152  # MCAP chunk size: a crash loses at most one; [4096, 1.07374e+09] B

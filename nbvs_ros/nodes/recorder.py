@@ -40,6 +40,15 @@ from .runner import run_node
 
 PARAMS = (
     Param(
+        "client_timeout_s",
+        5.0,
+        "close the bag (session_end client_lost) when the session's client has been gone "
+        "from the graph this long",
+        "s",
+        0.5,
+        3600.0,
+    ),
+    Param(
         "bag_root",
         "bags",
         "directory that receives one bag directory per session",
@@ -117,6 +126,9 @@ class Recorder(Node):
         self.writer: BagWriter | None = None
         self.session_id = ""
         self.subs: dict[str, object] = {}
+        self.client = ""  # node that started the session being recorded ('' = unknown)
+        self.client_missing_since: float | None = None
+        self.next_client_check = 0.0
         self.closing: tuple[dict, float] | None = None
         self.last_data_t = 0.0
         # Per (block topic, run) continuity and per-topic counts of the open bag: after the
@@ -243,6 +255,8 @@ class Recorder(Node):
         except (OSError, BagError) as exc:
             self.fail(exc)
             return
+        if self.closing is None:
+            self.watch_client()
         if self.closing is not None:
             event, deadline = self.closing
             now = time.monotonic()
@@ -256,6 +270,29 @@ class Recorder(Node):
                     )
                 self.closing = None
                 self.close(event)
+
+    def watch_client(self) -> None:
+        """A session whose client died without its end event must not hold the bag (and so
+        the graph) forever: after ``client_timeout_s`` without the client node, close it."""
+        now = time.monotonic()
+        if self.writer is None or not self.client or now < self.next_client_check:
+            return
+        self.next_client_check = now + 0.5
+        if self.client in self.get_fully_qualified_node_names():
+            self.client_missing_since = None
+            return
+        if self.client_missing_since is None:
+            self.client_missing_since = now
+            return
+        if now - self.client_missing_since < self.p["client_timeout_s"]:
+            return
+        why = (
+            f"session client {self.client} left the graph without ending session "
+            f"{self.session_id} (killed?); bag closed as client_lost"
+        )
+        self.get_logger().error(why)
+        self.client = ""
+        self.closing = ({"event": "client_lost", "summary": {"error": why}}, now)
 
     # -- sessions ---------------------------------------------------------------------------
     def on_session(self, msg: String) -> None:
@@ -278,6 +315,10 @@ class Recorder(Node):
             return
         if kind == "start" and sid and not self.open(sid):
             return  # refused (unsafe id, unwritable root): nothing written anywhere
+        if kind == "start":
+            client = event.get("client", "")
+            self.client = client if isinstance(client, str) and len(client) < 256 else ""
+            self.client_missing_since = None
         if self.writer is None or sid != self.session_id:
             return  # no bag, or another session's event: not this bag's
         self.on_message(Topics.SESSION, _serialized_string(msg.data))

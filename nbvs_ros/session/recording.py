@@ -85,7 +85,12 @@ class RecorderLink:
         # recorder answers (it ignores a start for the session it is already recording).
         st = {}
         for _ in range(15):
-            self.event("start", session_id, options=options)
+            self.event(
+                "start",
+                session_id,
+                options=options,
+                client=self.graph.node.get_fully_qualified_name(),
+            )
             try:
                 st = self._wait_status(session_id, "recording", 1.0)
                 break

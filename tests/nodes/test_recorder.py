@@ -375,3 +375,32 @@ def test_a_status_for_another_session_does_not_hide_ours(ros_context, executor):
     assert link._wait_status("A", "closed", 1.0)["bag"] == "x"
     with pytest.raises(SessionError, match="recorder: no"):
         link._wait_status("B", "recording", 1.0)
+
+
+@pytest.mark.fault
+def test_a_client_that_dies_without_ending_does_not_hold_the_graph(
+    tmp_path, rig_factory, fault_ledger
+):
+    """The session client is killed (no end event): the recorder closes its bag as
+    client_lost after client_timeout_s, and the next session can record."""
+    rig = rig_factory(tmp_path / "bags")
+    with fault_ledger.inject("client_killed", "session client gone without end"):
+        doomed = rig.link("doomed_client")
+        assert doomed.start("sess-dead", {}).endswith("sess-dead")
+        # The client's node disappears from the graph as when its process is SIGKILLed.
+        rig.executor.remove_node(doomed.graph.node)
+        doomed.graph.node.destroy_node()
+        nxt = rig.link("next_client")
+        t0 = time.monotonic()
+        bag = ""
+        while not bag and time.monotonic() - t0 < 30:
+            try:
+                bag = nxt.start("sess-next", {})
+            except SessionError as exc:
+                assert "sess-dead is being recorded" in str(exc), exc
+                time.sleep(1.0)
+        assert bag.endswith("sess-next"), "the dead client's bag held the graph"
+        reader = BagReader(tmp_path / "bags" / "sess-dead")
+        assert reader.complete and reader.custom_data["session_end"] == "client_lost"
+        assert "doomed_client" in rig.log() and "client_lost" in rig.log()
+        nxt.stop("sess-next", {"note": "done"})
