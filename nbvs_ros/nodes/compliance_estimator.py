@@ -22,6 +22,7 @@ from ..core.rig import Sampling, Tip
 from ..graph import LATCHED_QOS, Topics
 from ..msgconv import prony_message, spectrum_message
 from ..stream import StreamError
+from ..waiting import wait_until
 from .collector import RunCollector
 from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
@@ -60,7 +61,24 @@ class ComplianceEstimator(Node):
         )
         self.get_logger().info("ready: /nbvs/estimate_compliance")
 
-    def record(self, collector: RunCollector, run_id: str) -> np.ndarray:
+    def record(self, collector: RunCollector, run_id: str, timeout_s: float = 10.0) -> np.ndarray:
+        """The record of ``run_id``: wait (bounded) for its first block, then for its end.
+
+        A request can overtake the run's first blocks (another topic, another writer; seen
+        on the first session after a launch), so an unknown run is waited for before it is
+        called never received.
+        """
+        try:
+            wait_until(
+                lambda: run_id in collector.runs or run_id in collector.evicted,
+                timeout_s,
+                "",
+                error=StreamError,
+                cond=collector.cond,
+                poll_s=0.2,
+            )
+        except StreamError:
+            pass
         if collector.get(run_id) is None:
             if run_id in collector.evicted:
                 raise StreamError(
@@ -72,7 +90,7 @@ class ComplianceEstimator(Node):
                 f"run {run_id!r} was never received on {collector.topic} "
                 "(was deflection_sensor active? is the id right?)"
             )
-        return collector.wait(run_id, 10.0).record()
+        return collector.wait(run_id, timeout_s).record()
 
     def on_estimate(self, req, resp):
         method = req.method or "joint"
