@@ -13,7 +13,7 @@ import subprocess
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -68,11 +68,33 @@ def allocate_domain_id(start: int | None = None) -> DomainLease:
     )
 
 
+#: The discovery range every process of the project defaults to: this host only.  A user
+#: who sets ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (e.g. ``SUBNET`` for a rig spread over several
+#: machines, with ``ROS_STATIC_PEERS`` as needed) is respected.
+DEFAULT_DISCOVERY_RANGE = "LOCALHOST"
+DISCOVERY_VAR = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+#: Set in every child's environment: the pid of the process that started it (the launcher),
+#: so ``die_with_parent`` can tell that it was orphaned before it asked the kernel.
+PARENT_PID_VAR = "NBVS_PARENT_PID"
+
+
+def default_discovery(env: dict[str, str] | None = None) -> str:
+    """Default ``env`` (``os.environ`` when None) to localhost discovery; the range in force.
+
+    An explicit, non-empty ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is kept as it is.  Call it
+    before ``rclpy.init`` (rcl reads the variable there).
+    """
+    target: MutableMapping[str, str] = os.environ if env is None else env
+    if not target.get(DISCOVERY_VAR):
+        target[DISCOVERY_VAR] = DEFAULT_DISCOVERY_RANGE
+    return target[DISCOVERY_VAR]
+
+
 def ros_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
-    """Environment for a graph process: own domain, discovery limited to this host."""
+    """Environment for a graph process: own domain, discovery on this host unless set."""
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    default_discovery(env)
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
 
@@ -117,9 +139,11 @@ class ProcessGroup:
         env: dict[str, str] | None = None,
         cwd: str | Path | None = None,
     ) -> Child:
+        child_env = dict(env or self.env or os.environ)
+        child_env[PARENT_PID_VAR] = str(os.getpid())
         popen = subprocess.Popen(
             list(argv),
-            env=env or self.env,
+            env=child_env,
             cwd=cwd,
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,
@@ -189,11 +213,15 @@ class ProcessGroup:
 def die_with_parent() -> None:
     """Ask the kernel to SIGTERM this process when its parent dies (Linux prctl).
 
-    Called by every node at start-up: the launcher starts nodes in their own sessions (so
-    stop() can signal each group), so a launcher killed without its clean-up would otherwise
-    leave them running.
+    Called by every node first thing (before ``rclpy.init``): the launcher starts nodes
+    in their own sessions (so stop() can signal each group), so a launcher killed without
+    its clean-up would otherwise leave them running.  The setting survives the ROS wheels'
+    bootstrap re-exec (``execve`` keeps the pid and the parent-death signal).  A launcher
+    that died before the request is caught by comparing the parent with the pid it left in
+    ``NBVS_PARENT_PID`` (without it, e.g. under ``ros2 run``, with the parent at entry).
     """
-    parent = os.getppid()
+    expected = os.environ.get(PARENT_PID_VAR, "")
+    parent = int(expected) if expected.isdigit() else os.getppid()
     try:
         import ctypes
 
@@ -205,10 +233,19 @@ def die_with_parent() -> None:
 
 
 def interrupt_on_termination() -> None:
-    """Turn SIGTERM and SIGHUP into KeyboardInterrupt, so ``finally`` blocks stop the graph."""
+    """Turn SIGINT, SIGTERM and SIGHUP into one KeyboardInterrupt, so ``finally`` blocks run.
 
-    def handler(signum, _frame):
+    The handler never blocks (it takes no lock): the first signal raises KeyboardInterrupt in
+    the main thread; later ones are ignored, so a second Ctrl-C cannot cut the clean-up
+    (stopping the graph, closing the bag) short.  Children die with the process anyway.
+    """
+    fired: list[int] = []
+
+    def handler(signum: int, _frame: object) -> None:
+        if fired:
+            return
+        fired.append(signum)
         raise KeyboardInterrupt(f"signal {signum}")
 
-    for sig in (signal.SIGTERM, signal.SIGHUP):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, handler)

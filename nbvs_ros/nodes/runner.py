@@ -12,6 +12,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 
 import rclpy
@@ -41,15 +42,21 @@ def run_node(
     status after a normal stop (default 0).
     """
     args = sys.argv if argv is None else argv
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
+    # A plain flag, polled below: a handler that takes a lock (threading.Event.set) can block
+    # forever on the lock held by the very thread it interrupted (seen: nodes orphaned after
+    # SIGKILL of the launcher, their SIGTERM handler stuck).
+    stop: list[int] = []
 
-    def on_signal(signum, _frame) -> None:
-        stop.set()
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.append(signum)
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     die_with_parent()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if stop:  # signalled while starting up (e.g. the launcher died)
+        rclpy.try_shutdown()
+        return 0
     try:
         node = factory()
     except ParameterError as exc:
@@ -66,10 +73,12 @@ def run_node(
     stopping = threading.Event()
     spin = threading.Thread(target=_spin, args=(executor, crashed, stopping), daemon=True)
     spin.start()
+    poll_s = 0.05 if until is not None else 0.2
     try:
-        while not stop.wait(0.05 if until is not None else 0.2):
+        while not stop:
             if not spin.is_alive() or (until is not None and until(node)):
                 break
+            time.sleep(poll_s)
     finally:
         hook = getattr(node, "before_shutdown", None)
         if hook is not None:
