@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from ..launch import default_config_dir, start_graph, supervise
-from ..procs import ProcessGroup, allocate_domain_id, interrupt_on_termination
+from ..procs import ProcessGroup, allocate_domain_id, default_discovery, interrupt_on_termination
 
 
 def register(sub) -> None:
@@ -136,57 +136,138 @@ def _print_report(r) -> None:
     )
 
 
-def _client_session(domain_id: int, check_alive, opts, holder: dict | None = None):
+def _client_session(domain_id: int, check_alive, opts, holder: dict | None = None) -> dict:
     """Run the session from an in-process rclpy node on ``domain_id``; return the summary.
 
-    ``holder['node']`` is set to the client node (for liveness checks that query the graph).
+    ``holder['node']`` is set to the client node (for liveness checks that query the graph),
+    ``holder['client']`` to the SessionClient (its ``bag`` is known on failure too).  The
+    context installs no rclpy signal handlers: those shut the context down on Ctrl-C before
+    the session could cancel its goal and close its bag (``interrupt_on_termination`` turns
+    the signal into KeyboardInterrupt instead).  The spin thread is joined before the
+    context goes: a spin thread alive at interpreter exit aborts the process.
     """
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
 
     from ..session import SessionClient
 
+    holder = {} if holder is None else holder
+    default_discovery()
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    node = Node("nbvs_session", context=ctx)
-    if holder is not None:
-        holder["node"] = node
-    ex = MultiThreadedExecutor(num_threads=4, context=ctx)
-    ex.add_node(node)
-    threading.Thread(target=ex.spin, daemon=True).start()
+    rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        client = SessionClient(node, check_alive, say=lambda s: print(s, flush=True))
-        return client.run(opts, _print_report)
+        node = Node("nbvs_session", context=ctx)
+        holder["node"] = node
+        ex = MultiThreadedExecutor(num_threads=4, context=ctx)
+        ex.add_node(node)
+        stopping = threading.Event()
+        spin = threading.Thread(
+            target=_spin, args=(ex, stopping), daemon=True, name="nbvs-session-spin"
+        )
+        spin.start()
+        try:
+            client = SessionClient(node, check_alive, say=lambda s: print(s, flush=True))
+            holder["client"] = client
+            return client.run(opts, _print_report)
+        finally:
+            holder.pop("node", None)
+            stopping.set()
+            ex.shutdown(timeout_sec=2.0)
+            spin.join(timeout=5.0)
+            if spin.is_alive():  # still in the wait set: shutting the context wakes it
+                rclpy.try_shutdown(context=ctx)
+                spin.join(timeout=5.0)
+            node.destroy_node()
     finally:
-        ex.shutdown(timeout_sec=2.0)
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+        rclpy.try_shutdown(context=ctx)
 
 
-def _finish(result: dict, json_path: Path | None, report: bool = True) -> None:
+def _spin(executor, stopping: threading.Event) -> None:
+    from rclpy.executors import ExternalShutdownException
+
+    try:
+        executor.spin()
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass
+    except BaseException:
+        if not stopping.is_set():
+            raise
+        # rclpy 7.1 can raise InvalidHandle from a callback finishing during teardown.
+
+
+def _failed(opts, holder: dict, error: str, t0: float) -> dict:
+    """The session result of a failed or interrupted session: whatever is known."""
+    client = holder.get("client")
+    return {
+        "ok": False,
+        "session_id": opts.session_id,
+        "error": error,
+        "bag": getattr(client, "bag", "") or "",
+        "wall_time_s": time.monotonic() - t0,
+    }
+
+
+def _write_json(result: dict, json_path: Path | None) -> None:
+    if json_path is None:
+        return
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = json_path.with_name(json_path.name + ".tmp")
+    tmp.write_text(json.dumps(result, indent=2) + "\n")
+    tmp.replace(json_path)
+
+
+def _finish(result: dict, json_path: Path | None, report: bool = True) -> int:
+    """Print the tables, write the JSON (before the report), build the report; exit status.
+
+    Ctrl-C during the report is one line and exit status 130; the JSON is written already.
+    """
     from ..session import format_tables
 
     print(format_tables(result))
     print(
         f"\nsession {result['session_id']} done in {result['wall_time_s']:.1f} s"
-        + (f"; bag {result['bag']}" if result.get("bag") else "")
+        + (f"; bag {result['bag']}" if result.get("bag") else ""),
+        flush=True,
     )
-    if report and result.get("bag"):
-        from .report import session_report
-
-        t0 = time.monotonic()
-        try:
-            page = session_report(Path(result["bag"]))
-            result["report"] = str(page)
-            print(f"report: {page} ({time.monotonic() - t0:.1f} s)")
-        except Exception as exc:  # noqa: BLE001 - the measurement is done; say why no report
-            print(f"warning: no report ({exc}); run `nbvs report {result['bag']}`", file=sys.stderr)
+    _write_json(result, json_path)
     if json_path is not None:
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"summary written to {json_path}")
+        print(f"summary written to {json_path}", flush=True)
+    if not (report and result.get("bag")):
+        return 0
+    from .report import session_report
+
+    t0 = time.monotonic()
+    try:
+        page = session_report(Path(result["bag"]))
+    except KeyboardInterrupt:
+        print(
+            f"error: interrupted while building the report; run `nbvs report {result['bag']}`",
+            file=sys.stderr,
+        )
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the measurement is done; say why no report
+        print(f"warning: no report ({exc}); run `nbvs report {result['bag']}`", file=sys.stderr)
+        return 0
+    result["report"] = str(page)
+    print(f"report: {page} ({time.monotonic() - t0:.1f} s)")
+    try:
+        _write_json(result, json_path)  # now with the report's path
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+def _fail(result: dict, json_path: Path | None, what: str) -> None:
+    print(f"error: {what}", file=sys.stderr, flush=True)
+    if result.get("bag"):
+        print(f"bag (incomplete): {result['bag']}", file=sys.stderr)
+    try:
+        _write_json(result, json_path)
+    except OSError as exc:
+        print(f"error: cannot write {json_path}: {exc}", file=sys.stderr)
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -207,11 +288,14 @@ def run_demo(args: argparse.Namespace) -> int:
             print(line, file=sys.stderr, flush=True)
 
     interrupt_on_termination()
+    default_discovery()
     try:
         lease = allocate_domain_id()
     except RuntimeError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        _write_json(_failed(opts, {}, str(exc), t0), args.json)
         return 2
+    holder: dict = {}
     with lease:
         print(
             f"nbvs demo: session {opts.session_id}, simulated graph on DDS domain "
@@ -223,21 +307,26 @@ def run_demo(args: argparse.Namespace) -> int:
         except (FileNotFoundError, OSError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             log.close()
+            _write_json(_failed(opts, holder, str(exc), t0), args.json)
             return 2
         try:
-            result = _client_session(lease.domain_id, _process_watch(group), opts)
+            result = _client_session(lease.domain_id, _process_watch(group), opts, holder)
         except SessionError as exc:
-            print(f"error: session failed: {exc}", file=sys.stderr, flush=True)
-            return 1
+            failed = _failed(opts, holder, str(exc), t0)
+            code, what = 1, f"session failed: {exc}"
         except KeyboardInterrupt:
-            print("error: interrupted; stopping the graph", file=sys.stderr)
-            return 130
+            failed = _failed(opts, holder, "interrupted", t0)
+            code, what = 130, "interrupted; stopping the graph"
+        else:
+            failed, code, what = None, 0, ""
         finally:
             group.stop()
             log.close()
+    if failed is not None:
+        _fail(failed, args.json, what)
+        return code
     result["wall_time_s"] = time.monotonic() - t0
-    _finish(result, args.json, not args.no_report)
-    return 0
+    return _finish(result, args.json, not args.no_report)
 
 
 def _process_watch(group: ProcessGroup):
@@ -256,18 +345,51 @@ def _process_watch(group: ProcessGroup):
 
 
 def run_measure(args: argparse.Namespace) -> int:
-    from ..graph import REQUIRED_NODES
     from ..session import SessionError
 
     interrupt_on_termination()
+    default_discovery()
     try:
         domain = _env_domain()
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     opts = _options(args)
-    seen: dict[str, float] = {}
     holder: dict = {}
+    check = _graph_watch(holder)
+    print(f"nbvs measure: session {opts.session_id} on DDS domain {domain}", flush=True)
+    t0 = time.monotonic()
+    try:
+        result = _client_session(domain, check, opts, holder)
+    except SessionError as exc:
+        _fail(_failed(opts, holder, str(exc), t0), args.json, f"session failed: {exc}")
+        return 1
+    except KeyboardInterrupt:
+        what = "interrupted; the session's goals were cancelled"
+        _fail(_failed(opts, holder, "interrupted", t0), args.json, what)
+        return 130
+    result["wall_time_s"] = time.monotonic() - t0
+    return _finish(result, args.json, not args.no_report)
+
+
+#: A required node absent from the graph this long (s) has left it.
+GONE_AFTER_S = 2.0
+
+
+def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
+    """Liveness check for ``measure``: name the required node that stopped.
+
+    A node that exits cleanly leaves the graph at once; a killed one stays listed until its
+    DDS lease expires (~20 s).  ``nbvs launch`` stops the whole graph when one node dies, so
+    the survivors leave first and the dead node is the one still listed: when required nodes
+    have been missing for ``gone_after_s``, the ones still listed are probed (their
+    parameter service) and one that no longer answers is named as the node that died.
+    """
+    from ..graph import REQUIRED_NODES
+    from ..session import SessionError
+
+    seen: set[str] = set()
+    missing_since: dict[str, float] = {}
 
     def check() -> None:
         node = holder.get("node")
@@ -275,22 +397,43 @@ def run_measure(args: argparse.Namespace) -> int:
             return
         names = set(node.get_node_names())
         now = time.monotonic()
+        gone = []
         for name in REQUIRED_NODES:
             if name in names:
-                seen[name] = now
-            elif name in seen and now - seen[name] > 2.0:
-                raise SessionError(f"node {name} left the graph (crashed or stopped)")
+                seen.add(name)
+                missing_since.pop(name, None)
+            elif name in seen:
+                since = missing_since.setdefault(name, now)
+                if now - since > gone_after_s:
+                    gone.append(name)
+        if not gone:
+            return
+        listed = [n for n in REQUIRED_NODES if n in seen and n in names]
+        dead = [n for n in listed if not _answers(node, n)]
+        if dead:
+            raise SessionError(
+                f"node {', '.join(dead)} died (still listed in the graph but no longer "
+                f"answering); the rest of the graph stopped after it"
+            )
+        raise SessionError(f"node {', '.join(gone)} left the graph (crashed or stopped)")
 
-    print(f"nbvs measure: session {opts.session_id} on DDS domain {domain}", flush=True)
-    t0 = time.monotonic()
+    return check
+
+
+def _answers(node, name: str, attempts: int = 3, timeout_s: float = 0.7) -> bool:
+    """Whether node ``name`` answers its list_parameters service (a live-process probe)."""
+    from rcl_interfaces.srv import ListParameters
+
+    from ..waiting import WaitTimeout, wait_future
+
+    client = node.create_client(ListParameters, f"/{name}/list_parameters")
     try:
-        result = _client_session(domain, check, opts, holder)
-    except SessionError as exc:
-        print(f"error: session failed: {exc}", file=sys.stderr, flush=True)
-        return 1
-    except KeyboardInterrupt:
-        print("error: interrupted; the session's goals were cancelled", file=sys.stderr)
-        return 130
-    result["wall_time_s"] = time.monotonic() - t0
-    _finish(result, args.json, not args.no_report)
-    return 0
+        for _ in range(attempts):  # a just-created client can lose its first response
+            try:
+                wait_future(client.call_async(ListParameters.Request()), timeout_s, name)
+                return True
+            except WaitTimeout:
+                continue
+        return False
+    finally:
+        node.destroy_client(client)

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
 from nbvs_msgs.msg import IterationReport, TrajectorySpec
 from nbvs_msgs.srv import EstimateCompliance, GenerateTrajectory, SelectSurface
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ..graph import EVENT_QOS, LIFECYCLE_NODES, Topics
@@ -40,6 +41,7 @@ class SessionClient(GraphClient):
         self.estimate_srv = node.create_client(EstimateCompliance, Topics.ESTIMATE)
         self.recorder = RecorderLink(self)
         self._inflight = None  # goal handle of the action in progress (cancelled on failure)
+        self.bag = ""  # the bag of the session in progress (known to the caller on failure)
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         """Wait until every service and action server of the graph is discoverable."""
@@ -52,6 +54,23 @@ class SessionClient(GraphClient):
         }
         self._wait_all(pending, timeout_s)
 
+    def failure(self, message: str) -> SessionError:
+        """The error for a step a node answered with failure - or for the node behind it.
+
+        A node's death often reaches us first as another node's failure (``nbvs launch``
+        stops the whole graph when one node dies, and the learner then reports its run
+        cancelled); the liveness check, which names the dead node, may need a moment
+        longer.  Give it ``CAUSE_WAIT_S``: its error wins when it comes.
+        """
+        deadline = time.monotonic() + CAUSE_WAIT_S
+        try:
+            while time.monotonic() < deadline:
+                self.check_alive()
+                time.sleep(0.1)
+        except SessionError as cause:
+            return cause
+        return SessionError(message)
+
     # -- steps --------------------------------------------------------------------------------
     def generate(self, spec: TrajectorySpec):
         resp = self.wait(
@@ -60,7 +79,7 @@ class SessionClient(GraphClient):
             "trajectory_server generate_trajectory",
         )
         if not resp.success:
-            raise SessionError(f"trajectory_server: {resp.message}")
+            raise self.failure(f"trajectory_server: {resp.message}")
         self.say(f"trajectory: {resp.message}")
         return resp.trajectory
 
@@ -71,7 +90,7 @@ class SessionClient(GraphClient):
             "select_surface",
         )
         if not resp.success:
-            raise SessionError(f"select_surface {surface}: {resp.message}")
+            raise self.failure(f"select_surface {surface}: {resp.message}")
         self.say(f"surface: {resp.message}")
 
     def learn(self, opts: SessionOptions, trajectory_id: str, on_report):
@@ -125,12 +144,12 @@ class SessionClient(GraphClient):
         """Send ``goal``, wait for its result (with liveness checks), fail with a clear line."""
         gh = self.wait(client.send_goal_async(goal), 30.0, f"{node} goal")
         if not gh.accepted:
-            raise SessionError(f"{node} refused the {step} goal (is it active?)")
+            raise self.failure(f"{node} refused the {step} goal (is it active?)")
         self._inflight = gh
         res = self.wait(gh.get_result_async(), timeout_s, f"{node} {step}")
         self._inflight = None
         if not res.result.success:
-            raise SessionError(f"{node}: {res.result.message}")
+            raise self.failure(f"{node}: {res.result.message}")
         self.say(f"{step}: {res.result.message}")
         return res.result
 
@@ -152,7 +171,7 @@ class SessionClient(GraphClient):
         )
         resp = self.wait(self.estimate_srv.call_async(req), 120.0, "compliance_estimator")
         if not resp.success:
-            raise SessionError(f"compliance_estimator: {resp.message}")
+            raise self.failure(f"compliance_estimator: {resp.message}")
         self.say(f"estimate: {resp.message}")
         return resp
 
@@ -163,7 +182,7 @@ class SessionClient(GraphClient):
         driver ramps down) and an open bag gets an ``end`` event carrying the error.
         """
         t0 = time.monotonic()
-        bag = ""
+        bag = self.bag = ""
         try:
             self.wait_ready()
             for name in LIFECYCLE_NODES:
@@ -179,6 +198,7 @@ class SessionClient(GraphClient):
                     "preroll_s": opts.preroll_s,
                 },
             )
+            self.bag = bag
             self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
             traj = self.generate(opts.spec)
             self.select("soft")
@@ -190,7 +210,7 @@ class SessionClient(GraphClient):
         except BaseException as exc:
             self._abandon(opts.session_id, bag, exc)
             raise
-        result = summary(opts, learned, est, hard_id, time.monotonic() - t0)
+        result = {"ok": True, **summary(opts, learned, est, hard_id, time.monotonic() - t0)}
         result["bag"] = bag
         if bag:
             st = self.recorder.stop(opts.session_id, result)
@@ -198,17 +218,49 @@ class SessionClient(GraphClient):
         return result
 
     def _abandon(self, session_id: str, bag: str, exc: BaseException) -> None:
-        """Best effort after a failure: cancel the goal in flight, close the bag."""
+        """Best effort after a failure: cancel the goal in flight, close the bag.
+
+        The ``end`` event carries the error.  It is volatile and dies with this process if
+        unacknowledged, and the graph may be stopped right after: wait (bounded, without
+        liveness checks - a node is dead already) until the recorder has it and, briefly,
+        until it reports the bag closed.
+        """
         gh, self._inflight = self._inflight, None
         if gh is not None:  # fire and forget: the action server may be the node that died
             try:
                 gh.cancel_goal_async()
             except Exception:  # noqa: BLE001 - the session is failing already
                 pass
-        if bag:
-            try:
-                self.recorder.event(
-                    "end", session_id, summary={"error": str(exc) or type(exc).__name__}
-                )
-            except Exception:  # noqa: BLE001
-                pass
+        if not bag:
+            return
+        error = session_error_text(exc)
+        try:
+            self.recorder.event(
+                "end", session_id, summary={"ok": False, "session_id": session_id, "error": error}
+            )
+            self.recorder.pub_session.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+
+            def closed() -> bool:
+                st = self.recorder.recorder_status
+                return st.get("session_id") == session_id and st.get("state") == "closed"
+
+            wait_until(closed, CLOSE_WAIT_S, "", poll_s=0.05)
+        except Exception:  # noqa: BLE001 - a dead recorder, a timeout: the failure stands
+            pass
+
+
+#: After a failure: how long to wait for the recorder to acknowledge the ``end`` event, and
+#: then for it to report the bag closed (it drains incomplete runs up to its drain_s; the
+#: graph's shutdown closes the bag otherwise, with the event in it).
+ACK_TIMEOUT_S = 2.0
+CLOSE_WAIT_S = 3.0
+#: After a node answered a step with failure: how long the liveness check may take to name
+#: a dead node as the cause (the graph check needs ~2 s to call a node gone).
+CAUSE_WAIT_S = 3.0
+
+
+def session_error_text(exc: BaseException) -> str:
+    """The one line a failed session reports (``interrupted`` for Ctrl-C / SIGTERM)."""
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted"
+    return str(exc) or type(exc).__name__

@@ -1,0 +1,178 @@
+"""``nbvs demo`` / ``nbvs measure`` as real processes: failures, signals, orphans.
+
+A failed session still writes its ``--json`` (``"ok": false`` and the error) and its bag ends
+with the ``end`` event carrying the error; a killed node is named; SIGKILL of the launcher
+leaves no process of its graph behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.commands.cli_procs import (
+    Cli,
+    cli_env,
+    domain_of,
+    domain_pids,
+    kill_domain,
+    node_pid,
+    session_events,
+    survivors,
+)
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
+
+FIRST_ITERATION = r"iteration 1: E2"
+
+
+def _json(path: Path) -> dict:
+    assert path.is_file(), f"{path} was not written"
+    return json.loads(path.read_text())
+
+
+def test_demo_with_a_killed_node_writes_failed_json_and_end_event(tmp_path: Path) -> None:
+    out = tmp_path / "out.json"
+    demo = Cli(["demo", "--json", str(out), "--no-report", "--session-id", "killed"], tmp_path)
+    dom = None
+    try:
+        dom = domain_of(demo)
+        demo.wait_for(FIRST_ITERATION, 120)
+        os.kill(node_pid(dom, "miic_learner"), signal.SIGKILL)
+        rc = demo.wait(60)
+        assert rc == 1, demo.output()
+        assert "Traceback" not in demo.stderr(), demo.output()
+        result = _json(out)
+        assert result["ok"] is False
+        assert result["session_id"] == "killed"
+        assert "miic_learner" in result["error"]
+        bag = Path(result["bag"])
+        events = session_events(bag)
+        assert events and events[0]["event"] == "start"
+        assert events[-1]["event"] == "end", events
+        assert "miic_learner" in events[-1]["summary"]["error"]
+        assert events[-1]["summary"]["ok"] is False
+    finally:
+        demo.close()
+        if dom is not None:
+            kill_domain(dom)
+
+
+def test_demo_refused_by_the_plant_writes_failed_json(tmp_path: Path) -> None:
+    """A sim_plant.yaml the plant refuses: the plant dies at start, no bag, JSON says why."""
+    from nbvs_ros.launch import default_config_dir
+
+    cdir = tmp_path / "config"
+    cdir.mkdir()
+    for f in default_config_dir().glob("*.yaml"):
+        (cdir / f.name).write_text(f.read_text())
+    text = (cdir / "sim_plant.yaml").read_text()
+    (cdir / "sim_plant.yaml").write_text(
+        text.replace("initial_surface: soft", "initial_surface: rubber")
+    )
+    out = tmp_path / "out.json"
+    demo = Cli(
+        ["demo", "--json", str(out), "--no-report", "--config-dir", str(cdir), "--session-id", "r"],
+        tmp_path,
+    )
+    try:
+        rc = demo.wait(90)
+        assert rc == 1, demo.output()
+        result = _json(out)
+        assert result["ok"] is False and result["session_id"] == "r"
+        assert "sim_plant" in result["error"], result
+        assert not result.get("bag")
+    finally:
+        demo.close()
+
+
+def test_successful_demo_json_says_ok(tmp_path: Path) -> None:
+    out = tmp_path / "out.json"
+    demo = Cli(["demo", "--json", str(out), "--no-report", "--iterations", "1"], tmp_path)
+    try:
+        assert demo.wait(180) == 0, demo.output()
+        result = _json(out)
+        assert result["ok"] is True and "error" not in result
+        events = session_events(Path(result["bag"]))
+        assert events[-1]["event"] == "end" and events[-1]["summary"]["ok"] is True
+    finally:
+        demo.close()
+
+
+def test_sigint_during_report_one_line_json_written(tmp_path: Path) -> None:
+    out = tmp_path / "out.json"
+    demo = Cli(["demo", "--json", str(out), "--iterations", "1"], tmp_path)
+    try:
+        demo.wait_for(r"\nsession \S+ done in", 180)
+        time.sleep(0.3)  # inside the report step (it takes seconds)
+        demo.popen.send_signal(signal.SIGINT)
+        rc = demo.wait(60)
+        assert rc == 130, demo.output()
+        assert "Traceback" not in demo.stderr(), demo.output()
+        assert "interrupted" in demo.stderr()
+        result = _json(out)
+        assert result["ok"] is True and result.get("bag")
+    finally:
+        demo.close()
+
+
+def test_sigkill_of_demo_leaves_no_orphans(tmp_path: Path) -> None:
+    """SIGKILL ``nbvs demo`` mid-session, three times: nothing of its domain survives 5 s."""
+    orphans: list[dict[int, str]] = []
+    for trial in range(3):
+        work = tmp_path / f"t{trial}"
+        work.mkdir()
+        demo = Cli(["demo", "--no-report", "--session-id", f"k{trial}"], work)
+        dom = None
+        try:
+            dom = domain_of(demo)
+            demo.wait_for(FIRST_ITERATION, 120)
+            assert len(domain_pids(dom)) >= 7, domain_pids(dom)
+            demo.popen.kill()
+            demo.wait(10)
+            orphans.append(survivors(dom, 5.0))
+        finally:
+            demo.close()
+            if dom is not None:
+                kill_domain(dom)
+    counts = [len(o) for o in orphans]
+    print(f"orphans per trial after SIGKILL of nbvs demo: {counts}")
+    assert counts == [0, 0, 0], orphans
+
+
+@pytest.mark.parametrize("victim", ["miic_learner", "z_piezo_driver"])
+def test_measure_names_the_killed_node(tmp_path: Path, domain_id: int, victim: str) -> None:
+    """``nbvs launch --sim`` in the background, ``nbvs measure``, kill ``victim`` mid-session."""
+    env = cli_env(ROS_DOMAIN_ID=str(domain_id))
+    launch = Cli(["launch", "--sim", "--domain-id", str(domain_id)], tmp_path, env, "launch")
+    out = tmp_path / "out.json"
+    measure = None
+    try:
+        for node in ("trajectory_server", "miic_learner", "compliance_estimator"):
+            node_pid(domain_id, node, 60)
+        measure = Cli(
+            ["measure", "--json", str(out), "--no-report", "--session-id", "m"],
+            tmp_path,
+            env,
+            "measure",
+        )
+        measure.wait_for(FIRST_ITERATION, 120)
+        os.kill(node_pid(domain_id, victim), signal.SIGKILL)
+        rc = measure.wait(60)
+        assert rc == 1, measure.output()
+        err = [ln for ln in measure.stderr().splitlines() if ln.startswith("error:")]
+        assert err and victim in err[-1], measure.output()
+        others = {"trajectory_server", "miic_learner", "z_piezo_driver", "deflection_sensor"}
+        assert not any(n in err[-1] for n in others - {victim}), err[-1]
+        result = _json(out)
+        assert result["ok"] is False and victim in result["error"]
+    finally:
+        if measure is not None:
+            measure.close()
+        launch.close()
+        kill_domain(domain_id)
