@@ -251,9 +251,10 @@ class SessionClient(GraphClient):
 
 #: After a failure: how long to wait for the recorder to acknowledge the ``end`` event, and
 #: then for it to report the bag closed (it drains incomplete runs up to its drain_s; the
-#: graph's shutdown closes the bag otherwise, with the event in it).
-ACK_TIMEOUT_S = 2.0
-CLOSE_WAIT_S = 3.0
+#: graph's shutdown closes the bag otherwise, with the event in it).  Short: a dead recorder
+#: never answers, and a session must still fail within seconds of a node's death.
+ACK_TIMEOUT_S = 1.5
+CLOSE_WAIT_S = 1.0
 #: After a node answered a step with failure: how long the liveness check may take to name
 #: a dead node as the cause (the graph check needs ~2 s to call a node gone).
 CAUSE_WAIT_S = 3.0
