@@ -248,4 +248,6 @@ def interrupt_on_termination() -> None:
         raise KeyboardInterrupt(f"signal {signum}")
 
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        if sig != signal.SIGTERM and signal.getsignal(sig) is signal.SIG_IGN:
+            continue  # started with it ignored (nohup, a shell's background job): keep that
         signal.signal(sig, handler)

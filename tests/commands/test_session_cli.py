@@ -176,3 +176,29 @@ def test_measure_names_the_killed_node(tmp_path: Path, domain_id: int, victim: s
             measure.close()
         launch.close()
         kill_domain(domain_id)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_while_measure_waits_for_the_graph(
+    tmp_path: Path, domain_id: int, sig: signal.Signals
+) -> None:
+    """Ctrl-C (or SIGTERM) while ``measure`` waits for a graph: one line, 130, JSON written,
+    and a clean exit (no abort from a spin thread alive at exit)."""
+    out = tmp_path / "out.json"
+    env = cli_env(ROS_DOMAIN_ID=str(domain_id))
+    measure = Cli(["measure", "--json", str(out), "--session-id", "w"], tmp_path, env)
+    try:
+        measure.wait_for(r"nbvs measure: session w", 60)
+        time.sleep(2.0)
+        measure.popen.send_signal(sig)
+        rc = measure.wait(15)
+        assert rc == 130, measure.output()
+        err = measure.stderr()
+        assert "Traceback" not in err and "terminate called" not in err, err
+        assert [ln for ln in err.splitlines() if ln.startswith("error:")] == [
+            "error: interrupted; the session's goals were cancelled"
+        ], err
+        result = _json(out)
+        assert result == {**result, "ok": False, "session_id": "w", "error": "interrupted"}
+    finally:
+        measure.close()
