@@ -6,6 +6,8 @@ take the response in between; rclpy then logs "Ignoring unexpected goal response
 future never completes (seen here: a driver goal unanswered for 10 s mid-session).  The
 service Client guards the same sequence with a lock; this subclass does so for actions: the
 requests and the processing of responses take one lock.
+
+``RESULT_TIMEOUT_S`` bounds how long the project's action servers keep a finished goal.
 """
 
 from __future__ import annotations
@@ -13,6 +15,12 @@ from __future__ import annotations
 import threading
 
 from rclpy.action import ActionClient
+
+#: How long (s) an action server keeps a finished goal - its request and its result.
+#: rclpy's default is 900 s: the driver's goals carry whole waveforms (~2.9 MB per run) and
+#: the learner's results the learned input, so memory grew with every run of the last 15
+#: minutes.  Clients ask for the result as soon as the goal is accepted.
+RESULT_TIMEOUT_S = 30
 
 
 class SafeActionClient(ActionClient):

@@ -29,6 +29,7 @@ from ..graph import EVENT_QOS, LATCHED_QOS, Topics
 from ..msgconv import input_waveform, report_message, waveform_samples
 from ..stream import StreamError
 from ..waiting import wait_future, wait_until
+from .actions import RESULT_TIMEOUT_S
 from .actions import SafeActionClient as ActionClient
 from .collector import RunCollector
 from .params import Param, declare
@@ -105,6 +106,7 @@ class MIICLearner(Node):
             goal_callback=self.on_goal,
             cancel_callback=lambda _g: CancelResponse.ACCEPT,
             callback_group=self.group,
+            result_timeout=RESULT_TIMEOUT_S,
         )
         self.learning = threading.Lock()  # one learning goal at a time: they share the rig
         self.stopping = threading.Event()  # set on SIGINT/SIGTERM: every wait gives up

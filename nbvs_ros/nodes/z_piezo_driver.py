@@ -27,6 +27,7 @@ from ..core.rig import Sampling
 from ..core.waveform import compose_run, ramp_down
 from ..graph import Topics
 from ..stream import split_blocks
+from .actions import RESULT_TIMEOUT_S
 from .params import Param, declare, field_param
 from .runner import run_node
 
@@ -59,6 +60,7 @@ class ZPiezoDriver(LifecycleNode):
             goal_callback=self.on_goal,
             cancel_callback=lambda _g: CancelResponse.ACCEPT,
             callback_group=self.group,
+            result_timeout=RESULT_TIMEOUT_S,
         )
         self.get_logger().info("unconfigured; configure + activate to enable the output")
 
