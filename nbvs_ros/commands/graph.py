@@ -6,6 +6,12 @@
   Table I/II, stop the graph.  ``--json OUT`` writes the summary.
 * ``measure``: the same session against a graph that is already running (a real rig's nodes
   started by hand with ``ros2 run``), on ``ROS_DOMAIN_ID`` of the environment.
+
+``--json`` is written for every session: ``"ok": true`` and the summary, or ``"ok": false``
+with ``"error"`` and whatever is known (session id, bag, wall time) after a failure or
+Ctrl-C (exit status 1 / 130).  It is written before the report is built.  Everything these
+commands start, and their own rclpy context, discovers on this host only unless
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` is set (e.g. ``SUBNET`` for a rig on several machines).
 """
 
 from __future__ import annotations
