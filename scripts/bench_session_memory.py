@@ -80,9 +80,7 @@ def main() -> int:
             span = len(table) - 1 - half
             if span > 0:
                 growth = [(table[-1][i] - table[half][i]) / span for i in range(len(names))]
-                print(
-                    "MB/sess " + "".join(f"{g:15.2f}" for g in growth) + "   (second half)"
-                )
+                print("MB/sess " + "".join(f"{g:15.2f}" for g in growth) + "   (second half)")
         finally:
             group.stop()
     return 0
