@@ -111,7 +111,10 @@ def run_launch(args: argparse.Namespace) -> int:
         why = supervise(group)
         print(f"nbvs launch: {why}; stopping all nodes", flush=True)
     finally:
-        codes = group.stop()
+        try:
+            codes = group.stop()
+        except KeyboardInterrupt:  # the first Ctrl-C came during the stop: finish it
+            codes = group.stop()
     print("nbvs launch: stopped " + ", ".join(f"{k} ({v})" for k, v in codes.items()))
     return 0 if why == "interrupted" else 1
 
@@ -226,54 +229,68 @@ def _write_json(result: dict, json_path: Path | None) -> None:
 
 
 def _finish(result: dict, json_path: Path | None, report: bool = True) -> int:
-    """Print the tables, write the JSON (before the report), build the report; exit status.
+    """Write the JSON, print the tables, build the report; the exit status.
 
-    Ctrl-C during the report is one line and exit status 130; the JSON is written already.
+    The JSON comes first, so Ctrl-C afterwards loses nothing: it is one line and exit
+    status 130.  A JSON path that cannot be written is one line and exit status 1.
     """
     from ..session import format_tables
 
-    print(format_tables(result))
-    print(
-        f"\nsession {result['session_id']} done in {result['wall_time_s']:.1f} s"
-        + (f"; bag {result['bag']}" if result.get("bag") else ""),
-        flush=True,
-    )
-    _write_json(result, json_path)
-    if json_path is not None:
-        print(f"summary written to {json_path}", flush=True)
-    if not (report and result.get("bag")):
-        return 0
-    from .report import session_report
-
-    t0 = time.monotonic()
+    code = 0
     try:
-        page = session_report(Path(result["bag"]))
-    except KeyboardInterrupt:
+        if not _try_write_json(result, json_path):
+            code = 1
+        print(format_tables(result))
         print(
-            f"error: interrupted while building the report; run `nbvs report {result['bag']}`",
-            file=sys.stderr,
+            f"\nsession {result['session_id']} done in {result['wall_time_s']:.1f} s"
+            + (f"; bag {result['bag']}" if result.get("bag") else ""),
+            flush=True,
         )
-        return 130
-    except Exception as exc:  # noqa: BLE001 - the measurement is done; say why no report
-        print(f"warning: no report ({exc}); run `nbvs report {result['bag']}`", file=sys.stderr)
-        return 0
-    result["report"] = str(page)
-    print(f"report: {page} ({time.monotonic() - t0:.1f} s)")
-    try:
-        _write_json(result, json_path)  # now with the report's path
+        if json_path is not None and code == 0:
+            print(f"summary written to {json_path}", flush=True)
+        if not (report and result.get("bag")):
+            return code
+        from .report import session_report
+
+        t0 = time.monotonic()
+        try:
+            page = session_report(Path(result["bag"]))
+        except Exception as exc:  # noqa: BLE001 - the measurement is done; say why no report
+            print(f"warning: no report ({exc}); run `nbvs report {result['bag']}`", file=sys.stderr)
+            return code
+        result["report"] = str(page)
+        print(f"report: {page} ({time.monotonic() - t0:.1f} s)")
+        if code == 0:
+            _try_write_json(result, json_path)  # now with the report's path
+        return code
     except KeyboardInterrupt:
+        hint = f"; run `nbvs report {result['bag']}`" if report and result.get("bag") else ""
+        print(f"error: interrupted after the session{hint}", file=sys.stderr)
         return 130
-    return 0
+
+
+def _try_write_json(result: dict, json_path: Path | None) -> bool:
+    try:
+        _write_json(result, json_path)
+    except OSError as exc:
+        print(f"error: cannot write the session summary {json_path}: {exc}", file=sys.stderr)
+        return False
+    return True
 
 
 def _fail(result: dict, json_path: Path | None, what: str) -> None:
     print(f"error: {what}", file=sys.stderr, flush=True)
     if result.get("bag"):
         print(f"bag (incomplete): {result['bag']}", file=sys.stderr)
+    _try_write_json(result, json_path)
+
+
+def _stop(group: ProcessGroup) -> None:
+    """Stop the graph even if a first Ctrl-C lands in the middle (later ones are ignored)."""
     try:
-        _write_json(result, json_path)
-    except OSError as exc:
-        print(f"error: cannot write {json_path}: {exc}", file=sys.stderr)
+        group.stop()
+    except KeyboardInterrupt:
+        group.stop()
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -298,8 +315,7 @@ def run_demo(args: argparse.Namespace) -> int:
     try:
         lease = allocate_domain_id()
     except RuntimeError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        _write_json(_failed(opts, {}, str(exc), t0), args.json)
+        _fail(_failed(opts, {}, str(exc), t0), args.json, str(exc))
         return 2
     holder: dict = {}
     with lease:
@@ -311,26 +327,26 @@ def run_demo(args: argparse.Namespace) -> int:
         try:
             group = start_graph(lease.domain_id, sim=True, config_dir=args.config_dir, sink=sink)
         except (FileNotFoundError, OSError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
             log.close()
-            _write_json(_failed(opts, holder, str(exc), t0), args.json)
+            _fail(_failed(opts, holder, str(exc), t0), args.json, str(exc))
             return 2
+        except KeyboardInterrupt:
+            log.close()
+            _fail(_failed(opts, holder, "interrupted", t0), args.json, "interrupted")
+            return 130
+        # A failure is reported (and its JSON written) before the graph is stopped.
         try:
             result = _client_session(lease.domain_id, _process_watch(group), opts, holder)
         except SessionError as exc:
-            failed = _failed(opts, holder, str(exc), t0)
-            code, what = 1, f"session failed: {exc}"
+            _fail(_failed(opts, holder, str(exc), t0), args.json, f"session failed: {exc}")
+            return 1
         except KeyboardInterrupt:
-            failed = _failed(opts, holder, "interrupted", t0)
-            code, what = 130, "interrupted; stopping the graph"
-        else:
-            failed, code, what = None, 0, ""
+            what = "interrupted; stopping the graph"
+            _fail(_failed(opts, holder, "interrupted", t0), args.json, what)
+            return 130
         finally:
-            group.stop()
+            _stop(group)
             log.close()
-    if failed is not None:
-        _fail(failed, args.json, what)
-        return code
     result["wall_time_s"] = time.monotonic() - t0
     return _finish(result, args.json, not args.no_report)
 
