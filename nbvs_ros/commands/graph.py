@@ -396,6 +396,9 @@ def run_measure(args: argparse.Namespace) -> int:
 
 #: A required node absent from the graph this long (s) has left it.
 GONE_AFTER_S = 2.0
+#: Several listed nodes not answering: how long (s) to wait for the ones merely shutting
+#: down to leave, so the one left listed is the one that died.
+SETTLE_S = 8.0
 
 
 def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
@@ -405,7 +408,9 @@ def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
     DDS lease expires (~20 s).  ``nbvs launch`` stops the whole graph when one node dies, so
     the survivors leave first and the dead node is the one still listed: when required nodes
     have been missing for ``gone_after_s``, the ones still listed are probed (their
-    parameter service) and one that no longer answers is named as the node that died.
+    parameter service); of those that do not answer, the ones that leave the graph within
+    ``SETTLE_S`` were only shutting down, and the one that stays is named as the node that
+    died.
     """
     from ..graph import REQUIRED_NODES
     from ..session import SessionError
@@ -430,8 +435,12 @@ def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
                     gone.append(name)
         if not gone:
             return
-        listed = [n for n in REQUIRED_NODES if n in seen and n in names]
-        dead = [n for n in listed if not _answers(node, n)]
+        dead = _unanswering(node, [n for n in REQUIRED_NODES if n in seen and n in names])
+        deadline = time.monotonic() + SETTLE_S
+        while len(dead) > 1 and time.monotonic() < deadline:
+            time.sleep(0.2)
+            listed = set(node.get_node_names())
+            dead = [n for n in dead if n in listed]
         if dead:
             raise SessionError(
                 f"node {', '.join(dead)} died (still listed in the graph but no longer "
@@ -442,20 +451,30 @@ def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
     return check
 
 
-def _answers(node, name: str, attempts: int = 3, timeout_s: float = 0.7) -> bool:
-    """Whether node ``name`` answers its list_parameters service (a live-process probe)."""
+def _unanswering(node, names: list[str], attempts: int = 3, timeout_s: float = 0.7) -> list[str]:
+    """Those of ``names`` that do not answer their list_parameters service (probed at once)."""
     from rcl_interfaces.srv import ListParameters
 
-    from ..waiting import WaitTimeout, wait_future
+    from ..waiting import WaitTimeout, wait_until
 
-    client = node.create_client(ListParameters, f"/{name}/list_parameters")
+    clients = {n: node.create_client(ListParameters, f"/{n}/list_parameters") for n in names}
+    pending = list(names)
     try:
         for _ in range(attempts):  # a just-created client can lose its first response
+            if not pending:
+                break
+            futures = {n: clients[n].call_async(ListParameters.Request()) for n in pending}
             try:
-                wait_future(client.call_async(ListParameters.Request()), timeout_s, name)
-                return True
+                wait_until(
+                    lambda fs=futures: all(f.done() for f in fs.values()),
+                    timeout_s,
+                    "",
+                    poll_s=0.05,
+                )
             except WaitTimeout:
-                continue
-        return False
+                pass
+            pending = [n for n in pending if not futures[n].done()]
+        return pending
     finally:
-        node.destroy_client(client)
+        for c in clients.values():
+            node.destroy_client(c)

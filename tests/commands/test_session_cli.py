@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from nbvs_ros.graph import REQUIRED_NODES
 from tests.commands.cli_procs import (
     Cli,
     cli_env,
@@ -145,7 +146,7 @@ def test_sigkill_of_demo_leaves_no_orphans(tmp_path: Path) -> None:
     assert counts == [0, 0, 0], orphans
 
 
-@pytest.mark.parametrize("victim", ["miic_learner", "z_piezo_driver"])
+@pytest.mark.parametrize("victim", REQUIRED_NODES)
 def test_measure_names_the_killed_node(tmp_path: Path, domain_id: int, victim: str) -> None:
     """``nbvs launch --sim`` in the background, ``nbvs measure``, kill ``victim`` mid-session."""
     env = cli_env(ROS_DOMAIN_ID=str(domain_id))
@@ -167,8 +168,7 @@ def test_measure_names_the_killed_node(tmp_path: Path, domain_id: int, victim: s
         assert rc == 1, measure.output()
         err = [ln for ln in measure.stderr().splitlines() if ln.startswith("error:")]
         assert err and victim in err[-1], measure.output()
-        others = {"trajectory_server", "miic_learner", "z_piezo_driver", "deflection_sensor"}
-        assert not any(n in err[-1] for n in others - {victim}), err[-1]
+        assert not any(n in err[-1] for n in set(REQUIRED_NODES) - {victim}), err[-1]
         result = _json(out)
         assert result["ok"] is False and victim in result["error"]
     finally:
