@@ -202,3 +202,29 @@ def test_signal_while_measure_waits_for_the_graph(
         assert result == {**result, "ok": False, "session_id": "w", "error": "interrupted"}
     finally:
         measure.close()
+
+
+def test_sigkill_of_demo_during_start_up_leaves_no_orphans(tmp_path: Path) -> None:
+    """SIGKILL ``nbvs demo`` right after it spawned its nodes (before they could ask the
+    kernel for a parent-death signal): each node sees it was orphaned and exits."""
+    counts = []
+    for trial in range(2):
+        work = tmp_path / f"t{trial}"
+        work.mkdir()
+        demo = Cli(["demo", "--no-report"], work)
+        dom = None
+        try:
+            dom = domain_of(demo)
+            deadline = time.monotonic() + 10
+            while len(domain_pids(dom)) < 7 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            demo.popen.kill()
+            demo.wait(10)
+            left = survivors(dom, 15.0)
+            counts.append(len(left))
+        finally:
+            demo.close()
+            if dom is not None:
+                kill_domain(dom)
+    print(f"orphans per trial after SIGKILL of nbvs demo during start-up: {counts}")
+    assert counts == [0, 0]
