@@ -139,6 +139,11 @@ class ProcessGroup:
         env: dict[str, str] | None = None,
         cwd: str | Path | None = None,
     ) -> Child:
+        """Start ``argv`` as child ``name`` in its own session, output pumped to the sink.
+
+        Call it from a thread that lives as long as the child (the main thread): a node's
+        parent-death signal (``die_with_parent``) fires when the *thread* that forked it ends.
+        """
         child_env = dict(env or self.env or os.environ)
         child_env[PARENT_PID_VAR] = str(os.getpid())
         popen = subprocess.Popen(
