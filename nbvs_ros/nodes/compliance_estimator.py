@@ -23,6 +23,7 @@ from ..graph import LATCHED_QOS, Topics
 from ..ids import check_id
 from ..msgconv import prony_message, spectrum_message
 from ..stream import StreamError
+from ..waiting import wait_until
 from .collector import RunCollector
 from .guard import guarded_service
 from .params import Param, core_kwargs, declare, field_param
@@ -62,7 +63,24 @@ class ComplianceEstimator(Node):
         )
         self.get_logger().info("ready: /nbvs/estimate_compliance")
 
-    def record(self, collector: RunCollector, run_id: str) -> np.ndarray:
+    def record(self, collector: RunCollector, run_id: str, timeout_s: float = 10.0) -> np.ndarray:
+        """The record of ``run_id``: wait (bounded) for its first block, then for its end.
+
+        A request can overtake the run's first blocks (another topic, another writer; seen
+        on the first session after a launch), so an unknown run is waited for before it is
+        called never received.
+        """
+        try:
+            wait_until(
+                lambda: run_id in collector.runs or run_id in collector.evicted,
+                timeout_s,
+                "",
+                error=StreamError,
+                cond=collector.cond,
+                poll_s=0.2,
+            )
+        except StreamError:
+            pass
         if collector.get(run_id) is None:
             if run_id in collector.evicted:
                 raise StreamError(
@@ -74,7 +92,7 @@ class ComplianceEstimator(Node):
                 f"run {run_id!r} was never received on {collector.topic} "
                 "(was deflection_sensor active? is the id right?)"
             )
-        return collector.wait(run_id, 10.0).record()
+        return collector.wait(run_id, timeout_s).record()
 
     @guarded_service("estimate_compliance")
     def on_estimate(self, req, resp):

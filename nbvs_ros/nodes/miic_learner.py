@@ -30,6 +30,7 @@ from ..ids import check_id, check_session_id
 from ..msgconv import input_waveform, report_message, waveform_samples
 from ..stream import StreamError
 from ..waiting import wait_future, wait_until
+from .actions import RESULT_TIMEOUT_S
 from .actions import SafeActionClient as ActionClient
 from .collector import RunCollector
 from .guard import guarded_action
@@ -107,6 +108,7 @@ class MIICLearner(Node):
             goal_callback=self.on_goal,
             cancel_callback=lambda _g: CancelResponse.ACCEPT,
             callback_group=self.group,
+            result_timeout=RESULT_TIMEOUT_S,
         )
         self.learning = threading.Lock()  # one learning goal at a time: they share the rig
         self.stopping = threading.Event()  # set on SIGINT/SIGTERM: every wait gives up

@@ -30,6 +30,7 @@ from ..core.waveform import compose_run, ramp_down
 from ..graph import Topics
 from ..ids import check_id
 from ..stream import split_blocks
+from .actions import RESULT_TIMEOUT_S
 from .guard import guarded_action
 from .lifecycle import guard_transitions
 from .params import Param, declare, field_param
@@ -81,6 +82,7 @@ class ZPiezoDriver(LifecycleNode):
             goal_callback=self.on_goal,
             cancel_callback=lambda _g: CancelResponse.ACCEPT,
             callback_group=self.group,
+            result_timeout=RESULT_TIMEOUT_S,
         )
         self.get_logger().info("unconfigured; configure + activate to enable the output")
 
