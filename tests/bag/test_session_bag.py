@@ -137,7 +137,14 @@ def test_bag_without_hard_reference_run_is_refused(demo, tmp_path):
     assert "Traceback" not in out.stderr
 
 
-def test_sigkill_recorder_then_recover(tmp_path, ros_context, executor, domain_id):
+@pytest.mark.fault
+def test_sigkill_recorder_then_recover(tmp_path, ros_context, executor, domain_id, fault_ledger):
+    with fault_ledger.inject("kill", "recorder, then bag recover") as box:
+        box["bytes_lost"] = _kill_recorder_and_recover(tmp_path, ros_context, executor, domain_id)
+
+
+def _kill_recorder_and_recover(tmp_path, ros_context, executor, domain_id) -> int:
+    """Bytes the crash cost the bag: the damaged file minus what was rebuilt from it."""
     from rclpy.node import Node
 
     from nbvs_ros.session import SessionOptions
@@ -178,4 +185,7 @@ def test_sigkill_recorder_then_recover(tmp_path, ros_context, executor, domain_i
     assert seen, "nothing recovered"
     for key, idx in seen.items():
         assert idx == list(range(len(idx))), key
-    assert list(bag.glob("*.damaged")), "the damaged file must be kept"
+    damaged = list(bag.glob("*.damaged"))
+    assert damaged, "the damaged file must be kept"
+    rebuilt = sum(f.stat().st_size for f in bag.glob("*.mcap"))
+    return max(0, sum(f.stat().st_size for f in damaged) - rebuilt)
