@@ -69,9 +69,16 @@ def make_block(
 
 
 def derived_block(
-    msg: SignalBlock, signal: str, unit: str, data: NDArray[np.float64]
+    msg: SignalBlock,
+    signal: str,
+    unit: str,
+    data: NDArray[np.float64],
+    *,
+    surface: str | None = None,
+    stamp: Any = None,
 ) -> SignalBlock:
-    """A block of another signal with the same run, indices, window and stamp as ``msg``."""
+    """A block of another signal with the same run, indices and window as ``msg`` (and its
+    surface and stamp unless given: the rig answers with its own surface and time)."""
     return make_block(
         msg.run_id,
         signal,
@@ -83,8 +90,8 @@ def derived_block(
         last=msg.last,
         record_start_index=msg.record_start_index,
         record_length=msg.record_length,
-        surface=msg.surface,
-        stamp=msg.header.stamp,
+        surface=msg.surface if surface is None else surface,
+        stamp=msg.header.stamp if stamp is None else stamp,
     )
 
 

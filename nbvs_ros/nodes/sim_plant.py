@@ -28,7 +28,7 @@ from ..core.prony import PronySeries
 from ..core.rig import TABLE_II_AVERAGE, Calibration, Tip
 from ..core.waveform import ramp_down
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
-from ..msgconv import make_block
+from ..msgconv import derived_block
 from ..stream import block_data
 from .guard import guarded_service
 from .params import Param, core_kwargs, declare, field_param
@@ -165,17 +165,11 @@ class SimPlant(Node):
             due = self.t0 + self.next_index / msg.sample_rate_hz
             time.sleep(max(0.0, due - time.monotonic()))
         self.pub.publish(
-            make_block(
-                msg.run_id,
+            derived_block(
+                msg,
                 "photodiode",
                 "V",
                 volts,
-                first_sample_index=msg.first_sample_index,
-                sample_rate_hz=msg.sample_rate_hz,
-                block_index=msg.block_index,
-                last=msg.last,
-                record_start_index=msg.record_start_index,
-                record_length=msg.record_length,
                 surface=self.plant.surface,
                 stamp=self.get_clock().now().to_msg(),
             )
