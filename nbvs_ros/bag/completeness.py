@@ -132,15 +132,20 @@ class Completeness:
 
 
 def _summary_runs(summary: Mapping | None) -> list[str]:
+    """Run ids a session summary names (its iterations and hard run); anything malformed in
+    it (the summary comes from a client over the graph) is ignored, never raised on."""
     if not isinstance(summary, Mapping):
         return []
+    miic = summary.get("miic")
+    iterations = miic.get("iterations") if isinstance(miic, Mapping) else None
     runs = [
-        str(it.get("run_id"))
-        for it in (summary.get("miic") or {}).get("iterations", [])
-        if isinstance(it, Mapping) and it.get("run_id")
+        it["run_id"]
+        for it in (iterations if isinstance(iterations, list) else [])
+        if isinstance(it, Mapping) and isinstance(it.get("run_id"), str) and it["run_id"]
     ]
-    if summary.get("hard_run_id"):
-        runs.append(str(summary["hard_run_id"]))
+    hard = summary.get("hard_run_id")
+    if isinstance(hard, str) and hard:
+        runs.append(hard)
     return runs
 
 

@@ -103,7 +103,10 @@ def _env_domain() -> int:
 
 
 def _session_id() -> str:
-    return dt.datetime.now(dt.UTC).strftime("s%Y%m%dT%H%M%S")
+    """A default session id: UTC time to the millisecond plus the process id, so two
+    sessions started in the same second get different ids (and bags)."""
+    now = dt.datetime.now(dt.UTC)
+    return f"{now:s%Y%m%dT%H%M%S}{now.microsecond // 1000:03d}-{os.getpid()}"
 
 
 def run_launch(args: argparse.Namespace) -> int:

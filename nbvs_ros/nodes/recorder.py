@@ -126,6 +126,7 @@ class Recorder(Node):
         self.writer: BagWriter | None = None
         self.session_id = ""
         self.subs: dict[str, object] = {}
+        self.nonce = ""  # of the start event of the session being recorded
         self.client = ""  # node that started the session being recorded ('' = unknown)
         self.client_missing_since: float | None = None
         self.next_client_check = 0.0
@@ -304,23 +305,28 @@ class Recorder(Node):
         if not isinstance(event, dict):
             self.warn_once(f"ignoring a session event that is not a JSON object: {msg.data[:80]!r}")
             return
-        kind, sid = event.get("event"), str(event.get("session_id", ""))
+        kind = event.get("event")
+        sid = event.get("session_id")
+        sid = sid if isinstance(sid, str) else ""  # null or a number is no session id
+        nonce = _short_text(event.get("nonce"))
         if kind == "start" and sid and self.writer is not None:
-            if sid == self.session_id:
+            if sid == self.session_id and nonce == self.nonce:
                 # A repeated start of the session being recorded (the client repeats it until
                 # it sees this status, which another session's refusal may have replaced).
                 self.publish_status("recording", session_id=sid)
-            else:
-                self.refuse(sid)
+            else:  # another session - or another client reusing the id being recorded
+                self.refuse(sid, nonce)
             return
-        if kind == "start" and sid and not self.open(sid):
-            return  # refused (unsafe id, unwritable root): nothing written anywhere
-        if kind == "start":
-            client = event.get("client", "")
-            self.client = client if isinstance(client, str) and len(client) < 256 else ""
+        if kind == "start" and sid:
+            if not self.open(sid, nonce):
+                return  # refused (unsafe id, unwritable root): nothing written anywhere
+            self.client = _short_text(event.get("client"))
             self.client_missing_since = None
         if self.writer is None or sid != self.session_id:
             return  # no bag, or another session's event: not this bag's
+        if self.nonce and nonce != self.nonce:
+            self.warn_once(f"ignoring a {kind!r} event for session {sid} from another client")
+            return
         self.on_message(Topics.SESSION, _serialized_string(msg.data))
         if kind == "end":
             # Blocks travel on other topics and may still be queued (or being repaired by
@@ -328,22 +334,32 @@ class Recorder(Node):
             # block topic (at most drain_s).
             self.closing = (event, time.monotonic() + self.p["drain_s"])
 
-    def refuse(self, session_id: str) -> None:
+    def refuse(self, session_id: str, nonce: str) -> None:
         """A start while another session's bag is open: refuse it, keep recording that one."""
-        text = (
-            f"session {self.session_id} is being recorded (bag {self.bag_dir}); a graph runs "
-            f"one session at a time: start session {session_id} after it has ended"
-        )
+        if session_id == self.session_id:
+            text = (
+                f"session id {session_id} is already being recorded by another client (bag "
+                f"{self.bag_dir}); give this session another id (--session-id)"
+            )
+        else:
+            text = (
+                f"session {self.session_id} is being recorded (bag {self.bag_dir}); a graph "
+                f"runs one session at a time: start session {session_id} after it has ended"
+            )
         self.get_logger().warning(f"refused session {session_id}: {text}")
-        self.publish_status("error", session_id=session_id, error=text, bag="")
+        self.publish_status("error", session_id=session_id, error=text, bag="", nonce=nonce)
 
-    def open(self, session_id: str) -> bool:
-        """Open the session's bag; False (status ``error`` published) when it cannot."""
+    def open(self, session_id: str, nonce: str = "") -> bool:
+        """Open the session's bag; False (status ``error`` published) when it cannot.
+
+        ``nonce`` (from the start event) is echoed in every status of this session, so its
+        client never mistakes a stale latched status (an earlier run with the same id) for
+        the answer to its own start."""
         try:  # the id becomes a directory name: it must stay one path component
             check_session_id(session_id)
         except InvalidIdError as exc:
             self.get_logger().error(f"refusing to open a bag: {exc}")
-            self.publish_status("error", error=str(exc), session_id=session_id, bag="")
+            self.publish_status("error", error=str(exc), session_id=session_id, bag="", nonce=nonce)
             return False
         self.closing = None
         bag_dir = self.root / session_id
@@ -363,7 +379,7 @@ class Recorder(Node):
             else:
                 text = f"cannot open bag for session {session_id}: {exc}"
             self.get_logger().error(text)
-            self.publish_status("error", error=text, session_id=session_id, bag="")
+            self.publish_status("error", error=text, session_id=session_id, bag="", nonce=nonce)
             if writer is not None:
                 try:
                     writer.close()
@@ -372,6 +388,7 @@ class Recorder(Node):
             return False
         with self.lock:
             self.writer, self.session_id, self.bag_dir = writer, session_id, bag_dir
+            self.nonce = nonce
             self.track = Completeness(BLOCK_TOPICS, EXPECTED_LATCHED)
         self.get_logger().info(f"session {session_id}: recording to {bag_dir}")
         self.publish_status("recording", session_id=session_id)
@@ -410,11 +427,19 @@ class Recorder(Node):
         )
 
     def publish_status(self, state: str, **extra) -> None:
-        info = {"state": state, "bag": str(getattr(self, "bag_dir", "")), **extra}
+        info = {"state": state, "bag": str(getattr(self, "bag_dir", ""))}
+        if extra.get("session_id") == self.session_id:
+            info["nonce"] = self.nonce  # this session's statuses carry its start's nonce
+        info.update(extra)
         self.pub_status.publish(String(data=json.dumps(info)))
 
     def before_shutdown(self) -> None:
         self.close({"event": "shutdown"})
+
+
+def _short_text(value: object, limit: int = 256) -> str:
+    """A string field of an event, or '' when it is anything else (or absurdly long)."""
+    return value if isinstance(value, str) and len(value) < limit else ""
 
 
 def _expectations(event: dict) -> tuple[dict | None, bool]:

@@ -241,12 +241,7 @@ class SessionClient(GraphClient):
                 "end", session_id, summary={"ok": False, "session_id": session_id, "error": error}
             )
             self.recorder.pub_session.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
-
-            def closed() -> bool:
-                st = self.recorder.recorder_status
-                return st.get("session_id") == session_id and st.get("state") == "closed"
-
-            wait_until(closed, CLOSE_WAIT_S, "", poll_s=0.05)
+            self.recorder.wait_closed(session_id, CLOSE_WAIT_S)
         except Exception:  # noqa: BLE001 - a dead recorder, a timeout: the failure stands
             pass
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import secrets
 import threading
 
 from nbvs_msgs.msg import RigParameters
@@ -12,6 +13,11 @@ from ..graph import EVENT_QOS, LATCHED_QOS, LAUNCHED_NODES, QosSpec, Topics
 from ..waiting import wait_until
 from .graph_client import GraphClient
 from .options import SessionError
+
+
+class NoRecorderAnswer(SessionError):
+    """The recorder sent no status for this session in time (the start may be repeated)."""
+
 
 #: How long a session waits for the recorder to be discovered and to subscribe its events.
 RECORDER_WAIT_S = 15.0
@@ -30,21 +36,39 @@ class RecorderLink:
         self.pub_rig = node.create_publisher(RigParameters, Topics.RIG, LATCHED_QOS.profile())
         self.recorder_status: dict = {}
         self._by_session: dict[str, dict] = {}  # last status per session id
+        self._nonce: dict[str, str] = {}  # session id -> nonce of our start event
         self._status_cond = threading.Condition()
         node.create_subscription(
             String, Topics.RECORDER_STATUS, self._on_status, STATUS_QOS.profile()
         )
 
     def _on_status(self, msg) -> None:
+        try:
+            status = json.loads(msg.data)
+        except ValueError:
+            return  # not the recorder's (a status is JSON): never let it stop our executor
+        if not isinstance(status, dict):
+            return
         with self._status_cond:
-            self.recorder_status = json.loads(msg.data)
+            self.recorder_status = status
             # Kept per session: another session's status right after ours must not hide it.
-            self._by_session[str(self.recorder_status.get("session_id", ""))] = self.recorder_status
+            self._by_session[str(status.get("session_id", ""))] = status
             self._status_cond.notify_all()
 
-    def _wait_status(self, session_id: str, state: str, timeout_s: float) -> dict:
+    def _wait_status(
+        self, session_id: str, state: str, timeout_s: float, live: bool = True
+    ) -> dict:
+        """The recorder's ``state`` status for our start of ``session_id``.
+
+        Only statuses that echo our start's nonce count: the status topic is latched, and an
+        earlier run with the same id (refused, or recorded) must not answer for this one.
+        """
+        nonce = self._nonce.get(session_id)
+
         def reported() -> dict | None:
             st = self._by_session.get(session_id, {})
+            if nonce is not None and st.get("nonce") != nonce:
+                return None
             if st.get("state") not in (state, "error"):
                 return None
             if st["state"] == "error":
@@ -55,8 +79,8 @@ class RecorderLink:
             reported,
             timeout_s,
             f"recorder did not report {state!r} for session {session_id} within {timeout_s:g} s",
-            error=SessionError,
-            check=self.graph.check_alive,
+            error=NoRecorderAnswer,
+            check=self.graph.check_alive if live else None,
             cond=self._status_cond,
             poll_s=0.2,
         )
@@ -84,19 +108,20 @@ class RecorderLink:
         # The event is volatile and the recorder's match may lag ours: repeat it until the
         # recorder answers (it ignores a start for the session it is already recording).
         st = {}
+        self._nonce[session_id] = nonce = secrets.token_hex(8)
         for _ in range(15):
             self.event(
                 "start",
                 session_id,
                 options=options,
                 client=self.graph.node.get_fully_qualified_name(),
+                nonce=nonce,
             )
-            try:
+            try:  # a refusal or a dead node (check_alive) ends the session; silence repeats
                 st = self._wait_status(session_id, "recording", 1.0)
                 break
-            except SessionError as exc:
-                if "recorder:" in str(exc):
-                    raise
+            except NoRecorderAnswer:
+                continue
         if not st:
             raise SessionError(f"recorder did not open a bag for session {session_id} within 15 s")
         self.graph.say(f"recording to {st['bag']}")
@@ -113,7 +138,15 @@ class RecorderLink:
             )
         return st
 
+    def wait_closed(self, session_id: str, timeout_s: float) -> dict:
+        """After a failure: the bag's ``closed`` status, without liveness checks (a node is
+        known dead); raises on timeout or an error status."""
+        return self._wait_status(session_id, "closed", timeout_s, live=False)
+
     def event(self, kind: str, session_id: str, **data) -> None:
+        """Publish a session event; events of a session we started carry its nonce."""
+        if session_id in self._nonce:
+            data.setdefault("nonce", self._nonce[session_id])
         self.pub_session.publish(
             String(data=json.dumps({"event": kind, "session_id": session_id, **data}))
         )

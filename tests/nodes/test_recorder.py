@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from nbvs_ros.bag import BagReader, deserialize
-from nbvs_ros.graph import BLOCK_QOS, LATCHED_QOS, Topics
+from nbvs_ros.graph import BLOCK_QOS, EVENT_QOS, LATCHED_QOS, Topics
 from nbvs_ros.launch import node_executable
 from nbvs_ros.session import SessionError
 from tests.bag import run_interop
@@ -31,7 +31,9 @@ N = 100  # samples per test block
 class Rig:
     """The recorder process plus in-process session links and publishers."""
 
-    def __init__(self, processes, ros_context, executor, bag_root: Path, drain_s: float = 1.0):
+    def __init__(
+        self, processes, ros_context, executor, bag_root: Path, drain_s: float = 1.0, extra=()
+    ):
         from rclpy.node import Node
 
         self.processes = processes
@@ -44,6 +46,7 @@ class Rig:
                 f"bag_root:={bag_root}",
                 "-p",
                 f"drain_s:={drain_s}",
+                *extra,
             ],
         )
         self.ctx, self.executor = ros_context, executor
@@ -91,8 +94,8 @@ class Rig:
 
 @pytest.fixture
 def rig_factory(processes, ros_context, executor):
-    def make(bag_root: Path, drain_s: float = 1.0) -> Rig:
-        return Rig(processes, ros_context, executor, bag_root, drain_s)
+    def make(bag_root: Path, drain_s: float = 1.0, extra=()) -> Rig:
+        return Rig(processes, ros_context, executor, bag_root, drain_s, extra)
 
     return make
 
@@ -404,3 +407,56 @@ def test_a_client_that_dies_without_ending_does_not_hold_the_graph(
         assert reader.complete and reader.custom_data["session_end"] == "client_lost"
         assert "doomed_client" in rig.log() and "client_lost" in rig.log()
         nxt.stop("sess-next", {"note": "done"})
+
+
+@pytest.mark.fault
+def test_hostile_session_events_cannot_take_over_the_open_bag(tmp_path, rig_factory, fault_ledger):
+    """While A records: a start with an empty id naming a ghost client, another client
+    reusing A's id, an `end` for A without A's nonce and a malformed summary from A itself
+    neither close, steal nor kill anything (review findings)."""
+    from std_msgs.msg import String
+
+    rig = rig_factory(tmp_path / "bags", extra=("-p", "client_timeout_s:=1.0"))
+    link_a = rig.link("client_a")
+    with fault_ledger.inject("hostile_request", "session events against an open bag"):
+        assert link_a.start("sess-a", {}).endswith("sess-a")
+        events = rig.publisher(String, Topics.SESSION, EVENT_QOS)
+        for ev in (
+            {"event": "start", "session_id": "", "client": "/ghost"},
+            {"event": "start", "session_id": None, "client": "/ghost"},
+            {"event": "end", "session_id": "sess-a", "summary": {"note": "not A's"}},
+        ):
+            events.publish(String(data=json.dumps(ev)))
+        with pytest.raises(SessionError, match="already being recorded by another client"):
+            rig.link("client_c").start("sess-a", {})
+        time.sleep(2.5)  # > client_timeout_s: a ghost client would have closed the bag by now
+        status = link_a.recorder_status
+        assert status.get("state") != "closed", status
+        # A's own end with a malformed summary closes the bag; the recorder survives it.
+        st = link_a.stop("sess-a", {"miic": "not a dict", "hard_run_id": ["x"]})
+        assert st["state"] == "closed"
+        rig.check_alive()
+        reader = BagReader(tmp_path / "bags" / "sess-a")
+        assert reader.complete and reader.custom_data["session_end"] == "end"
+        kinds = [
+            json.loads(deserialize(t, d).data) for _, t, _, d in reader.messages(Topics.SESSION)
+        ]
+        assert [(e["event"], e["session_id"]) for e in kinds] == [
+            ("start", "sess-a"),
+            ("end", "sess-a"),
+        ]
+
+
+def test_a_stale_latched_status_does_not_answer_a_new_start(tmp_path, rig_factory):
+    """An id refused earlier (its error is the latched status) starts fine once the cause is
+    gone: the new start is answered by its own status, not the old one."""
+    root = tmp_path / "bags"
+    root.mkdir()
+    (root / "again").write_text("a file where the bag directory should go")
+    rig = rig_factory(root)
+    with pytest.raises(SessionError):
+        rig.link("first").start("again", {})
+    (root / "again").unlink()
+    link = rig.link("second")
+    assert link.start("again", {}).endswith("again")
+    assert link.stop("again", {"note": "ok"})["state"] == "closed"
