@@ -20,6 +20,10 @@ class BackendError(RuntimeError):
     """The hardware (or its stand-in) did not do what was asked; the message says what."""
 
 
+class BackendCancelled(BackendError):
+    """A wait was ended by :meth:`Backend.cancel` (the driver is stopping), not by a fault."""
+
+
 @dataclass(frozen=True)
 class RunInfo:
     """What the backend must know about a run: id, rate and where the record lies."""
@@ -42,12 +46,20 @@ class Backend(ABC):
 
     @abstractmethod
     def write(
-        self, samples_V: NDArray[np.float64], first_index: int, last: bool, timeout_s: float
+        self,
+        samples_V: NDArray[np.float64],
+        first_index: int,
+        last: bool,
+        timeout_s: float,
+        final: bool = False,
     ) -> None:
-        """Queue samples; block while the output is ``window`` blocks ahead of the rig."""
+        """Queue samples; block while the output is ``window`` blocks ahead of the rig.
+
+        ``final``: the ramp that ends a stopped run - :meth:`cancel` does not abort it (only
+        the timeout or a rig fault does), so a deactivation still ramps paced to 0 V."""
 
     @abstractmethod
-    def finish_run(self, timeout_s: float) -> str:
+    def finish_run(self, timeout_s: float, final: bool = False) -> str:
         """Wait until the rig played every sample; return the surface it reported."""
 
     @property

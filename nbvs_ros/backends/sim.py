@@ -15,12 +15,13 @@ import threading
 import numpy as np
 from nbvs_msgs.msg import SignalBlock
 from numpy.typing import NDArray
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from std_msgs.msg import String
 
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
 from ..msgconv import make_block
 from ..waiting import wait_until
-from .base import Backend, BackendError, RunInfo
+from .base import Backend, BackendCancelled, BackendError, RunInfo
 
 
 class SimBackend(Backend):
@@ -32,11 +33,18 @@ class SimBackend(Backend):
         # A lifecycle node's publisher is a managed entity: the driver's activation gates it.
         make_pub = getattr(node, "create_lifecycle_publisher", node.create_publisher)
         self.pub = make_pub(SignalBlock, Topics.COMMAND, COMMAND_QOS.profile())
+        # Acks in their own (exclusive, so in-order) group: the lifecycle callbacks of the
+        # driver wait for a run to ramp down, and that ramp needs these acks meanwhile.
+        rig_group = MutuallyExclusiveCallbackGroup()
         self.sub = node.create_subscription(
-            SignalBlock, Topics.PHOTODIODE, self._on_ack, BLOCK_QOS.profile()
+            SignalBlock,
+            Topics.PHOTODIODE,
+            self._on_ack,
+            BLOCK_QOS.profile(),
+            callback_group=rig_group,
         )
         self.fault_sub = node.create_subscription(
-            String, Topics.RIG_FAULT, self._on_fault, EVENT_QOS.profile()
+            String, Topics.RIG_FAULT, self._on_fault, EVENT_QOS.profile(), callback_group=rig_group
         )
         self.cond = threading.Condition()
         self.info: RunInfo | None = None
@@ -99,14 +107,14 @@ class SimBackend(Backend):
             self.fault = f"{node} refused run {run_id}: {why}"
             self.cond.notify_all()
 
-    def _wait(self, pred, timeout_s: float, what: str) -> None:
+    def _wait(self, pred, timeout_s: float, what: str, final: bool = False) -> None:
         run = self.info.run_id if self.info else "?"
 
         def check() -> None:
             if self.fault:
                 raise BackendError(self.fault)
-            if self._cancelled:
-                raise BackendError(f"run {run} cancelled while waiting for the sim_plant")
+            if self._cancelled and not final:
+                raise BackendCancelled(f"run {run} cancelled while waiting for the sim_plant")
 
         wait_until(
             pred,
@@ -149,13 +157,21 @@ class SimBackend(Backend):
             self._last_V = float(samples_V[-1])
 
     def write(
-        self, samples_V: NDArray[np.float64], first_index: int, last: bool, timeout_s: float
+        self,
+        samples_V: NDArray[np.float64],
+        first_index: int,
+        last: bool,
+        timeout_s: float,
+        final: bool = False,
     ) -> None:
         if self.info is None:
             raise BackendError("write() before begin_run()")
         k = self.sent_blocks
         self._wait(
-            lambda: self.acked_blocks >= k - self.window + 1, timeout_s, f"block {k - self.window}"
+            lambda: self.acked_blocks >= k - self.window + 1,
+            timeout_s,
+            f"block {k - self.window}",
+            final,
         )
         self._publish(samples_V, first_index, last)
 
@@ -168,8 +184,8 @@ class SimBackend(Backend):
         if self.info is not None:
             self._publish(samples_V, self._next_index, True)
 
-    def finish_run(self, timeout_s: float) -> str:
-        self._wait(lambda: self.acked_last, timeout_s, "the last block")
+    def finish_run(self, timeout_s: float, final: bool = False) -> str:
+        self._wait(lambda: self.acked_last, timeout_s, "the last block", final)
         return self.surface_seen
 
     def flush(self, timeout_s: float) -> bool:

@@ -23,12 +23,13 @@ from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 
 from ..backends import BACKENDS, Backend, BackendError, make_backend
-from ..backends.base import RunInfo
+from ..backends.base import BackendCancelled, RunInfo
 from ..core.limits import LimitViolation, check_limits
 from ..core.rig import Sampling
 from ..core.waveform import compose_run, ramp_down
 from ..graph import Topics
 from ..ids import check_id
+from ..msgconv import waveform_samples
 from ..stream import split_blocks
 from .actions import RESULT_TIMEOUT_S
 from .guard import guarded_action
@@ -268,7 +269,7 @@ class ZPiezoDriver(LifecycleNode):
                 f"{goal.preroll_s:g} + {n_wf / rate:.4g} s of waveform), above max_run_s = "
                 f"{p['max_run_s']:g} s; shorten the goal or raise z_piezo_driver.max_run_s"
             )
-        u = np.frombuffer(wf.samples, dtype=np.float64).copy()
+        u = waveform_samples(wf)
         # The wrap-around step counts only when the waveform repeats (cyclic pre-roll).
         check_limits(
             u,
@@ -290,17 +291,21 @@ class ZPiezoDriver(LifecycleNode):
         timeout = p["ack_timeout_s"]
         fb = ExecuteWaveform.Feedback()
         for i, (a, b) in enumerate(blocks):
-            stop = handle.is_cancel_requested or self.abort.is_set()
-            if stop:
-                # Finish the run with a ramp from the last played sample to 0 V.
+            stopped = handle.is_cancel_requested or self.abort.is_set()
+            if not stopped:
+                try:
+                    backend.write(samples[a:b], a, i == len(blocks) - 1, timeout)
+                except BackendCancelled:  # stop_output() woke a write waiting for the rig
+                    stopped = True
+            if stopped:
+                # Finish the run with a paced ramp from the last played sample to 0 V.
                 down = ramp_down(backend.last_output_V, rate, p["ramp_down_s"])
-                backend.write(down, a, True, timeout)
-                backend.finish_run(timeout)
+                backend.write(down, a, True, timeout, final=True)  # cancel() cannot cut it
+                backend.finish_run(timeout, final=True)
                 result.message = "canceled"
                 result.samples_played = a + down.size
                 self.get_logger().warning(f"run {goal.run_id} stopped at sample {a}: ramped to 0 V")
                 return
-            backend.write(samples[a:b], a, i == len(blocks) - 1, timeout)
             if i % 10 == 0:
                 fb.samples_played, fb.fraction_done = b, b / samples.size
                 handle.publish_feedback(fb)

@@ -135,3 +135,55 @@ def test_cancel_learning_ramps_down(rig):
     time.sleep(0.5)
     assert last_block["cancel-it02-soft"] == 0.0  # the cut-short run ended ramped to 0 V
     assert "cancel-it03-soft" not in last_block  # and learning did not go on
+
+
+def test_deactivate_mid_run_ramps_down_paced(rig):
+    """Deactivating the driver during a run stops it through the graceful branch: a paced
+    ramp to 0 V within the slew limit, and the goal says why (not an emergency ramp)."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    from nbvs_msgs.action import ExecuteWaveform
+    from nbvs_msgs.msg import SignalBlock
+
+    from nbvs_ros.graph import BLOCK_QOS, COMMAND_QOS, Topics
+
+    node, client, procs = rig
+    blocks: list[np.ndarray] = []
+    started = threading.Event()
+
+    def on_command(m) -> None:
+        if m.run_id == "long":
+            blocks.append(np.frombuffer(m.data).copy())
+
+    def on_photodiode(m) -> None:  # the plant answers: the run is really under way
+        if m.run_id == "long" and m.block_index >= 3:
+            started.set()
+
+    node.create_subscription(SignalBlock, Topics.COMMAND, on_command, COMMAND_QOS.profile())
+    node.create_subscription(SignalBlock, Topics.PHOTODIODE, on_photodiode, BLOCK_QOS.profile())
+    client.activate("z_piezo_driver")
+    client.activate("deflection_sensor")
+    client.wait_streams()
+    # 20 s at 30 V after a 0.1 s ramp: long enough to be cut mid-way.
+    goal = ExecuteWaveform.Goal(
+        run_id="long",
+        surface="soft",
+        waveform=waveform(np.full(1_000_000, 30.0)),
+        preroll_s=0.0,
+        ramp_s=0.1,
+    )
+    gh = wait_future(client.exec_client.send_goal_async(goal))
+    assert gh.accepted
+    assert started.wait(60.0), "the run never started"
+    change = node.create_client(ChangeState, "/z_piezo_driver/change_state")
+    req = ChangeState.Request()
+    req.transition.id = Transition.TRANSITION_DEACTIVATE
+    assert wait_future(change.call_async(req), 60.0).success
+    res = wait_future(gh.get_result_async(), 60.0).result
+    assert not res.success and "deactivated or shut down" in res.message, res.message
+    time.sleep(0.5)
+    u = np.concatenate(blocks)
+    assert u[-1] == 0.0 and u.max() == 30.0
+    assert np.abs(np.diff(u)).max() * 50e3 <= 5e6  # paced: within the slew limit throughout
+    driver = "\n".join(next(p for p in procs.children if p.name == "z_piezo_driver").lines)
+    assert "stopped at sample" in driver and "aborted at" not in driver, driver[-1500:]
