@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -185,7 +186,10 @@ def _kill_recorder_and_recover(tmp_path, ros_context, executor, domain_id) -> in
     assert seen, "nothing recovered"
     for key, idx in seen.items():
         assert idx == list(range(len(idx))), key
-    damaged = list(bag.glob("*.damaged"))
-    assert damaged, "the damaged file must be kept"
-    rebuilt = sum(f.stat().st_size for f in bag.glob("*.mcap"))
-    return max(0, sum(f.stat().st_size for f in damaged) - rebuilt)
+    assert list(bag.glob("*.damaged")), "the damaged file must be kept"
+    # What the crash cost: the unreadable tail after the last complete chunk, as recover
+    # reports it; the README promises at most the chunk being written (2 MiB).
+    m = re.search(r"(\d+) bytes after the last complete chunk were unreadable", rec.stdout)
+    lost = int(m.group(1)) if m else 0
+    assert lost <= 2 * 1024 * 1024 + 64 * 1024, rec.stdout
+    return lost

@@ -26,6 +26,7 @@ from tests.commands.cli_procs import (
     session_events,
     survivors,
 )
+from tests.conftest import LEDGER
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
 
@@ -143,6 +144,7 @@ def test_sigkill_of_demo_leaves_no_orphans(tmp_path: Path) -> None:
                 kill_domain(dom)
     counts = [len(o) for o in orphans]
     print(f"orphans per trial after SIGKILL of nbvs demo: {counts}")
+    LEDGER.orphans += sum(counts)  # the demo's own domains: the fixture cannot see them
     assert counts == [0, 0, 0], orphans
 
 
@@ -175,7 +177,8 @@ def test_measure_names_the_killed_node(tmp_path: Path, domain_id: int, victim: s
         if measure is not None:
             measure.close()
         launch.close()
-        kill_domain(domain_id)
+        # Survivors of the domain are found, counted and killed by the fault fixture
+        # (tests/conftest.py) after this test: they would be orphans of `nbvs launch`.
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -227,4 +230,5 @@ def test_sigkill_of_demo_during_start_up_leaves_no_orphans(tmp_path: Path) -> No
             if dom is not None:
                 kill_domain(dom)
     print(f"orphans per trial after SIGKILL of nbvs demo during start-up: {counts}")
+    LEDGER.orphans += sum(counts)
     assert counts == [0, 0]
