@@ -62,6 +62,7 @@ ROS_FREE = (
     "nbvs_ros.waiting",
     "nbvs_ros.session_data",
     "nbvs_ros.ids",
+    "nbvs_ros.msgconv",
 )
 
 
