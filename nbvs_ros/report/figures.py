@@ -520,7 +520,8 @@ def fig_force_spectra(session: SessionData, iteration: int | None = None) -> Fig
         f"Power spectrum of the tracking error $F - z_d$ (in-band error/desired power "
         f"ratio {ratio:.2g})",
     )
-    lo = max(np.nanmin(pe[pe > 0]) * s2 * 0.3, np.nanmax(pd * s2) * 1e-12)
+    floor = np.nanmax(pd * s2) * 1e-12  # a zero-error record has no positive error power
+    lo = max(np.nanmin(pe[pe > 0]) * s2 * 0.3, floor) if np.any(pe > 0) else floor
     ax1.set_ylim(lo, np.nanmax(np.r_[pd, pz]) * s2 * 5)
     ax2.set_xlim(f[0], f[-1])
     _panel(ax1, "a")

@@ -146,3 +146,16 @@ def test_si_prefixes() -> None:
     assert F.inverse_prefix(np.array([1e-6 + 1e-7j])) == (1e6, "M")
     assert F.inverse_prefix([5e-4]) == (1e6, "M")
     assert F.inverse_prefix([2e-3]) == (1e3, "k")
+
+
+def test_force_spectra_of_a_perfectly_tracked_record() -> None:
+    """Zero tracking error (measured force == desired force) has no positive error power;
+    the figure still draws (it raised 'zero-size array' before)."""
+    s = example_session()
+    bare = dataclasses.replace(
+        s, iterations=[dataclasses.replace(it, run=None) for it in s.iterations]
+    )
+    n = bare.soft_run.force_N.size
+    perfect = dataclasses.replace(bare, desired_force_N=bare.soft_run.force_N.copy()[:n])
+    fig = F.fig_force_spectra(perfect)
+    _check_figure(fig)
