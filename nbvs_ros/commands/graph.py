@@ -55,7 +55,9 @@ def register(sub) -> None:
             "--target-e2",
             type=argtypes.target_e2_percent,
             default=0.0,
-            help="stop learning below this E2 (0..100 %%); 0 = until it stalls",
+            help="stop learning once the AC-part E2 (relative to z_d - mean, as in the "
+            "paper's Table I; not the whole-signal E2) is at or below this (0..100 %%); "
+            "0 = until it stalls",
         )
         p.add_argument(
             "--order", type=argtypes.prony_order, default=4, help="Prony order (0..12, 0 = BIC)"

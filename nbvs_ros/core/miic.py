@@ -33,9 +33,12 @@ Practical guards (per in-band bin, counted in every :class:`IterationReport`):
   u_dc <- u_dc + (z_d,dc - z_dc) / slope (slope from the last two runs, else the static gain).
 
 Every report scores z_{k-1} with the Table I errors of :mod:`nbvs_ros.core.tracking` (E2,
-Einf, whole-signal and AC-referenced); a released u_k is checked against the safety limits of
-:mod:`nbvs_ros.core.limits`.  The static gain and the contact offset that define u_0 come from
-the static hold (:func:`nbvs_ros.core.approach.hold_fit`).
+Einf of the AC part, comparable with the paper's Table I, and of the whole signal beside);
+the stop rules (target, stall, divergence) use the AC-part E2 by default
+(``convergence_metric = 'e2_ac'``): the whole-signal E2 is diluted ~6x by the preload.  A
+released u_k is checked against the safety limits of :mod:`nbvs_ros.core.limits`.  The
+static gain and the contact offset that define u_0 come from the static hold
+(:func:`nbvs_ros.core.approach.hold_fit`).
 """
 
 from __future__ import annotations
@@ -119,10 +122,15 @@ class MIICConfig:
         held (0 = always hold, as in DESIGN section 5).
     max_iterations: number of updates after which the learner stops (stop_reason
         'max_iterations').
-    target_e2_percent: converged when the convergence metric falls to or below this (%).
+    target_e2_percent: converged when the convergence metric (by default the AC-part E2)
+        falls to or below this (%).
     min_relative_improvement: converged ('stalled') when the metric improves by less than this
         fraction from one iteration to the next (noise / hysteresis plateau).
-    convergence_metric: 'e2' (paper's whole-signal E2) or 'e2_ac' (relative to z_d - mean).
+    convergence_metric: 'e2_ac' (default: E2 of the AC part, ||z - z_d||_2 / ||z_d -
+        mean(z_d)||_2, the figure comparable with the paper's Table I) or 'e2' (whole signal,
+        ||z - z_d||_2 / ||z_d||_2, diluted by the preload, ~6x for 0.5 nN rms on 3 nN).  Both
+        have the same numerator, so the stall and divergence rules (relative changes) and the
+        best input do not depend on the choice; only the target does.
     divergence_growth: a relative increase larger than this counts as "growing"; growing two
         iterations in a row is divergence.
     divergence_floor_percent: growth below this metric level (%) is round-off, never divergence.
@@ -142,7 +150,7 @@ class MIICConfig:
     max_iterations: int = 10
     target_e2_percent: float = 0.5
     min_relative_improvement: float = 0.05
-    convergence_metric: str = "e2"
+    convergence_metric: str = "e2_ac"
     divergence_growth: float = 0.01
     divergence_floor_percent: float = 1e-6
     raise_on_divergence: bool = True
@@ -186,8 +194,10 @@ class IterationReport:
 
     iteration: index k-1 of the measured run whose output z_{k-1} was scored (0 = the run of
         u_0); the update produced u_k.
-    e2_percent, einf_percent, e2_ac_percent, einf_ac_percent: errors of z_{k-1} (%), see
-        :class:`nbvs_ros.core.tracking.TrackingErrors`.
+    e2_percent, einf_percent: whole-signal errors of z_{k-1} (%, relative to z_d with its
+        preload; diluted), see :class:`nbvs_ros.core.tracking.TrackingErrors`.
+    e2_ac_percent, einf_ac_percent: AC-part errors of z_{k-1} (%, relative to z_d - mean(z_d);
+        the headline figures, comparable with the paper's Table I).
     in_band_bins: rfft bins in (0, cutoff].
     held_bins: in-band bins held at u_{k-1} (|z_{k-1}| within the noise floor).
     probed_bins: noise-dominated bins that took a clipped ratio step instead (see module doc).
@@ -199,6 +209,7 @@ class IterationReport:
     predicted_e2_floor_percent: Theorem-1-based E2 plateau for that noise (whole-signal E2).
     converged, diverged: flags; stop_reason: '', 'target', 'stalled', 'max_iterations',
         'diverged'.
+    predicted_e2_ac_floor_percent: the same plateau as an AC-part E2 (%).
     """
 
     iteration: int
@@ -218,6 +229,7 @@ class IterationReport:
     converged: bool = False
     diverged: bool = False
     stop_reason: str = ""
+    predicted_e2_ac_floor_percent: float = math.nan
 
     @property
     def guarded_bins(self) -> int:
@@ -288,6 +300,7 @@ class MIICLearner:
         self.Z_d = np.fft.rfft(zd)
         self._norms = desired_norms(zd)
         self._zd_rms = float(np.sqrt(np.mean(zd**2)))
+        self._zd_ac_rms = float(np.std(zd))
         zd_band = np.abs(self.Z_d[self._band])
         self._zero_desired = np.zeros_like(self._band)
         self._zero_desired[self._band] = zd_band <= _ZERO_DESIRED_REL * zd_band.max()
@@ -319,6 +332,17 @@ class MIICLearner:
     @property
     def diverged(self) -> bool:
         return any(r.diverged for r in self.history)
+
+    @property
+    def metric_name(self) -> str:
+        """The stop rules' metric in words: 'AC-part E2' or 'whole-signal E2'."""
+        return "whole-signal E2" if self.config.convergence_metric == "e2" else "AC-part E2"
+
+    def metric_of(self, report: IterationReport) -> float:
+        """The convergence metric (%) of ``report``: its AC-part or whole-signal E2."""
+        if self.config.convergence_metric == "e2":
+            return report.e2_percent
+        return report.e2_ac_percent
 
     def initial_input(self) -> NDArray[np.float64]:
         """u_0 (V) from the static gain and contact offset (Eq. 1, k = 0)."""
@@ -435,6 +459,11 @@ class MIICLearner:
         noise_rms = floor / math.sqrt(n)
         f_in = float(band.sum()) / (n / 2.0)
         floor_pct = 100.0 * noise_rms * math.sqrt(1.0 + f_in) / self._zd_rms
+        floor_ac_pct = (
+            100.0 * noise_rms * math.sqrt(1.0 + f_in) / self._zd_ac_rms
+            if self._zd_ac_rms > 0
+            else math.inf
+        )
 
         # bookkeeping: memory for the DC secant and the output prediction
         self._mem.U, self._mem.Z = U, Z
@@ -445,10 +474,7 @@ class MIICLearner:
             self._mem.best_metric = metric
             self._mem.best_u = u.copy()
         k = len(self.history)
-        prev = [
-            (h.e2_percent if cfg.convergence_metric == "e2" else h.e2_ac_percent)
-            for h in self.history[-2:]
-        ]
+        prev = [self.metric_of(h) for h in self.history[-2:]]
         grow = 1.0 + cfg.divergence_growth
         diverged = (
             len(prev) == 2
@@ -489,11 +515,12 @@ class MIICLearner:
             converged=converged,
             diverged=diverged,
             stop_reason=reason,
+            predicted_e2_ac_floor_percent=floor_ac_pct,
         )
         self.history.append(report)
         if diverged and cfg.raise_on_divergence:
             raise MIICDivergedError(
-                f"MIIC diverged: {cfg.convergence_metric} grew two iterations in a row "
+                f"MIIC diverged: {self.metric_name} grew two iterations in a row "
                 f"({prev[0]:.4g} -> {prev[1]:.4g} -> {metric:.4g} %) at iteration {k}; stop, ramp "
                 "down and check the static gain sign, the contact point and the noise level",
                 report,

@@ -246,9 +246,9 @@ class MIICLearner(Node):
                 self.pub_iter.publish(msg)
                 handle.publish_feedback(LearnTrajectory.Feedback(report=msg))
                 self.get_logger().info(
-                    f"iteration {r.iteration}: E2 {r.e2_percent:.3f} %, Einf "
-                    f"{r.einf_percent:.3f} % (AC: {r.e2_ac_percent:.2f} / "
-                    f"{r.einf_ac_percent:.2f} %), guarded {r.guarded_bins} bins"
+                    f"iteration {r.iteration}: AC part E2 {r.e2_ac_percent:.3f} %, Einf "
+                    f"{r.einf_ac_percent:.3f} % (whole signal: {r.e2_percent:.2f} / "
+                    f"{r.einf_percent:.2f} %), guarded {r.guarded_bins} bins"
                 )
 
             plan = hold_plan(
@@ -295,8 +295,9 @@ class MIICLearner(Node):
         h = learned.history[best]
         result.message = (
             f"learned in {len(learned.history)} iterations ({learned.stop_reason}); "
-            f"best iteration {best + 1}: E2 {h.e2_percent:.3f} %, Einf "
-            f"{h.einf_percent:.3f} %"
+            f"best iteration {best + 1}: AC part E2 {h.e2_ac_percent:.3f} %, Einf "
+            f"{h.einf_ac_percent:.3f} % (whole signal: {h.e2_percent:.3f} / "
+            f"{h.einf_percent:.3f} %)"
         )
         self.get_logger().info(result.message)
         handle.succeed()

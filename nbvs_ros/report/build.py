@@ -70,9 +70,10 @@ def _cap_tracking(s: SessionData, r: Mapping[str, Any]) -> str:
 def _cap_errors(s: SessionData, r: Mapping[str, Any]) -> str:
     return (
         "Table I as a plot: relative rms error E2 and relative maximum error E∞ per MIIC "
-        "iteration (1 = the run of u_0). Solid: whole-signal definitions of the paper "
-        "(diluted by the preload in z_d); dashed: the same errors relative to the "
-        "fluctuating part z_d - mean(z_d). Labels: E2 values."
+        "iteration (1 = the run of u_0). Solid: the AC part, errors relative to the "
+        "fluctuating part z_d - mean(z_d) (comparable with the paper's Table I; the learner "
+        "stops on the AC-part E2); dashed: the whole signal, relative to z_d with its "
+        "preload (diluted: ~6x for 0.5 nN rms on 3 nN). Labels: AC-part E2 values."
     )
 
 

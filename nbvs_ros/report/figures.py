@@ -370,7 +370,8 @@ def fig_tracking(session: SessionData, iteration: int | None = None) -> Figure:
 
 @_styled
 def fig_iteration_errors(session: SessionData) -> Figure:
-    """Table I as a plot: E2 and E∞ (whole-signal, paper definitions, and AC-referenced)."""
+    """Table I as a plot: E2 and E∞ of the AC part (solid, the headline) and of the whole
+    signal (dashed, diluted by the preload)."""
     its = session.iterations
     if not its:
         raise ValueError("session has no iterations")
@@ -378,10 +379,10 @@ def fig_iteration_errors(session: SessionData) -> Figure:
     fig = new_figure(7.0, 4.0)
     ax = fig.subplots()
     series = (
-        ("e2_percent", "E₂ (whole signal, Table I)", "tab:blue", "-", "o"),
-        ("einf_percent", "E∞ (whole signal, Table I)", "tab:orange", "-", "s"),
-        ("e2_ac_percent", "E₂ re AC part of $z_d$", "tab:blue", "--", "o"),
-        ("einf_ac_percent", "E∞ re AC part of $z_d$", "tab:orange", "--", "s"),
+        ("e2_ac_percent", "E₂ AC part (cf. paper Table I)", "tab:blue", "-", "o"),
+        ("einf_ac_percent", "E∞ AC part (cf. paper Table I)", "tab:orange", "-", "s"),
+        ("e2_percent", "E₂ whole signal (incl. preload)", "tab:blue", "--", "o"),
+        ("einf_percent", "E∞ whole signal (incl. preload)", "tab:orange", "--", "s"),
     )
     allv = []
     for attr, label, color, ls, mk in series:
@@ -399,8 +400,8 @@ def fig_iteration_errors(session: SessionData) -> Figure:
         )
     for it in its:
         ax.annotate(
-            f"{it.e2_percent:.3g}",
-            (it.iteration, it.e2_percent),
+            f"{it.e2_ac_percent:.3g}",
+            (it.iteration, it.e2_ac_percent),
             xytext=(0, -11),
             textcoords="offset points",
             ha="center",

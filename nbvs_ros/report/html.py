@@ -149,25 +149,30 @@ def _value_text(v: Any) -> str:
 
 
 def table_i(session: SessionData, best_iteration: int | None) -> str:
-    """Table I: tracking errors per MIIC iteration (whole-signal and AC-referenced)."""
+    """Table I: tracking errors per MIIC iteration, AC part first, whole signal beside.
+
+    Columns: iteration, E2 and E∞ of the AC part (relative to z_d - mean(z_d), the figures
+    comparable with the paper's Table I), E2 and E∞ of the whole signal (relative to z_d
+    with its preload), run recorded.
+    """
     rows = []
     for it in session.iterations:
         cls = ' class="best"' if it.iteration == best_iteration else ""
         rows.append(
             f"<tr{cls}><td>{it.iteration}</td>"
-            + num_cell(it.e2_percent, digits=4)
-            + num_cell(it.einf_percent, digits=4)
             + num_cell(it.e2_ac_percent, digits=4)
             + num_cell(it.einf_ac_percent, digits=4)
+            + num_cell(it.e2_percent, digits=4)
+            + num_cell(it.einf_percent, digits=4)
             + f"<td>{'yes' if it.run is not None else 'no'}</td></tr>"
         )
     return _table(
         [
             "Iter. No.",
-            "E<sub>2</sub> (%)",
-            "E<sub>∞</sub> (%)",
-            "E<sub>2</sub> re AC (%)",
-            "E<sub>∞</sub> re AC (%)",
+            "E<sub>2</sub> AC part (%)",
+            "E<sub>∞</sub> AC part (%)",
+            "E<sub>2</sub> whole signal (%)",
+            "E<sub>∞</sub> whole signal (%)",
             "run recorded",
         ],
         rows,
@@ -387,10 +392,12 @@ def render_report(
     else:
         body.append(
             "<h2>Table I: tracking performance of MIIC</h2>"
-            "<p>E<sub>2</sub> = ‖z − z<sub>d</sub>‖<sub>2</sub>/‖z<sub>d</sub>‖<sub>2</sub>, "
-            "E<sub>∞</sub> = ‖z − z<sub>d</sub>‖<sub>∞</sub>/‖z<sub>d</sub>‖<sub>∞</sub> "
-            "on the whole signals (paper definitions; diluted by the preload); "
-            "the 're AC' columns divide by the norms of z<sub>d</sub> − mean(z<sub>d</sub>)."
+            "<p>AC part (the figures comparable with the paper's Table I, and the ones "
+            "the learner stops on): E<sub>2</sub> = ‖z − z<sub>d</sub>‖<sub>2</sub>/‖"
+            "z<sub>d</sub> − mean(z<sub>d</sub>)‖<sub>2</sub>, E<sub>∞</sub> = ‖z − "
+            "z<sub>d</sub>‖<sub>∞</sub>/‖z<sub>d</sub> − mean(z<sub>d</sub>)‖<sub>∞</sub>. "
+            "Whole signal: the same numerators over the norms of z<sub>d</sub> itself, "
+            "which carries the preload (diluted, ~6x for 0.5 nN rms on 3 nN)."
             + (
                 f" Highlighted: iteration {esc(best)}, shown in the tracking figures."
                 if best is not None

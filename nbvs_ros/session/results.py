@@ -39,16 +39,26 @@ def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> 
     }
 
 
+def _pair(ac: float, whole: float) -> str:
+    """One Table I cell: the AC-part figure, then the whole-signal one in brackets (17 wide)."""
+    return f"{ac:>8.2f} ({whole:>6.2f})"
+
+
 def format_tables(result: dict) -> str:
-    """Table I (errors per iteration) and Table II (Prony parameters) as text."""
+    """Table I (errors per iteration) and Table II (Prony parameters) as text.
+
+    Table I shows the AC-part errors first (relative to z_d - mean(z_d): the figures
+    comparable with the paper's Table I and the ones the learner's stop rules use) and the
+    whole-signal errors (relative to z_d with its preload, diluted ~6x) in brackets.
+    """
     its = result["miic"]["iterations"]
     lines = [
         "",
-        "TABLE I  Tracking performance of MIIC (whole signal; AC part in brackets)",
-        "Iter. No. " + "".join(f"{r['iteration']:>16d}" for r in its),
-        "Einf (%)  "
-        + "".join(f"{r['einf_percent']:>8.2f} ({r['einf_ac_percent']:5.2f})" for r in its),
-        "E2 (%)    " + "".join(f"{r['e2_percent']:>8.2f} ({r['e2_ac_percent']:5.2f})" for r in its),
+        "TABLE I  Tracking performance of MIIC: AC part, re z_d - mean, as in the paper "
+        "(whole signal, incl. preload, in brackets)",
+        "Iter. No. " + "".join(f"{r['iteration']:>17d}" for r in its),
+        "Einf (%)  " + "".join(_pair(r["einf_ac_percent"], r["einf_percent"]) for r in its),
+        "E2 (%)    " + "".join(_pair(r["e2_ac_percent"], r["e2_percent"]) for r in its),
         "",
     ]
     p, q = result["prony"], result.get("paper")

@@ -129,6 +129,10 @@ def test_noise_plateau_matches_theorem_1_floor() -> None:
     ratio = np.linalg.norm(zd) / np.linalg.norm(zd_ac)
     assert reps[-1].e2_ac_percent == pytest.approx(reps[-1].e2_percent * ratio, rel=1e-12)
     assert reps[-1].held_bins == 0  # NSR << 1/2: nothing held
+    # the same floor as an AC-part E2: over the rms of z_d - mean(z_d)
+    floor_ac = 100 * sigma * math.sqrt(1 + f_in) / np.std(zd)
+    assert reps[-1].predicted_e2_ac_floor_percent == pytest.approx(floor_ac, rel=0.03)
+    assert np.all(np.abs(np.array([r.e2_ac_percent for r in reps[3:]]) / floor_ac - 1) < 0.03)
 
 
 def test_input_within_theorem_1_bounds() -> None:
@@ -151,6 +155,62 @@ def test_input_within_theorem_1_bounds() -> None:
     assert np.all(phase <= np.arcsin(eps / (1 - eps)))
     # and the bounds are not vacuous: the typical deviation is ~ the typical NSR
     assert np.median(np.abs(r - 1)) < 2 * np.median(eps)
+
+
+# ------------------------------------------------------------------------- stop metric
+
+
+def _with_ac_error(zd: np.ndarray, e2_ac_percent: float, seed: int = 4) -> np.ndarray:
+    """z_d plus zero-mean noise scaled so that ||z - z_d|| / ||z_d - mean|| = e2_ac_percent."""
+    w = np.random.default_rng(seed).standard_normal(zd.size)
+    w -= w.mean()
+    return zd + w * (e2_ac_percent / 100 * np.linalg.norm(zd - zd.mean()) / np.linalg.norm(w))
+
+
+def test_target_is_the_ac_part_e2_by_default() -> None:
+    """3 % AC error is ~0.5 % whole-signal (3 nN preload, 0.5 nN rms): a 1 % target is not met
+    on the AC part (the default), though the diluted whole-signal E2 would meet it."""
+    zd = zd_record(0.2)
+    u = initial_input(zd, G0_N_PER_V)
+    z = _with_ac_error(zd, 3.0)
+    e = z - zd
+    e2_ac = 100 * np.sqrt(np.sum(e**2) / np.sum((zd - zd.mean()) ** 2))  # by hand
+    e2_whole = 100 * np.sqrt(np.sum(e**2) / np.sum(zd**2))
+    assert e2_ac == pytest.approx(3.0) and e2_whole < 1.0
+    cfg = MIICConfig(target_e2_percent=1.0, min_relative_improvement=0.0)
+    assert cfg.convergence_metric == "e2_ac"
+    learner = MIICLearner(zd, cfg, static_gain=G0_N_PER_V)
+    _, rep = learner.update(u, z)
+    assert rep.e2_ac_percent == pytest.approx(e2_ac, rel=1e-12)
+    assert rep.e2_percent == pytest.approx(e2_whole, rel=1e-12)
+    assert not rep.converged and rep.stop_reason == ""
+    _, rep = learner.update(u, _with_ac_error(zd, 0.9))
+    assert rep.converged and rep.stop_reason == "target"
+    # the whole-signal metric is still available, and stops at once on the diluted figure
+    whole = MIICLearner(
+        zd, MIICConfig(target_e2_percent=1.0, convergence_metric="e2"), static_gain=G0_N_PER_V
+    )
+    _, rep = whole.update(u, z)
+    assert rep.converged and rep.stop_reason == "target"
+
+
+def test_divergence_message_names_the_metric() -> None:
+    zd = zd_record(0.2)
+    u = initial_input(zd, G0_N_PER_V)
+    bump = 1e-11 * np.sin(np.arange(zd.size))
+    for metric, words in (("e2_ac", "AC-part E2"), ("e2", "whole-signal E2")):
+        cfg = MIICConfig(**NO_STOP, convergence_metric=metric)
+        learner = MIICLearner(zd, cfg, static_gain=G0_N_PER_V)
+        for a in (3.0, 2.0, 2.5):
+            learner.update(u, zd + a * bump)
+        with pytest.raises(MIICDivergedError, match=f"MIIC diverged: {words} grew two") as info:
+            learner.update(u, zd + 3.5 * bump)
+        # the growth it quotes is the metric recomputed by hand
+        h = info.value.history
+        ref = np.linalg.norm(zd - zd.mean()) if metric == "e2_ac" else np.linalg.norm(zd)
+        expect = [100 * np.linalg.norm(a * bump) / ref for a in (2.0, 2.5, 3.5)]
+        got = [learner.metric_of(r) for r in h[1:]]
+        np.testing.assert_allclose(got, expect, rtol=1e-9)
 
 
 # ------------------------------------------------------------------------- DC / contact offset

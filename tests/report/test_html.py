@@ -140,11 +140,26 @@ def test_html_table_i_and_moduli(report: Path) -> None:
     s = example_session()
     a = s.analysis
     raw = report.read_text(encoding="utf-8")
-    rows = _rows(_table(raw, "table-i"))
+    table = _table(raw, "table-i")
+    rows = _rows(table)
     assert len(rows) == len(s.iterations)
+    # AC part first (the headline, cf. the paper's Table I), whole signal beside, labelled
+    heads = re.findall(r"<th[^>]*>(.*?)</th>", table, re.S)
+    assert heads[1:5] == [
+        "E<sub>2</sub> AC part (%)",
+        "E<sub>∞</sub> AC part (%)",
+        "E<sub>2</sub> whole signal (%)",
+        "E<sub>∞</sub> whole signal (%)",
+    ]
     for row, it in zip(rows, s.iterations, strict=True):
         assert row[0][1] == str(it.iteration)
-        values = [it.e2_percent, it.einf_percent, it.e2_ac_percent, it.einf_ac_percent]
+        # the AC-part E2 recomputed by hand from the iteration's force record
+        zd = s.desired_force_N
+        if it.run is not None:
+            e = it.run.force_N - zd
+            e2_ac = 100 * np.sqrt(np.sum(e**2) / np.sum((zd - zd.mean()) ** 2))
+            assert it.e2_ac_percent == pytest.approx(e2_ac, rel=1e-9)
+        values = [it.e2_ac_percent, it.einf_ac_percent, it.e2_percent, it.einf_percent]
         for (attrs, inner), v in zip(row[1:5], values, strict=True):
             assert float(attrs["data-value"]) == v
             assert inner == fmt_sci(v)
