@@ -5,6 +5,12 @@ any ``play`` function that plays a drive waveform (V) on a surface and returns t
 force record (N): the simulated plant here, the z-piezo driver action in the ROS graph.
 ``simulate_measurement`` is the whole session on the simulated plant in one process, the
 reference the node graph is tested against.
+
+Every measured run is checked for loss of contact before MIIC scores it: a force sample
+<= 0 means the tip left the surface (the force clamps at 0 plus sensor noise), which breaks
+the Lee-Radok contact model of the analysis and the premise of the learner; learning then
+fails with :class:`LossOfContactError` ("raise the preload or lower the rms") instead of
+running on until the errors grow and the divergence guard blames the static gain.
 """
 
 from __future__ import annotations
@@ -17,6 +23,8 @@ from numpy.typing import NDArray
 
 from .approach import HoldPlan, HoldResult, evaluate_hold, hold_plan
 from .miic import IterationReport, MIICConfig, MIICLearner
+from .tracking import tracking_errors
+from .trajectory import MIN_PRELOAD_TO_RMS
 
 #: play(drive_V, surface, label) -> measured force record (N), same length as drive_V.
 PlayFn = Callable[[NDArray[np.float64], str, str], NDArray[np.float64]]
@@ -24,6 +32,88 @@ PlayFn = Callable[[NDArray[np.float64], str, str], NDArray[np.float64]]
 
 class MeasurementCancelled(RuntimeError):
     """The caller asked the sequence to stop (e.g. an action goal was cancelled)."""
+
+
+class LossOfContactError(ValueError):
+    """A learning run's measured force touched 0: the tip lost contact with the sample.
+
+    A ValueError like the other "bad settings" errors (the preload is too small for the rms),
+    so callers that report ValueErrors as one line (the miic_learner node) report it too.
+
+    Attributes
+    ----------
+    iteration : int
+        Table I number (1-based) of the run that lost contact.
+    n_samples : int
+        Samples of its measured force record that are <= 0.
+    min_force_N : float
+        The smallest measured force of that record (N).
+    history : list of IterationReport
+        Reports of the iterations before it.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        iteration: int,
+        n_samples: int,
+        min_force_N: float,
+        history: list[IterationReport],
+    ) -> None:
+        super().__init__(message)
+        self.iteration = iteration
+        self.n_samples = n_samples
+        self.min_force_N = min_force_N
+        self.history = list(history)
+
+
+def check_contact(
+    force_N: NDArray[np.float64],
+    desired_force_N: NDArray[np.float64],
+    iteration: int,
+    history: list[IterationReport] | None = None,
+) -> None:
+    """Raise :class:`LossOfContactError` if the measured ``force_N`` has samples <= 0.
+
+    Parameters
+    ----------
+    force_N : ndarray of float64
+        Measured force record of one learning run (N).
+    desired_force_N : ndarray of float64
+        The desired force z_d (N); its mean (preload) and standard deviation (rms) go into
+        the message, with the rule preload >= 5x rms.
+    iteration : int
+        Table I number of the run (1-based).
+    history : list of IterationReport, optional
+        Reports of the earlier iterations: when the tracking error of this run grew from the
+        last one although the preload satisfies the rule, the message says that a diverging
+        learner may be the cause.
+    """
+    f = np.asarray(force_N, dtype=np.float64)
+    lost = f <= 0.0
+    n_lost = int(np.count_nonzero(lost))
+    if n_lost == 0:
+        return
+    zd = np.asarray(desired_force_N, dtype=np.float64)
+    preload, rms = float(zd.mean()), float(zd.std())
+    ratio = f"{preload / rms:.2f}x" if rms > 0 else "inf x"
+    f_min = float(f.min())
+    message = (
+        f"loss of contact in iteration {iteration}: {n_lost} samples with force <= 0 "
+        f"(min F = {f_min:.3g} N); raise the preload or lower the rms "
+        f"(preload >= {MIN_PRELOAD_TO_RMS:g}x rms; now preload {preload:.3g} N = {ratio} "
+        f"rms {rms:.3g} N)"
+    )
+    if history and rms > 0 and preload >= MIN_PRELOAD_TO_RMS * rms and f.shape == zd.shape:
+        before = history[-1].e2_ac_percent
+        now = tracking_errors(f, zd).e2_ac_percent
+        if now > before:
+            message += (
+                f"; the AC-part E2 also grew ({before:.3g} -> {now:.3g} %): with the preload "
+                f"already >= {MIN_PRELOAD_TO_RMS:g}x rms suspect divergence (check the static "
+                "gain sign and the contact point)"
+            )
+    raise LossOfContactError(message, iteration, n_lost, f_min, history or [])
 
 
 @dataclass
@@ -55,9 +145,21 @@ def learn_input(
     """Hold, then iterate MIIC until the learner stops; return the best input and its force.
 
     Iteration k (1-based, as in Table I) is the k-th played input; the report of iteration k
-    scores its measured force.  The input returned is the one with the lowest E2 among the
-    played ones (a NaN E2 never wins); ``best_index`` names its run, whose soft record is the
-    one to pair with the hard replay of that same input.
+    scores its measured force.  The input returned is the one with the lowest AC-part E2
+    among the played ones (the same order as the whole-signal E2: the numerators are the
+    same; a NaN E2 never wins); ``best_index`` names its run, whose soft record is the one to
+    pair with the hard replay of that same input.
+
+    Raises
+    ------
+    ValueError
+        From the hold (:func:`~nbvs_ros.core.approach.evaluate_hold`, a
+        :class:`~nbvs_ros.core.approach.HoldError`): not in contact, or a sample softer than
+        the hold range allows.
+    LossOfContactError
+        A run's measured force has samples <= 0 (checked before MIIC scores the run).
+    MIICDivergedError
+        The AC-part E2 (``config.convergence_metric``) grew two iterations in a row.
     """
     zd = np.asarray(desired_force_N, dtype=float)
     plan = plan or hold_plan(sample_rate_Hz=config.sample_rate_Hz)
@@ -75,11 +177,12 @@ def learn_input(
             raise MeasurementCancelled(f"cancelled before iteration {k}")
         label = f"it{k:02d}"
         z = play(u, surface, label)
+        check_contact(z, zd, k, history)
         u_next, report = learner.update(u, z)
         report = _renumber(report, k)
         history.append(report)
         labels.append(label)
-        played.append((report.e2_percent, u, z))
+        played.append((report.e2_ac_percent, u, z))
         if on_report is not None:
             on_report(report)
         if report.stop:
