@@ -1,10 +1,12 @@
 """Tracking errors of a measured output against the desired record (paper Table I).
 
 E2 = ||z - z_d||_2 / ||z_d||_2 * 100 and Einf = ||z - z_d||_inf / ||z_d||_inf * 100 (%) on the
-whole signals, as the paper defines them; because z_d carries the preload these are diluted by
-the DC (about 6x for 0.5 nN rms on 3 nN).  The AC-referenced errors ``e2_ac_percent`` and
-``einf_ac_percent`` use the same numerators over the fluctuating part z_d - mean(z_d) and are
-the honest measure of how well the excitation itself is tracked.
+whole signals ("whole signal"); because z_d carries the preload these are diluted by the DC
+(about 6x for 0.5 nN rms on 3 nN).  The AC-part errors ``e2_ac_percent`` and
+``einf_ac_percent`` use the same numerators over the fluctuating part z_d - mean(z_d): they
+measure how well the excitation itself is tracked, are the figures comparable with the
+paper's Table I (4.69 % / 4.31 % at iteration 5), and are the headline of Table I and the
+MIIC learner's default stop metric (:class:`nbvs_ros.core.miic.MIICConfig`).
 """
 
 from __future__ import annotations
@@ -25,11 +27,11 @@ class TrackingErrors:
     Attributes
     ----------
     e2_percent : float
-        ||z - z_d||_2 / ||z_d||_2 * 100 (whole signals, as in the paper).
+        ||z - z_d||_2 / ||z_d||_2 * 100 (whole signal, preload included).
     einf_percent : float
-        ||z - z_d||_inf / ||z_d||_inf * 100.
+        ||z - z_d||_inf / ||z_d||_inf * 100 (whole signal).
     e2_ac_percent, einf_ac_percent : float
-        The same numerators over the norms of z_d - mean(z_d).
+        The same numerators over the norms of z_d - mean(z_d) (AC part: the headline).
 
     Each is ``inf`` when its denominator is 0.
     """

@@ -228,13 +228,14 @@ def test_hold_fit_and_contact_offset_plant_converges() -> None:
     assert offset == pytest.approx(u_c, abs=5e-3)
 
     plant = Plant(resonant_plant(n), n, sigma_N=0.01e-9, u_c_V=u_c)
-    cfg = MIICConfig(target_e2_percent=0.4)
+    cfg = MIICConfig(target_e2_percent=2.5)  # AC-part E2; its noise floor here is ~2.2 %
     learner = MIICLearner(zd, cfg, static_gain=gain, contact_offset_V=offset)
     u0 = learner.initial_input()
     assert u0.mean() == pytest.approx(offset + zd.mean() / gain)
     u, reps = learn(learner, plant, u0, 8)
     assert all(r.dc_step == "secant" for r in reps)
-    assert reps[-1].converged and reps[-1].e2_percent < 0.4
+    assert reps[-1].stop_reason == "target" and reps[-1].e2_ac_percent <= 2.5
+    assert reps[-1].e2_percent < 0.4  # the whole-signal figure, diluted by the preload
     assert learner.best_input is not None
     assert np.mean(plant(learner.best_input)) == pytest.approx(zd.mean(), rel=1e-3)
 
