@@ -88,6 +88,12 @@ def check_contact(
         Reports of the earlier iterations: when the tracking error of this run grew from the
         last one although the preload satisfies the rule, the message says that a diverging
         learner may be the cause.
+
+    Notes
+    -----
+    Off the surface the measured force is 0 plus sensor noise, so about half of the samples
+    taken while the tip is off read <= 0: the count is a lower bound of the time off (about
+    half of it), and a record in contact (force >> noise) never has such samples.
     """
     f = np.asarray(force_N, dtype=np.float64)
     lost = f <= 0.0

@@ -179,3 +179,14 @@ def test_check_contact_counts_samples_at_or_below_zero():
     f[[3, 50, 51]] = [0.0, -1e-12, -2e-12]
     with pytest.raises(LossOfContactError, match=r"iteration 4: 3 samples .*min F = -2e-12 N"):
         check_contact(f, zd, 4)
+    # preload 3 nN = 8.5x rms (the rule holds) and the error grew: divergence is suspected
+    from nbvs_ros.core.miic import MIICConfig, MIICLearner
+
+    learner = MIICLearner(zd, MIICConfig(sample_rate_Hz=1000.0, cutoff_Hz=400.0))
+    _, rep = learner.update(zd / 0.65e-9, zd * 1.001)  # AC-part E2 ~ 0.85 %
+    with pytest.raises(LossOfContactError, match="suspect divergence") as info:
+        check_contact(f, zd, 2, [rep])
+    assert info.value.history == [rep]
+    with pytest.raises(LossOfContactError) as info:
+        check_contact(f, zd, 2)
+    assert "divergence" not in str(info.value)
