@@ -158,8 +158,9 @@ def _options(args: argparse.Namespace):
 
 def _print_report(r) -> None:
     print(
-        f"  iteration {r.iteration}: E2 {r.e2_percent:7.3f} %   Einf {r.einf_percent:7.3f} %"
-        f"   (AC part {r.e2_ac_percent:.2f} / {r.einf_ac_percent:.2f} %), guarded "
+        f"  iteration {r.iteration}: AC part E2 {r.e2_ac_percent:7.3f} %   Einf "
+        f"{r.einf_ac_percent:7.3f} %   (whole signal {r.e2_percent:.2f} / "
+        f"{r.einf_percent:.2f} %), guarded "
         f"{r.guarded_noise_bins + r.guarded_clipped_bins} bins",
         flush=True,
     )
