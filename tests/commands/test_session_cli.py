@@ -30,7 +30,7 @@ from tests.conftest import LEDGER
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
 
-FIRST_ITERATION = r"iteration 1: E2"
+FIRST_ITERATION = r"iteration 1: AC part E2"
 
 
 def _json(path: Path) -> dict:
