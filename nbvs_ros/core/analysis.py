@@ -7,7 +7,7 @@ raise ``AnalysisInputError`` with one line naming the problem and the fix.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TypedDict
 
 import numpy as np
@@ -27,6 +27,14 @@ from .compliance import (
 from .prony import PronySeries
 from .prony_fit import METHODS, WEIGHTINGS, PronyFit, fit_prony
 from .rig import Calibration, Sampling, Tip
+from .uncertainty import (
+    CalibrationUncertainty,
+    UncertaintyBudget,
+    constrain_J0,
+    dc_compliance,
+    paraboloid_sources,
+    propagate_calibration,
+)
 
 #: Fewest samples accepted for one record.
 MIN_SAMPLES = 256
@@ -49,7 +57,12 @@ class AnalysisResult:
     (the paper fit uses the joint fit's order).  Moduli in Pa: instantaneous 1/J(0), relaxed
     1/J(inf) = 1/J0 (Eq. 10), with delta-method stderrs from the joint fit.  ``creep_time_s`` /
     ``creep_J_per_Pa``: J(t) of ``fit.series`` (Eq. 10).  ``static_offset_m``: h0 added to the
-    indentation (0 when the indentation was given as absolute).
+    indentation (0 when the indentation was given as absolute).  ``budget``: statistical,
+    calibration and total standard errors of ``fit.series`` and both moduli
+    (:mod:`nbvs_ros.core.uncertainty`).  ``J0_dc_per_Pa`` / ``J0_dc_stderr_per_Pa``: J0 from
+    the DC identity mean(h^{3/2}) = C1 J0 mean(P) and its noise stderr (None with the
+    self-consistent static indentation, which imposes that identity).  ``dc_constrained``: the
+    joint fit was conditioned on that J0 (``dc_constraint=True``).
     """
 
     spectrum: ComplianceSpectrum
@@ -70,22 +83,60 @@ class AnalysisResult:
     cutoff_Hz: float
     n_clipped: int
     warnings: tuple[str, ...] = ()
+    budget: UncertaintyBudget | None = None
+    J0_dc_per_Pa: float | None = None
+    J0_dc_stderr_per_Pa: float | None = None
+    dc_constrained: bool = False
     extra: dict = field(default_factory=dict, compare=False)
 
     @property
     def series(self) -> PronySeries:
         return self.fit.series
 
+    def _budget_dict(self) -> dict:
+        """Calibration and total stderr keys (moduli and per Prony parameter)."""
+        b = self.budget
+        if b is None:
+            return {}
+        cal, tot = b.split(b.calibration_stderr), b.split(b.total_stderr)
+        return {
+            "instantaneous_modulus_calibration_stderr_Pa": (
+                b.instantaneous_modulus_calibration_stderr_Pa
+            ),
+            "relaxed_modulus_calibration_stderr_Pa": b.relaxed_modulus_calibration_stderr_Pa,
+            "instantaneous_modulus_total_stderr_Pa": b.instantaneous_modulus_total_stderr_Pa,
+            "relaxed_modulus_total_stderr_Pa": b.relaxed_modulus_total_stderr_Pa,
+            "prony_calibration_stderr": cal,
+            "prony_total_stderr": tot,
+            "uncertainty": b.to_dict(),
+        }
+
     def to_dict(self) -> dict:
         """JSON-friendly summary (the ``nbvs analyze --json`` layout)."""
+        prony = self.fit.series.to_dict()
+        if self.budget is not None:
+            b = self.budget
+            cal, tot = b.split(b.calibration_stderr), b.split(b.total_stderr)
+            prony.update(
+                J0_calibration_stderr=cal["J0"],
+                J_calibration_stderr=cal["J"],
+                tau_calibration_stderr=cal["tau"],
+                J0_total_stderr=tot["J0"],
+                J_total_stderr=tot["J"],
+                tau_total_stderr=tot["tau"],
+            )
         out = {
             "order": self.fit.order,
             "method": self.fit.method,
-            "prony": self.fit.series.to_dict(),
+            "prony": prony,
             "instantaneous_modulus_Pa": self.instantaneous_modulus_Pa,
             "relaxed_modulus_Pa": self.relaxed_modulus_Pa,
             "instantaneous_modulus_stderr_Pa": self.instantaneous_modulus_stderr_Pa,
             "relaxed_modulus_stderr_Pa": self.relaxed_modulus_stderr_Pa,
+            **self._budget_dict(),
+            "J0_dc_per_Pa": self.J0_dc_per_Pa,
+            "J0_dc_stderr_per_Pa": self.J0_dc_stderr_per_Pa,
+            "dc_constrained": self.dc_constrained,
             "joint": self.joint_fit.series.to_dict(),
             "criterion": self.joint_fit.criterion,
             "criterion_values": {str(k): v for k, v in self.joint_fit.criterion_values.items()},
@@ -234,6 +285,9 @@ def analyze_records(
     spike_k: float = 5.0,
     spike_rel_floor: float = 0.01,
     n_creep_points: int = 200,
+    calibration: Calibration | None = None,
+    uncertainty: CalibrationUncertainty | None = None,
+    dc_constraint: bool = False,
 ) -> AnalysisResult:
     """Creep compliance from one period of force P(t) (N) and indentation h(t) (m).
 
@@ -243,6 +297,12 @@ def analyze_records(
     ``order=None`` selects the Prony order by BIC; ``method`` is 'joint' or 'paper' (both are
     computed when ``paper`` is True).  ``negative``: 'raise' or 'clip' for negative h.
     Spectrum options as in ``compliance_spectrum``; fit options as in ``fit_prony``.
+
+    Uncertainty: ``uncertainty`` holds the calibration stderrs (K_t, C_t, tip radius, nu;
+    None = unknown) propagated into ``AnalysisResult.budget``; K_t and C_t need their nominal
+    values in ``calibration`` (``analyze_deflections`` passes it).  ``dc_constraint=True``
+    conditions the joint fit on J0 from the DC identity (absolute indentation only; off by
+    default, see :func:`nbvs_ros.core.uncertainty.constrain_J0`).
     """
     tip = tip if tip is not None else Tip()
     p = _record("force", force_N)
@@ -339,12 +399,44 @@ def analyze_records(
         raise AnalysisInputError(f"{exc}: lower the order or use a longer record") from None
     if spectrum.n_spikes:
         warnings.append(f"{spectrum.n_spikes} spectrum points flagged as spikes and down-weighted")
+    dc = dc_compliance(spectrum) if static == "given" and not n_clipped else None
+    dc_constrained = False
+    if dc_constraint:
+        if dc is None or joint.covariance is None:
+            warnings.append(
+                "DC constraint not applied: it needs absolute indentation without clipping"
+            )
+        else:
+            try:
+                cs, ccov = constrain_J0(
+                    joint.series, joint.covariance, dc.J0_per_Pa, dc.stderr_per_Pa
+                )
+            except ValueError as exc:
+                warnings.append(str(exc))
+            else:
+                joint = replace(joint, series=cs, covariance=ccov)
+                dc_constrained = True
     if method == "joint":
         fit = joint
     else:
         assert paper_fit is not None  # computed whenever method == 'paper'
         fit = paper_fit
     s = fit.series
+    if static == "self_consistent" and static_sol is not None and not static_sol.converged:
+        budget_warn: tuple[str, ...] = (
+            "self-consistent static indentation did not converge: the calibration scaling "
+            "(every J by C_t^(m-1)/(C K_t), taus fixed) holds only at a converged fixed point",
+        )
+    else:
+        budget_warn = ()
+    budget = propagate_calibration(
+        s,
+        fit.covariance,
+        paraboloid_sources(tip, uncertainty or CalibrationUncertainty(), calibration),
+        instantaneous_modulus_stderr_Pa=joint.instantaneous_modulus_stderr_Pa,
+        relaxed_modulus_stderr_Pa=joint.relaxed_modulus_stderr_Pa,
+        warnings=budget_warn,
+    )
     t_lo, t_hi = min(s.tau_s) / 10.0, max(s.tau_s) * 10.0
     t = np.r_[0.0, np.geomspace(t_lo, t_hi, max(2, n_creep_points - 1))]
     return AnalysisResult(
@@ -366,6 +458,10 @@ def analyze_records(
         cutoff_Hz=float(cutoff_Hz),
         n_clipped=n_clipped,
         warnings=tuple(warnings),
+        budget=budget,
+        J0_dc_per_Pa=None if dc is None else dc.J0_per_Pa,
+        J0_dc_stderr_per_Pa=None if dc is None else dc.stderr_per_Pa,
+        dc_constrained=dc_constrained,
     )
 
 
@@ -393,4 +489,4 @@ def analyze_deflections(
         )
     F = force_from_deflection(ds, calibration)
     Z = indentation_from_deflections(ds, dh, calibration)
-    return analyze_records(F, Z, sample_rate_Hz, tip, **kwargs)
+    return analyze_records(F, Z, sample_rate_Hz, tip, calibration=calibration, **kwargs)

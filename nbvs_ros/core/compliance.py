@@ -67,7 +67,7 @@ class ComplianceSpectrum:
     Raw per-bin data (for plotting): ``bin_freq_Hz``, ``bin_value`` (Y/(C1 X)), ``bin_power``
     (|X|^2, N^2) and ``bin_group`` (group index of the bin).
     ``dc_value`` is mean(h^{3/2}) / (C1 mean(P)) (1/Pa), the DC identity's estimate of J0
-    (valid only if the static indentation is absolute).
+    (valid only if the static indentation is absolute); ``mean_force_N`` is mean(P) (N).
     """
 
     freq_Hz: NDArray[np.float64]
@@ -88,6 +88,7 @@ class ComplianceSpectrum:
     sample_rate_Hz: float
     n_samples: int
     C1_per_sqrt_m: float
+    mean_force_N: float = float("nan")
     extra: dict = field(default_factory=dict, compare=False)
 
     @property
@@ -395,6 +396,7 @@ def compliance_spectrum(
         sample_rate_Hz=float(sample_rate_Hz),
         n_samples=int(n),
         C1_per_sqrt_m=float(C1_per_sqrt_m),
+        mean_force_N=mean_p,
     )
 
 

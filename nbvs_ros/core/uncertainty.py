@@ -1,0 +1,606 @@
+"""Uncertainty budget: calibration errors (K_t, C_t, indenter size, nu) on every Prony parameter.
+
+The fit's standard errors (``prony_fit``, Jacobian covariance) are *statistical*: they say how
+well the record determines J(t) for a given calibration.  The calibration constants carry their
+own errors, which this module propagates analytically.
+
+Derivation (absolute indentation)
+---------------------------------
+With Eq. 6-7 the records are P = K_t C_t d_S and h = C_t (d_H - d_S).  For a power-law
+indenter the Lee-Radok law reads h^m(t) = C * integral J(t - s) dP(s), so the estimated
+
+    jw J(jw) = F[h^m] / (C F[P])          (Eq. 8 x jw for m = 3/2, C = C1 of Eq. 9)
+
+scales, for fixed photodiode records, as C_t^m / (C K_t C_t) = C_t^(m - 1) / (C K_t).  Call
+that factor s.  Every J (J0 and each J_i) is multiplied by the same s and the retardation
+times tau_i do not move: the model jw J(jw) = J0 + sum J_i jw tau_i / (1 + jw tau_i) is linear
+in the amplitudes, and the fit (weights, spike flags, model-error floor, tau bounds) is
+invariant under a common scale of the data.  Hence, to first order,
+
+    d ln J0 = d ln J_i = d ln s = (m - 1) d ln C_t - d ln K_t - sum_p (d ln C / d p) dp
+    d tau_i = 0,   d ln E(0) = d ln E(inf) = -d ln s
+
+and var(ln s) = sum over sources of (d ln s / d p)^2 sigma_p^2 (independent sources).  The
+calibration covariance of (J0, J_1..J_n, tau_1..tau_n) is var(ln s) g g^T with
+g = (J0, J_1..J_n, 0..0); the total covariance is the statistical one plus this.  Each source
+also gets its exact +1 sigma effect, ln s(p + sigma) - ln s(p), from the closed form of C: a
+10 % larger paraboloid radius moves both moduli by 1 - 1/sqrt(1.1) = 4.65 % (first order 5 %).
+
+Indenters (C and m, see ``docs``/FACTS "Contact mechanics"):
+
+* paraboloid of radius R: m = 3/2, C = 3 (1 - nu^2) / (4 sqrt R): d ln C/dR = -1/(2R);
+* cone of half-angle alpha: m = 2, C = pi (1 - nu^2) / (2 tan alpha):
+  d ln C/d alpha = -1/(sin alpha cos alpha);
+* flat punch of radius a: m = 1, C = (1 - nu^2) / (2 a): d ln C/da = -1/a (C_t drops out);
+* for all: d ln C/d nu = -2 nu / (1 - nu^2).
+
+:func:`indenter_sources` takes m and the (d ln C/dp, exact ratio) of each size parameter, so
+any geometry plugs in; :func:`paraboloid_sources`, :func:`cone_sources` and
+:func:`flat_punch_sources` are the convenience forms.
+
+Where the scaling argument needs care
+-------------------------------------
+* Self-consistent static indentation (``static='self_consistent'``): the offset h0 is solved
+  from the DC identity mean((h_dyn + h0)^m) = C J0 mean(P) with the fitted J0.  The fixed point
+  is equivariant too (h0 scales with C_t; K_t and C leave it unchanged), so the same s holds
+  *at a converged fixed point* (checked numerically by rerunning the analysis with perturbed
+  K_t, C_t, R in ``tests/core/test_uncertainty.py``).  When the iteration did not converge the
+  answer depends on where it stopped and the scaling fails (seen: 0.75 % off for a 10 % K_t
+  change), so the budget warns and its calibration part is not trustworthy.
+* Records given as force (N) and indentation (m): K_t and C_t errors can only be propagated
+  when their nominal values are known (pass the calibration); otherwise they are listed as
+  unknown.
+* A source whose standard error is unknown (None; 0 in the ROS parameters) is left out and
+  named in ``UncertaintyBudget.unknown``: the calibration error is then a lower bound.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .prony import PronySeries
+from .rig import Calibration, Tip
+
+#: Source names, in the order they are reported.
+SOURCE_NAMES = ("spring_constant", "sensitivity", "size", "poisson_ratio")
+
+
+def _check_stderr(name: str, value: float | None) -> float | None:
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be finite and >= 0, got {value!r}: pass a standard error")
+    return v
+
+
+@dataclass(frozen=True)
+class CalibrationUncertainty:
+    """Standard errors of the calibration constants; None = unknown (left out, named).
+
+    Attributes
+    ----------
+    spring_constant_stderr_N_per_m : float or None
+        sigma of K_t (N/m).
+    sensitivity_stderr_m_per_V : float or None
+        sigma of C_t (m/V).
+    size_stderr : float or None
+        sigma of the indenter's size parameter: tip radius R (m) for the paraboloid, half-angle
+        alpha (rad) for a cone, punch radius a (m).
+    poisson_ratio_stderr : float or None
+        sigma of nu (dimensionless).
+    """
+
+    spring_constant_stderr_N_per_m: float | None = None
+    sensitivity_stderr_m_per_V: float | None = None
+    size_stderr: float | None = None
+    poisson_ratio_stderr: float | None = None
+
+    def __post_init__(self) -> None:
+        for f in (
+            "spring_constant_stderr_N_per_m",
+            "sensitivity_stderr_m_per_V",
+            "size_stderr",
+            "poisson_ratio_stderr",
+        ):
+            object.__setattr__(self, f, _check_stderr(f, getattr(self, f)))
+
+    @classmethod
+    def from_recorded(cls, values: Mapping[str, float | None]) -> CalibrationUncertainty:
+        """From recorded values where 0 (the ROS parameters' default) means unknown."""
+
+        def known(key: str) -> float | None:
+            v = values.get(key)
+            return None if v is None or float(v) == 0.0 else float(v)
+
+        return cls(
+            known("spring_constant_stderr_N_per_m"),
+            known("sensitivity_stderr_m_per_V"),
+            known("size_stderr"),
+            known("poisson_ratio_stderr"),
+        )
+
+    @property
+    def any_known(self) -> bool:
+        return any(
+            v is not None
+            for v in (
+                self.spring_constant_stderr_N_per_m,
+                self.sensitivity_stderr_m_per_V,
+                self.size_stderr,
+                self.poisson_ratio_stderr,
+            )
+        )
+
+
+@dataclass(frozen=True)
+class Source:
+    """One calibration input and its effect on the common compliance scale s.
+
+    ``dlns_dp``: d ln s / dp (1/unit of p); ``lns_plus``: exact ln s(p + sigma) - ln s(p)
+    (None when sigma is unknown or there is no closed form); ``stderr`` None = unknown.
+    """
+
+    name: str
+    label: str
+    value: float | None
+    stderr: float | None
+    unit: str
+    dlns_dp: float
+    lns_plus: float | None
+
+    @property
+    def known(self) -> bool:
+        return self.stderr is not None and self.value is not None
+
+    @property
+    def rel_stderr(self) -> float:
+        """|d ln s/dp| sigma_p: this source's relative stderr of every J and both moduli."""
+        return abs(self.dlns_dp) * self.stderr if self.known else 0.0  # type: ignore[operator]
+
+    @property
+    def modulus_shift_plus(self) -> float | None:
+        """Exact relative change of both moduli for p -> p + sigma: 1/s ratio - 1."""
+        return None if self.lns_plus is None else math.expm1(-self.lns_plus)
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "label": self.label,
+            "value": self.value,
+            "stderr": self.stderr,
+            "unit": self.unit,
+            "dlnJ_dp": self.dlns_dp,
+            "relative_stderr": self.rel_stderr if self.known else None,
+            "modulus_shift_plus_one_sigma": self.modulus_shift_plus,
+        }
+
+
+def _ratio_source(
+    name: str,
+    label: str,
+    unit: str,
+    value: float | None,
+    stderr: float | None,
+    dlns_dp: float,
+    lns_of: Callable[[float], float] | None,
+) -> Source:
+    plus = None
+    if value is not None and stderr is not None and lns_of is not None:
+        try:
+            plus = float(lns_of(value + stderr) - lns_of(value))
+        except (ValueError, ZeroDivisionError):
+            plus = None
+        if plus is not None and not math.isfinite(plus):
+            plus = None
+    return Source(name, label, value, stderr if value is not None else None, unit, dlns_dp, plus)
+
+
+#: One size parameter of C: (d ln C/dp at the nominal value, exact ln C as a function of p).
+SizeTerm = tuple[float, Callable[[float], float] | None]
+
+
+def indenter_sources(
+    *,
+    m: float,
+    size_name: str,
+    size_label: str,
+    size_unit: str,
+    size_value: float,
+    size_term: SizeTerm,
+    poisson_ratio: float,
+    uncertainty: CalibrationUncertainty,
+    calibration: Calibration | None = None,
+) -> tuple[Source, ...]:
+    """Sources for a power-law indenter h^m = C J * P with C = c(size) (1 - nu^2).
+
+    Parameters
+    ----------
+    m : float
+        Indentation exponent (3/2 paraboloid, 2 cone, 1 flat punch).
+    size_name, size_label, size_unit : str
+        Name, text label and unit of the size parameter (``'tip_radius'``, ``'R'``, ``'m'``).
+    size_value : float
+        Its nominal value.
+    size_term : (float, callable or None)
+        d ln C / d size at ``size_value`` and ln C as a function of size (up to a constant)
+        for the exact +1 sigma shift.
+    poisson_ratio : float
+        Nominal nu; C is proportional to (1 - nu^2) for every indenter here.
+    uncertainty : CalibrationUncertainty
+        The standard errors.
+    calibration : Calibration or None
+        Nominal K_t (N/m), C_t (m/V); without it those sources are unknown.
+
+    Returns
+    -------
+    tuple of Source
+        K_t, C_t, size, nu, each with d ln s/dp where s = C_t^(m-1) / (C K_t).
+    """
+    u = uncertainty
+    K = calibration.spring_constant_N_per_m if calibration is not None else None
+    Ct = calibration.sensitivity_m_per_V if calibration is not None else None
+    nu = float(poisson_ratio)
+    dlnC_dsize, lnC_size = size_term
+    return (
+        _ratio_source(
+            "spring_constant",
+            "K_t",
+            "N/m",
+            K,
+            u.spring_constant_stderr_N_per_m,
+            -1.0 / K if K else 0.0,
+            lambda k: -math.log(k),
+        ),
+        _ratio_source(
+            "sensitivity",
+            "C_t",
+            "m/V",
+            Ct,
+            u.sensitivity_stderr_m_per_V,
+            (m - 1.0) / Ct if Ct else 0.0,
+            lambda c: (m - 1.0) * math.log(c),
+        ),
+        _ratio_source(
+            size_name,
+            size_label,
+            size_unit,
+            float(size_value),
+            u.size_stderr,
+            -float(dlnC_dsize),
+            None if lnC_size is None else (lambda p: -lnC_size(p)),
+        ),
+        _ratio_source(
+            "poisson_ratio",
+            "nu",
+            "",
+            nu,
+            u.poisson_ratio_stderr,
+            2.0 * nu / (1.0 - nu**2),
+            lambda v: -math.log(1.0 - v**2),
+        ),
+    )
+
+
+def paraboloid_sources(
+    tip: Tip, uncertainty: CalibrationUncertainty, calibration: Calibration | None = None
+) -> tuple[Source, ...]:
+    """Sources for the paraboloid (Hertz) tip: m = 3/2, C1 = 3 (1 - nu^2) / (4 sqrt R)."""
+    return indenter_sources(
+        m=1.5,
+        size_name="tip_radius",
+        size_label="R",
+        size_unit="m",
+        size_value=tip.radius_m,
+        size_term=(-0.5 / tip.radius_m, lambda r: -0.5 * math.log(r)),
+        poisson_ratio=tip.poisson_ratio,
+        uncertainty=uncertainty,
+        calibration=calibration,
+    )
+
+
+def cone_sources(
+    half_angle_rad: float,
+    poisson_ratio: float,
+    uncertainty: CalibrationUncertainty,
+    calibration: Calibration | None = None,
+) -> tuple[Source, ...]:
+    """Sources for a cone: m = 2, C = pi (1 - nu^2) / (2 tan alpha), size = alpha (rad)."""
+    a = float(half_angle_rad)
+    return indenter_sources(
+        m=2.0,
+        size_name="half_angle",
+        size_label="alpha",
+        size_unit="rad",
+        size_value=a,
+        size_term=(-1.0 / (math.sin(a) * math.cos(a)), lambda x: -math.log(math.tan(x))),
+        poisson_ratio=poisson_ratio,
+        uncertainty=uncertainty,
+        calibration=calibration,
+    )
+
+
+def flat_punch_sources(
+    radius_m: float,
+    poisson_ratio: float,
+    uncertainty: CalibrationUncertainty,
+    calibration: Calibration | None = None,
+) -> tuple[Source, ...]:
+    """Sources for a flat punch: m = 1, C = (1 - nu^2) / (2 a), size = a (m); C_t drops out."""
+    a = float(radius_m)
+    return indenter_sources(
+        m=1.0,
+        size_name="punch_radius",
+        size_label="a",
+        size_unit="m",
+        size_value=a,
+        size_term=(-1.0 / a, lambda x: -math.log(x)),
+        poisson_ratio=poisson_ratio,
+        uncertainty=uncertainty,
+        calibration=calibration,
+    )
+
+
+def _q(a: float | None, b: float | None) -> float | None:
+    """Quadrature sum, None if the statistical part is unknown."""
+    return None if a is None else float(math.hypot(a, b or 0.0))
+
+
+@dataclass(frozen=True)
+class UncertaintyBudget:
+    """Statistical, calibration and total standard errors of a fitted Prony series.
+
+    ``relative_calibration_stderr``: sqrt(var(ln s)), the relative calibration stderr shared by
+    J0, every J_i and both moduli (the taus have none).  Arrays are over (J0, J_1..J_n,
+    tau_1..tau_n) in 1/Pa and s; moduli in Pa.  ``unknown``: sources left out (lower bound).
+    """
+
+    sources: tuple[Source, ...]
+    relative_calibration_stderr: float
+    parameters: NDArray[np.float64]
+    statistical_stderr: NDArray[np.float64] | None
+    calibration_stderr: NDArray[np.float64]
+    total_stderr: NDArray[np.float64] | None
+    total_covariance: NDArray[np.float64] | None
+    instantaneous_modulus_Pa: float
+    relaxed_modulus_Pa: float
+    instantaneous_modulus_stderr_Pa: float | None
+    relaxed_modulus_stderr_Pa: float | None
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def order(self) -> int:
+        return (self.parameters.size - 1) // 2
+
+    @property
+    def unknown(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.sources if not s.known)
+
+    @property
+    def instantaneous_modulus_calibration_stderr_Pa(self) -> float:
+        return self.instantaneous_modulus_Pa * self.relative_calibration_stderr
+
+    @property
+    def relaxed_modulus_calibration_stderr_Pa(self) -> float:
+        return self.relaxed_modulus_Pa * self.relative_calibration_stderr
+
+    @property
+    def instantaneous_modulus_total_stderr_Pa(self) -> float | None:
+        return _q(
+            self.instantaneous_modulus_stderr_Pa, self.instantaneous_modulus_calibration_stderr_Pa
+        )
+
+    @property
+    def relaxed_modulus_total_stderr_Pa(self) -> float | None:
+        return _q(self.relaxed_modulus_stderr_Pa, self.relaxed_modulus_calibration_stderr_Pa)
+
+    def split(self, a: NDArray[np.float64] | None) -> dict:
+        """(J0, J, tau) parts of a parameter-length array (None stays None)."""
+        n = self.order
+        if a is None:
+            return {"J0": None, "J": None, "tau": None}
+        return {"J0": float(a[0]), "J": a[1 : n + 1].tolist(), "tau": a[n + 1 :].tolist()}
+
+    def to_dict(self) -> dict:
+        """JSON block ``uncertainty`` of ``nbvs analyze --json`` and results.json."""
+        return {
+            "relative_calibration_stderr": self.relative_calibration_stderr,
+            "sources": [s.to_dict() for s in self.sources],
+            "unknown_sources": list(self.unknown),
+            "complete": not self.unknown,
+            "statistical_stderr": self.split(self.statistical_stderr),
+            "calibration_stderr": self.split(self.calibration_stderr),
+            "total_stderr": self.split(self.total_stderr),
+            "warnings": list(self.warnings),
+        }
+
+
+def propagate_calibration(
+    series: PronySeries,
+    covariance: NDArray[np.float64] | None,
+    sources: Sequence[Source],
+    *,
+    instantaneous_modulus_stderr_Pa: float | None = None,
+    relaxed_modulus_stderr_Pa: float | None = None,
+    warnings: Sequence[str] = (),
+) -> UncertaintyBudget:
+    """Budget of ``series``: statistical (``covariance``) plus calibration (``sources``).
+
+    Parameters
+    ----------
+    series : PronySeries
+        The fitted series (1/Pa, s); its own stderrs are used when ``covariance`` is None.
+    covariance : ndarray or None
+        (2n + 1)^2 statistical covariance over (J0, J_i, tau_i).
+    sources : sequence of Source
+        Calibration sources (:func:`paraboloid_sources` etc.); unknown ones are skipped.
+    instantaneous_modulus_stderr_Pa, relaxed_modulus_stderr_Pa : float or None
+        Statistical stderrs of 1/J(0) and 1/J0 (Pa); derived from ``covariance`` when None.
+    warnings : sequence of str
+        Carried into the budget.
+
+    Returns
+    -------
+    UncertaintyBudget
+        Calibration covariance var(ln s) g g^T, g = (J0, J_i, 0): see the module docstring.
+    """
+    n = series.order
+    theta = np.r_[series.J0_per_Pa, series.J_per_Pa, series.tau_s].astype(float)
+    v = float(sum(s.rel_stderr**2 for s in sources))
+    g = np.r_[theta[: n + 1], np.zeros(n)]
+    cov_cal = v * np.outer(g, g)
+    stat_sd: NDArray[np.float64] | None
+    cov_tot: NDArray[np.float64] | None
+    if covariance is not None:
+        stat_sd = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+        cov_tot = covariance + cov_cal
+    elif series.J0_stderr is not None and series.J_stderr is not None and series.tau_stderr:
+        stat_sd = np.r_[series.J0_stderr, series.J_stderr, series.tau_stderr].astype(float)
+        cov_tot = None
+    else:
+        stat_sd, cov_tot = None, None
+    cal_sd = np.sqrt(np.diag(cov_cal))
+    tot_sd = None if stat_sd is None else np.hypot(stat_sd, cal_sd)
+    J_inst = series.J_instantaneous_per_Pa
+    if covariance is not None:
+        e = np.r_[np.ones(n + 1), np.zeros(n)]
+        if instantaneous_modulus_stderr_Pa is None:
+            instantaneous_modulus_stderr_Pa = float(
+                np.sqrt(max(float(e @ covariance @ e), 0.0)) / J_inst**2
+            )
+        if relaxed_modulus_stderr_Pa is None:
+            relaxed_modulus_stderr_Pa = float(
+                np.sqrt(max(float(covariance[0, 0]), 0.0)) / series.J0_per_Pa**2
+            )
+    return UncertaintyBudget(
+        sources=tuple(sources),
+        relative_calibration_stderr=float(np.sqrt(v)),
+        parameters=theta,
+        statistical_stderr=stat_sd,
+        calibration_stderr=cal_sd,
+        total_stderr=tot_sd,
+        total_covariance=cov_tot,
+        instantaneous_modulus_Pa=1.0 / J_inst,
+        relaxed_modulus_Pa=1.0 / series.J0_per_Pa,
+        instantaneous_modulus_stderr_Pa=instantaneous_modulus_stderr_Pa,
+        relaxed_modulus_stderr_Pa=relaxed_modulus_stderr_Pa,
+        warnings=tuple(warnings),
+    )
+
+
+def compliance_scale(
+    m: float, K_ratio: float = 1.0, Ct_ratio: float = 1.0, C_ratio: float = 1.0
+) -> float:
+    """Exact factor s'/s = Ct_ratio^(m-1) / (C_ratio K_ratio) on every J for changed constants.
+
+    Both moduli change by the inverse: a paraboloid radius 10 % larger (C_ratio = 1/sqrt(1.1))
+    gives s'/s = sqrt(1.1) and moduli times 1/sqrt(1.1), i.e. 4.65 % lower.
+    """
+    return float(Ct_ratio ** (m - 1.0) / (C_ratio * K_ratio))
+
+
+# --------------------------------------------------------------------------- DC identity
+
+
+@dataclass(frozen=True)
+class DCCompliance:
+    """J0 from the DC identity mean(h^m) = C J0 mean(P) (absolute indentation only).
+
+    ``J0_per_Pa``: mean(h^m) / (C mean(P)) (1/Pa); ``stderr_per_Pa``: its noise stderr (1/Pa);
+    ``noise_power``: the residual noise power per rfft bin used (units of F[h^m]/C squared).
+    """
+
+    J0_per_Pa: float
+    stderr_per_Pa: float
+    noise_power: float
+
+
+def _low_noise_power(spectrum, n_triples: int) -> float:
+    """Residual noise power per rfft bin from the lowest ``n_triples`` bin triples.
+
+    For three neighbouring bins with H_k = Y_k / X_k the combination
+    d = x0 x1 x2 [(f2 - f1) H0 + (f0 - f2) H1 + (f1 - f0) H2] cancels any H linear in f and
+    has E|d|^2 = sigma^2 |c|^2, |c|^2 = |x1 x2|^2 (f2 - f1)^2 + |x2 x0|^2 (f0 - f2)^2
+    + |x0 x1|^2 (f1 - f0)^2: the estimator of ``compliance_spectrum``, needing only |X|.
+    """
+    f = np.asarray(spectrum.bin_freq_Hz, dtype=float)
+    H = np.asarray(spectrum.bin_value, dtype=complex)
+    a2 = np.asarray(spectrum.bin_power, dtype=float)
+    k = int(min(max(n_triples, 1), f.size - 2))
+    if k < 1:
+        raise ValueError("too few bins for a noise estimate")
+    f0, f1, f2 = f[:k], f[1 : k + 1], f[2 : k + 2]
+    H0, H1, H2 = H[:k], H[1 : k + 1], H[2 : k + 2]
+    p0, p1, p2 = a2[:k], a2[1 : k + 1], a2[2 : k + 2]
+    d2 = p0 * p1 * p2 * np.abs((f2 - f1) * H0 + (f0 - f2) * H1 + (f1 - f0) * H2) ** 2
+    c2 = p1 * p2 * (f2 - f1) ** 2 + p2 * p0 * (f0 - f2) ** 2 + p0 * p1 * (f1 - f0) ** 2
+    return float(np.sum(d2) / max(float(np.sum(c2)), 1e-300))
+
+
+def dc_compliance(spectrum, n_triples: int = 32) -> DCCompliance:
+    """J0 from the DC identity of a ``ComplianceSpectrum``, with its noise standard error.
+
+    The DC estimate is Y_0 / X_0 with X_0 = n mean(P), Y_0 = n mean(h^m) / C (rfft DC bins).
+    Its error is (dY_0 - J0 dX_0) / X_0, the residual E = Y - H X at DC, so
+    var = sigma^2 / X_0^2 with sigma^2 the residual noise power per rfft bin.  sigma^2 is taken
+    from the spectrum's local residual-noise estimate of its lowest point (noise is assumed
+    locally white between DC and the band's low end): variance_0 * sum |X|^2 over that
+    point's bins.  Block means are not used: in a periodic band-limited record the mean of a
+    block moves with the excitation itself, not only with the noise.
+
+    Parameters
+    ----------
+    spectrum : ComplianceSpectrum
+        From ``compliance_spectrum`` on the absolute indentation.
+
+    Returns
+    -------
+    DCCompliance
+    """
+    sigma2 = _low_noise_power(spectrum, n_triples)
+    # dc_value = mean(y)/(C mean P) = Y_0/X_0; recover X_0 = n mean(P) from J0 and Y_0
+    X0 = spectrum.n_samples * float(spectrum.mean_force_N)
+    if not np.isfinite(X0):
+        raise ValueError("spectrum lacks its mean force: build it with compliance_spectrum")
+    return DCCompliance(float(spectrum.dc_value), float(np.sqrt(sigma2) / abs(X0)), sigma2)
+
+
+def constrain_J0(
+    series: PronySeries,
+    covariance: NDArray[np.float64],
+    J0_per_Pa: float,
+    J0_stderr_per_Pa: float,
+) -> tuple[PronySeries, NDArray[np.float64]]:
+    """Condition a fit on an independent J0 measurement (linearised constrained least squares).
+
+    theta' = theta + S e (J0_dc - J0_fit) / (S_00 + v),  S' = S - S e e^T S / (S_00 + v),
+    e = (1, 0, ...), v = J0_stderr^2: the Gaussian update, equal to adding the DC row to the
+    linearised fit.  The DC bin is not among the fitted points, so the two are independent.
+    """
+    S = np.asarray(covariance, dtype=float)
+    th = np.r_[series.J0_per_Pa, series.J_per_Pa, series.tau_s].astype(float)
+    n = series.order
+    k = S[:, 0] / (S[0, 0] + J0_stderr_per_Pa**2)
+    th2 = th + k * (J0_per_Pa - th[0])
+    S2 = S - np.outer(k, S[0, :])
+    sd = np.sqrt(np.clip(np.diag(S2), 0.0, None))
+    tau = th2[n + 1 :]
+    if np.any(tau <= 0):
+        raise ValueError("the J0 constraint moved a retardation time below 0: not applied")
+    out = PronySeries(
+        J0_per_Pa=float(th2[0]),
+        J_per_Pa=tuple(float(x) for x in th2[1 : n + 1]),
+        tau_s=tuple(float(x) for x in tau),
+        J0_stderr=float(sd[0]),
+        J_stderr=tuple(float(x) for x in sd[1 : n + 1]),
+        tau_stderr=tuple(float(x) for x in sd[n + 1 :]),
+    )
+    return out, S2
