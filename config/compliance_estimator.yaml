@@ -3,6 +3,8 @@ compliance_estimator:
   ros__parameters:
     tip_radius_m: 5.7e-08  # tip radius R (Eq. 9); [1e-10, 0.001] m
     poisson_ratio: 0.5  # sample Poisson ratio nu (Eq. 9); [-0.99, 0.5]
+    tip_radius_stderr_m: 0.0  # standard error of the tip radius for the uncertainty budget (0 = unknown); [0, 0.001] m
+    poisson_ratio_stderr: 0.0  # standard error of nu for the uncertainty budget (0 = unknown); [0, 1]
     cutoff_hz: 4500.0  # upper end of the fitted band; [1, 1e+07] Hz
     bins_per_decade: 20.0  # log bins of the spectrum; [1, 1000]
     max_order: 6  # largest Prony order tried by BIC; [1, 12]

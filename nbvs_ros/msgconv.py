@@ -198,6 +198,44 @@ def prony_message(
     return msg
 
 
+#: PronySeries fields of the uncertainty budget (proposed; set only when the generated
+#: message has them): name -> attribute of AnalysisResult / its budget.
+PRONY_UNCERTAINTY_FIELDS = (
+    ("instantaneous_modulus_stderr_pa", "instantaneous_modulus_stderr_Pa"),
+    ("relaxed_modulus_stderr_pa", "relaxed_modulus_stderr_Pa"),
+    ("instantaneous_modulus_calibration_stderr_pa", "instantaneous_modulus_calibration_stderr_Pa"),
+    ("relaxed_modulus_calibration_stderr_pa", "relaxed_modulus_calibration_stderr_Pa"),
+    ("instantaneous_modulus_total_stderr_pa", "instantaneous_modulus_total_stderr_Pa"),
+    ("relaxed_modulus_total_stderr_pa", "relaxed_modulus_total_stderr_Pa"),
+    ("calibration_relative_stderr", "relative_calibration_stderr"),
+    ("j0_dc_per_pa", "J0_dc_per_Pa"),
+    ("j0_dc_stderr_per_pa", "J0_dc_stderr_per_Pa"),
+)
+
+
+def set_prony_uncertainty(msg: PronySeries, result: Any) -> list[str]:
+    """Copy the uncertainty budget of an AnalysisResult into ``msg``'s budget fields.
+
+    Only the fields the generated message has are set (NaN for an unknown value), so this
+    works before and after the fields are added to PronySeries.msg; returns the names set.
+    """
+    have = set(msg.get_fields_and_field_types())
+    budget = getattr(result, "budget", None)
+    done = []
+    for name, attr in PRONY_UNCERTAINTY_FIELDS:
+        if name not in have:
+            continue
+        v = getattr(result, attr, None)
+        if v is None and budget is not None:
+            v = getattr(budget, attr, None)
+        setattr(msg, name, float("nan") if v is None else float(v))
+        done.append(name)
+    if "unknown_calibration_sources" in have and budget is not None:
+        msg.unknown_calibration_sources = list(budget.unknown)
+        done.append("unknown_calibration_sources")
+    return done
+
+
 def prony_dict(msg: PronySeries) -> dict[str, Any]:
     """A PronySeries message as the JSON block of session results."""
     return {

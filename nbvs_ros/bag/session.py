@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.rig import Calibration, Tip
+from ..core.uncertainty import CalibrationUncertainty
 from ..graph import Topics
 from ..ids import InvalidIdError, check_id, check_session_id, sanitize_id
 from ..session_data import IterationData, RunData, SessionData
@@ -37,6 +38,37 @@ class LoadedSession:
     options: dict = field(default_factory=dict)  # the session's options (its 'start' event)
     runs: dict[str, dict[str, RunAssembler]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    #: calibration stderrs recorded in the nodes' parameters (0 there = unknown -> None)
+    uncertainty: CalibrationUncertainty = field(default_factory=CalibrationUncertainty)
+
+
+#: (node, ROS parameter, CalibrationUncertainty field) of the recorded calibration stderrs.
+UNCERTAINTY_PARAMS = (
+    ("deflection_sensor", "spring_constant_stderr_n_per_m", "spring_constant_stderr_N_per_m"),
+    ("deflection_sensor", "sensitivity_stderr_m_per_v", "sensitivity_stderr_m_per_V"),
+    ("compliance_estimator", "tip_radius_stderr_m", "size_stderr"),
+    ("compliance_estimator", "poisson_ratio_stderr", "poisson_ratio_stderr"),
+)
+
+
+def recorded_uncertainty(params: dict) -> tuple[CalibrationUncertainty, list[str]]:
+    """Calibration stderrs from the recorded node parameters (absent or 0 = unknown).
+
+    Values that are not finite numbers >= 0 are ignored with a warning (a foreign bag).
+    """
+    values: dict[str, float | None] = {}
+    warnings = []
+    for node, key, name in UNCERTAINTY_PARAMS:
+        v = _mapping(params.get(node)).get(key)
+        if v is None:
+            continue
+        try:
+            CalibrationUncertainty(**{name: v})
+        except (TypeError, ValueError) as exc:
+            warnings.append(f"recorded {node}.{key} ignored: {exc}")
+            continue
+        values[name] = float(v)
+    return CalibrationUncertainty.from_recorded(values), warnings
 
 
 def _assemble(reader: BagReader, bag_dir: Path) -> tuple[dict, dict]:
@@ -224,6 +256,7 @@ def _load(reader: BagReader, bag_dir: Path, warnings: list[str]) -> LoadedSessio
         bag_path=str(bag_dir),
     )
     pr = other.get(Topics.PRONY, [])
+    unc, unc_warnings = recorded_uncertainty(params)
     return LoadedSession(
         session,
         settings,
@@ -231,7 +264,8 @@ def _load(reader: BagReader, bag_dir: Path, warnings: list[str]) -> LoadedSessio
         pr[-1] if pr else None,
         _mapping((start or {}).get("options")),
         runs,
-        warnings,
+        warnings + unc_warnings,
+        unc,
     )
 
 
@@ -275,10 +309,14 @@ def reanalyze(
     order: int | None = -1,
     method: str | None = None,
     tip: Tip | None = None,
+    uncertainty: CalibrationUncertainty | None = None,
+    dc_constraint: bool = False,
 ):
     """Rerun the estimation on the recorded runs; defaults = the settings used live.
 
     ``order=-1`` means "as live" (the session's requested order; 0 there = BIC).
+    ``uncertainty``: calibration stderrs (default: as recorded in the nodes' parameters),
+    propagated with the recorded calibration as the nominal K_t, C_t.
     """
     from ..core.analysis import analyze_records
 
@@ -302,5 +340,8 @@ def reanalyze(
         tip or s.tip,
         order=order,
         method=method,
+        calibration=s.calibration,
+        uncertainty=uncertainty if uncertainty is not None else loaded.uncertainty,
+        dc_constraint=dc_constraint,
         **kw,
     )

@@ -25,7 +25,8 @@ from ..core.analysis import (
     make_calibration,
     make_tip,
 )
-from ..core.rig import Sampling, Tip
+from ..core.rig import Calibration, Sampling, Tip
+from ..core.uncertainty import CalibrationUncertainty
 from ..io.csv_input import read_csv_record
 from . import argtypes
 
@@ -89,6 +90,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="find the static indentation from the DC identity (contact points unknown)",
     )
+    for flag, unit, what in (
+        ("--spring-constant-stderr", "N/m", "K_t"),
+        ("--sensitivity-stderr", "m/V", "C_t"),
+        ("--tip-radius-stderr", "m", "the tip radius R"),
+        ("--poisson-stderr", "", "the Poisson ratio nu"),
+    ):
+        parser.add_argument(
+            flag,
+            type=argtypes.stderr_value(unit),
+            default=None,
+            metavar="SIGMA",
+            help=f"standard error of {what}{f' in {unit}' if unit else ''}, propagated to "
+            "the moduli and every Prony parameter (default unknown; bags: as recorded)",
+        )
+    parser.add_argument(
+        "--dc-constraint",
+        action="store_true",
+        help="condition the fit on J0 from the DC identity (absolute indentation only)",
+    )
     parser.add_argument("--json", metavar="OUT", default=None, help="write the result as JSON")
     parser.add_argument(
         "--report",
@@ -134,7 +154,34 @@ def _analyze_bag(path: Path, args: argparse.Namespace):
     if args.self_consistent_static:
         loaded.settings["static_indentation"] = "self_consistent"
     order = -1 if args.order is None else (args.order or None)
-    return reanalyze(loaded, order=order, method=args.method, tip=tip), loaded
+    unc = _uncertainty(args, loaded.uncertainty)
+    result = reanalyze(
+        loaded,
+        order=order,
+        method=args.method,
+        tip=tip,
+        uncertainty=unc,
+        dc_constraint=args.dc_constraint,
+    )
+    return result, loaded
+
+
+def _uncertainty(
+    args: argparse.Namespace, recorded: CalibrationUncertainty | None = None
+) -> CalibrationUncertainty:
+    """Calibration stderrs from the command line, else as recorded (None = unknown)."""
+    rec = recorded or CalibrationUncertainty()
+
+    def pick(flag: str, old: float | None) -> float | None:
+        v = getattr(args, flag, None)
+        return old if v is None else v
+
+    return CalibrationUncertainty(
+        pick("spring_constant_stderr", rec.spring_constant_stderr_N_per_m),
+        pick("sensitivity_stderr", rec.sensitivity_stderr_m_per_V),
+        pick("tip_radius_stderr", rec.size_stderr),
+        pick("poisson_stderr", rec.poisson_ratio_stderr),
+    )
 
 
 def _analyze(args: argparse.Namespace) -> AnalysisResult:
@@ -155,6 +202,8 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         method=args.method or "joint",
         cutoff_Hz=_SAMPLING.cutoff_Hz if args.cutoff is None else args.cutoff,
         static="self_consistent" if args.self_consistent_static else "given",
+        uncertainty=_uncertainty(args),
+        dc_constraint=args.dc_constraint,
     )
     if rec.kind == "deflections":
         missing = [
@@ -174,7 +223,32 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         return analyze_deflections(
             rec.deflection_soft_V, rec.deflection_hard_V, rec.sample_rate_Hz, cal, tip, **kw
         )
-    return analyze_records(rec.force_N, rec.indentation_m, rec.sample_rate_Hz, tip, **kw)
+    need = [
+        (flag, nominal)
+        for flag, nominal, sd in (
+            ("--spring-constant", args.spring_constant, args.spring_constant_stderr),
+            ("--sensitivity", args.sensitivity, args.sensitivity_stderr),
+        )
+        if sd is not None and nominal is None
+    ]
+    if need:
+        raise AnalysisInputError(
+            f"{' and '.join(f + '-stderr' for f, _ in need)} needs the nominal value: pass "
+            f"{' and '.join(f for f, _ in need)} too (the budget propagates relative errors)"
+        )
+    cal = (
+        make_calibration(
+            args.spring_constant
+            if args.spring_constant is not None
+            else Calibration().spring_constant_N_per_m,
+            args.sensitivity if args.sensitivity is not None else Calibration().sensitivity_m_per_V,
+        )
+        if args.spring_constant is not None or args.sensitivity is not None
+        else None
+    )
+    return analyze_records(
+        rec.force_N, rec.indentation_m, rec.sample_rate_Hz, tip, calibration=cal, **kw
+    )
 
 
 def _fmt(v: float | None) -> str:
@@ -191,7 +265,22 @@ def format_table(result: AnalysisResult) -> str:
         f"({'given' if len(j.criterion_values) == 1 else 'chosen by BIC'}), "
         f"method {result.fit.method}"
     ]
+    b = result.budget
+    cal_sd = b.split(b.calibration_stderr) if b is not None else None
+    tot_sd = b.split(b.total_stderr) if b is not None else None
+
+    def extra(key: str, i: int | None) -> str:
+        if cal_sd is None or tot_sd is None:
+            return ""
+        c, t = cal_sd[key], tot_sd[key]
+        if i is not None:
+            c = c[i] if c is not None else None
+            t = t[i] if t is not None else None
+        return f"{_fmt(c):>12}{_fmt(t):>12}"
+
     head = f"{'param':<14}{'value':>12}{'stderr':>12}"
+    if b is not None:
+        head += f"{'cal. s.e.':>12}{'total s.e.':>12}"
     if pf is not None:
         head += f"  |{'Real Part':>12}{'Imag. Part':>12}{'Average':>12}"
     lines.append(head)
@@ -222,8 +311,11 @@ def format_table(result: AnalysisResult) -> str:
                 *((pf.real.tau_s[i], pf.imag.tau_s[i], pf.average.tau_s[i]) if pf else ()),
             )
         )
-    for r in rows:
-        line = f"{r[0]:<14}{_fmt(r[1]):>12}{_fmt(r[2]):>12}"
+    keys = (
+        [("J0", None)] + [("J", i) for i in range(s.order)] + [("tau", i) for i in range(s.order)]
+    )
+    for r, (key, idx) in zip(rows, keys, strict=True):
+        line = f"{r[0]:<14}{_fmt(r[1]):>12}{_fmt(r[2]):>12}" + extra(key, idx)
         if pf is not None:
             line += f"  |{_fmt(r[3]):>12}{_fmt(r[4]):>12}{_fmt(r[5]):>12}"
         lines.append(line)
@@ -238,6 +330,14 @@ def format_table(result: AnalysisResult) -> str:
         f"relaxed modulus 1/J(inf):       {ei / 1e6:.4g} MPa"
         + (f" +- {eis / 1e6:.2g}" if eis is not None else "")
     )
+    if b is not None:
+        lines.append(_budget_line(b))
+    if result.J0_dc_per_Pa is not None:
+        lines.append(
+            f"J0 from the DC identity:        {_fmt(result.J0_dc_per_Pa)} +- "
+            f"{_fmt(result.J0_dc_stderr_per_Pa)} 1/Pa"
+            + (" (fit conditioned on it)" if result.dc_constrained else "")
+        )
     sp = result.spectrum
     lines.append(
         f"spectrum: {len(sp)} points, {sp.band_Hz[0]:.3g}-{sp.band_Hz[1]:.4g} Hz, "
@@ -252,6 +352,27 @@ def format_table(result: AnalysisResult) -> str:
     for w in result.warnings:
         lines.append(f"warning: {w}")
     return "\n".join(lines)
+
+
+def _budget_line(b) -> str:
+    """One line: moduli statistical / calibration / total stderr and the unknown sources."""
+    e0s, eis = b.instantaneous_modulus_stderr_Pa, b.relaxed_modulus_stderr_Pa
+    e0t, eit = b.instantaneous_modulus_total_stderr_Pa, b.relaxed_modulus_total_stderr_Pa
+    text = (
+        f"uncertainty (MPa, stat / calibration / total): E(0) {_fmt(_mpa(e0s))} / "
+        f"{_fmt(_mpa(b.instantaneous_modulus_calibration_stderr_Pa))} / {_fmt(_mpa(e0t))}, "
+        f"E(inf) {_fmt(_mpa(eis))} / {_fmt(_mpa(b.relaxed_modulus_calibration_stderr_Pa))} / "
+        f"{_fmt(_mpa(eit))}; calibration {100 * b.relative_calibration_stderr:.3g} % on every J"
+    )
+    if b.unknown:
+        text += f" (not included, stderr unknown: {', '.join(b.unknown)})"
+    for w in b.warnings:
+        text += f"\nwarning: {w}"
+    return text
+
+
+def _mpa(v: float | None) -> float | None:
+    return None if v is None else v / 1e6
 
 
 def run(args: argparse.Namespace) -> int:

@@ -57,6 +57,27 @@ def float_in(lo: float, hi: float, unit: str = "") -> Callable[[str], float]:
     return convert
 
 
+def stderr_value(unit: str = "") -> Callable[[str], float]:
+    """Converter to a standard error: a finite float >= 0 (0 = exactly known)."""
+    suffix = f" {unit}" if unit else ""
+
+    def convert(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a number; a standard error must be finite and >= 0{suffix}"
+            ) from None
+        if not math.isfinite(value) or value < 0:
+            raise argparse.ArgumentTypeError(
+                f"{value:g} is not a standard error; allowed: finite and >= 0{suffix}"
+            )
+        return value
+
+    convert.__name__ = "number"
+    return convert
+
+
 def session_id(text: str) -> str:
     """A session id that is safe as a directory name (:func:`nbvs_ros.ids.check_session_id`)."""
     try:

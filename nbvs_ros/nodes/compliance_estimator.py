@@ -19,9 +19,10 @@ from ..core.analysis import AnalysisInputError, analyze_records
 from ..core.compliance import indentation_m
 from ..core.prony_fit import METHODS
 from ..core.rig import Sampling, Tip
+from ..core.uncertainty import CalibrationUncertainty
 from ..graph import LATCHED_QOS, Topics
 from ..ids import check_id
-from ..msgconv import prony_message, spectrum_message
+from ..msgconv import prony_message, set_prony_uncertainty, spectrum_message
 from ..stream import StreamError
 from ..waiting import wait_until
 from .collector import RunCollector
@@ -34,6 +35,22 @@ _S = Sampling()
 PARAMS = (
     field_param(_T, "radius_m", "tip radius R (Eq. 9)", "m", 1e-10, 1e-3, prefix="tip_"),
     field_param(_T, "poisson_ratio", "sample Poisson ratio nu (Eq. 9)", "", -0.99, 0.5),
+    Param(
+        "tip_radius_stderr_m",
+        0.0,
+        "standard error of the tip radius for the uncertainty budget (0 = unknown)",
+        "m",
+        0.0,
+        1e-3,
+    ),
+    Param(
+        "poisson_ratio_stderr",
+        0.0,
+        "standard error of nu for the uncertainty budget (0 = unknown)",
+        "",
+        0.0,
+        1.0,
+    ),
     field_param(_S, "cutoff_Hz", "upper end of the fitted band", "Hz", 1.0, 1e7),
     Param("bins_per_decade", 20.0, "log bins of the spectrum", "", 1.0, 1000.0),
     Param("max_order", 6, "largest Prony order tried by BIC", min=1, max=12),
@@ -127,6 +144,12 @@ class ComplianceEstimator(Node):
                 bins_per_decade=self.p["bins_per_decade"],
                 max_order=self.p["max_order"],
                 static=self.p["static_indentation"],
+                uncertainty=CalibrationUncertainty.from_recorded(
+                    {
+                        "size_stderr": self.p["tip_radius_stderr_m"],
+                        "poisson_ratio_stderr": self.p["poisson_ratio_stderr"],
+                    }
+                ),
             )
         except (StreamError, AnalysisInputError, ValueError) as exc:
             resp.success, resp.message = False, f"estimation failed: {exc}"
@@ -135,6 +158,7 @@ class ComplianceEstimator(Node):
         sid = req.session_id
         fit = result.fit
         resp.prony = prony_message(fit.series, fit.method, sid, fit.rms_residual)
+        set_prony_uncertainty(resp.prony, result)  # fields only if the message has them
         if result.paper_fit is not None:
             pf = result.paper_fit
             resp.prony_paper = prony_message(pf.series, "paper", sid, pf.rms_residual)

@@ -18,7 +18,7 @@ from ..graph import BLOCK_QOS, Topics
 from ..msgconv import derived_block
 from ..stream import block_data
 from .lifecycle import guard_transitions
-from .params import core_kwargs, declare, field_param
+from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
 
 _C = Calibration()
@@ -39,6 +39,24 @@ PARAMS = (
         "deflection sensitivity C_t (from a force curve on the hard reference)",
         "m/V",
         1e-12,
+        1e-3,
+        read_only=True,
+    ),
+    Param(
+        "spring_constant_stderr_n_per_m",
+        0.0,
+        "standard error of K_t for the uncertainty budget (0 = unknown)",
+        "N/m",
+        0.0,
+        1e3,
+        read_only=True,
+    ),
+    Param(
+        "sensitivity_stderr_m_per_v",
+        0.0,
+        "standard error of C_t for the uncertainty budget (0 = unknown)",
+        "m/V",
+        0.0,
         1e-3,
         read_only=True,
     ),

@@ -206,47 +206,97 @@ def table_ii(analysis: Any) -> str:
         pf.average if pf is not None else None,
         analysis.joint_fit.series,
     ]
+    b = getattr(analysis, "budget", None)
+    n = analysis.joint_fit.order
     rows = []
-    for label, attr, unit, i in _param_rows(analysis.joint_fit.order):
+    for k, (label, attr, unit, i) in enumerate(_param_rows(n)):
         cells = []
         for c in cols:
             v, se = _series_value(c, attr, i)
             cells.append(num_cell(v, se, sci=True))
+        if b is not None and b.order == n:
+            tot = b.total_stderr[k] if b.total_stderr is not None else None
+            cells.append(num_cell(float(b.calibration_stderr[k]), sci=True))
+            cells.append(num_cell(tot, sci=True))
         rows.append(f"<tr><th>{label} ({unit})</th>{''.join(cells)}</tr>")
-    return _table(
-        ["Param.", "Real part fit", "Imag. part fit", "Average (paper method)", "Joint fit"],
-        rows,
-        "table-ii",
-    )
+    head = ["Param.", "Real part fit", "Imag. part fit", "Average (paper method)", "Joint fit"]
+    if b is not None and b.order == n:
+        m = esc(analysis.fit.method)
+        head += [f"calibration s.e. ({m} fit)", f"total s.e. ({m} fit)"]
+    return _table(head, rows, "table-ii")
 
 
 def moduli_table(analysis: Any) -> str:
     """Instantaneous 1/J(0) and relaxed 1/J(inf) moduli (fit method, paper average)."""
     pf = analysis.paper_fit
+    b = getattr(analysis, "budget", None)
+    cal = (
+        (b.instantaneous_modulus_calibration_stderr_Pa, b.relaxed_modulus_calibration_stderr_Pa)
+        if b is not None
+        else (None, None)
+    )
+    tot = (
+        (b.instantaneous_modulus_total_stderr_Pa, b.relaxed_modulus_total_stderr_Pa)
+        if b is not None
+        else (None, None)
+    )
     rows = []
-    for name, val, se, pval in (
+    for k, (name, val, se, pval) in enumerate(
         (
-            "instantaneous 1/J(0)",
-            analysis.instantaneous_modulus_Pa,
-            analysis.instantaneous_modulus_stderr_Pa,
-            pf.series.instantaneous_modulus_Pa if pf is not None else None,
-        ),
-        (
-            "relaxed 1/J(∞) = 1/J<sub>0</sub>",
-            analysis.relaxed_modulus_Pa,
-            analysis.relaxed_modulus_stderr_Pa,
-            pf.series.relaxed_modulus_Pa if pf is not None else None,
-        ),
+            (
+                "instantaneous 1/J(0)",
+                analysis.instantaneous_modulus_Pa,
+                analysis.instantaneous_modulus_stderr_Pa,
+                pf.series.instantaneous_modulus_Pa if pf is not None else None,
+            ),
+            (
+                "relaxed 1/J(∞) = 1/J<sub>0</sub>",
+                analysis.relaxed_modulus_Pa,
+                analysis.relaxed_modulus_stderr_Pa,
+                pf.series.relaxed_modulus_Pa if pf is not None else None,
+            ),
+        )
     ):
+        extra = f"{num_cell(cal[k])}{num_cell(tot[k])}" if b is not None else ""
         rows.append(
             f"<tr><th>{name}</th>{num_cell(val, se)}"
-            f"<td>{fmt_quantity(val, 'Pa')}</td>{num_cell(pval)}</tr>"
+            f"<td>{fmt_quantity(val, 'Pa')}</td>{num_cell(pval)}{extra}</tr>"
         )
-    return _table(
-        ["Modulus (Pa)", f"{esc(analysis.fit.method)} fit ± s.e.", "", "paper method (average)"],
-        rows,
-        "moduli",
+    head = [
+        "Modulus (Pa)",
+        f"{esc(analysis.fit.method)} fit ± statistical s.e.",
+        "",
+        "paper method (average)",
+    ]
+    if b is not None:
+        head += ["calibration s.e.", "total s.e. (quadrature)"]
+    table = _table(head, rows, "moduli")
+    if b is not None:
+        table += f"<p>{_budget_note(b)}</p>"
+    return table
+
+
+def _budget_note(b: Any) -> str:
+    """The calibration part of the budget in words: per source, and what is unknown."""
+    parts = []
+    for s in b.sources:
+        if not s.known:
+            continue
+        shift = s.modulus_shift_plus
+        parts.append(
+            f"{esc(s.label)} ± {fmt_sci(s.stderr, 2)}{(' ' + esc(s.unit)) if s.unit else ''}: "
+            f"{100 * s.rel_stderr:.3g} %"
+            + (f" (exact +1σ: moduli {100 * shift:+.3g} %)" if shift is not None else "")
+        )
+    text = (
+        f"Calibration uncertainty {100 * b.relative_calibration_stderr:.3g} % on every J and "
+        "both moduli (taus unaffected)" + (": " + "; ".join(parts) if parts else "") + "."
     )
+    if b.unknown:
+        text += f" Not included (standard error unknown): {esc(', '.join(b.unknown))}."
+    for w in b.warnings:
+        text += f" <b>Warning:</b> {esc(w)}."
+    return text
 
 
 def fit_summary(analysis: Any) -> str:

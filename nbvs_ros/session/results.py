@@ -5,6 +5,36 @@ from __future__ import annotations
 from ..msgconv import prony_dict
 from .options import SessionOptions
 
+#: Summary keys of the uncertainty budget and the PronySeries fields they come from (the
+#: fields are proposed: read with getattr so the summary works before and after they exist).
+UNCERTAINTY_KEYS = (
+    ("instantaneous_modulus_stderr_Pa", "instantaneous_modulus_stderr_pa"),
+    ("relaxed_modulus_stderr_Pa", "relaxed_modulus_stderr_pa"),
+    ("instantaneous_modulus_calibration_stderr_Pa", "instantaneous_modulus_calibration_stderr_pa"),
+    ("relaxed_modulus_calibration_stderr_Pa", "relaxed_modulus_calibration_stderr_pa"),
+    ("instantaneous_modulus_total_stderr_Pa", "instantaneous_modulus_total_stderr_pa"),
+    ("relaxed_modulus_total_stderr_Pa", "relaxed_modulus_total_stderr_pa"),
+    ("calibration_relative_stderr", "calibration_relative_stderr"),
+    ("J0_dc_per_Pa", "j0_dc_per_pa"),
+    ("J0_dc_stderr_per_Pa", "j0_dc_stderr_per_pa"),
+)
+
+
+def uncertainty_keys(prony) -> dict:
+    """The budget keys a PronySeries message provides (none before the fields exist).
+
+    NaN (unknown) becomes None in the JSON.
+    """
+    out: dict = {}
+    for key, name in UNCERTAINTY_KEYS:
+        v = getattr(prony, name, None)
+        if v is not None:
+            out[key] = None if v != v else float(v)
+    unknown = getattr(prony, "unknown_calibration_sources", None)
+    if unknown is not None:
+        out["unknown_calibration_sources"] = list(unknown)
+    return out
+
 
 def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> dict:
     its = [
@@ -31,6 +61,7 @@ def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> 
         "paper": prony_dict(est.prony_paper) if est.prony_paper.order else None,
         "instantaneous_modulus_Pa": p.instantaneous_modulus_pa,
         "relaxed_modulus_Pa": p.relaxed_modulus_pa,
+        **uncertainty_keys(p),
         "spectrum": {
             "n_points": len(est.spectrum.frequency_hz),
             "n_spikes": int(sum(est.spectrum.spike)),

@@ -233,3 +233,21 @@ def test_dc_identity_J0_and_its_noise_stderr():
     print(f"DC J0: MC scatter / stated stderr = {ratio:.3f}")
     assert abs(np.mean(vals) / T2.J0_per_Pa - 1) < 3 * np.mean(ses) / T2.J0_per_Pa
     assert abs(ratio - 1) < 0.25, ratio
+
+
+@pytest.mark.slow
+def test_dc_constraint_is_closer_to_the_truth():
+    """Conditioning the joint fit on the DC-identity J0 beats the plain fit against Table II."""
+    p, h = make_record(duration_s=1.0)
+    truth = params(T2)
+    err = {False: [], True: []}
+    for seed in range(8):
+        ds, dh = make_deflections(p, h, seed=seed, noise_V=2e-3)
+        for con in (False, True):
+            r = analyze_deflections(ds, dh, FS, CAL, order=4, paper=False, dc_constraint=con)
+            assert r.dc_constrained is con
+            err[con].append(params(r.series) / truth - 1)
+    rms = {k: np.sqrt(np.mean(np.square(v), axis=0)) for k, v in err.items()}
+    print("rms rel. error plain:", np.round(rms[False], 5), "constrained:", np.round(rms[True], 5))
+    assert rms[True][0] < 0.1 * rms[False][0]  # J0 (relaxed modulus): the DC bin is far sharper
+    assert np.all(rms[True] <= 1.05 * rms[False])  # and nothing gets worse

@@ -110,6 +110,14 @@ def test_html_images_exist(report: Path) -> None:
     assert "http://" not in raw and "https://" not in raw  # opens offline
 
 
+def params_of(s) -> list[float]:
+    return [s.J0_per_Pa, *s.J_per_Pa, *s.tau_s]
+
+
+def params_stderr_of(s) -> list[float]:
+    return [s.J0_stderr, *s.J_stderr, *s.tau_stderr]
+
+
 def test_html_table_ii_cells(report: Path) -> None:
     a = example_session().analysis
     raw = report.read_text(encoding="utf-8")
@@ -118,9 +126,16 @@ def test_html_table_ii_cells(report: Path) -> None:
     assert len(rows) == 1 + 2 * n
     pf = a.paper_fit
     cols = [pf.real, pf.imag, pf.average, a.joint_fit.series]
+    rel = a.budget.relative_calibration_stderr  # headline (joint) fit: calibration, total
     for r, row in enumerate(rows):
-        assert len(row) == 4
-        for c, (attrs, inner) in enumerate(row):
+        assert len(row) == 6
+        ser = a.fit.series
+        v = params_of(ser)[r]
+        se = params_stderr_of(ser)[r]
+        cal = rel * abs(v) if r <= n else 0.0  # every J scales, taus do not move
+        assert float(row[4][0]["data-value"]) == pytest.approx(cal, rel=1e-12, abs=0)
+        assert float(row[5][0]["data-value"]) == pytest.approx(np.hypot(se, cal), rel=1e-12)
+        for c, (attrs, inner) in enumerate(row[:4]):
             ser = cols[c]
             if r == 0:
                 v, se = ser.J0_per_Pa, ser.J0_stderr
@@ -153,6 +168,17 @@ def test_html_table_i_and_moduli(report: Path) -> None:
     assert float(mod[0][0][0]["data-stderr"]) == a.instantaneous_modulus_stderr_Pa
     assert float(mod[1][0][0]["data-value"]) == a.relaxed_modulus_Pa
     assert mod[0][0][1] == fmt_pm(a.instantaneous_modulus_Pa, a.instantaneous_modulus_stderr_Pa)
+    rel = a.budget.relative_calibration_stderr
+    for row, (E, se) in zip(
+        mod,
+        [
+            (a.instantaneous_modulus_Pa, a.instantaneous_modulus_stderr_Pa),
+            (a.relaxed_modulus_Pa, a.relaxed_modulus_stderr_Pa),
+        ],
+        strict=True,
+    ):
+        assert float(row[3][0]["data-value"]) == pytest.approx(rel * E, rel=1e-12, abs=0)
+        assert float(row[4][0]["data-value"]) == pytest.approx(np.hypot(se, rel * E), rel=1e-12)
 
 
 def test_html_escapes_text(tmp_path: Path) -> None:
