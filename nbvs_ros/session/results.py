@@ -114,4 +114,13 @@ def format_tables(result: dict) -> str:
         f"instantaneous modulus 1/J(0):   {result['instantaneous_modulus_Pa'] / 1e6:.4f} MPa",
         f"relaxed modulus 1/J(inf):       {result['relaxed_modulus_Pa'] / 1e6:.4f} MPa",
     ]
+    for e, label in (("instantaneous", "E(0)"), ("relaxed", "E(inf)")):
+        parts = [
+            result.get(f"{e}_modulus_{kind}stderr_Pa") for kind in ("", "calibration_", "total_")
+        ]
+        if any(v is not None for v in parts):
+            lines.append(
+                f"  {label} stderr (MPa, statistical / calibration / total): "
+                + " / ".join("NA" if v is None else f"{v / 1e6:.2g}" for v in parts)
+            )
     return "\n".join(lines)

@@ -93,7 +93,9 @@ def test_monte_carlo_through_pipeline_matches_propagation(short_defl):
     assert np.all(mc_p[n + 1 :] < 1e-4 * b.statistical_stderr[n + 1 :]), mc_p[n + 1 :]
 
 
-@pytest.mark.parametrize("static", ["given", "self_consistent"])
+@pytest.mark.parametrize(
+    "static", ["given", pytest.param("self_consistent", marks=pytest.mark.slow)]
+)
 def test_rerun_with_perturbed_inputs_scales_every_J_and_keeps_taus(static):
     """The scaling claim itself, checked by rerunning the analysis (not trusted)."""
     p, h = make_record(duration_s=2.0)
