@@ -584,6 +584,15 @@ def constrain_J0(
     theta' = theta + S e (J0_dc - J0_fit) / (S_00 + v),  S' = S - S e e^T S / (S_00 + v),
     e = (1, 0, ...), v = J0_stderr^2: the Gaussian update, equal to adding the DC row to the
     linearised fit.  The DC bin is not among the fitted points, so the two are independent.
+
+    Decision (``analyze_records(dc_constraint=False)`` by default): with exact contact points
+    the DC J0 is ~200x sharper than the fitted one and the constrained fit is closer to the
+    truth in every parameter (rms J0 error 0.59 % -> 0.003 %, tau_4 4.9 % -> 2.5 % on 1 s
+    records); but the DC identity takes the static indentation at face value, so a contact
+    point off by 5 % of the mean indentation makes the constrained relaxed modulus 7 % off
+    instead of 3 % (tau_4 31 % instead of 2.6 %).  The fit's J0 is the safer default; the
+    constraint is for records whose contact points are known well (``tests/core/
+    test_uncertainty.py``).
     """
     S = np.asarray(covariance, dtype=float)
     th = np.r_[series.J0_per_Pa, series.J_per_Pa, series.tau_s].astype(float)

@@ -253,3 +253,17 @@ def test_dc_constraint_is_closer_to_the_truth():
     print("rms rel. error plain:", np.round(rms[False], 5), "constrained:", np.round(rms[True], 5))
     assert rms[True][0] < 0.1 * rms[False][0]  # J0 (relaxed modulus): the DC bin is far sharper
     assert np.all(rms[True] <= 1.05 * rms[False])  # and nothing gets worse
+
+
+def test_dc_constraint_amplifies_a_contact_point_error():
+    """Why the constraint is off by default: a 5 % static-indentation error (contact point)
+    biases the DC J0 directly, and the constrained fit is then further from the truth."""
+    p, h = make_record(duration_s=1.0)
+    ds, dh = make_deflections(p, h, seed=1, noise_V=2e-3)
+    dh = dh + 0.05 * h.mean() / CAL.sensitivity_m_per_V
+    err = {}
+    for con in (False, True):
+        r = analyze_deflections(ds, dh, FS, CAL, order=4, paper=False, dc_constraint=con)
+        err[con] = abs(r.relaxed_modulus_Pa / T2.relaxed_modulus_Pa - 1)
+    print(f"relaxed modulus error, 5 % contact error: plain {err[False]:.4f}, DC {err[True]:.4f}")
+    assert err[True] > 1.5 * err[False]
