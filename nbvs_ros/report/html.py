@@ -317,6 +317,18 @@ def fit_summary(analysis: Any) -> str:
         ("static offset h<sub>0</sub>", fmt_quantity(analysis.static_offset_m, "m")),
         ("clipped samples", esc(analysis.n_clipped)),
     ]
+    j0_dc = getattr(analysis, "J0_dc_per_Pa", None)
+    if j0_dc is not None:
+        items.append(
+            (
+                "J<sub>0</sub> from the DC identity mean(h<sup>3/2</sup>) = "
+                "C<sub>1</sub> J<sub>0</sub> mean(P) (Pa<sup>−1</sup>)",
+                fmt_pm(j0_dc, getattr(analysis, "J0_dc_stderr_per_Pa", None), sci=True)
+                + (
+                    " (fit conditioned on it)" if getattr(analysis, "dc_constrained", False) else ""
+                ),
+            )
+        )
     return _table(["Quantity", "Value"], _kv_rows(items))
 
 
