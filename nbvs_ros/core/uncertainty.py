@@ -26,7 +26,7 @@ g = (J0, J_1..J_n, 0..0); the total covariance is the statistical one plus this.
 also gets its exact +1 sigma effect, ln s(p + sigma) - ln s(p), from the closed form of C: a
 10 % larger paraboloid radius moves both moduli by 1 - 1/sqrt(1.1) = 4.65 % (first order 5 %).
 
-Indenters (C and m, see ``docs``/FACTS "Contact mechanics"):
+Indenters (Lee-Radok constants C and exponents m of the power-law indenters):
 
 * paraboloid of radius R: m = 3/2, C = 3 (1 - nu^2) / (4 sqrt R): d ln C/dR = -1/(2R);
 * cone of half-angle alpha: m = 2, C = pi (1 - nu^2) / (2 tan alpha):
