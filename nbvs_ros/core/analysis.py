@@ -27,12 +27,28 @@ from .compliance import (
 from .prony import PronySeries
 from .prony_fit import METHODS, WEIGHTINGS, PronyFit, fit_prony
 from .rig import Calibration, Sampling, Tip
+from .validity import (
+    AnalysisWarning,
+    check_hertz_large_indentation,
+    check_loss_of_contact,
+    check_low_coherence,
+    check_moduli,
+    check_nonlinear_excitation,
+    check_record_length,
+    check_units,
+    constant_input_problem,
+    supported_order,
+)
 
 #: Fewest samples accepted for one record.
 MIN_SAMPLES = 256
 #: The band must span at least this many decades (from 3 record bins up to the cutoff).
 MIN_BAND_DECADES = 1.0
 STATIC_MODES = ("given", "self_consistent")
+#: Plausible AFM tip radii (m): 1 nm (sharpest tips) to 100 um (colloidal probes).
+TIP_RADIUS_RANGE_M = (1e-9, 1e-4)
+#: Larger |sample| values are refused (their squares and h^{3/2} would overflow).
+MAX_ABS_VALUE = 1e30
 #: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
 _SAMPLING = Sampling()
 
@@ -69,12 +85,17 @@ class AnalysisResult:
     n_samples: int
     cutoff_Hz: float
     n_clipped: int
-    warnings: tuple[str, ...] = ()
+    warnings: tuple[AnalysisWarning, ...] = ()
     extra: dict = field(default_factory=dict, compare=False)
 
     @property
     def series(self) -> PronySeries:
         return self.fit.series
+
+    @property
+    def warning_messages(self) -> tuple[str, ...]:
+        """The warnings as plain one-line messages (without codes)."""
+        return tuple(w.message for w in self.warnings)
 
     def to_dict(self) -> dict:
         """JSON-friendly summary (the ``nbvs analyze --json`` layout)."""
@@ -103,7 +124,7 @@ class AnalysisResult:
             "n_samples": self.n_samples,
             "cutoff_Hz": self.cutoff_Hz,
             "n_clipped": self.n_clipped,
-            "warnings": list(self.warnings),
+            "warnings": [w.to_dict() for w in self.warnings],
         }
         if self.paper_fit is not None:
             pf = self.paper_fit
@@ -125,9 +146,20 @@ def _nan_to_none(d: dict) -> dict:
 
 
 def make_tip(radius_m: float, poisson_ratio: float) -> Tip:
-    """``Tip`` with ``AnalysisInputError`` instead of ValueError for bad constants."""
+    """``Tip`` with ``AnalysisInputError`` instead of ValueError for bad constants.
+
+    The radius must lie in ``TIP_RADIUS_RANGE_M`` (1 nm to 100 um: sharp tips to colloidal
+    probes); a radius outside it is almost always a unit slip (e.g. 1 for 1 um, or inf).
+    """
+    lo, hi = TIP_RADIUS_RANGE_M
+    r = float(radius_m)
+    if not lo <= r <= hi:
+        raise AnalysisInputError(
+            f"tip radius {r:g} m is outside the AFM range {lo:g}-{hi:g} m: pass the radius in "
+            "metres (e.g. 57e-9 for 57 nm)"
+        )
     try:
-        return Tip(radius_m=float(radius_m), poisson_ratio=float(poisson_ratio))
+        return Tip(radius_m=r, poisson_ratio=float(poisson_ratio))
     except ValueError as exc:
         raise AnalysisInputError(
             f"{exc}: pass a positive tip radius in metres "
@@ -160,6 +192,13 @@ def _record(name: str, x: ArrayLike) -> NDArray[np.float64]:
         raise AnalysisInputError(
             f"{name} has {int(bad.sum())} non-finite samples (first at index {i}, value {a[i]}): "
             "remove or interpolate them before the analysis"
+        )
+    big = np.abs(a) > MAX_ABS_VALUE
+    if big.any():
+        i = int(np.flatnonzero(big)[0])
+        raise AnalysisInputError(
+            f"{name} has {int(big.sum())} samples beyond {MAX_ABS_VALUE:g} (first at index {i}, "
+            f"value {a[i]:g}): not a physical value; check the units (SI: N, m, V)"
         )
     return a
 
@@ -284,10 +323,19 @@ def analyze_records(
             "indentation is 0 in every sample: the soft and hard deflection records are "
             "identical (the same run twice?); pass the run replayed on the hard reference"
         )
-    warnings: list[str] = []
-    n_nonpos = int(np.count_nonzero(p <= 0))
-    if n_nonpos:
-        warnings.append(f"force <= 0 in {n_nonpos} samples (possible loss of contact)")
+    constant = constant_input_problem(p, h)
+    if constant is not None:
+        raise AnalysisInputError(constant)
+    warnings: list[AnalysisWarning] = []
+    band_lo = f_min_Hz if f_min_Hz is not None else default_band(p.size, float(sample_rate_Hz))[0]
+    n_supported = supported_order((float(band_lo), float(cutoff_Hz)))
+    if order is not None and order > n_supported:
+        raise AnalysisInputError(
+            f"order {order} needs more than the {np.log10(cutoff_Hz / band_lo):.2g} decades of "
+            f"the band {band_lo:.3g}-{cutoff_Hz:g} Hz support (at most {n_supported} terms, one "
+            "per decade plus one): lower the order or record longer (code record_too_short)"
+        )
+    max_order = min(max_order, n_supported)
 
     C1 = tip.C1_per_sqrt_m
     spec_kw = _SpectrumKwargs(
@@ -316,14 +364,22 @@ def analyze_records(
             ) from None
         offset = static_sol.offset_m
         if not static_sol.converged:
-            warnings.append("self-consistent static indentation did not converge")
+            warnings.append(
+                AnalysisWarning(
+                    "static_not_converged", "self-consistent static indentation did not converge"
+                )
+            )
         h = np.maximum(h + offset, 0.0)
     try:
         h32, n_clipped = three_halves_power(h, negative=negative)
     except NegativeIndentationError as exc:
         raise AnalysisInputError(str(exc)) from None
     if n_clipped:
-        warnings.append(f"{n_clipped} negative indentation samples clipped to 0")
+        warnings.append(
+            AnalysisWarning(
+                "indentation_clipped", f"{n_clipped} negative indentation samples clipped to 0"
+            )
+        )
     try:
         spectrum = compliance_spectrum(p, h32, float(sample_rate_Hz), C1, **spec_kw)
     except ValueError as exc:
@@ -338,13 +394,19 @@ def analyze_records(
     except ValueError as exc:
         raise AnalysisInputError(f"{exc}: lower the order or use a longer record") from None
     if spectrum.n_spikes:
-        warnings.append(f"{spectrum.n_spikes} spectrum points flagged as spikes and down-weighted")
+        warnings.append(
+            AnalysisWarning(
+                "spikes_downweighted",
+                f"{spectrum.n_spikes} spectrum points flagged as spikes and down-weighted",
+            )
+        )
     if method == "joint":
         fit = joint
     else:
         assert paper_fit is not None  # computed whenever method == 'paper'
         fit = paper_fit
     s = fit.series
+    warnings.extend(_validity(p, h, h32, tip, spectrum, s, float(sample_rate_Hz)))
     t_lo, t_hi = min(s.tau_s) / 10.0, max(s.tau_s) * 10.0
     t = np.r_[0.0, np.geomspace(t_lo, t_hi, max(2, n_creep_points - 1))]
     return AnalysisResult(
@@ -367,6 +429,27 @@ def analyze_records(
         n_clipped=n_clipped,
         warnings=tuple(warnings),
     )
+
+
+def _validity(
+    p: NDArray[np.float64],
+    h: NDArray[np.float64],
+    h32: NDArray[np.float64],
+    tip: Tip,
+    spectrum: ComplianceSpectrum,
+    series: PronySeries,
+    sample_rate_Hz: float,
+) -> list[AnalysisWarning]:
+    """The validity checks of :mod:`nbvs_ros.core.validity` on one analysed record."""
+    return [
+        *check_hertz_large_indentation(h, tip.radius_m, "paraboloid"),
+        *check_loss_of_contact(p),
+        *check_nonlinear_excitation(p, h),
+        *check_low_coherence(p, h32, sample_rate_Hz, spectrum.band_Hz),
+        *check_record_length(series, p.size / sample_rate_Hz, spectrum.band_Hz[0]),
+        *check_units(p, h),
+        *check_moduli(series.instantaneous_modulus_Pa, series.relaxed_modulus_Pa),
+    ]
 
 
 def analyze_deflections(

@@ -116,7 +116,7 @@ def test_deflection_csv_needs_calibration(csv_dir, capsys):
 @pytest.mark.parametrize(
     ("extra", "pattern"),
     [
-        (["--tip-radius", "-1"], "tip radius must be > 0"),
+        (["--tip-radius", "-1"], "tip radius -1 m is outside the AFM range"),
         (["--order", "0"], "order must be an integer"),
         (["--cutoff", "40000"], "Nyquist"),
     ],

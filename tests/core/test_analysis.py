@@ -49,7 +49,8 @@ def test_analyze_deflections_recovers_table_ii(deflections):
     assert res.creep_time_s[0] == 0.0
     assert res.creep_J_per_Pa[0] == pytest.approx(res.series.J_instantaneous_per_Pa)
     assert res.creep_J_per_Pa[-1] == pytest.approx(res.series.J0_per_Pa, rel=1e-3)
-    assert res.warnings == ()
+    # the paper's case: h/R = 2.8 is far outside the paraboloid law (core/validity.py)
+    assert [w.code for w in res.warnings] == ["hertz_large_indentation"]
     d = json.loads(json.dumps(res.to_dict()))
     assert d["order"] == 4 and len(d["prony"]["tau"]) == 4
     assert d["paper"]["imag"]["J0"] is None
@@ -80,7 +81,9 @@ def test_clip_mode_counts_and_warns(record):
     h2 = h.copy()
     h2[:3] = -1e-12
     res = analyze_records(p, h2, FS, order=4, negative="clip", paper=False)
-    assert res.n_clipped == 3 and any("clipped" in w for w in res.warnings)
+    assert res.n_clipped == 3 and any(
+        w.code == "indentation_clipped" and "3 negative" in w.message for w in res.warnings
+    )
 
 
 # --------------------------------------------------------------------------- bad input
@@ -143,7 +146,7 @@ def test_bad_input_messages(kwargs, pattern):
 
 
 def test_bad_constants_and_deflections():
-    with pytest.raises(AnalysisInputError, match="tip radius must be > 0"):
+    with pytest.raises(AnalysisInputError, match="tip radius -5.7e-08 m is outside the AFM range"):
         make_tip(-57e-9, 0.5)
     with pytest.raises(AnalysisInputError, match="Poisson ratio"):
         make_tip(57e-9, 0.7)
