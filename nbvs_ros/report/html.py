@@ -337,6 +337,30 @@ def _figures_section(figures: Sequence[FigureEntry]) -> str:
     return "".join(out)
 
 
+def warnings_box(warnings: Sequence[Any]) -> str:
+    """The box of validity warnings shown at the top of the report.
+
+    Parameters
+    ----------
+    warnings : sequence of AnalysisWarning
+        Objects with ``code`` and ``message`` (see :mod:`nbvs_ros.core.validity`).
+
+    Returns
+    -------
+    str
+        ``<div class="warn" id="warnings">`` with one item per warning (code, message).
+    """
+    items = "".join(
+        f"<li><code>{esc(getattr(w, 'code', ''))}</code> {esc(getattr(w, 'message', w))}</li>"
+        for w in warnings
+    )
+    return (
+        f'<div class="warn" id="warnings"><b>Validity warnings ({len(warnings)})</b>: '
+        "check these before trusting the moduli below (codes: see README, "
+        f"&ldquo;Validity of the results&rdquo;)<ul>{items}</ul></div>"
+    )
+
+
 def _page(title: str, body: str) -> str:
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
@@ -361,22 +385,16 @@ def render_report(
         ),
         ("generated (UTC)", esc(results.get("generated_utc", ""))),
     ]
-    body = [
-        f"<h1>NBVS report: {esc(session.session_id)}</h1>",
-        _table(["", ""], _kv_rows(head), "meta"),
-    ]
+    body = [f"<h1>NBVS report: {esc(session.session_id)}</h1>"]
+    if a is not None and a.warnings:
+        body.append(warnings_box(a.warnings))
+    body.append(_table(["", ""], _kv_rows(head), "meta"))
     if a is None:
         body.append(
             '<p class="warn">This session has no analysis result: only the '
             "measurement figures are shown.</p>"
         )
     else:
-        if a.warnings:
-            body.append(
-                '<div class="warn"><b>Analysis warnings</b><ul>'
-                + "".join(f"<li>{esc(w)}</li>" for w in a.warnings)
-                + "</ul></div>"
-            )
         body.append("<h2>Moduli</h2>" + moduli_table(a))
     if not session.has_runs:
         body.append(
