@@ -11,6 +11,7 @@ and returns exit status 2.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from pathlib import Path
@@ -54,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="M",
-        help=f"tip radius R in m (default {_TIP.radius_m:g}; bags: as recorded)",
+        help=f"tip radius R in m, 1e-9..1e-4 (default {_TIP.radius_m:g}; bags: as recorded)",
     )
     parser.add_argument(
         "--poisson",
@@ -95,7 +96,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="DIR",
         type=Path,
         default=None,
-        help="report folder for bag input (default reports/<session id>)",
+        help="report folder (default reports/<session id> for a bag, "
+        "reports/<file stem>-<hash of its path> for a CSV)",
     )
     parser.add_argument(
         "--no-report", action="store_true", help="bag input: do not write the HTML report"
@@ -171,10 +173,14 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
                 "(e.g. --spring-constant 0.065 --sensitivity 85e-9)"
             )
         cal = make_calibration(args.spring_constant, args.sensitivity)
-        return analyze_deflections(
-            rec.deflection_soft_V, rec.deflection_hard_V, rec.sample_rate_Hz, cal, tip, **kw
-        )
-    return analyze_records(rec.force_N, rec.indentation_m, rec.sample_rate_Hz, tip, **kw)
+    try:
+        if rec.kind == "deflections":
+            return analyze_deflections(
+                rec.deflection_soft_V, rec.deflection_hard_V, rec.sample_rate_Hz, cal, tip, **kw
+            )
+        return analyze_records(rec.force_N, rec.indentation_m, rec.sample_rate_Hz, tip, **kw)
+    except AnalysisInputError as exc:  # name the file the bad data came from
+        raise AnalysisInputError(f"{path}: {exc}") from None
 
 
 def _fmt(v: float | None) -> str:
@@ -292,11 +298,18 @@ def _output(args: argparse.Namespace, result: AnalysisResult) -> int:
         if not args.no_report:
             from .report import session_report
 
-            page = session_report(Path(args.input), args.report, analysis=result)
+            page = _writing_report(
+                args, lambda: session_report(Path(args.input), args.report, analysis=result)
+            )
+            if page is None:
+                return EXIT_INPUT_ERROR
             out["report"] = str(page)
             print(f"report: {page}")
     elif not args.no_report:
-        out["report"] = str(_record_report(args, result))
+        page = _writing_report(args, lambda: _record_report(args, result))
+        if page is None:
+            return EXIT_INPUT_ERROR
+        out["report"] = str(page)
         print(f"report: {out['report']}")
     if args.json:
         try:
@@ -305,6 +318,31 @@ def _output(args: argparse.Namespace, result: AnalysisResult) -> int:
             print(f"error: cannot write {args.json}: {exc.strerror}", file=sys.stderr)
             return EXIT_INPUT_ERROR
     return 0
+
+
+def _writing_report(args: argparse.Namespace, build) -> Path | None:
+    """``build()`` (the report page), or None after one ``error:`` line if it cannot be written."""
+    try:
+        return build()
+    except OSError as exc:
+        where = exc.filename or args.report or "the report folder"
+        print(
+            f"error: cannot write the report to {where}: {exc.strerror or exc}: pass --report "
+            "a folder that can be created and written (or --no-report)",
+            file=sys.stderr,
+        )
+        return None
+
+
+def record_report_name(path: Path) -> str:
+    """Default report folder name of a CSV record: its stem and a hash of its resolved path.
+
+    ``a/run.csv`` and ``b/run.csv`` get different folders (``run-<8 hex digits>``), so their
+    reports never overwrite each other; the same file always gets the same folder.
+    """
+    digest = hashlib.sha1(str(path.resolve()).encode("utf-8", "surrogateescape")).hexdigest()
+    stem = "".join(c if c.isalnum() or c in "-_." else "_" for c in path.stem) or "record"
+    return f"{stem}-{digest[:8]}"
 
 
 def _record_report(args: argparse.Namespace, result: AnalysisResult) -> Path:
@@ -323,7 +361,7 @@ def _record_report(args: argparse.Namespace, result: AnalysisResult) -> Path:
         cal, force, h = None, rec.force_N, rec.indentation_m
     session = from_record(path.stem, force, h, rec.sample_rate_Hz, args._tip, cal, result.cutoff_Hz)
     session.analysis = result
-    return build_report(session, args.report or confined(REPORTS, path.stem))
+    return build_report(session, args.report or confined(REPORTS, record_report_name(path)))
 
 
 def main(argv: list[str] | None = None) -> int:

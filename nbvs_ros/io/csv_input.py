@@ -7,6 +7,7 @@ before the header allowed):
 * ``time_s,deflection_soft_V,deflection_hard_V`` (photodiode deflections on the soft sample
   and the hard reference, Eq. 6-7 need the calibration).
 
+Text encoding: UTF-8 (a byte-order mark is allowed) or UTF-16 with a byte-order mark.
 Sampling must be uniform (see ``read_csv_record``) and strictly increasing.  Errors are
 ``CsvInputError`` (an ``AnalysisInputError``) with one line naming the problem and the fix.
 """
@@ -14,6 +15,7 @@ Sampling must be uniform (see ``read_csv_record``) and strictly increasing.  Err
 from __future__ import annotations
 
 import csv
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -51,44 +53,86 @@ class CsvRecord:
         return int(self.time_s.size)
 
 
-def _read_header(path: Path) -> tuple[list[str], int]:
-    with path.open(newline="") as fh:
-        for lineno, line in enumerate(fh, start=1):
-            s = line.strip()
-            if not s or s.startswith("#"):
-                continue
-            return [c.strip() for c in next(csv.reader([s]))], lineno
+def _read_text(path: Path) -> list[str]:
+    """The file's lines, decoded; one-line ``CsvInputError`` for unreadable or non-text files.
+
+    UTF-8 (with or without a byte-order mark) and UTF-16 with a byte-order mark are read;
+    anything else (Latin-1, UTF-16 without BOM, binary data) is refused with the offset of the
+    first undecodable byte.
+    """
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise CsvInputError(
+            f"{path}: cannot read the file ({exc.strerror or exc}): check that it exists and "
+            "is readable by this user"
+        ) from None
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        enc = "utf-16"
+    elif raw.startswith(b"\xef\xbb\xbf"):
+        enc = "utf-8-sig"
+    else:
+        enc = "utf-8"
+    try:
+        text = raw.decode(enc)
+    except UnicodeDecodeError as exc:
+        raise CsvInputError(
+            f"{path}: not {enc.upper().replace('-SIG', '')} text (byte 0x{raw[exc.start]:02x} "
+            f"at offset {exc.start} cannot be decoded): save the record as a UTF-8 CSV file "
+            f"with the header {','.join(FORCE_COLUMNS)}"
+        ) from None
+    if "\x00" in text:
+        raise CsvInputError(
+            f"{path}: contains NUL characters (a binary file or UTF-16 without a byte-order "
+            "mark): save the record as a UTF-8 CSV file"
+        )
+    return text.splitlines()
+
+
+def _shown(name: str) -> str:
+    """A header name as printed: ``repr`` when it has invisible or non-ASCII characters."""
+    return name if name.isascii() and name.isprintable() else repr(name)
+
+
+def _read_header(path: Path, lines: list[str]) -> tuple[list[str], int]:
+    for lineno, line in enumerate(lines, start=1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        return [c.strip() for c in next(csv.reader([s]))], lineno
     raise CsvInputError(
         f"{path}: no header row found: the first line must name the columns, "
         f"e.g. {','.join(FORCE_COLUMNS)}"
     )
 
 
-def _parse_rows(path: Path, header_line: int, ncol: int) -> NDArray[np.float64]:
+def _parse_rows(path: Path, lines: list[str], header_line: int, ncol: int) -> NDArray[np.float64]:
     """Parse the data rows; on failure report the first bad row (file line number)."""
+    body = lines[header_line:]
     try:
-        data = np.loadtxt(path, delimiter=",", skiprows=header_line, ndmin=2, comments="#")
-        if data.shape[1] == ncol:
-            return data
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
+            data = np.loadtxt(body, delimiter=",", ndmin=2, comments="#")
+        if data.shape[1] == ncol or data.size == 0:
+            return data.reshape(-1, ncol)
     except ValueError:
         pass
     rows = []
-    with path.open(newline="") as fh:
-        for lineno, row in enumerate(csv.reader(fh), start=1):
-            if lineno <= header_line or not row or row[0].strip().startswith("#"):
-                continue
-            if len(row) != ncol:
-                raise CsvInputError(
-                    f"{path}: line {lineno} has {len(row)} fields, the header has "
-                    f"{ncol}: fix or remove that row"
-                )
-            try:
-                rows.append([float(v) for v in row])
-            except ValueError:
-                raise CsvInputError(
-                    f"{path}: line {lineno} has a non-numeric value "
-                    f"({','.join(row)}): fix or remove that row"
-                ) from None
+    for lineno, row in enumerate(csv.reader(lines), start=1):
+        if lineno <= header_line or not row or row[0].strip().startswith("#"):
+            continue
+        if len(row) != ncol:
+            raise CsvInputError(
+                f"{path}: line {lineno} has {len(row)} fields, the header has "
+                f"{ncol}: fix or remove that row"
+            )
+        try:
+            rows.append([float(v) for v in row])
+        except ValueError:
+            raise CsvInputError(
+                f"{path}: line {lineno} has a non-numeric value "
+                f"({','.join(row)}): fix or remove that row"
+            ) from None
     return np.asarray(rows, dtype=float).reshape(-1, ncol)
 
 
@@ -104,7 +148,8 @@ def read_csv_record(path: str | Path, jitter_tol: float = 0.2) -> CsvRecord:
         raise CsvInputError(f"{p} is a directory, not a CSV file")
     if not p.is_file():
         raise CsvInputError(f"{p}: no such file: give the path of a CSV record")
-    header, header_line = _read_header(p)
+    lines = _read_text(p)
+    header, header_line = _read_header(p, lines)
     names = set(header)
     if set(FORCE_COLUMNS) <= names:
         kind, cols = "force_indentation", FORCE_COLUMNS
@@ -112,10 +157,11 @@ def read_csv_record(path: str | Path, jitter_tol: float = 0.2) -> CsvRecord:
         kind, cols = "deflections", DEFLECTION_COLUMNS
     else:
         raise CsvInputError(
-            f"{p}: columns found: {','.join(header)}; expected {','.join(FORCE_COLUMNS)} or "
+            f"{p}: columns found: {','.join(_shown(c) for c in header)}; expected "
+            f"{','.join(FORCE_COLUMNS)} or "
             f"{','.join(DEFLECTION_COLUMNS)}: rename the header"
         )
-    data = _parse_rows(p, header_line, len(header))
+    data = _parse_rows(p, lines, header_line, len(header))
     if data.shape[0] < 2:
         raise CsvInputError(f"{p}: only {data.shape[0]} data rows: the record needs many samples")
     arrays = {c: data[:, header.index(c)] for c in cols}
