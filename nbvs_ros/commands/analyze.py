@@ -322,6 +322,13 @@ def _output(args: argparse.Namespace, result: AnalysisResult) -> int:
 
 def _writing_report(args: argparse.Namespace, build) -> Path | None:
     """``build()`` (the report page), or None after one ``error:`` line if it cannot be written."""
+    if args.report is not None and args.report.exists() and not args.report.is_dir():
+        print(
+            f"error: --report {args.report} is a file, not a folder: pass a folder path "
+            "(it is created) or --no-report",
+            file=sys.stderr,
+        )
+        return None
     try:
         return build()
     except OSError as exc:

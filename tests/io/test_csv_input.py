@@ -102,3 +102,78 @@ def test_missing_file_directory_and_empty(tmp_path):
     (tmp_path / "e.csv").write_text("")
     with pytest.raises(CsvInputError, match="no header row"):
         read_csv_record(tmp_path / "e.csv")
+
+
+# --------------------------------------------------------------------------- encodings, access
+
+
+def _text(t):
+    f, h = 3e-9 + 1e-10 * np.sin(2 * np.pi * 100 * t), 1.5e-7 + 1e-9 * np.cos(2 * np.pi * 100 * t)
+    lines = ["time_s,force_N,indentation_m"] + [
+        f"{a:.6f},{b:.9g},{c:.9g}" for a, b, c in zip(t, f, h, strict=True)
+    ]
+    return "\n".join(lines) + "\n", f, h
+
+
+@pytest.mark.parametrize(
+    ("name", "encode"),
+    [
+        ("utf8_bom", lambda s: b"\xef\xbb\xbf" + s.encode("utf-8")),
+        ("utf16_le_bom", lambda s: s.encode("utf-16")),  # Python writes a BOM
+        ("utf16_be_bom", lambda s: b"\xfe\xff" + s.encode("utf-16-be")),
+    ],
+)
+def test_bom_encodings_read_like_plain_utf8(tmp_path, t, name, encode):
+    text, f, h = _text(t)
+    path = tmp_path / f"{name}.csv"
+    path.write_bytes(encode(text))
+    rec = read_csv_record(path)
+    np.testing.assert_allclose(rec.force_N, f, rtol=1e-8)
+    np.testing.assert_allclose(rec.indentation_m, h, rtol=1e-8)
+    assert rec.sample_rate_Hz == pytest.approx(FS, rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("name", "data", "pattern"),
+    [
+        ("latin1", "time_s,force_N,indentation_m,note µ\n0,1,1,x\n".encode("latin-1"), "0xb5"),
+        ("random", bytes(np.random.default_rng(0).integers(128, 256, 4000, dtype=np.uint8)), "0x"),
+        ("utf16_no_bom", "time_s,force_N\n".encode("utf-16-le"), "NUL"),
+    ],
+)
+def test_undecodable_files_refused_in_one_line(tmp_path, name, data, pattern):
+    path = tmp_path / f"{name}.csv"
+    path.write_bytes(data)
+    with pytest.raises(CsvInputError) as ei:
+        read_csv_record(path)
+    msg = str(ei.value)
+    assert "\n" not in msg and msg.startswith(str(path)) and pattern in msg
+    assert "UTF-8" in msg  # the fix
+
+
+def test_unreadable_file_refused(tmp_path, t, monkeypatch):
+    # tests run as root (chmod cannot make a file unreadable): the read itself fails
+    text, _, _ = _text(t)
+    path = tmp_path / "locked.csv"
+    path.write_text(text)
+
+    def denied(self):
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr(type(path), "read_bytes", denied)
+    with pytest.raises(CsvInputError, match="cannot read the file .Permission denied."):
+        read_csv_record(path)
+
+
+def test_path_under_a_file_is_no_such_file(tmp_path):
+    (tmp_path / "plain").write_text("x")
+    with pytest.raises(CsvInputError, match="no such file"):
+        read_csv_record(tmp_path / "plain" / "r.csv")
+
+
+def test_invisible_header_characters_are_shown(tmp_path, t):
+    text, _, _ = _text(t)
+    path = tmp_path / "zw.csv"
+    path.write_text("\u200b" + text)  # a zero-width space before the header
+    with pytest.raises(CsvInputError, match=r"columns found: '\\u200btime_s'"):
+        read_csv_record(path)
