@@ -103,6 +103,8 @@ class BagAnalysis(Node):
             f"{result.instantaneous_modulus_Pa / 1e6:.4g} MPa, E(inf) = "
             f"{result.relaxed_modulus_Pa / 1e6:.4g} MPa"
         )
+        for w in result.warnings:  # validity findings: "[code] message"
+            self.get_logger().warning(f"{sid}: {w}")
         if self.p["report_dir"]:
             from ..report import build_report
 

@@ -149,6 +149,8 @@ class ComplianceEstimator(Node):
             f"{result.spectrum.n_spikes} spikes down-weighted"
         )
         self.get_logger().info(resp.message)
+        for w in result.warnings:  # validity findings: "[code] message"
+            self.get_logger().warning(str(w))
         return resp
 
 
