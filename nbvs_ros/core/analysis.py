@@ -282,6 +282,12 @@ def analyze_records(
     ``order=None`` selects the Prony order by BIC; ``method`` is 'joint' or 'paper' (both are
     computed when ``paper`` is True).  ``negative``: 'raise' or 'clip' for negative h.
     Spectrum options as in ``compliance_spectrum``; fit options as in ``fit_prony``.
+
+    Validity (:mod:`nbvs_ros.core.validity`): the BIC search stops at
+    ``supported_order(band)`` (one term per band decade plus one); an explicit larger
+    ``order`` is fitted and flagged.  The result's ``warnings`` hold the coded findings; a
+    constant force or indentation, samples beyond ``MAX_ABS_VALUE`` and the other bad inputs
+    raise ``AnalysisInputError``.
     """
     tip = tip if tip is not None else Tip()
     p = _record("force", force_N)
@@ -330,10 +336,14 @@ def analyze_records(
     band_lo = f_min_Hz if f_min_Hz is not None else default_band(p.size, float(sample_rate_Hz))[0]
     n_supported = supported_order((float(band_lo), float(cutoff_Hz)))
     if order is not None and order > n_supported:
-        raise AnalysisInputError(
-            f"order {order} needs more than the {np.log10(cutoff_Hz / band_lo):.2g} decades of "
-            f"the band {band_lo:.3g}-{cutoff_Hz:g} Hz support (at most {n_supported} terms, one "
-            "per decade plus one): lower the order or record longer (code record_too_short)"
+        # an explicit order is kept (live sessions ask for one) but flagged; BIC is capped
+        warnings.append(
+            AnalysisWarning(
+                "record_too_short",
+                f"order {order} exceeds the {n_supported} terms the band "
+                f"{band_lo:.3g}-{cutoff_Hz:g} Hz ({np.log10(cutoff_Hz / band_lo):.2g} decades) "
+                "supports (one per decade plus one): lower the order or record longer",
+            )
         )
     max_order = min(max_order, n_supported)
 

@@ -142,8 +142,9 @@ def test_short_record_caps_order_and_warns():
     res = analyze_records(p, h, FS, paper=False)
     assert res.fit.order <= 2
     assert "record_too_short" in codes(res.warnings)
-    with pytest.raises(AnalysisInputError, match="order 4 needs more than"):
-        analyze_records(p, h, FS, order=4)
+    res = analyze_records(p, h, FS, order=4, paper=False)  # explicit: kept, but flagged
+    assert res.fit.order == 4
+    assert any("order 4 exceeds the 2 terms" in w.message for w in res.warnings)
 
 
 def test_units_nN_and_nm(paper_record):
