@@ -236,6 +236,34 @@ def set_prony_uncertainty(msg: PronySeries, result: Any) -> list[str]:
     return done
 
 
+def set_prony_result(msg: PronySeries, result: Any) -> None:
+    """Everything of an AnalysisResult a PronySeries carries besides the series: the
+    uncertainty budget, J0 from the DC identity, the indenter and the validity warnings."""
+    set_prony_uncertainty(msg, result)
+    budget = getattr(result, "budget", None)
+    if budget is not None:
+        msg.calibration_relative_stderr = float(budget.relative_calibration_stderr)
+    for name, attr in (
+        ("j0_dc_per_pa", "J0_dc_per_Pa"),
+        ("j0_dc_stderr_per_pa", "J0_dc_stderr_per_Pa"),
+    ):
+        v = getattr(result, attr, None)
+        setattr(msg, name, float("nan") if v is None else float(v))
+    indenter = getattr(result, "indenter", None)
+    msg.indenter = str(getattr(indenter, "kind", indenter) or "paraboloid")
+    warnings = tuple(getattr(result, "warnings", ()))
+    msg.warning_codes = [str(getattr(w, "code", "")) for w in warnings]
+    msg.warning_messages = [str(getattr(w, "message", w)) for w in warnings]
+
+
+def warnings_of(msg: PronySeries) -> list[dict[str, str]]:
+    """The validity warnings a PronySeries carries, as JSON objects {code, message}."""
+    return [
+        {"code": c, "message": m}
+        for c, m in zip(msg.warning_codes, msg.warning_messages, strict=False)
+    ]
+
+
 def prony_dict(msg: PronySeries) -> dict[str, Any]:
     """A PronySeries message as the JSON block of session results."""
     return {

@@ -17,7 +17,7 @@ from ..bag import BagError
 from ..core.analysis import AnalysisInputError
 from ..core.rig import Tip
 from ..graph import LATCHED_QOS
-from ..msgconv import prony_message, spectrum_message
+from ..msgconv import prony_message, set_prony_result, spectrum_message
 from .guard import one_line
 from .params import Param, ParameterError, declare
 from .runner import run_node
@@ -94,15 +94,17 @@ class BagAnalysis(Node):
         order = self.p["order"] if self.p["order"] != 0 else None
         result = reanalyze(loaded, order=order, method=self.p["method"] or None, tip=tip)
         sid = loaded.session.session_id
-        self.pub_prony.publish(
-            prony_message(result.fit.series, result.fit.method, sid, result.fit.rms_residual)
-        )
+        prony = prony_message(result.fit.series, result.fit.method, sid, result.fit.rms_residual)
+        set_prony_result(prony, result)
+        self.pub_prony.publish(prony)
         self.pub_spec.publish(spectrum_message(result.spectrum, sid))
         self.get_logger().info(
             f"{sid}: order {result.fit.order} ({result.fit.method}), E(0) = "
             f"{result.instantaneous_modulus_Pa / 1e6:.4g} MPa, E(inf) = "
             f"{result.relaxed_modulus_Pa / 1e6:.4g} MPa"
         )
+        for w in result.warnings:  # validity findings: "[code] message"
+            self.get_logger().warning(f"{sid}: {w}")
         if self.p["report_dir"]:
             from ..report import build_report
 

@@ -22,7 +22,7 @@ from ..core.rig import Sampling, Tip
 from ..core.uncertainty import CalibrationUncertainty
 from ..graph import LATCHED_QOS, Topics
 from ..ids import check_id
-from ..msgconv import prony_message, set_prony_uncertainty, spectrum_message
+from ..msgconv import prony_message, set_prony_result, spectrum_message
 from ..stream import StreamError
 from ..waiting import wait_until
 from .collector import RunCollector
@@ -158,7 +158,7 @@ class ComplianceEstimator(Node):
         sid = req.session_id
         fit = result.fit
         resp.prony = prony_message(fit.series, fit.method, sid, fit.rms_residual)
-        set_prony_uncertainty(resp.prony, result)  # fields only if the message has them
+        set_prony_result(resp.prony, result)  # budget, DC J0, indenter, validity warnings
         if result.paper_fit is not None:
             pf = result.paper_fit
             resp.prony_paper = prony_message(pf.series, "paper", sid, pf.rms_residual)
@@ -173,6 +173,8 @@ class ComplianceEstimator(Node):
             f"{result.spectrum.n_spikes} spikes down-weighted"
         )
         self.get_logger().info(resp.message)
+        for w in result.warnings:  # validity findings: "[code] message"
+            self.get_logger().warning(str(w))
         return resp
 
 

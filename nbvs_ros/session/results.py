@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..msgconv import prony_dict
+from ..msgconv import prony_dict, warnings_of
 from .options import SessionOptions
 
 #: Summary keys of the uncertainty budget and the PronySeries fields they come from (the
@@ -62,6 +62,8 @@ def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> 
         "instantaneous_modulus_Pa": p.instantaneous_modulus_pa,
         "relaxed_modulus_Pa": p.relaxed_modulus_pa,
         **uncertainty_keys(p),
+        "indenter": getattr(p, "indenter", "") or "paraboloid",
+        "warnings": warnings_of(p),
         "spectrum": {
             "n_points": len(est.spectrum.frequency_hz),
             "n_spikes": int(sum(est.spectrum.spike)),
