@@ -78,6 +78,14 @@ def test_a_csv_named_dotdot_cannot_put_its_report_outside_reports(tmp_path):
     rows = "\n".join(f"{a:.9g},{b:.9g},{c:.9g}" for a, b, c in zip(t, force, h, strict=True))
     csv.write_text("time_s,force_N,indentation_m\n" + rows + "\n")
     out = nbvs(cwd, "analyze", str(csv), "--order", "2")
-    assert out.returncode == 2, out.stdout[-2000:] + out.stderr[-2000:]
-    assert "leaves" in out.stderr and "Traceback" not in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr, out.stderr
+    # Either refused (the folder would leave reports/) or written to a folder that is named
+    # after the stem plus a hash of the path: inside reports/ in both cases.
+    assert out.returncode in (0, 2), out.stdout[-2000:] + out.stderr[-2000:]
     assert not (cwd / "report.html").exists()
+    written = [p.resolve() for p in cwd.rglob("report.html")]
+    assert all((cwd / "reports").resolve() in p.parents for p in written), written
+    if out.returncode == 2:
+        assert "leaves" in out.stderr, out.stderr
+    else:
+        assert written, out.stdout
