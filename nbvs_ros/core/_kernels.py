@@ -23,7 +23,7 @@ ST_Z = 0  # piezo displacement z_p at the last substep (m)
 ST_D = 1  # cantilever deflection d (m)
 ST_P = 2  # contact force P = k d (N)
 ST_H = 3  # indentation h (m)
-ST_S = 4  # sqrt(h), Newton warm start (m^1/2)
+ST_S = 4  # sqrt(h), Newton warm start of the paraboloid (m^1/2; 0 for the other indenters)
 N_ST = 5
 
 
@@ -82,6 +82,23 @@ def hertz_sqrt_root(c: float, e: float, s_guess: float) -> float:
 
 
 @njit(cache=True)
+def contact_root(exponent: float, c: float, e: float, s_guess: float) -> tuple[float, float]:
+    """(h, s): the unique positive root h of h^m + c h - e = 0 (c > 0, e > 0), m = ``exponent``.
+
+    m = 3/2 (paraboloid): Newton on s = sqrt(h), s^3 + c s^2 - e = 0 (:func:`hertz_sqrt_root`,
+    warm-started at ``s_guess``; returns s for the next call).  m = 2 (cone): the quadratic's
+    root h = 2 e / (c + sqrt(c^2 + 4 e)), free of cancellation.  m = 1 (flat punch):
+    h = e / (1 + c).  For m != 3/2 the returned s is 0 (no warm start needed).
+    """
+    if exponent == 1.5:
+        s = hertz_sqrt_root(c, e, s_guess)
+        return s * s, s
+    if exponent == 2.0:
+        return 2.0 * e / (c + np.sqrt(c * c + 4.0 * e)), 0.0
+    return e / (1.0 + c), 0.0
+
+
+@njit(cache=True)
 def lee_radok_force_block(
     P: np.ndarray,
     J: np.ndarray,
@@ -94,8 +111,8 @@ def lee_radok_force_block(
 ) -> float:
     """Force-driven Lee-Radok recursion for P piecewise linear between samples (Eq. 9-10).
 
-    h^{3/2}_n / C1 = J0 P_n + sum_i J_i q_i,n with q_i,n = a_i q_i,n-1 + b_i (P_n - P_n-1).
-    Writes the convolution integral h^{3/2}/C1 = int J dP (m^2) to ``out_h32``;
+    h^m_n / C = J0 P_n + sum_i J_i q_i,n with q_i,n = a_i q_i,n-1 + b_i (P_n - P_n-1), for any
+    indenter (m, C).  Writes the convolution integral h^m/C = int J dP (m^2) to ``out_h32``;
     returns the last force so calls can be chained.
     """
     for n in range(P.size):
@@ -122,7 +139,8 @@ def plant_block(
     hard: bool,
     surface_m: float,
     k_N_per_m: float,
-    C1: float,
+    C: float,
+    exponent: float,
     J: np.ndarray,
     a: np.ndarray,
     b: np.ndarray,
@@ -141,14 +159,16 @@ def plant_block(
     for ``n_sub`` exact-ZOH substeps of the modal z dynamics (``Ad`` (m, 2, 2), ``Bd`` (m, 2),
     z_p = sum of the first state of every mode).  At every substep the contact is solved:
     hard: d = max(delta, 0); soft: delta = d + h, P = k d and the Lee-Radok recursion
-    h^{3/2} = C1 (A_eff P + B), B = sum_i J_i (a_i q_i - b_i P_prev), i.e. with s = sqrt(h)
-    s^3 + C1 A_eff k s^2 - C1 (A_eff k delta + B) = 0 (unique positive root, Newton).
+    h^m = C (A_eff P + B), B = sum_i J_i (a_i q_i - b_i P_prev) of the indenter (exponent m,
+    contact constant C; C = C1 for the spherical tip), i.e.
+    h^m + C A_eff k h - C (A_eff k delta + B) = 0 (unique positive root, :func:`contact_root`;
+    for m = 3/2 Newton on s = sqrt(h), s^3 + C1 A_eff k s^2 - C1 (A_eff k delta + B) = 0).
     No root, or a root deeper than delta (P < 0), means the tip has left the surface:
     P = d = h = 0 (the Prony memory keeps evolving with the load history).
     """
     n_modes = Ad.shape[0]
     n_j = J.size
-    c = C1 * A_eff * k_N_per_m
+    c = C * A_eff * k_N_per_m
     r = np.empty(n_j)  # a_i q_i - b_i P_prev: the part of the new q_i known before solving
     z = st[ST_Z]
     d = st[ST_D]
@@ -178,12 +198,11 @@ def plant_block(
             for i in range(n_j):
                 r[i] = a[i] * q[i] - b[i] * P
                 B += J[i] * r[i]
-            e = C1 * (A_eff * k_N_per_m * delta + B)
+            e = C * (A_eff * k_N_per_m * delta + B)
             d = 0.0
             h = 0.0
             if delta > 0.0 and e > 0.0:
-                s = hertz_sqrt_root(c, e, s)
-                h = s * s
+                h, s = contact_root(exponent, c, e, s)
                 if h < delta:
                     d = delta - h
                 else:

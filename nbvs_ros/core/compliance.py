@@ -5,15 +5,18 @@ Pipeline (all SI):
 * ``force_from_deflection``: F = K_t C_t d_S (Eq. 6), N.
 * ``indentation_from_deflections``: Z_I = C_t (d_H - d_S) (Eq. 7), m.  Both deflection runs must
   be referenced to their own contact point, so Z_I is the *absolute* indentation h.
-* ``three_halves_power``: h^{3/2} (m^{3/2}).  Negative indentation is physically impossible in
-  contact; by default it is **rejected** (``NegativeIndentationError``) because clipping would
-  silently bias the DC identity and the relaxed modulus.  ``negative='clip'`` clips to zero and
-  reports the number of clipped samples instead.
-* ``compliance_spectrum``: jw J(jw) = F[h^{3/2}] / (C1 F[P]) (Eq. 8 multiplied by jw, C1 from
-  Eq. 9) as a cross-spectral H1 estimate sum(conj(X) Y) / sum(|X|^2) over rfft bins grouped in
-  log-spaced frequency bins, with a per-point variance, spike flags and fit weights.
+* ``indentation_power``: h^m (m^m) of the indenter's Lee-Radok exponent m (3/2 for the paper's
+  spherical tip, ``three_halves_power``; 2 for a cone, 1 for a flat punch, :mod:`.indenter`).
+  Negative indentation is physically impossible in contact; by default it is **rejected**
+  (``NegativeIndentationError``) because clipping would silently bias the DC identity and the
+  relaxed modulus.  ``negative='clip'`` clips to zero and reports the number of clipped
+  samples instead.
+* ``compliance_spectrum``: jw J(jw) = F[h^m] / (C F[P]) (Eq. 8 multiplied by jw; C = C1 of
+  Eq. 9 for the spherical tip, the indenter's contact constant in general) as a cross-spectral
+  H1 estimate sum(conj(X) Y) / sum(|X|^2) over rfft bins grouped in log-spaced frequency bins,
+  with a per-point variance, spike flags and fit weights.
 * ``static_offset_from_dc`` / ``self_consistent_static``: the static indentation h0 when contact
-  points are unknown, from the DC identity mean(h^{3/2}) = C1 J0 mean(P).
+  points are unknown, from the DC identity mean(h^m) = C J0 mean(P).
 
 Transform convention: numpy's rfft (kernel e^{-jwt}); the storage part is Re and the loss part
 is -Im of jw J(jw).
@@ -47,10 +50,13 @@ class NegativeIndentationError(ValueError):
 class ComplianceSpectrum:
     """Log-binned H1 estimate of the frequency-scaled complex compliance jw J(jw) (Eq. 8 x jw).
 
+    X = F[P] and Y = F[h^m] with the indenter's exponent m and contact constant C
+    (``contact_constant``, m^(m-2); C1 in m^-1/2 for the spherical tip, m = 3/2).
+
     Per group g (one point of the spectrum):
 
     * ``freq_Hz``: |X|^2-weighted mean frequency of the group's rfft bins (Hz).
-    * ``value``: H1 = sum conj(X) Y / (C1 sum |X|^2) (1/Pa), X = F[P], Y = F[h^{3/2}].
+    * ``value``: H1 = sum conj(X) Y / (C sum |X|^2) (1/Pa), X = F[P], Y = F[h^m].
     * ``n_bins``: number of rfft bins in the group.
     * ``variance``: E|value - true|^2 (1/Pa^2, complex variance; each of Re and Im carries half),
       from a local estimate of the residual noise spectrum (second differences of neighbouring
@@ -64,9 +70,9 @@ class ComplianceSpectrum:
     * ``freq_moments_Hz``: |X|^2-weighted central moments of the bin frequencies, orders
       0..N_MOMENTS-1 (Hz^m); moment 0 is 1 and moment 1 is 0.
 
-    Raw per-bin data (for plotting): ``bin_freq_Hz``, ``bin_value`` (Y/(C1 X)), ``bin_power``
+    Raw per-bin data (for plotting): ``bin_freq_Hz``, ``bin_value`` (Y/(C X)), ``bin_power``
     (|X|^2, N^2) and ``bin_group`` (group index of the bin).
-    ``dc_value`` is mean(h^{3/2}) / (C1 mean(P)) (1/Pa), the DC identity's estimate of J0
+    ``dc_value`` is mean(h^m) / (C mean(P)) (1/Pa), the DC identity's estimate of J0
     (valid only if the static indentation is absolute).
     """
 
@@ -87,7 +93,8 @@ class ComplianceSpectrum:
     band_Hz: tuple[float, float]
     sample_rate_Hz: float
     n_samples: int
-    C1_per_sqrt_m: float
+    contact_constant: float
+    exponent: float = 1.5
     extra: dict = field(default_factory=dict, compare=False)
 
     @property
@@ -108,7 +115,7 @@ class ComplianceSpectrum:
         return int(self.freq_Hz.size)
 
 
-# --------------------------------------------------------------------------- Eq. 6, 7, h^{3/2}
+# --------------------------------------------------------------------------- Eq. 6, 7, h^m
 
 
 def deflection_from_volts(defl_V: ArrayLike, calibration: Calibration) -> NDArray[np.float64]:
@@ -152,7 +159,14 @@ def indentation_from_deflections(
 def three_halves_power(
     indentation_m: ArrayLike, negative: str = "raise"
 ) -> tuple[NDArray[np.float64], int]:
-    """h^{3/2} (m^{3/2}) and the number of clipped samples.
+    """h^{3/2} (m^{3/2}) of the spherical tip: ``indentation_power`` with m = 3/2."""
+    return indentation_power(indentation_m, 1.5, negative)
+
+
+def indentation_power(
+    indentation_m: ArrayLike, exponent: float, negative: str = "raise"
+) -> tuple[NDArray[np.float64], int]:
+    """h^m (m^m) for the indenter's exponent m, and the number of clipped samples.
 
     ``negative='raise'`` (default) raises ``NegativeIndentationError`` on any h < 0;
     ``negative='clip'`` sets those samples to 0 and returns their count.
@@ -171,7 +185,7 @@ def three_halves_power(
         if negative != "clip":
             raise ValueError(f"negative must be 'raise' or 'clip', got {negative!r}")
         h = np.where(neg, 0.0, h)
-    return h**1.5, n_neg
+    return h**exponent, n_neg
 
 
 # --------------------------------------------------------------------------- spectrum
@@ -282,8 +296,9 @@ def compliance_spectrum(
     force_N: ArrayLike,
     h32: ArrayLike,
     sample_rate_Hz: float,
-    C1_per_sqrt_m: float,
+    contact_constant: float,
     *,
+    exponent: float = 1.5,
     f_min_Hz: float | None = None,
     f_max_Hz: float = _SAMPLING.cutoff_Hz,
     bins_per_decade: float = 20.0,
@@ -293,10 +308,12 @@ def compliance_spectrum(
     spike_half_window: int = 4,
     detect: bool = True,
 ) -> ComplianceSpectrum:
-    """Frequency-scaled complex compliance jw J(jw) = F[h^{3/2}] / (C1 F[P]) (Eq. 8 x jw, Eq. 9).
+    """Frequency-scaled complex compliance jw J(jw) = F[h^m] / (C F[P]) (Eq. 8 x jw, Eq. 9).
 
-    ``force_N`` is P(t) (N), ``h32`` is h^{3/2}(t) (m^{3/2}), both uniformly sampled at
-    ``sample_rate_Hz`` over one period of the excitation.  The rfft bins with
+    ``force_N`` is P(t) (N), ``h32`` is h^m(t) (m^m; h^{3/2} for the spherical tip), both
+    uniformly sampled at ``sample_rate_Hz`` over one period of the excitation;
+    ``contact_constant`` is the indenter's C (m^(m-2); C1 for the spherical tip) and
+    ``exponent`` its m, recorded with the spectrum.  The rfft bins with
     ``f_min_Hz <= f <= f_max_Hz`` (DC excluded; default f_min = 3 record-resolution bins) are
     grouped in log-spaced groups of ``bins_per_decade`` per decade (empty groups dropped) and
     each group gives one H1 estimate.  See ``ComplianceSpectrum`` for the outputs.
@@ -304,14 +321,14 @@ def compliance_spectrum(
     p = np.asarray(force_N, dtype=float)
     y = np.asarray(h32, dtype=float)
     if p.shape != y.shape or p.ndim != 1:
-        raise ValueError(f"force and h^(3/2) must be 1-D of equal length, got {p.shape}, {y.shape}")
+        raise ValueError(f"force and h^m must be 1-D of equal length, got {p.shape}, {y.shape}")
     n = p.size
     if f_min_Hz is None:
         f_min_Hz = default_band(n, sample_rate_Hz, f_max_Hz)[0]
     if not 0 < f_min_Hz < f_max_Hz:
         raise ValueError(f"empty band: f_min {f_min_Hz} Hz must be in (0, f_max = {f_max_Hz} Hz)")
     X = np.fft.rfft(p)
-    Y = np.fft.rfft(y) / C1_per_sqrt_m
+    Y = np.fft.rfft(y) / contact_constant
     f = np.fft.rfftfreq(n, 1.0 / sample_rate_Hz)
     tol = 1e-9 * (sample_rate_Hz / n)
     band = np.flatnonzero((f >= f_min_Hz - tol) & (f <= f_max_Hz + tol) & (f > 0))
@@ -375,7 +392,7 @@ def compliance_spectrum(
     weight = 2.0 / variance * factor
 
     mean_p = float(np.mean(p))
-    dc_value = float(np.mean(y) / (C1_per_sqrt_m * mean_p)) if mean_p != 0 else float("nan")
+    dc_value = float(np.mean(y) / (contact_constant * mean_p)) if mean_p != 0 else float("nan")
     return ComplianceSpectrum(
         freq_Hz=fc,
         value=value,
@@ -394,7 +411,8 @@ def compliance_spectrum(
         band_Hz=(float(f_min_Hz), float(f_max_Hz)),
         sample_rate_Hz=float(sample_rate_Hz),
         n_samples=int(n),
-        C1_per_sqrt_m=float(C1_per_sqrt_m),
+        contact_constant=float(contact_constant),
+        exponent=float(exponent),
     )
 
 
@@ -402,25 +420,30 @@ def compliance_spectrum(
 
 
 def static_offset_from_dc(
-    h_dyn_m: ArrayLike, force_N: ArrayLike, C1_per_sqrt_m: float, J0_per_Pa: float
+    h_dyn_m: ArrayLike,
+    force_N: ArrayLike,
+    contact_constant: float,
+    J0_per_Pa: float,
+    exponent: float = 1.5,
 ) -> float:
-    """Offset h0 (m) such that mean((h_dyn + h0)^{3/2}) = C1 J0 mean(P) (DC of Eq. 8).
+    """Offset h0 (m) such that mean((h_dyn + h0)^m) = C J0 mean(P) (DC of Eq. 8).
 
-    The left side is increasing in h0 for h0 >= -min(h_dyn), so the root is unique; solved by
-    bracketing and Brent's method.
+    ``contact_constant`` is the indenter's C (m^(m-2); C1 for the spherical tip) and
+    ``exponent`` its m (default 3/2, the spherical tip).  The left side is increasing in h0
+    for h0 >= -min(h_dyn), so the root is unique; solved by bracketing and Brent's method.
     """
     from scipy.optimize import brentq
 
     hd = np.asarray(h_dyn_m, dtype=float)
-    target = C1_per_sqrt_m * J0_per_Pa * float(np.mean(np.asarray(force_N, dtype=float)))
+    target = contact_constant * J0_per_Pa * float(np.mean(np.asarray(force_N, dtype=float)))
     if not target > 0:
-        raise ValueError(f"DC identity needs C1 J0 mean(P) > 0, got {target:.3g}")
+        raise ValueError(f"DC identity needs C J0 mean(P) > 0, got {target:.3g}")
     lo = -float(hd.min())
 
     def g(h0: float) -> float:
-        return float(np.mean(np.maximum(hd + h0, 0.0) ** 1.5)) - target
+        return float(np.mean(np.maximum(hd + h0, 0.0) ** exponent)) - target
 
-    span = max(float(np.ptp(hd)), target ** (2.0 / 3.0), 1e-15)
+    span = max(float(np.ptp(hd)), target ** (1.0 / exponent), 1e-15)
     hi = lo + span
     while g(hi) < 0:
         hi = lo + 2.0 * (hi - lo)
@@ -445,12 +468,13 @@ def initial_static_offset(
     force_N: ArrayLike,
     sample_rate_Hz: float,
     f_max_Hz: float = _SAMPLING.cutoff_Hz,
+    exponent: float = 1.5,
 ) -> float:
-    """First guess h0 = 1.5 G_low mean(P) (m).
+    """First guess h0 = m G_low mean(P) (m), m the indenter's exponent (3/2 by default).
 
-    Linearising h^{3/2} about h0: the low-frequency transfer G = dh/dP is (2/3) C1 J0 / sqrt(h0)
-    and h0^{3/2} = C1 J0 mean(P), hence h0 = 1.5 G mean(P).  G is the real H1 transfer of the
-    dynamic indentation over the lowest decade of the band.
+    Linearising h^m about h0: the low-frequency transfer G = dh/dP is C J0 / (m h0^(m-1))
+    and h0^m = C J0 mean(P), hence h0 = m G mean(P) (1.5 G mean(P) for the spherical tip).
+    G is the real H1 transfer of the dynamic indentation over the lowest decade of the band.
     """
     hd = np.asarray(h_dyn_m, dtype=float)
     p = np.asarray(force_N, dtype=float)
@@ -460,7 +484,7 @@ def initial_static_offset(
     f_lo = default_band(n, sample_rate_Hz, f_max_Hz)[0]
     sel = (f >= f_lo) & (f <= max(10 * f_lo, f_lo + 20 * f[1]))
     G = float(np.real(np.sum(np.conj(X[sel]) * Y[sel]) / np.sum(np.abs(X[sel]) ** 2)))
-    guess = 1.5 * G * float(p.mean())
+    guess = exponent * G * float(p.mean())
     return max(guess, -float(hd.min()) * 1.001 + 1e-15)
 
 
@@ -468,9 +492,10 @@ def self_consistent_static(
     h_dyn_m: ArrayLike,
     force_N: ArrayLike,
     sample_rate_Hz: float,
-    C1_per_sqrt_m: float,
+    contact_constant: float,
     fit_J0: Callable[[ComplianceSpectrum], float],
     *,
+    exponent: float = 1.5,
     spectrum_kwargs: Mapping[str, Any] | None = None,
     h0_initial_m: float | None = None,
     rtol: float = 1e-7,
@@ -478,10 +503,13 @@ def self_consistent_static(
 ) -> StaticSolution:
     """Static indentation when the contact points are unknown (DC identity with fitted J0).
 
-    ``h_dyn_m`` is the indentation up to an unknown constant.  Iterates
-    h0 -> spectrum of (h_dyn + h0)^{3/2} -> fitted J0 = ``fit_J0(spectrum)`` -> new h0 from
-    ``static_offset_from_dc``.  The plain iteration contracts by about 1/3 per step in log h0
-    (J0 scales like sqrt(h0)); a secant step on log h0 accelerates it to a few iterations.
+    ``h_dyn_m`` is the indentation up to an unknown constant; ``contact_constant`` and
+    ``exponent`` are the indenter's C and m (default: the spherical tip, m = 3/2).  Iterates
+    h0 -> spectrum of (h_dyn + h0)^m -> fitted J0 = ``fit_J0(spectrum)`` -> new h0 from
+    ``static_offset_from_dc``.  The plain iteration contracts by about (m - 1)/m per step in
+    log h0 (J0 scales like h0^(m-1): 1/3 for the spherical tip, 1/2 for a cone; a flat punch's
+    J0 does not depend on h0, so it converges at once); a secant step on log h0 accelerates it
+    to a few iterations.
     """
     hd = np.asarray(h_dyn_m, dtype=float)
     p = np.asarray(force_N, dtype=float)
@@ -491,15 +519,15 @@ def self_consistent_static(
     h0 = (
         h0_initial_m
         if h0_initial_m is not None
-        else initial_static_offset(hd, p, sample_rate_Hz, f_max)
+        else initial_static_offset(hd, p, sample_rate_Hz, f_max, exponent)
     )
     h0 = max(h0, -float(hd.min()) * 1.001 + 1e-15)
 
     def step(h0_: float) -> tuple[float, float]:
-        h32, _ = three_halves_power(np.maximum(hd + h0_, 0.0))
-        spec = compliance_spectrum(p, h32, sample_rate_Hz, C1_per_sqrt_m, **kw)
+        hm, _ = indentation_power(np.maximum(hd + h0_, 0.0), exponent)
+        spec = compliance_spectrum(p, hm, sample_rate_Hz, contact_constant, exponent=exponent, **kw)
         J0 = float(fit_J0(spec))
-        return static_offset_from_dc(hd, p, C1_per_sqrt_m, J0), J0
+        return static_offset_from_dc(hd, p, contact_constant, J0, exponent), J0
 
     history = [h0]
     xs: list[float] = []

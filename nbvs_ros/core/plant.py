@@ -7,8 +7,9 @@ Signal chain per drive sample u (V, zero-order hold at ``sample_rate_Hz``):
    z_p > 0 moves the cantilever base toward the sample.
 3. Contact, solved at every substep, base travel delta = z_p - ``surface_position_m``:
    hard reference: h = 0, d = max(delta, 0); soft sample: delta = d + h, P = k d and the
-   Lee-Radok viscoelastic Hertz law h^{3/2} = C1 int J(t-s) dP(s) (Eq. 9-10,
-   :mod:`.contact`).  Cantilever quasi-static.
+   Lee-Radok viscoelastic contact law of the indenter, h^m = C int J(t-s) dP(s) (Eq. 9-10,
+   :mod:`.contact`; m = 3/2 and C = C1 for the paper's spherical tip, m = 2 for a cone, m = 1
+   for a flat punch, :mod:`.indenter`).  Cantilever quasi-static.
 4. Photodiode V = d / C_t + white Gaussian noise (``noise_V_rms``), the inverse of Eq. 6-7.
 
 Output sample k is the state at t_k, before u[k] acts (the DAQ samples the photodiode as it
@@ -32,8 +33,9 @@ from numpy.typing import ArrayLike, NDArray
 from ._kernels import N_ST, plant_block
 from .contact import prony_step_coefficients
 from .hysteresis import HysteresisParams
+from .indenter import Indenter
 from .prony import PronySeries
-from .rig import TABLE_II_AVERAGE, Calibration, Sampling, Tip
+from .rig import TABLE_II_AVERAGE, Calibration, Sampling, Tip, as_indenter
 from .waveform import ComposedRun, compose_run, validate_waveform
 from .zdynamics import ZDynamics
 
@@ -63,7 +65,9 @@ class PlantConfig:
 
     sample_rate_Hz: DAC/ADC rate (50 kHz).  oversampling: internal substeps M per sample
     (default 8, allowed 1..1024).  hysteresis: PI operator.  z_dynamics: modal G(s).
-    calibration: K_t = 0.065 N/m, C_t = 85 nm/V.  tip: R = 57 nm, nu = 0.5.
+    calibration: K_t = 0.065 N/m, C_t = 85 nm/V.  tip: the indenter
+    (:class:`~nbvs_ros.core.indenter.Indenter`, default the paraboloid R = 57 nm, nu = 0.5; a
+    :class:`~nbvs_ros.core.rig.Tip` is accepted and stored as its paraboloid indenter).
     prony: creep compliance of the soft sample (Table II average).  noise_V_rms: photodiode
     noise (0.5 mV).  surface_position_m: z_p at first contact (0).  seed: noise seed
     (None = fresh entropy).
@@ -74,7 +78,7 @@ class PlantConfig:
     hysteresis: HysteresisParams = field(default_factory=HysteresisParams)
     z_dynamics: ZDynamics = field(default_factory=ZDynamics)
     calibration: Calibration = field(default_factory=Calibration)
-    tip: Tip = field(default_factory=Tip)
+    tip: Indenter = field(default_factory=Indenter)
     prony: PronySeries = TABLE_II_AVERAGE
     noise_V_rms: float = 0.5e-3
     surface_position_m: float = 0.0
@@ -104,11 +108,13 @@ class PlantConfig:
             or self.seed < 0
         ):
             raise ValueError(f"seed must be None or an integer >= 0, got {self.seed!r}")
+        if isinstance(self.tip, Tip):
+            object.__setattr__(self, "tip", as_indenter(self.tip))
         for name, typ in (
             ("hysteresis", HysteresisParams),
             ("z_dynamics", ZDynamics),
             ("calibration", Calibration),
-            ("tip", Tip),
+            ("tip", Indenter),
             ("prony", PronySeries),
         ):
             if not isinstance(getattr(self, name), typ):
@@ -171,7 +177,8 @@ class PlantSimulator:
         self._b = np.ascontiguousarray(b)
         self._A_eff = A_eff
         self._J = np.ascontiguousarray(cfg.prony.J_per_Pa, dtype=float)
-        self._C1 = cfg.tip.C1_per_sqrt_m
+        self._C = cfg.tip.constant
+        self._m = cfg.tip.exponent
         self._k = cfg.calibration.spring_constant_N_per_m
         self._Ct = cfg.calibration.sensitivity_m_per_V
         self.reset()
@@ -228,7 +235,7 @@ class PlantSimulator:
             plant_block(
                 u, self._thr, self._w, self._play, self._Ad, self._Bd, self._x,
                 int(self.config.oversampling), self._surface == "hard",
-                float(self.config.surface_position_m), self._k, self._C1, self._J,
+                float(self.config.surface_position_m), self._k, self._C, self._m, self._J,
                 self._a, self._b, self._A_eff, self._q, self._st, z, d, P, h,
             )  # fmt: skip
         volts = d / self._Ct

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .indenter import POISSON_RATIO, TIP_RADIUS_M, Indenter
 from .prony import PronySeries
 
 #: Table II of the paper, "Average" column: J0, J1..J4 (1/Pa), tau1..tau4 (s).
@@ -53,10 +54,15 @@ class Calibration:
 
 @dataclass(frozen=True)
 class Tip:
-    """Spherical tip and sample Poisson ratio for Hertz contact (Eq. 9)."""
+    """Spherical tip and sample Poisson ratio for Hertz contact (Eq. 9).
 
-    radius_m: float = 57e-9
-    poisson_ratio: float = 0.5
+    The paper's indenter, kept as the short name of the paraboloid
+    :class:`~nbvs_ros.core.indenter.Indenter` (``Tip(R, nu).indenter``); every computation
+    goes through the indenter (:func:`as_indenter`), with the same numbers.
+    """
+
+    radius_m: float = TIP_RADIUS_M
+    poisson_ratio: float = POISSON_RATIO
 
     def __post_init__(self) -> None:
         if not self.radius_m > 0:
@@ -68,6 +74,25 @@ class Tip:
     def C1_per_sqrt_m(self) -> float:
         """C1 = 3 (1 - nu^2) / (4 sqrt(R)) in m^-1/2 (Eq. 9)."""
         return 3.0 * (1.0 - self.poisson_ratio**2) / (4.0 * self.radius_m**0.5)
+
+    @property
+    def indenter(self) -> Indenter:
+        """This tip as the paraboloid :class:`~nbvs_ros.core.indenter.Indenter`."""
+        return Indenter.paraboloid(self.radius_m, self.poisson_ratio)
+
+
+def as_indenter(tip: Indenter | Tip | None) -> Indenter:
+    """The :class:`~nbvs_ros.core.indenter.Indenter` of ``tip`` (None: the paper's tip).
+
+    Raises ValueError if ``tip`` is neither an Indenter nor a Tip.
+    """
+    if tip is None:
+        return Indenter()
+    if isinstance(tip, Indenter):
+        return tip
+    if isinstance(tip, Tip):
+        return tip.indenter
+    raise ValueError(f"tip must be an Indenter or a Tip, got {type(tip).__name__}")
 
 
 @dataclass(frozen=True)

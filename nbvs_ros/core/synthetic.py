@@ -1,8 +1,12 @@
 """Exact synthetic records for tests and benchmarks: periodic Lee-Radok steady state.
 
 Independent of the estimator: the indentation comes from the frequency-domain form of the
-Lee-Radok law in periodic steady state, h^{3/2} = C1 * irfft(jwJ(jw) * rfft(P)) with the DC
-bin = J0 (Eq. 8-11), not from the time-stepping plant or the spectrum estimator.
+Lee-Radok law in periodic steady state, h^m = C * irfft(jwJ(jw) * rfft(P)) with the DC
+bin = J0 (Eq. 8-11), not from the time-stepping plant or the spectrum estimator.  For a
+periodic band-limited P the convolution h^m = C int J(t-s) dP(s) is exact in the frequency
+domain (numpy's e^{-jwt} kernel): FFT[h^m] = C (J0 + sum_i J_i jw tau_i / (1 + jw tau_i)) FFT[P].
+(m, C) are the indenter's (:mod:`.indenter`): m = 3/2 and C = C1 for the paper's spherical
+tip, m = 2 for a cone, m = 1 for a flat punch.
 """
 
 from __future__ import annotations
@@ -10,8 +14,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from .indenter import Indenter
 from .prony import PronySeries
-from .rig import TABLE_II_AVERAGE, Sampling, Tip
+from .rig import TABLE_II_AVERAGE, Sampling, Tip, as_indenter
 
 #: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
 _SAMPLING = Sampling()
@@ -21,16 +26,19 @@ def periodic_indentation_m(
     force_N: NDArray[np.float64],
     sample_rate_Hz: float,
     series: PronySeries = TABLE_II_AVERAGE,
-    tip: Tip | None = None,
+    tip: Indenter | Tip | None = None,
 ) -> NDArray[np.float64]:
-    """Absolute indentation h (m) of a periodic force record P (N), Lee-Radok steady state."""
-    tip = tip or Tip()
+    """Absolute indentation h (m) of a periodic force record P (N), Lee-Radok steady state.
+
+    ``tip``: the indenter (default the paper's spherical tip); h = (C irfft(...))^(1/m).
+    """
+    ind = as_indenter(tip)
     p = np.asarray(force_N, dtype=float)
     f = np.fft.rfftfreq(p.size, 1.0 / sample_rate_Hz)
     H = series.scaled_complex(2 * np.pi * f)
     H[0] = series.J0_per_Pa
-    h32 = tip.C1_per_sqrt_m * np.fft.irfft(H * np.fft.rfft(p), p.size)
-    return h32 ** (2.0 / 3.0)
+    hm = ind.constant * np.fft.irfft(H * np.fft.rfft(p), p.size)
+    return hm ** (1.0 / ind.exponent)
 
 
 def synthetic_record(
@@ -41,10 +49,14 @@ def synthetic_record(
     cutoff_Hz: float = _SAMPLING.cutoff_Hz,
     preload_N: float = 3e-9,
     rms_N: float = 0.5e-9,
-    tip: Tip | None = None,
+    tip: Indenter | Tip | None = None,
     seed: int = 0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(P, h): a Gaussian band-limited periodic force (N) and its exact indentation (m)."""
+    """(P, h): a Gaussian band-limited periodic force (N) and its exact indentation (m).
+
+    ``tip`` is the indenter (:class:`~nbvs_ros.core.indenter.Indenter`; default the paper's
+    spherical tip).
+    """
     n = int(round(fs * duration_s))
     f = np.fft.rfftfreq(n, 1.0 / fs)
     rng = np.random.default_rng(seed)
