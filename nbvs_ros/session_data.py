@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .core.rig import Calibration, Sampling, Tip
+from .core.indenter import Indenter
+from .core.rig import Calibration, Sampling, Tip, as_indenter
 
 _SAMPLING = Sampling()
 
@@ -55,7 +56,7 @@ class SessionData:
     soft_run: RunData  # the learned input on the soft sample
     hard_run: RunData  # the same input replayed on the hard reference
     calibration: Calibration
-    tip: Tip
+    tip: Indenter  # the indenter the analysis assumes (Tip: the paper's spherical tip)
     analysis: object | None = None  # nbvs_ros.core.analysis.AnalysisResult
     rig_parameters: dict = field(default_factory=dict)
     software_versions: dict = field(default_factory=dict)
@@ -121,7 +122,7 @@ def from_record(
     force_N,
     indentation_m,
     sample_rate_Hz: float,
-    tip: Tip,
+    tip: Indenter | Tip,
     calibration: Calibration | None = None,
     cutoff_Hz: float = _SAMPLING.cutoff_Hz,
     defl_soft_m=None,
@@ -146,6 +147,6 @@ def from_record(
         soft_run=RunData(f"{name}-soft", "soft", sample_rate_Hz, empty, ds, f),
         hard_run=RunData(f"{name}-hard", "hard", sample_rate_Hz, empty, dh, empty),
         calibration=calibration or Calibration(),
-        tip=tip,
+        tip=as_indenter(tip),
         has_runs=False,
     )

@@ -4,8 +4,10 @@ INPUT is a CSV with ``time_s,force_N,indentation_m`` or ``time_s,deflection_soft
 deflection_hard_V`` (then ``--spring-constant`` and ``--sensitivity`` are required), or a
 session bag directory recorded by the graph: its runs are rebuilt and the estimation rerun,
 by default with the settings used live (which reproduces the live result exactly); options
-given on the command line override them.  Bad input prints one ``error: ...`` line on stderr
-and returns exit status 2.
+given on the command line override them.  ``--indenter paraboloid|cone|flat`` chooses the
+contact geometry (the paper's spherical tip by default: ``--tip-radius``; a cone:
+``--half-angle-deg``; a flat punch: ``--punch-radius``).  Bad input prints one
+``error: ...`` line on stderr and returns exit status 2.
 """
 
 from __future__ import annotations
@@ -23,15 +25,23 @@ from ..core.analysis import (
     analyze_deflections,
     analyze_records,
     make_calibration,
-    make_tip,
+    make_indenter,
 )
-from ..core.rig import Sampling, Tip
+from ..core.indenter import INDENTERS, Indenter
+from ..core.rig import Sampling
 from ..io.csv_input import read_csv_record
 from . import argtypes
 
 EXIT_INPUT_ERROR = 2
-_TIP = Tip()
+_TIP = Indenter()
 _SAMPLING = Sampling()
+#: How the indenter's fields are spelt on the command line (for its error messages).
+_FLAGS = {
+    "kind": "--indenter",
+    "radius_m": "--tip-radius",
+    "half_angle_deg": "--half-angle-deg",
+    "punch_radius_m": "--punch-radius",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,11 +60,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="joint real+imag fit (default) or the paper's separate fits",
     )
     parser.add_argument(
+        "--indenter",
+        choices=INDENTERS,
+        default=None,
+        help="contact geometry: paraboloid (spherical tip, Hertz h^3/2), cone (h^2) or flat "
+        "punch (h) (default paraboloid; bags: as recorded)",
+    )
+    parser.add_argument(
         "--tip-radius",
         type=float,
         default=None,
         metavar="M",
-        help=f"tip radius R in m (default {_TIP.radius_m:g}; bags: as recorded)",
+        help=f"paraboloid tip radius R in m (default {_TIP.radius_m:g}; bags: as recorded)",
+    )
+    parser.add_argument(
+        "--half-angle-deg",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help=f"cone half-angle in degrees, in (0, 90) (default {_TIP.half_angle_deg:g}; "
+        "bags: as recorded)",
+    )
+    parser.add_argument(
+        "--punch-radius",
+        type=float,
+        default=None,
+        metavar="M",
+        help=f"flat punch radius a in m (default {_TIP.punch_radius_m:g}; bags: as recorded)",
     )
     parser.add_argument(
         "--poisson",
@@ -123,12 +155,7 @@ def _analyze_bag(path: Path, args: argparse.Namespace):
         loaded = load_session(path)
     except BagError as exc:
         raise AnalysisInputError(str(exc)) from None
-    tip = loaded.session.tip
-    if args.tip_radius is not None or args.poisson is not None:
-        tip = make_tip(
-            args.tip_radius if args.tip_radius is not None else tip.radius_m,
-            args.poisson if args.poisson is not None else tip.poisson_ratio,
-        )
+    tip = _indenter(args, loaded.session.tip)
     if args.cutoff is not None:
         loaded.settings["cutoff_hz"] = args.cutoff
     if args.self_consistent_static:
@@ -145,10 +172,7 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         return result
     rec = read_csv_record(path)
     args._record = rec
-    tip = make_tip(
-        _TIP.radius_m if args.tip_radius is None else args.tip_radius,
-        _TIP.poisson_ratio if args.poisson is None else args.poisson,
-    )
+    tip = _indenter(args, _TIP)
     args._tip = tip
     kw = dict(
         order=args.order,
@@ -175,6 +199,19 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
             rec.deflection_soft_V, rec.deflection_hard_V, rec.sample_rate_Hz, cal, tip, **kw
         )
     return analyze_records(rec.force_N, rec.indentation_m, rec.sample_rate_Hz, tip, **kw)
+
+
+def _indenter(args: argparse.Namespace, base: Indenter) -> Indenter:
+    """The indenter of the options; what is not given comes from ``base`` (default/recorded)."""
+    return make_indenter(
+        args.indenter,
+        radius_m=args.tip_radius,
+        half_angle_deg=args.half_angle_deg,
+        punch_radius_m=args.punch_radius,
+        poisson_ratio=args.poisson,
+        base=base,
+        names=_FLAGS,
+    )
 
 
 def _fmt(v: float | None) -> str:
@@ -238,6 +275,7 @@ def format_table(result: AnalysisResult) -> str:
         f"relaxed modulus 1/J(inf):       {ei / 1e6:.4g} MPa"
         + (f" +- {eis / 1e6:.2g}" if eis is not None else "")
     )
+    lines.append(f"indenter: {result.indenter.describe()}")
     sp = result.spectrum
     lines.append(
         f"spectrum: {len(sp)} points, {sp.band_Hz[0]:.3g}-{sp.band_Hz[1]:.4g} Hz, "

@@ -39,6 +39,7 @@ def session_report(bag: Path, out: Path | None = None, analysis=None) -> Path:
     if analysis is None:  # with an analysis given, the caller has shown the warnings
         _say_warnings(loaded)
     loaded.session.analysis = analysis if analysis is not None else reanalyze(loaded)
+    loaded.session.tip = loaded.session.analysis.indenter  # as analysed (options included)
     return build_report(loaded.session, out or confined(REPORTS, loaded.session.session_id))
 
 

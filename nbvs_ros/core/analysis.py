@@ -1,8 +1,11 @@
 """From force/indentation records to the creep compliance and moduli (paper Eq. 6-12).
 
 ``analyze_records`` takes P(t) (N) and h(t) (m); ``analyze_deflections`` takes the soft and
-hard photodiode deflections (V) and the calibration (Eq. 6-7).  Both validate their inputs and
-raise ``AnalysisInputError`` with one line naming the problem and the fix.
+hard photodiode deflections (V) and the calibration (Eq. 6-7).  Both take the indenter
+(:class:`~nbvs_ros.core.indenter.Indenter`: the paper's spherical tip, a cone or a flat
+punch; a :class:`~nbvs_ros.core.rig.Tip` means the spherical tip), whose Lee-Radok exponent
+m and contact constant C turn the records into jw J(jw) = F[h^m] / (C F[P]).  Both validate
+their inputs and raise ``AnalysisInputError`` with one line naming the problem and the fix.
 """
 
 from __future__ import annotations
@@ -21,12 +24,13 @@ from .compliance import (
     default_band,
     force_from_deflection,
     indentation_from_deflections,
+    indentation_power,
     self_consistent_static,
-    three_halves_power,
 )
+from .indenter import Indenter
 from .prony import PronySeries
 from .prony_fit import METHODS, WEIGHTINGS, PronyFit, fit_prony
-from .rig import Calibration, Sampling, Tip
+from .rig import Calibration, Sampling, Tip, as_indenter
 
 #: Fewest samples accepted for one record.
 MIN_SAMPLES = 256
@@ -49,7 +53,8 @@ class AnalysisResult:
     (the paper fit uses the joint fit's order).  Moduli in Pa: instantaneous 1/J(0), relaxed
     1/J(inf) = 1/J0 (Eq. 10), with delta-method stderrs from the joint fit.  ``creep_time_s`` /
     ``creep_J_per_Pa``: J(t) of ``fit.series`` (Eq. 10).  ``static_offset_m``: h0 added to the
-    indentation (0 when the indentation was given as absolute).
+    indentation (0 when the indentation was given as absolute).  ``indenter``: the contact
+    geometry the records were analysed with (exponent m, constant C).
     """
 
     spectrum: ComplianceSpectrum
@@ -64,7 +69,7 @@ class AnalysisResult:
     creep_J_per_Pa: NDArray[np.float64]
     static_offset_m: float
     static: StaticSolution | None
-    C1_per_sqrt_m: float
+    indenter: Indenter
     sample_rate_Hz: float
     n_samples: int
     cutoff_Hz: float
@@ -75,6 +80,16 @@ class AnalysisResult:
     @property
     def series(self) -> PronySeries:
         return self.fit.series
+
+    @property
+    def contact_constant(self) -> float:
+        """The indenter's C of h^m = C int J dP (m^(m-2))."""
+        return self.indenter.constant
+
+    @property
+    def C1_per_sqrt_m(self) -> float:
+        """C1 (m^-1/2) of the spherical tip; ValueError for another indenter."""
+        return self.indenter.C1_per_sqrt_m
 
     def to_dict(self) -> dict:
         """JSON-friendly summary (the ``nbvs analyze --json`` layout)."""
@@ -98,13 +113,15 @@ class AnalysisResult:
                 "spike_freq_Hz": self.spectrum.freq_Hz[self.spectrum.spike].tolist(),
             },
             "static_offset_m": self.static_offset_m,
-            "C1_per_sqrt_m": self.C1_per_sqrt_m,
+            "indenter": self.indenter.to_dict(),
             "sample_rate_Hz": self.sample_rate_Hz,
             "n_samples": self.n_samples,
             "cutoff_Hz": self.cutoff_Hz,
             "n_clipped": self.n_clipped,
             "warnings": list(self.warnings),
         }
+        if self.indenter.kind == "paraboloid":  # the key of the spherical tip, as before
+            out["C1_per_sqrt_m"] = self.indenter.constant
         if self.paper_fit is not None:
             pf = self.paper_fit
             # fit_prony(method='paper') always sets the three columns
@@ -133,6 +150,35 @@ def make_tip(radius_m: float, poisson_ratio: float) -> Tip:
             f"{exc}: pass a positive tip radius in metres "
             "(e.g. 57e-9) and a Poisson ratio in (-1, 0.5]"
         ) from None
+
+
+def make_indenter(
+    kind: str | None = None,
+    *,
+    radius_m: float | None = None,
+    half_angle_deg: float | None = None,
+    punch_radius_m: float | None = None,
+    poisson_ratio: float | None = None,
+    base: Indenter | Tip | None = None,
+    names: dict[str, str] | None = None,
+) -> Indenter:
+    """:meth:`Indenter.from_args` with ``AnalysisInputError`` instead of ValueError.
+
+    ``None`` keeps the value of ``base`` (default the paper's spherical tip); ``names`` maps
+    field names to the caller's spelling (CLI flags) in the message.
+    """
+    try:
+        return Indenter.from_args(
+            kind,
+            radius_m=radius_m,
+            half_angle_deg=half_angle_deg,
+            punch_radius_m=punch_radius_m,
+            poisson_ratio=poisson_ratio,
+            base=as_indenter(base),
+            names=names,
+        )
+    except ValueError as exc:
+        raise AnalysisInputError(str(exc)) from None
 
 
 def make_calibration(spring_constant_N_per_m: float, sensitivity_m_per_V: float) -> Calibration:
@@ -219,7 +265,7 @@ def analyze_records(
     force_N: ArrayLike,
     indentation_m: ArrayLike,
     sample_rate_Hz: float,
-    tip: Tip | None = None,
+    tip: Indenter | Tip | None = None,
     *,
     order: int | None = None,
     method: str = "joint",
@@ -237,14 +283,20 @@ def analyze_records(
 ) -> AnalysisResult:
     """Creep compliance from one period of force P(t) (N) and indentation h(t) (m).
 
+    ``tip``: the indenter (:class:`~nbvs_ros.core.indenter.Indenter`, or a
+    :class:`~nbvs_ros.core.rig.Tip` for the spherical tip; default the paper's tip): the
+    spectrum is jw J(jw) = F[h^m] / (C F[P]) with its exponent m and constant C.
     ``static='given'``: ``indentation_m`` is the absolute indentation (both runs referenced to
     their contact points).  ``static='self_consistent'``: it is known up to a constant, found
-    from the DC identity mean(h^{3/2}) = C1 J0 mean(P) iterated with the fitted J0.
+    from the DC identity mean(h^m) = C J0 mean(P) iterated with the fitted J0.
     ``order=None`` selects the Prony order by BIC; ``method`` is 'joint' or 'paper' (both are
     computed when ``paper`` is True).  ``negative``: 'raise' or 'clip' for negative h.
     Spectrum options as in ``compliance_spectrum``; fit options as in ``fit_prony``.
     """
-    tip = tip if tip is not None else Tip()
+    try:
+        indenter = as_indenter(tip)
+    except ValueError as exc:
+        raise AnalysisInputError(f"{exc}: pass an Indenter (or a Tip for the sphere)") from None
     p = _record("force", force_N)
     h = _record("indentation", indentation_m)
     if p.size != h.size:
@@ -289,7 +341,7 @@ def analyze_records(
     if n_nonpos:
         warnings.append(f"force <= 0 in {n_nonpos} samples (possible loss of contact)")
 
-    C1 = tip.C1_per_sqrt_m
+    C, m = indenter.constant, indenter.exponent
     spec_kw = _SpectrumKwargs(
         f_min_Hz=f_min_Hz,
         f_max_Hz=float(cutoff_Hz),
@@ -307,7 +359,7 @@ def analyze_records(
 
         try:
             static_sol = self_consistent_static(
-                h, p, float(sample_rate_Hz), C1, fit_J0, spectrum_kwargs=spec_kw
+                h, p, float(sample_rate_Hz), C, fit_J0, exponent=m, spectrum_kwargs=spec_kw
             )
         except ValueError as exc:
             raise AnalysisInputError(
@@ -319,13 +371,13 @@ def analyze_records(
             warnings.append("self-consistent static indentation did not converge")
         h = np.maximum(h + offset, 0.0)
     try:
-        h32, n_clipped = three_halves_power(h, negative=negative)
+        hm, n_clipped = indentation_power(h, m, negative=negative)
     except NegativeIndentationError as exc:
         raise AnalysisInputError(str(exc)) from None
     if n_clipped:
         warnings.append(f"{n_clipped} negative indentation samples clipped to 0")
     try:
-        spectrum = compliance_spectrum(p, h32, float(sample_rate_Hz), C1, **spec_kw)
+        spectrum = compliance_spectrum(p, hm, float(sample_rate_Hz), C, exponent=m, **spec_kw)
     except ValueError as exc:
         raise AnalysisInputError(f"{exc}: use a longer record or a wider band") from None
     try:
@@ -360,7 +412,7 @@ def analyze_records(
         creep_J_per_Pa=s.creep(t),
         static_offset_m=float(offset),
         static=static_sol,
-        C1_per_sqrt_m=C1,
+        indenter=indenter,
         sample_rate_Hz=float(sample_rate_Hz),
         n_samples=int(p.size),
         cutoff_Hz=float(cutoff_Hz),
@@ -374,7 +426,7 @@ def analyze_deflections(
     defl_hard_V: ArrayLike,
     sample_rate_Hz: float,
     calibration: Calibration | None = None,
-    tip: Tip | None = None,
+    tip: Indenter | Tip | None = None,
     **kwargs,
 ) -> AnalysisResult:
     """``analyze_records`` on F = K_t C_t d_S (Eq. 6) and Z_I = C_t (d_H - d_S) (Eq. 7).

@@ -129,8 +129,14 @@ def _cap_compl(s: SessionData, r: Mapping[str, Any]) -> str:
         if sp.n_spikes
         else "no group was flagged as a spike"
     )
+    ind = s.analysis.indenter  # type: ignore[union-attr]
+    law = (
+        "F[h^(3/2)]/(C1 F[P]) "
+        if ind.kind == "paraboloid"
+        else f"F[h^{ind.exponent:g}]/(C F[P]) for the {ind.label} "
+    )
     return (
-        "Paper Fig. 9. Frequency-scaled complex compliance jωJ(jω) = F[h^(3/2)]/(C1 F[P]) "
+        f"Paper Fig. 9. Frequency-scaled complex compliance jωJ(jω) = {law}"
         "(Eq. 8 multiplied by jω, numpy e^(-jωt) convention): (a) storage part "
         "J'(ω) = Re, (b) loss part J''(ω) = -Im. Grey dots: every raw rfft bin; blue: "
         f"log-binned H1 estimates ({len(sp)} groups) with ±1 standard error; {spikes}."
@@ -303,11 +309,7 @@ def session_results(
                 "spring_constant_N_per_m": session.calibration.spring_constant_N_per_m,
                 "sensitivity_m_per_V": session.calibration.sensitivity_m_per_V,
             },
-            "tip": {
-                "radius_m": session.tip.radius_m,
-                "poisson_ratio": session.tip.poisson_ratio,
-                "C1_per_sqrt_m": session.tip.C1_per_sqrt_m,
-            },
+            "tip": _tip_record(session),
             "rig_parameters": session.rig_parameters,
             "software_versions": {
                 "session": session.software_versions,
@@ -324,6 +326,15 @@ def session_results(
             "source": "H1 of hard_run.drive_V -> hard_run.deflection_m",
         }
     return jsonable(out)
+
+
+def _tip_record(session: SessionData) -> dict[str, Any]:
+    """The indenter (kind, its parameters, exponent m, constant C); the sphere keeps C1."""
+    tip = session.tip
+    out = tip.to_dict()
+    if tip.kind == "paraboloid":
+        out["C1_per_sqrt_m"] = tip.constant
+    return out
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:

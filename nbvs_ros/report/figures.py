@@ -599,8 +599,9 @@ def _robust_limits(
 def fig_compliance(session: SessionData) -> Figure:
     """Fig. 9: frequency-scaled complex compliance, raw per-bin vs log-binned H1, spikes marked.
 
-    Raw points: Y/(C1 X) of every rfft bin of the band; binned: the H1 groups used by the fit
-    with +-1 standard error bars; spikes: groups flagged by the robust trend test.
+    Raw points: Y/(C X) of every rfft bin of the band (Y = F[h^m], C and m the indenter's);
+    binned: the H1 groups used by the fit with +-1 standard error bars; spikes: groups flagged
+    by the robust trend test.
     """
     sp = _analysis(session).spectrum
     s, p = inverse_prefix(sp.value)

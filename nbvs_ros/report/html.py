@@ -18,6 +18,7 @@ import numpy as np
 from .figures import si_prefix
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..core.indenter import Indenter
     from ..core.prony import PronySeries
     from ..session_data import SessionData
 
@@ -270,6 +271,34 @@ def fit_summary(analysis: Any) -> str:
     return _table(["Quantity", "Value"], _kv_rows(items))
 
 
+def _indenter_rows(tip: Indenter) -> list[tuple[str, str]]:
+    """Rows of the indenter: kind, geometry, Poisson ratio and the Lee-Radok constant."""
+    nu = ("Poisson ratio ν", fmt_sci(tip.poisson_ratio))
+    if tip.kind == "paraboloid":
+        return [
+            (
+                "indenter",
+                "paraboloid (spherical tip, Hertz: h<sup>3/2</sup> = C<sub>1</sub> ∫J dP)",
+            ),
+            ("tip radius R", fmt_quantity(tip.radius_m, "m")),
+            nu,
+            ("C<sub>1</sub> = 3(1 − ν²)/(4√R)", f"{fmt_sci(tip.constant)} m<sup>−1/2</sup>"),
+        ]
+    if tip.kind == "cone":
+        return [
+            ("indenter", "cone (Sneddon: h<sup>2</sup> = C ∫J dP)"),
+            ("half-angle α", f"{fmt_sci(tip.half_angle_deg)} °"),
+            nu,
+            ("C = π(1 − ν²)/(2 tan α)", fmt_sci(tip.constant)),
+        ]
+    return [
+        ("indenter", "flat punch (h = C ∫J dP)"),
+        ("punch radius a", fmt_quantity(tip.punch_radius_m, "m")),
+        nu,
+        ("C = (1 − ν²)/(2a)", f"{fmt_sci(tip.constant)} m<sup>−1</sup>"),
+    ]
+
+
 def _rig_section(session: SessionData, results: Mapping[str, Any]) -> str:
     cal, tip = session.calibration, session.tip
     n = session.soft_run.force_N.size
@@ -279,9 +308,7 @@ def _rig_section(session: SessionData, results: Mapping[str, Any]) -> str:
             fmt_quantity(cal.spring_constant_N_per_m, "N/m"),
         ),
         ("deflection sensitivity C<sub>t</sub>", fmt_quantity(cal.sensitivity_m_per_V, "m/V")),
-        ("tip radius R", fmt_quantity(tip.radius_m, "m")),
-        ("Poisson ratio ν", fmt_sci(tip.poisson_ratio)),
-        ("C<sub>1</sub> = 3(1 − ν²)/(4√R)", f"{fmt_sci(tip.C1_per_sqrt_m)} m<sup>−1/2</sup>"),
+        *_indenter_rows(tip),
         ("sample rate", fmt_quantity(session.sample_rate_Hz, "Hz")),
         ("record", f"{n} samples = {fmt_quantity(n / session.sample_rate_Hz, 's')}"),
         ("trajectory cutoff", fmt_quantity(session.cutoff_Hz, "Hz")),
