@@ -1,7 +1,10 @@
 # compliance_estimator parameters, SI units; defaults are the paper's rig.
 compliance_estimator:
   ros__parameters:
-    tip_radius_m: 5.7e-08  # tip radius R (Eq. 9); [1e-10, 0.001] m
+    indenter: paraboloid  # contact geometry: paraboloid (spherical tip, h^3/2), cone (h^2), flat punch (h); one of 'paraboloid', 'cone', 'flat'
+    tip_radius_m: 5.7e-08  # paraboloid tip radius R (Eq. 9); [1e-10, 0.001] m
+    half_angle_deg: 70.0  # cone half-angle (axis to flank), indenter cone; [0.1, 89.9] deg
+    punch_radius_m: 1e-07  # flat punch radius a, indenter flat; [1e-10, 0.001] m
     poisson_ratio: 0.5  # sample Poisson ratio nu (Eq. 9); [-0.99, 0.5]
     cutoff_hz: 4500.0  # upper end of the fitted band; [1, 1e+07] Hz
     bins_per_decade: 20.0  # log bins of the spectrum; [1, 1000]

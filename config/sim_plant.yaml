@@ -7,8 +7,11 @@ sim_plant:
     seed: 0  # noise seed; [0, 2.14748e+09]
     spring_constant_n_per_m: 0.065  # cantilever stiffness K_t of the simulated rig; [0.0001, 1000] N/m
     sensitivity_m_per_v: 8.5e-08  # photodiode sensitivity C_t of the simulated rig; [1e-12, 0.001] m/V
-    tip_radius_m: 5.7e-08  # tip radius R; [1e-10, 0.001] m
-    poisson_ratio: 0.5  # sample Poisson ratio; [-0.99, 0.5]
+    indenter: paraboloid  # contact geometry: paraboloid (spherical tip, h^3/2), cone (h^2), flat punch (h); one of 'paraboloid', 'cone', 'flat'
+    tip_radius_m: 5.7e-08  # paraboloid tip radius R (Eq. 9); [1e-10, 0.001] m
+    half_angle_deg: 70.0  # cone half-angle (axis to flank), indenter cone; [0.1, 89.9] deg
+    punch_radius_m: 1e-07  # flat punch radius a, indenter flat; [1e-10, 0.001] m
+    poisson_ratio: 0.5  # sample Poisson ratio nu (Eq. 9); [-0.99, 0.5]
     prony_j0_per_pa: 9.11e-06  # sample's relaxed compliance J0; [1e-15, 1] 1/Pa
     prony_j_per_pa: [-2.37e-06, -1.51e-06, -1.53e-06, -2.08e-06]  # sample's Prony J_i; a list in 1/Pa
     prony_tau_s: [5.08e-05, 0.000465, 0.0029, 0.0253]  # sample's retardation times; a list in s

@@ -3,9 +3,10 @@
 :func:`load_session` reads a bag written by the recorder node and returns a
 :class:`LoadedSession`: the :class:`~nbvs_ros.session_data.SessionData` (desired force, every
 iteration's drive/deflection/force records, the soft and hard runs of the learned input,
-calibration, tip), the estimator's settings and the live estimation result as recorded.
+calibration, indenter), the estimator's settings and the live estimation result as recorded.
 :func:`reanalyze` reruns the estimation (Eq. 6-12) on the recorded runs; with the recorded
-settings it reproduces the live result exactly (same code, same samples).
+settings (the indenter included, :func:`recorded_indenter`) it reproduces the live result
+exactly (same code, same samples).
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.rig import Calibration, Tip
+from ..core.indenter import Indenter
+from ..core.rig import Calibration
 from ..graph import Topics
 from ..ids import InvalidIdError, check_id, check_session_id, sanitize_id
 from ..session_data import IterationData, RunData, SessionData
@@ -154,8 +156,16 @@ def _load(reader: BagReader, bag_dir: Path, warnings: list[str]) -> LoadedSessio
             "the recorder writes one; this bag was altered or not written by it",
         )
     cal = Calibration(rigmsg.spring_constant_n_per_m, rigmsg.sensitivity_m_per_v)
-    tip = Tip(rigmsg.tip_radius_m, rigmsg.poisson_ratio)
     settings = _mapping(params.get("compliance_estimator"))
+    try:
+        tip = recorded_indenter(rigmsg, settings)
+    except ValueError as exc:
+        raise BagError(
+            bag_dir,
+            f"the indenter recorded with the session is not usable: {exc}",
+            "pass the indenter options to `nbvs analyze` (--indenter, --tip-radius, "
+            "--half-angle-deg, --punch-radius, --poisson) or repeat the session",
+        ) from None
 
     hard_ids = [r for r, t in runs.items() if _surface(t) == "hard" and _complete(t)]
     hard_id = (summary or {}).get("hard_run_id") or (hard_ids[-1] if hard_ids else None)
@@ -235,6 +245,24 @@ def _load(reader: BagReader, bag_dir: Path, warnings: list[str]) -> LoadedSessio
     )
 
 
+def recorded_indenter(rigmsg, settings: dict) -> Indenter:
+    """The indenter the estimator used live; ValueError (one line) if it is not valid.
+
+    ``settings`` are the compliance_estimator parameters recorded in the bag's
+    ``parameters_json``: ``indenter`` (kind), ``half_angle_deg``, ``punch_radius_m``; the tip
+    radius and the Poisson ratio come from the RigParameters message.  Bags recorded before
+    the indenter was a parameter have none of these: the paraboloid (the paper's tip).
+    """
+    default = Indenter()
+    return Indenter(
+        kind=settings.get("indenter", "paraboloid"),
+        radius_m=rigmsg.tip_radius_m,
+        half_angle_deg=settings.get("half_angle_deg", default.half_angle_deg),
+        punch_radius_m=settings.get("punch_radius_m", default.punch_radius_m),
+        poisson_ratio=rigmsg.poisson_ratio,
+    )
+
+
 def _mapping(value: object) -> dict:
     """``value`` if it is a dict (JSON object), else an empty dict (crafted or foreign events)."""
     return value if isinstance(value, dict) else {}
@@ -274,11 +302,12 @@ def reanalyze(
     *,
     order: int | None = -1,
     method: str | None = None,
-    tip: Tip | None = None,
+    tip: Indenter | None = None,
 ):
     """Rerun the estimation on the recorded runs; defaults = the settings used live.
 
-    ``order=-1`` means "as live" (the session's requested order; 0 there = BIC).
+    ``order=-1`` means "as live" (the session's requested order; 0 there = BIC).  ``tip``
+    overrides the recorded indenter (``loaded.session.tip``).
     """
     from ..core.analysis import analyze_records
 

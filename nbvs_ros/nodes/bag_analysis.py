@@ -1,11 +1,12 @@
 """bag_analysis: offline re-analysis of a recorded session bag, as a node.
 
 Reads ``bag_path`` (:func:`nbvs_ros.bag.session.load_session`), reruns the estimation with
-the recorded settings unless ``order`` / ``method`` / ``tip_radius_m`` / ``poisson_ratio``
-override them (:func:`nbvs_ros.bag.session.reanalyze`), latches the result on
-``/nbvs/offline/prony`` and ``/nbvs/offline/spectrum`` and, with ``report_dir`` set, writes
-the report there.  Exits when done unless ``keep_alive`` (so late subscribers get the
-latched result).  ``nbvs analyze BAG_DIR`` is the same analysis from the command line.
+the recorded settings unless ``order`` / ``method`` / ``indenter`` / ``tip_radius_m`` /
+``half_angle_deg`` / ``punch_radius_m`` / ``poisson_ratio`` override them
+(:func:`nbvs_ros.bag.session.reanalyze`), latches the result on ``/nbvs/offline/prony`` and
+``/nbvs/offline/spectrum`` and, with ``report_dir`` set, writes the report there.  Exits
+when done unless ``keep_alive`` (so late subscribers get the latched result).
+``nbvs analyze BAG_DIR`` is the same analysis from the command line.
 """
 
 from __future__ import annotations
@@ -14,8 +15,8 @@ from nbvs_msgs.msg import ComplianceSpectrum, PronySeries
 from rclpy.node import Node
 
 from ..bag import BagError
-from ..core.analysis import AnalysisInputError
-from ..core.rig import Tip
+from ..core.analysis import AnalysisInputError, make_indenter
+from ..core.indenter import INDENTERS, Indenter
 from ..graph import LATCHED_QOS
 from ..msgconv import prony_message, spectrum_message
 from .guard import one_line
@@ -40,13 +41,41 @@ PARAMS = (
         choices=("", "joint", "paper"),
         read_only=True,
     ),
+    Param(
+        "indenter",
+        "",
+        "'' = as recorded, or the contact geometry",
+        choices=("", *INDENTERS),
+        read_only=True,
+    ),
     Param("tip_radius_m", 0.0, "tip radius R; 0 = as recorded", "m", 0.0, 1e-3, read_only=True),
+    Param(
+        "half_angle_deg", 0.0, "cone half-angle; 0 = as recorded", "deg", 0.0, 89.9, read_only=True
+    ),
+    Param(
+        "punch_radius_m", 0.0, "flat punch radius; 0 = as recorded", "m", 0.0, 1e-3, read_only=True
+    ),
     Param("poisson_ratio", -1.0, "Poisson ratio; -1 = as recorded", "", -1.0, 0.5, read_only=True),
     Param("report_dir", "", "write the report here ('' = no report)", read_only=True),
     Param("keep_alive", False, "stay up after publishing the result", read_only=True),
 )
 PRONY_TOPIC = "/nbvs/offline/prony"
 SPECTRUM_TOPIC = "/nbvs/offline/spectrum"
+
+
+def override_indenter(p: dict, recorded: Indenter) -> Indenter:
+    """The recorded indenter with the parameters that are not 'as recorded' ('' / 0 / -1).
+
+    AnalysisInputError (one line) for an invalid combination, e.g. a half-angle for a sphere.
+    """
+    return make_indenter(
+        p["indenter"] or None,
+        radius_m=p["tip_radius_m"] or None,
+        half_angle_deg=p["half_angle_deg"] or None,
+        punch_radius_m=p["punch_radius_m"] or None,
+        poisson_ratio=None if p["poisson_ratio"] < -0.99 else p["poisson_ratio"],
+        base=recorded,
+    )
 
 
 class BagAnalysis(Node):
@@ -85,12 +114,7 @@ class BagAnalysis(Node):
         loaded = load_session(self.p["bag_path"])
         for warning in loaded.warnings:
             self.get_logger().warning(warning)
-        tip = loaded.session.tip
-        if self.p["tip_radius_m"] > 0 or self.p["poisson_ratio"] >= -0.99:
-            tip = Tip(
-                self.p["tip_radius_m"] or tip.radius_m,
-                tip.poisson_ratio if self.p["poisson_ratio"] < -0.99 else self.p["poisson_ratio"],
-            )
+        tip = override_indenter(self.p, loaded.session.tip)
         order = self.p["order"] if self.p["order"] != 0 else None
         result = reanalyze(loaded, order=order, method=self.p["method"] or None, tip=tip)
         sid = loaded.session.session_id
@@ -107,6 +131,7 @@ class BagAnalysis(Node):
             from ..report import build_report
 
             loaded.session.analysis = result
+            loaded.session.tip = result.indenter  # the report shows the indenter analysed
             path = build_report(loaded.session, self.p["report_dir"])
             self.get_logger().info(f"report written to {path}")
         self.done = not self.p["keep_alive"]

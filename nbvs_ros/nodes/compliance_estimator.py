@@ -3,8 +3,10 @@
 Assembles the runs it hears on ``/nbvs/force`` and ``/nbvs/deflection`` (the last
 ``keep_runs``), and serves ``/nbvs/estimate_compliance`` (EstimateCompliance): force
 P = F_soft (Eq. 6), indentation Z_I = d_H - d_S (Eq. 7), then
-:func:`nbvs_ros.core.analysis.analyze_records` (Eq. 8-12).  The spectrum and the Prony series
-are latched on ``/nbvs/compliance/spectrum`` and ``/nbvs/compliance/prony``.
+:func:`nbvs_ros.core.analysis.analyze_records` (Eq. 8-12) with the indenter of the parameters
+``indenter`` (paraboloid, cone or flat punch), ``tip_radius_m``, ``half_angle_deg``,
+``punch_radius_m`` and ``poisson_ratio`` (read at every request).  The spectrum and the Prony
+series are latched on ``/nbvs/compliance/spectrum`` and ``/nbvs/compliance/prony``.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ from rclpy.node import Node
 
 from ..core.analysis import AnalysisInputError, analyze_records
 from ..core.compliance import indentation_m
+from ..core.indenter import Indenter
 from ..core.prony_fit import METHODS
-from ..core.rig import Sampling, Tip
+from ..core.rig import Sampling
 from ..graph import LATCHED_QOS, Topics
 from ..ids import check_id
 from ..msgconv import prony_message, spectrum_message
@@ -26,14 +29,13 @@ from ..stream import StreamError
 from ..waiting import wait_until
 from .collector import RunCollector
 from .guard import guarded_service
-from .params import Param, core_kwargs, declare, field_param
+from .params import Param, core_kwargs, declare, field_param, indenter_params
 from .runner import run_node
 
-_T = Tip()
+_T = Indenter()
 _S = Sampling()
 PARAMS = (
-    field_param(_T, "radius_m", "tip radius R (Eq. 9)", "m", 1e-10, 1e-3, prefix="tip_"),
-    field_param(_T, "poisson_ratio", "sample Poisson ratio nu (Eq. 9)", "", -0.99, 0.5),
+    *indenter_params(_T),
     field_param(_S, "cutoff_Hz", "upper end of the fitted band", "Hz", 1.0, 1e7),
     Param("bins_per_decade", 20.0, "log bins of the spectrum", "", 1.0, 1000.0),
     Param("max_order", 6, "largest Prony order tried by BIC", min=1, max=12),
@@ -120,7 +122,7 @@ class ComplianceEstimator(Node):
                 force,
                 indentation_m(d_soft, d_hard),
                 fs,
-                Tip(**core_kwargs(Tip, PARAMS, self.p)),
+                Indenter(**core_kwargs(Indenter, PARAMS, self.p)),
                 order=req.order or None,
                 method=method,
                 cutoff_Hz=self.p["cutoff_hz"],

@@ -24,6 +24,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
+from ..core.indenter import INDENTERS, Indenter
 from ..graph import ros_name
 
 BIG = 1.0e300  # "unbounded" side of a FloatingPointRange (inf is not portable over DDS)
@@ -124,6 +125,58 @@ def field_param(
         max,
         field=field,
         **kw,
+    )
+
+
+def indenter_params(default: Indenter, *, read_only: bool = False) -> tuple[Param, ...]:
+    """The parameters of :class:`~nbvs_ros.core.indenter.Indenter` ``default`` (its fields).
+
+    ``indenter`` (kind: paraboloid, cone, flat), ``tip_radius_m`` (paraboloid R),
+    ``half_angle_deg`` (cone), ``punch_radius_m`` (flat punch) and ``poisson_ratio``; each
+    geometric value is used only by its kind.  ROS ranges are closed, so the cone's open
+    (0, 90) deg is [0.1, 89.9] deg here.
+    """
+    kw = {"read_only": read_only}
+    return (
+        Param(
+            "indenter",
+            default.kind,
+            "contact geometry: paraboloid (spherical tip, h^3/2), cone (h^2), flat punch (h)",
+            choices=INDENTERS,
+            field="kind",
+            **kw,
+        ),
+        field_param(
+            default,
+            "radius_m",
+            "paraboloid tip radius R (Eq. 9)",
+            "m",
+            1e-10,
+            1e-3,
+            prefix="tip_",
+            **kw,
+        ),
+        field_param(
+            default,
+            "half_angle_deg",
+            "cone half-angle (axis to flank), indenter cone",
+            "deg",
+            0.1,
+            89.9,
+            **kw,
+        ),
+        field_param(
+            default,
+            "punch_radius_m",
+            "flat punch radius a, indenter flat",
+            "m",
+            1e-10,
+            1e-3,
+            **kw,
+        ),
+        field_param(
+            default, "poisson_ratio", "sample Poisson ratio nu (Eq. 9)", "", -0.99, 0.5, **kw
+        ),
     )
 
 

@@ -3,13 +3,16 @@
 Subscribes command blocks (V) on ``/nbvs/piezo/command``, runs
 :class:`nbvs_ros.core.plant.PlantSimulator` block by block and publishes the photodiode
 blocks (V) on ``/nbvs/raw/photodiode``, sample for sample with the same run id and indices.
-Block 0 of a run starts from rest (retract and re-approach).  ``/nbvs/select_surface``
-moves the tip to the soft sample or the hard reference.  Runs as fast as blocks arrive, or
-paced at real time (``realtime: true``).  A watchdog ramps the simulated piezo to 0 V when
-the command stream stops mid-run (the driver died), as a DAQ output watchdog would.  A run
-commanded at another sample rate than the plant's, or with a sample gap, is refused; every
-refusal is published on ``/nbvs/rig/fault`` (JSON: run_id, node, message), so the driver
-fails the run at once with the cause instead of waiting for acknowledgements.
+Block 0 of a run starts from rest (retract and re-approach).  ``/nbvs/select_surface`` moves
+the tip to the soft sample or the hard reference.  The soft sample's contact is the
+Lee-Radok law of the simulated indenter (``indenter``: paraboloid, cone or flat punch, with
+``tip_radius_m`` / ``half_angle_deg`` / ``punch_radius_m`` and ``poisson_ratio``).  Runs as
+fast as blocks arrive, or paced at real time (``realtime: true``).  A watchdog ramps the
+simulated piezo to 0 V when the command stream stops mid-run (the driver died), as a DAQ
+output watchdog would.  A run commanded at another sample rate than the plant's, or with a
+sample gap, is refused; every refusal is published on ``/nbvs/rig/fault`` (JSON: run_id,
+node, message), so the driver fails the run at once with the cause instead of waiting for
+acknowledgements.
 """
 
 from __future__ import annotations
@@ -23,15 +26,16 @@ from nbvs_msgs.srv import SelectSurface
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from ..core.indenter import Indenter
 from ..core.plant import SURFACES, PlantConfig, PlantSimulator
 from ..core.prony import PronySeries
-from ..core.rig import TABLE_II_AVERAGE, Calibration, Tip
+from ..core.rig import TABLE_II_AVERAGE, Calibration
 from ..core.waveform import ramp_down
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
 from ..msgconv import derived_block
 from ..stream import block_data
 from .guard import guarded_service
-from .params import Param, core_kwargs, declare, field_param
+from .params import Param, core_kwargs, declare, field_param, indenter_params
 from .runner import run_node
 
 _D = PlantConfig()
@@ -58,8 +62,7 @@ _PARAMS = (
         1e-12,
         1e-3,
     ),
-    field_param(_D.tip, "radius_m", "tip radius R", "m", 1e-10, 1e-3, prefix="tip_"),
-    field_param(_D.tip, "poisson_ratio", "sample Poisson ratio", "", -0.99, 0.5),
+    *indenter_params(_D.tip),
     Param(
         "prony_j0_per_pa",
         TABLE_II_AVERAGE.J0_per_Pa,
@@ -84,7 +87,7 @@ PARAMS = tuple(p if p.name in LIVE_PARAMS else replace(p, read_only=True) for p 
 def plant_config(p: dict) -> PlantConfig:
     return PlantConfig(
         calibration=Calibration(**core_kwargs(Calibration, PARAMS, p)),
-        tip=Tip(**core_kwargs(Tip, PARAMS, p)),
+        tip=Indenter(**core_kwargs(Indenter, PARAMS, p)),
         prony=PronySeries(
             p["prony_j0_per_pa"], tuple(p["prony_j_per_pa"]), tuple(p["prony_tau_s"])
         ),

@@ -8,8 +8,19 @@ from pathlib import Path
 import numpy as np
 
 
-def write_session_bag(bag_dir: Path, session_id: str, parameters_json: str = "{}") -> None:
-    """A complete, analysable session bag (synthetic Lee-Radok runs) for ``session_id``."""
+def write_session_bag(
+    bag_dir: Path,
+    session_id: str,
+    parameters_json: str = "{}",
+    *,
+    tip=None,
+    duration_s: float = 0.5,
+) -> None:
+    """A complete, analysable session bag (synthetic Lee-Radok runs) for ``session_id``.
+
+    ``tip``: the indenter of the synthetic sample (default the paper's sphere); what the bag
+    says about the indenter is only what ``parameters_json`` holds (as a recorder writes it).
+    """
     from nbvs_msgs.msg import IterationReport, RigParameters, Waveform
     from std_msgs.msg import String
 
@@ -19,7 +30,7 @@ def write_session_bag(bag_dir: Path, session_id: str, parameters_json: str = "{}
     from nbvs_ros.msgconv import make_block, to_float_array
 
     fs, k, c = 50e3, 0.065, 85e-9  # Hz, N/m, m/V
-    force, h = synthetic_record(duration_s=0.5, seed=3)
+    force, h = synthetic_record(duration_s=duration_s, seed=3, tip=tip)
     d_hard = force / k  # the cantilever deflection (m) on a rigid reference
     d_soft = d_hard - h  # Eq. 7: h = d_H - d_S
     u = np.linspace(0.0, 1.0, force.size)
