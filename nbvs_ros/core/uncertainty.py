@@ -59,6 +59,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -613,3 +614,24 @@ def constrain_J0(
         tau_stderr=tuple(float(x) for x in sd[n + 1 :]),
     )
     return out, S2
+
+
+def indenter_calibration_sources(
+    indenter: Any, uncertainty: CalibrationUncertainty, calibration: Calibration | None = None
+) -> tuple[Source, ...]:
+    """The calibration sources of an :class:`~nbvs_ros.core.indenter.Indenter` (or a Tip):
+    ``uncertainty.size_stderr`` is the stderr of the chosen kind's size parameter - R (m)
+    for the paraboloid, alpha (rad) for the cone, a (m) for the flat punch."""
+    kind = getattr(indenter, "kind", "paraboloid")
+    if kind == "cone":
+        return cone_sources(
+            math.radians(indenter.half_angle_deg),
+            indenter.poisson_ratio,
+            uncertainty,
+            calibration,
+        )
+    if kind == "flat":
+        return flat_punch_sources(
+            indenter.punch_radius_m, indenter.poisson_ratio, uncertainty, calibration
+        )
+    return paraboloid_sources(indenter, uncertainty, calibration)
