@@ -251,6 +251,14 @@ def make_indenter(
     ``None`` keeps the value of ``base`` (default the paper's spherical tip); ``names`` maps
     field names to the caller's spelling (CLI flags) in the message.
     """
+    lo, hi = TIP_RADIUS_RANGE_M
+    for value, what in ((radius_m, "tip radius"), (punch_radius_m, "punch radius")):
+        # Outside 1 nm - 100 um a radius is almost always a unit slip (1 for 1 um, or inf).
+        if value is not None and not lo <= float(value) <= hi:
+            raise AnalysisInputError(
+                f"{what} {float(value):g} m is outside the AFM range {lo:g}-{hi:g} m: pass "
+                "the radius in metres (e.g. 57e-9 for 57 nm)"
+            )
     try:
         return Indenter.from_args(
             kind,

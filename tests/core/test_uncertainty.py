@@ -228,7 +228,7 @@ def test_dc_identity_J0_and_its_noise_stderr():
     for seed in range(100):
         ds, dh = make_deflections(p, h, seed=100 + seed, noise_V=2e-3)
         P, H = k * c * ds, c * (dh - ds)
-        d = dc_compliance(compliance_spectrum(P, three_halves_power(H)[0], FS, sp.C1_per_sqrt_m))
+        d = dc_compliance(compliance_spectrum(P, three_halves_power(H)[0], FS, sp.contact_constant))
         vals.append(d.J0_per_Pa)
         ses.append(d.stderr_per_Pa)
     ratio = np.std(vals, ddof=1) / np.mean(ses)
