@@ -73,12 +73,26 @@ def recorded_uncertainty(params: dict) -> tuple[CalibrationUncertainty, list[str
     return CalibrationUncertainty.from_recorded(values), warnings
 
 
-def _assemble(reader: BagReader, bag_dir: Path) -> tuple[dict, dict]:
-    """run_id -> {topic -> RunAssembler}, and the other topics' messages in order."""
+def _assemble(
+    reader: BagReader, bag_dir: Path, warnings: list[str] | None = None
+) -> tuple[dict, dict]:
+    """run_id -> {topic -> RunAssembler}, and the other topics' messages in order.
+
+    A message of another topic that does not decode with the installed type (e.g. a
+    PronySeries recorded before the type gained fields) is skipped with a warning: the runs,
+    which the analysis needs, decode with their own type."""
     runs: dict[str, dict[str, RunAssembler]] = {}
     other: dict[str, list] = {}
+    skipped: dict[str, int] = {}
     for topic, typ, _t, data in reader.messages():
-        msg = deserialize(typ, data)
+        if topic in SIGNAL_TOPICS:
+            msg = deserialize(typ, data)
+        else:
+            try:
+                msg = deserialize(typ, data)
+            except BagError:
+                skipped[topic] = skipped.get(topic, 0) + 1
+                continue
         if topic in SIGNAL_TOPICS:
             asm = runs.setdefault(msg.run_id, {}).setdefault(topic, RunAssembler(msg.run_id))
             if not asm.error:
@@ -88,6 +102,12 @@ def _assemble(reader: BagReader, bag_dir: Path) -> tuple[dict, dict]:
                     pass  # kept in asm.error, reported if the run is needed
         else:
             other.setdefault(topic, []).append(msg)
+    if warnings is not None:
+        warnings.extend(
+            f"{n} {topic} message(s) do not decode with the installed message type (recorded "
+            "with an older definition?): skipped, the runs are unaffected"
+            for topic, n in sorted(skipped.items())
+        )
     return runs, other
 
 
@@ -141,7 +161,7 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
 
 
 def _load(reader: BagReader, bag_dir: Path, warnings: list[str]) -> LoadedSession:
-    runs, other = _assemble(reader, bag_dir)
+    runs, other = _assemble(reader, bag_dir, warnings)
     events = _events(other)
     start, end = events.get("start"), events.get("end")
     sid = (start or end or {}).get("session_id") or sanitize_id(bag_dir.resolve().name)

@@ -251,3 +251,24 @@ def test_writer_refuses_misuse_with_one_line_errors(tmp_path: Path) -> None:
     assert "\n" not in str(info.value)
     with pytest.raises(BagError, match="closed"):
         w.write("/a", b"", 1)
+
+
+def test_an_undecodable_result_message_does_not_block_reanalysis(tmp_path):
+    """A PronySeries recorded with an older (shorter) definition cannot be decoded with the
+    installed type: the session still loads and re-analyses, with a warning naming it."""
+    from nbvs_ros.bag import BagWriter
+    from nbvs_ros.bag.session import load_session, reanalyze
+    from nbvs_ros.graph import LATCHED_QOS, Topics
+    from tests.helpers.session_bag import write_session_bag
+
+    bag = tmp_path / "old"
+    write_session_bag(bag, "old1")
+    extra = tmp_path / "extra"
+    with BagWriter(extra) as w:  # a second file in the bag dir holding the stale message
+        w.add_topic(Topics.PRONY, "nbvs_msgs/msg/PronySeries", [LATCHED_QOS.profile()])
+        w.write(Topics.PRONY, b"\x00\x01\x00\x00" + b"\x07" * 5, 1_797_000_000_000_000_500)
+    (bag / "old1_extra.mcap").write_bytes(next(extra.glob("*.mcap")).read_bytes())
+    (bag / "metadata.yaml").unlink()  # read the MCAP files directly (both of them)
+    loaded = load_session(bag)
+    assert any(Topics.PRONY in w and "skipped" in w for w in loaded.warnings), loaded.warnings
+    assert reanalyze(loaded).fit.order >= 1

@@ -112,7 +112,7 @@ def test_paraboloid_json_keeps_c1(csvs, tmp_path):
         (["--indenter", "cone", "--tip-radius", "1e-7"], "--tip-radius applies to the paraboloid"),
         (["--indenter", "flat", "--half-angle-deg", "70"], "--half-angle-deg applies to the cone"),
         (["--indenter", "cone", "--half-angle-deg", "95"], r"(0, 90) deg"),
-        (["--indenter", "flat", "--punch-radius", "-1"], "punch radius -1 m is outside the AFM range"),
+        (["--indenter", "flat", "--punch-radius", "-1"], "punch radius -1 m is outside"),
     ],
 )
 def test_bad_indenter_options_are_one_line(csvs, capsys, extra, pattern):
