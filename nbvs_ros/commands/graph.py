@@ -418,8 +418,9 @@ def run_measure(args: argparse.Namespace) -> int:
 #: A required node absent from the graph this long (s) has left it.
 GONE_AFTER_S = 2.0
 #: Several listed nodes not answering: how long (s) to wait for the ones merely shutting
-#: down to leave, so the one left listed is the one that died.
-SETTLE_S = 8.0
+#: down to leave, so the one left listed is the one that died.  Longer than a DDS lease
+#: (~20 s): if even the dead node's entry expires meanwhile, it is the last one to leave.
+SETTLE_S = 25.0
 
 
 def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
@@ -461,7 +462,12 @@ def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
         while len(dead) > 1 and time.monotonic() < deadline:
             time.sleep(0.2)
             listed = set(node.get_node_names())
-            dead = [n for n in dead if n in listed]
+            still = [n for n in dead if n in listed]
+            # A clean exit leaves the graph at once, a killed node only when its lease
+            # expires: the candidates that leave first were shutting down.
+            if not still:
+                break  # the last ones left within one poll: they cannot be told apart
+            dead = still
         if dead:
             raise SessionError(
                 f"node {', '.join(dead)} died (still listed in the graph but no longer "
