@@ -145,6 +145,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", metavar="OUT", default=None, help="write the result as JSON")
     parser.add_argument(
+        "--export-csv",
+        metavar="DIR",
+        type=Path,
+        default=None,
+        help="write spectrum.csv, rheology.csv, creep.csv and relaxation.csv (SI units) to DIR",
+    )
+    parser.add_argument(
         "--report",
         metavar="DIR",
         type=Path,
@@ -479,7 +486,94 @@ def _output(args: argparse.Namespace, result: AnalysisResult) -> int:
         except OSError as exc:
             print(f"error: cannot write {args.json}: {exc.strerror}", file=sys.stderr)
             return EXIT_INPUT_ERROR
+    if getattr(args, "export_csv", None) is not None:
+        try:
+            written = export_csv(result, args.export_csv)
+        except OSError as exc:
+            print(
+                f"error: cannot write CSV files to {args.export_csv}: {exc.strerror or exc}",
+                file=sys.stderr,
+            )
+            return EXIT_INPUT_ERROR
+        print(f"csv: {', '.join(str(w) for w in written)}")
     return 0
+
+
+def _write_csv(path: Path, columns: dict[str, object]) -> Path:
+    """Plain comma-separated table: one header line of names, then rows (nan for missing)."""
+    n = max(np.size(v) for v in columns.values() if v is not None)
+    cols = [
+        np.full(n, np.nan) if v is None else np.asarray(v, dtype=float).ravel()
+        for v in columns.values()
+    ]
+    with path.open("w", newline="") as fh:
+        fh.write(",".join(columns) + "\n")
+        for row in zip(*cols, strict=True):
+            fh.write(",".join(repr(float(x)) for x in row) + "\n")
+    return path
+
+
+def export_csv(result: AnalysisResult, folder: Path) -> list[Path]:
+    """Write the spectrum, E'/E''/tan(delta), J(t) and E(t) tables to ``folder`` (SI units).
+
+    Raises OSError when ``folder`` cannot be created or written.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    sp = result.spectrum
+    sd = np.sqrt(np.clip(sp.variance, 0.0, None) / 2.0)
+    files = [
+        _write_csv(
+            folder / "spectrum.csv",
+            {
+                "frequency_Hz": sp.freq_Hz,
+                "storage_compliance_per_Pa": sp.value.real,
+                "loss_compliance_per_Pa": -sp.value.imag,
+                "storage_compliance_stderr_per_Pa": sd,
+                "loss_compliance_stderr_per_Pa": sd,
+                "coherence": sp.coherence,
+                "n_bins": sp.n_bins,
+                "spike": sp.spike.astype(float),
+            },
+        )
+    ]
+    dm = result.dynamic_moduli()
+    files.append(
+        _write_csv(
+            folder / "rheology.csv",
+            {
+                "frequency_Hz": dm.frequency_Hz,
+                "storage_modulus_Pa": dm.storage_Pa,
+                "loss_modulus_Pa": dm.loss_Pa,
+                "tan_delta": dm.tan_delta,
+                "storage_modulus_stderr_Pa": dm.storage_stderr_Pa,
+                "loss_modulus_stderr_Pa": dm.loss_stderr_Pa,
+                "tan_delta_stderr": dm.tan_delta_stderr,
+            },
+        )
+    )
+    files.append(
+        _write_csv(
+            folder / "creep.csv",
+            {
+                "time_s": result.creep_time_s,
+                "creep_compliance_per_Pa": result.creep_J_per_Pa,
+                "creep_compliance_stderr_per_Pa": result.creep_stderr_per_Pa(),
+            },
+        )
+    )
+    rel = result.relaxation()
+    files.append(
+        _write_csv(
+            folder / "relaxation.csv",
+            {
+                "time_s": result.creep_time_s,
+                "relaxation_modulus_Pa": None if rel is None else rel["modulus_Pa"],
+                "relaxation_modulus_stderr_Pa": None if rel is None else rel["modulus_stderr_Pa"],
+            },
+        )
+    )
+    return files
 
 
 def _writing_report(args: argparse.Namespace, build) -> Path | None:

@@ -30,6 +30,13 @@ from .compliance import (
 from .indenter import Indenter
 from .prony import PronySeries
 from .prony_fit import METHODS, WEIGHTINGS, PronyFit, fit_prony
+from .rheology import (
+    DynamicModuli,
+    creep_compliance_stderr,
+    dynamic_moduli,
+    relaxation_modulus_stderr,
+    relaxation_series,
+)
 from .rig import Calibration, Sampling, Tip, as_indenter
 from .uncertainty import (
     CalibrationUncertainty,
@@ -134,6 +141,61 @@ class AnalysisResult:
         }
 
     @property
+    def covariance(self) -> NDArray[np.float64] | None:
+        """Covariance of ``fit.series`` over (J0, J_i, tau_i) when it matches (None for 'paper')."""
+        c = self.fit.covariance
+        n = self.fit.series.order
+        return c if c is not None and np.shape(c) == (2 * n + 1, 2 * n + 1) else None
+
+    def rheology_frequencies_Hz(self, n_points: int = 40) -> NDArray[np.float64]:
+        """Log-spaced frequencies (Hz) spanning the fitted band of the spectrum."""
+        f = self.spectrum.freq_Hz[self.spectrum.freq_Hz > 0]
+        return np.geomspace(float(f.min()), float(f.max()), n_points)
+
+    def dynamic_moduli(self, frequency_Hz: ArrayLike | None = None) -> DynamicModuli:
+        """E', E'' (Pa) and tan(delta) of ``fit.series`` (:mod:`nbvs_ros.core.rheology`)."""
+        f = self.rheology_frequencies_Hz() if frequency_Hz is None else frequency_Hz
+        return dynamic_moduli(self.series, f, self.covariance)
+
+    def relaxation(self) -> dict | None:
+        """E(t) on ``creep_time_s`` with stderr and its Prony form (None if not a solid)."""
+        try:
+            rel = relaxation_series(self.series)
+        except ValueError:
+            return None
+        t = self.creep_time_s
+        cov = self.covariance
+        se = relaxation_modulus_stderr(self.series, t, cov) if cov is not None else None
+        return {
+            "time_s": t.tolist(),
+            "modulus_Pa": rel.modulus(t).tolist(),
+            "modulus_stderr_Pa": None if se is None else se.tolist(),
+            "prony": rel.to_dict(),
+        }
+
+    def creep_stderr_per_Pa(self) -> NDArray[np.float64] | None:
+        """First-order stderr of J(t) on ``creep_time_s`` (1/Pa; None without covariance)."""
+        cov = self.covariance
+        return None if cov is None else creep_compliance_stderr(self.series, self.creep_time_s, cov)
+
+    def rheology_dict(self) -> dict:
+        """The ``rheology`` block of ``to_dict``: E', E'', tan(delta) and their stderr."""
+        dm = self.dynamic_moduli()
+
+        def lst(a: NDArray[np.float64] | None) -> list | None:
+            return None if a is None else a.tolist()
+
+        return {
+            "frequency_Hz": dm.frequency_Hz.tolist(),
+            "storage_modulus_Pa": dm.storage_Pa.tolist(),
+            "loss_modulus_Pa": dm.loss_Pa.tolist(),
+            "tan_delta": dm.tan_delta.tolist(),
+            "storage_modulus_stderr_Pa": lst(dm.storage_stderr_Pa),
+            "loss_modulus_stderr_Pa": lst(dm.loss_stderr_Pa),
+            "tan_delta_stderr": lst(dm.tan_delta_stderr),
+        }
+
+    @property
     def warning_messages(self) -> tuple[str, ...]:
         """The warnings as plain one-line messages (without codes)."""
         return tuple(w.message for w in self.warnings)
@@ -192,6 +254,8 @@ class AnalysisResult:
             "cutoff_Hz": self.cutoff_Hz,
             "n_clipped": self.n_clipped,
             "warnings": [w.to_dict() for w in self.warnings],
+            "rheology": self.rheology_dict(),
+            "relaxation": self.relaxation(),
         }
         if self.indenter.kind == "paraboloid":  # the key of the spherical tip, as before
             out["C1_per_sqrt_m"] = self.indenter.constant
