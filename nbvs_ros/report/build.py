@@ -166,6 +166,17 @@ def _cap_creep(s: SessionData, r: Mapping[str, Any]) -> str:
     )
 
 
+def _cap_rheology(s: SessionData, r: Mapping[str, Any]) -> str:
+    a = s.analysis
+    return (
+        f"Rheology of the {a.fit.method} fit: (a) storage E′ = Re E* and loss E″ = Im E* "  # type: ignore[union-attr]
+        "moduli, E*(ω) = 1/J*(ω), over the fitted band on log axes; (c) loss tangent "
+        "tan δ = E″/E′; (b) creep compliance J(t) and (d) the relaxation modulus E(t) from "
+        "the exact interconversion of the Prony series (E(0) = 1/J(0), E(∞) = 1/J0). "
+        "Bands: ±2 standard errors (first-order propagation of the fit covariance)."
+    )
+
+
 SPECS: tuple[_Spec, ...] = (
     _Spec("tracking.png", "Force tracking", F.fig_tracking, _cap_tracking),
     _Spec(
@@ -214,6 +225,14 @@ SPECS: tuple[_Spec, ...] = (
         "Creep compliance",
         F.fig_creep,
         _cap_creep,
+        needs_analysis=True,
+        needs_runs=False,
+    ),
+    _Spec(
+        "rheology.png",
+        "Dynamic and relaxation moduli",
+        F.fig_rheology,
+        _cap_rheology,
         needs_analysis=True,
         needs_runs=False,
     ),

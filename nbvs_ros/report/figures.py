@@ -841,6 +841,75 @@ def fig_creep(session: SessionData) -> Figure:
     return fig
 
 
+@_styled
+def fig_rheology(session: SessionData) -> Figure:
+    """E'(f), E''(f) and tan(delta) on log axes, and E(t) beside J(t), of the fitted series.
+
+    Everything comes from :mod:`nbvs_ros.core.rheology` through the analysis result
+    (``dynamic_moduli``, ``relaxation``, ``creep_stderr_per_Pa``); bands are +-2 standard
+    errors (first-order propagation of the fit covariance) where it is available.
+    """
+    a = _analysis(session)
+    dm = a.dynamic_moduli()
+    f = dm.frequency_Hz
+    fig = new_figure(9.0, 6.5)
+    (axm, axj), (axt, axe) = fig.subplots(2, 2)
+    sm, pm = si_prefix(np.r_[dm.storage_Pa, np.abs(dm.loss_Pa)])
+    for y, se, color, lab in (
+        (dm.storage_Pa, dm.storage_stderr_Pa, C_MEASURED, "storage E′ = Re E*"),
+        (dm.loss_Pa, dm.loss_stderr_Pa, C_PAPER, "loss E″ = Im E*"),
+    ):
+        if se is not None:
+            lo = np.clip(y - 2 * se, np.min(np.abs(y)) * 1e-3, None)
+            axm.fill_between(f, lo * sm, (y + 2 * se) * sm, color=color, alpha=0.25, lw=0)
+        axm.loglog(f, np.abs(y) * sm, color=color, lw=1.5, label=lab)
+    axm.legend(loc="best")
+    _label(axm, "frequency f (Hz)", f"modulus ({pm}Pa)", "E*(ω) = 1/J*(ω)")
+    if dm.tan_delta_stderr is not None:
+        axt.fill_between(
+            f,
+            dm.tan_delta - 2 * dm.tan_delta_stderr,
+            dm.tan_delta + 2 * dm.tan_delta_stderr,
+            color="tab:green",
+            alpha=0.25,
+            lw=0,
+        )
+    axt.semilogx(f, dm.tan_delta, color="tab:green", lw=1.5)
+    _label(axt, "frequency f (Hz)", "tan δ = E″/E′", "Loss tangent")
+    t = np.asarray(a.creep_time_s, dtype=float)
+    pos = t > 0
+    J = np.asarray(a.creep_J_per_Pa, dtype=float)
+    sj, pj = inverse_prefix(J[pos])
+    sdj = a.creep_stderr_per_Pa()
+    if sdj is not None:
+        axj.fill_between(
+            t[pos], (J - 2 * sdj)[pos] * sj, (J + 2 * sdj)[pos] * sj, color=C_MEASURED, alpha=0.25
+        )
+    axj.semilogx(t[pos], J[pos] * sj, color=C_MEASURED, lw=1.5)
+    _label(axj, "time t (s)", f"J(t) ({pj}Pa⁻¹)", "Creep compliance J(t)")
+    rel = a.relaxation()
+    if rel is not None:
+        E = np.asarray(rel["modulus_Pa"], dtype=float)
+        se_, pe = si_prefix(E[pos])
+        if rel["modulus_stderr_Pa"] is not None:
+            sdE = np.asarray(rel["modulus_stderr_Pa"], dtype=float)
+            axe.fill_between(
+                t[pos],
+                (E - 2 * sdE)[pos] * se_,
+                (E + 2 * sdE)[pos] * se_,
+                color=C_PAPER,
+                alpha=0.25,
+            )
+        axe.semilogx(t[pos], E[pos] * se_, color=C_PAPER, lw=1.5)
+        _label(axe, "time t (s)", f"E(t) ({pe}Pa)", "Relaxation modulus E(t) (interconverted)")
+    else:
+        axe.text(0.5, 0.5, "no decaying relaxation series", ha="center", transform=axe.transAxes)
+        axe.set_axis_off()
+    for ax, letter in zip((axm, axj, axt, axe), "abcd", strict=True):
+        _panel(ax, letter)
+    return fig
+
+
 # --------------------------------------------------------------------------- comparisons
 
 
