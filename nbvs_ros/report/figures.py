@@ -874,8 +874,8 @@ def fig_rheology(session: SessionData) -> Figure:
             alpha=0.25,
             lw=0,
         )
-    axt.semilogx(f, dm.tan_delta, color="tab:green", lw=1.5)
-    _label(axt, "frequency f (Hz)", "tan δ = E″/E′", "Loss tangent")
+    axt.semilogx(f, dm.tan_delta, color="tab:green", lw=1.5, label="tan δ")
+    _label(axt, "frequency f (Hz)", "tan δ = E″/E′ (1)", "Loss tangent")
     t = np.asarray(a.creep_time_s, dtype=float)
     pos = t > 0
     J = np.asarray(a.creep_J_per_Pa, dtype=float)
@@ -885,7 +885,7 @@ def fig_rheology(session: SessionData) -> Figure:
         axj.fill_between(
             t[pos], (J - 2 * sdj)[pos] * sj, (J + 2 * sdj)[pos] * sj, color=C_MEASURED, alpha=0.25
         )
-    axj.semilogx(t[pos], J[pos] * sj, color=C_MEASURED, lw=1.5)
+    axj.semilogx(t[pos], J[pos] * sj, color=C_MEASURED, lw=1.5, label="J(t)")
     _label(axj, "time t (s)", f"J(t) ({pj}Pa⁻¹)", "Creep compliance J(t)")
     rel = a.relaxation()
     if rel is not None:
@@ -900,7 +900,7 @@ def fig_rheology(session: SessionData) -> Figure:
                 color=C_PAPER,
                 alpha=0.25,
             )
-        axe.semilogx(t[pos], E[pos] * se_, color=C_PAPER, lw=1.5)
+        axe.semilogx(t[pos], E[pos] * se_, color=C_PAPER, lw=1.5, label="E(t)")
         _label(axe, "time t (s)", f"E(t) ({pe}Pa)", "Relaxation modulus E(t) (interconverted)")
     else:
         axe.text(0.5, 0.5, "no decaying relaxation series", ha="center", transform=axe.transAxes)

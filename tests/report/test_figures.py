@@ -26,6 +26,7 @@ SESSION_FIGURES = [
     F.fig_compliance,
     F.fig_prony_fit,
     F.fig_creep,
+    F.fig_rheology,
 ]
 COMPARISON_FIGURES = [F.fig_compare_compliance, F.fig_compare_creep]
 
@@ -110,6 +111,18 @@ def test_compliance_marks_spikes() -> None:
         fig = func(s2)
         labels = [ln.get_label() for ax in fig.get_axes() for ln in ax.get_lines()]
         assert any(lab.startswith("flagged spikes") for lab in labels)
+
+
+def test_rheology_figure_from_core() -> None:
+    s = example_session()
+    a = s.analysis
+    assert a is not None
+    fig = F.fig_rheology(s)
+    axm = fig.get_axes()[0]
+    assert axm.get_xscale() == "log" and axm.get_yscale() == "log"
+    dm = a.dynamic_moduli()
+    y = np.asarray(axm.get_lines()[0].get_ydata(), dtype=float)
+    np.testing.assert_allclose(y / y[0], dm.storage_Pa / dm.storage_Pa[0], rtol=1e-12)
 
 
 def test_zoom_window() -> None:
