@@ -282,6 +282,40 @@ def moduli_table(analysis: Any) -> str:
     return table
 
 
+def rheology_table(analysis: Any, n_points: int = 6) -> str:
+    """E', E'' (Pa) and tan(delta) ± stderr at log-spaced frequencies of the fitted band, and
+    the relaxation modulus's Prony form E(t) = E_inf + sum E_k exp(-t/rho_k)."""
+    f = analysis.rheology_frequencies_Hz(n_points)
+    dm = analysis.dynamic_moduli(f)
+
+    def se(a: Any, k: int) -> float | None:
+        return None if a is None else float(a[k])
+
+    rows = [
+        "<tr>"
+        + num_cell(float(f[k]), digits=3)
+        + num_cell(float(dm.storage_Pa[k]), se(dm.storage_stderr_Pa, k))
+        + num_cell(float(dm.loss_Pa[k]), se(dm.loss_stderr_Pa, k))
+        + num_cell(float(dm.tan_delta[k]), se(dm.tan_delta_stderr, k))
+        + "</tr>"
+        for k in range(f.size)
+    ]
+    out = _table(["f (Hz)", "E′ (Pa)", "E″ (Pa)", "tan δ"], rows)
+    rel = analysis.relaxation()
+    if rel is not None:
+        pr = rel["prony"]
+        prow = [f"<tr><th>E<sub>∞</sub></th>{num_cell(pr['E_inf_Pa'])}<td></td></tr>"] + [
+            f"<tr><th>E<sub>{k + 1}</sub></th>{num_cell(e)}{num_cell(r)}</tr>"
+            for k, (e, r) in enumerate(zip(pr["E_Pa"], pr["rho_s"], strict=True))
+        ]
+        out += (
+            "<p>Relaxation modulus E(t) = E<sub>∞</sub> + Σ E<sub>k</sub> exp(−t/ρ<sub>k</sub>) "
+            "by exact interconversion of the Prony series:</p>"
+            + _table(["term", "E (Pa)", "ρ (s)"], prow)
+        )
+    return out
+
+
 def _budget_note(b: Any) -> str:
     """The calibration part of the budget in words: per source, and what is unknown."""
     parts = []
@@ -521,6 +555,11 @@ def render_report(
             "imaginary part: NA); the joint fit fits both parts together.</p>" + table_ii(a)
         )
         body.append("<h2>Fit summary</h2>" + fit_summary(a))
+        body.append(
+            "<h2>Rheology</h2><p>Complex modulus E* = 1/J* of the fitted series: storage "
+            "E′ = Re E*, loss E″ = Im E*, loss tangent tan δ = E″/E′ (± first-order standard "
+            "errors).</p>" + rheology_table(a)
+        )
     body.append("<h2>Calibration and rig</h2>" + _rig_section(session, results))
     body.append("<h2>Figures</h2>" + _figures_section(figures))
     body.append(

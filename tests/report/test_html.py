@@ -244,3 +244,20 @@ def test_build_comparison(tmp_path: Path) -> None:
     assert float(rows[0][4][0]["data-value"]) == s.analysis.instantaneous_modulus_Pa
     with pytest.raises(ValueError):
         build_comparison([], tmp_path / "none")
+
+
+def test_html_rheology_and_results_json(report: Path) -> None:
+    a = example_session().analysis
+    raw = report.read_text(encoding="utf-8")
+    assert "<h2>Rheology</h2>" in raw and "rheology.png" in raw
+    sec = raw.split("<h2>Rheology</h2>", 1)[1].split("<h2>", 1)[0]
+    rows = _rows(sec.split("</table>", 1)[0])
+    dm = a.dynamic_moduli(a.rheology_frequencies_Hz(6))
+    assert len(rows) == 6
+    for row, Ep in zip(rows, dm.storage_Pa, strict=True):
+        assert float(row[1][0]["data-value"]) == pytest.approx(float(Ep), rel=1e-12)
+    r = json.loads((report.parent / RESULTS_JSON).read_text())
+    assert r["rheology"]["storage_modulus_Pa"] == pytest.approx(
+        a.rheology_dict()["storage_modulus_Pa"]
+    )
+    assert r["relaxation"]["prony"]["E_inf_Pa"] == pytest.approx(1 / a.series.J0_per_Pa)
