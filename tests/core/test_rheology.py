@@ -107,3 +107,15 @@ def test_stderr_against_monte_carlo() -> None:
 def test_non_passive_refused() -> None:
     with pytest.raises(ValueError):
         relaxation_series(PronySeries(J0_per_Pa=0.0, J_per_Pa=(1e-6,), tau_s=(1e-3,)))
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 6])
+def test_interconversion_robust_up_to_order_six(n: int) -> None:
+    tau = tuple(np.geomspace(1e-6, 1.0, n))
+    J = tuple(-1e-6 * (1 + 0.3 * k) for k in range(n))
+    S = PronySeries(J0_per_Pa=1.5 * sum(-x for x in J) + 1e-6, J_per_Pa=J, tau_s=tau)
+    rel = relaxation_series(S)
+    assert len(rel.rho_s) == n and all(r > 0 for r in rel.rho_s)
+    assert rel.E_instantaneous_Pa == pytest.approx(1 / S.J_instantaneous_per_Pa, rel=1e-9)
+    s = np.geomspace(1e-2, 1e8, 23)
+    np.testing.assert_allclose(s * rel.laplace(s) * _jstar_s(S, s), 1.0, rtol=1e-9)
