@@ -15,6 +15,7 @@ import pytest
 from nbvs_ros.commands import analyze
 from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration
 from tests.core.test_compliance import FS, make_deflections, make_record
+from tests.helpers.records import write_record_csv
 
 REPO = Path(__file__).resolve().parents[2]
 T2 = TABLE_II_AVERAGE
@@ -24,24 +25,9 @@ T2 = TABLE_II_AVERAGE
 def csv_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("csv")
     p, h = make_record(duration_s=2.0, seed=5)
-    t = np.arange(p.size) / FS
-    np.savetxt(
-        d / "force.csv",
-        np.c_[t, p, h],
-        delimiter=",",
-        fmt="%.9e",
-        header="time_s,force_N,indentation_m",
-        comments="",
-    )
+    write_record_csv(d / "force.csv", FS, force_N=p, indentation_m=h)
     ds, dh = make_deflections(p, h, Calibration(), seed=6)
-    np.savetxt(
-        d / "defl.csv",
-        np.c_[t, ds, dh],
-        delimiter=",",
-        fmt="%.9e",
-        header="time_s,deflection_soft_V,deflection_hard_V",
-        comments="",
-    )
+    write_record_csv(d / "defl.csv", FS, deflection_soft_V=ds, deflection_hard_V=dh)
     return d
 
 

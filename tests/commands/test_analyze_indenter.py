@@ -13,13 +13,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from nbvs_ros.commands import analyze
 from nbvs_ros.core.indenter import Indenter
 from nbvs_ros.core.rig import TABLE_II_AVERAGE
 from nbvs_ros.core.synthetic import synthetic_record
+from tests.helpers.records import write_record_csv
 
 REPO = Path(__file__).resolve().parents[2]
 FS = 50_000.0
@@ -28,16 +28,7 @@ T2 = TABLE_II_AVERAGE
 
 def write_csv(path: Path, ind: Indenter) -> Path:
     p, h = synthetic_record(T2, duration_s=2.0, seed=5, tip=ind)
-    t = np.arange(p.size) / FS
-    np.savetxt(
-        path,
-        np.c_[t, p, h],
-        delimiter=",",
-        fmt="%.12e",
-        header="time_s,force_N,indentation_m",
-        comments="",
-    )
-    return path
+    return write_record_csv(path, FS, fmt="%.12e", force_N=p, indentation_m=h)
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ import pytest
 from nbvs_ros.core.rheology import relaxation_series
 from nbvs_ros.core.rig import TABLE_II_AVERAGE, Sampling
 from nbvs_ros.core.synthetic import synthetic_record
+from tests.helpers.records import write_record_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 NBVS = Path(sys.executable).with_name("nbvs")
@@ -32,13 +33,8 @@ def _nbvs(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 def exported(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     d = tmp_path_factory.mktemp("rheo")
     p, h = synthetic_record(duration_s=1.0)
-    t = np.arange(p.size) / Sampling().sample_rate_Hz
-    np.savetxt(
-        d / "x.csv",
-        np.c_[t, p, h],
-        delimiter=",",
-        header="time_s,force_N,indentation_m",
-        comments="",
+    write_record_csv(
+        d / "x.csv", Sampling().sample_rate_Hz, fmt="%.18e", force_N=p, indentation_m=h
     )
     r = _nbvs("analyze", "x.csv", "--export-csv", "D", "--json", "r.json", "--no-report", cwd=d)
     assert r.returncode == 0, r.stderr

@@ -11,6 +11,7 @@ import pytest
 from nbvs_ros.commands import analyze
 from nbvs_ros.core.rig import Calibration
 from tests.core.test_compliance import FS, make_deflections, make_record
+from tests.helpers.records import write_record_csv
 
 CAL = Calibration()
 
@@ -19,24 +20,9 @@ CAL = Calibration()
 def defl_csv(tmp_path_factory):
     d = tmp_path_factory.mktemp("csv")
     p, h = make_record(duration_s=1.0, seed=5)
-    t = np.arange(p.size) / FS
     ds, dh = make_deflections(p, h, CAL, seed=6)
-    np.savetxt(
-        d / "defl.csv",
-        np.c_[t, ds, dh],
-        delimiter=",",
-        fmt="%.9e",
-        header="time_s,deflection_soft_V,deflection_hard_V",
-        comments="",
-    )
-    np.savetxt(
-        d / "force.csv",
-        np.c_[t, p, h],
-        delimiter=",",
-        fmt="%.9e",
-        header="time_s,force_N,indentation_m",
-        comments="",
-    )
+    write_record_csv(d / "defl.csv", FS, deflection_soft_V=ds, deflection_hard_V=dh)
+    write_record_csv(d / "force.csv", FS, force_N=p, indentation_m=h)
     return d
 
 
