@@ -373,15 +373,16 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def _process_watch(group: ProcessGroup):
-    from ..session import SessionError
+    from ..session import NodeDied
 
     def check() -> None:
         dead = group.first_dead()
         if dead is not None:
             tail = "; ".join(dead.lines[-3:])
-            raise SessionError(
+            raise NodeDied(
                 f"node {dead.name} died (exit status {dead.returncode})"
-                + (f"; its last output: {tail}" if tail else "")
+                + (f"; its last output: {tail}" if tail else ""),
+                (dead.name,),
             )
 
     return check
@@ -435,7 +436,7 @@ def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
     died.
     """
     from ..graph import REQUIRED_NODES
-    from ..session import SessionError
+    from ..session import NodeDied
 
     seen: set[str] = set()
     missing_since: dict[str, float] = {}
@@ -469,11 +470,12 @@ def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
                 break  # the last ones left within one poll: they cannot be told apart
             dead = still
         if dead:
-            raise SessionError(
+            raise NodeDied(
                 f"node {', '.join(dead)} died (still listed in the graph but no longer "
-                f"answering); the rest of the graph stopped after it"
+                f"answering); the rest of the graph stopped after it",
+                tuple(dead),
             )
-        raise SessionError(f"node {', '.join(gone)} left the graph (crashed or stopped)")
+        raise NodeDied(f"node {', '.join(gone)} left the graph (crashed or stopped)", tuple(gone))
 
     return check
 

@@ -5,7 +5,14 @@ events and the rig parameters), ``results`` (summary and tables), ``options``.
 """
 
 from .client import SessionClient
-from .options import SessionError, SessionOptions
+from .options import NodeDied, SessionError, SessionOptions
 from .results import format_tables, summary
 
-__all__ = ["SessionClient", "SessionError", "SessionOptions", "format_tables", "summary"]
+__all__ = [
+    "NodeDied",
+    "SessionClient",
+    "SessionError",
+    "SessionOptions",
+    "format_tables",
+    "summary",
+]

@@ -22,7 +22,7 @@ from ..graph import EVENT_QOS, LIFECYCLE_NODES, Topics
 from ..nodes.actions import SafeActionClient as ActionClient
 from ..waiting import wait_until
 from .graph_client import GraphClient
-from .options import SessionError, SessionOptions
+from .options import NodeDied, SessionError, SessionOptions
 from .recording import RecorderLink
 from .results import summary
 
@@ -233,8 +233,8 @@ class SessionClient(GraphClient):
                 gh.cancel_goal_async()
             except Exception:  # noqa: BLE001 - the session is failing already
                 pass
-        if not bag:
-            return
+        if not bag or (isinstance(exc, NodeDied) and "recorder" in exc.nodes):
+            return  # nothing to close, or nobody left to close it (the bag stays unclosed)
         error = session_error_text(exc)
         try:
             self.recorder.event(

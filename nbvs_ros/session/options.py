@@ -11,6 +11,14 @@ class SessionError(RuntimeError):
     """The session cannot go on; the message names the step and the node."""
 
 
+class NodeDied(SessionError):
+    """A node of the graph died; ``nodes`` names it (them, when they cannot be told apart)."""
+
+    def __init__(self, message: str, nodes: tuple[str, ...]) -> None:
+        super().__init__(message)
+        self.nodes = nodes
+
+
 @dataclass
 class SessionOptions:
     session_id: str

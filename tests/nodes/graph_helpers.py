@@ -10,7 +10,7 @@ from pathlib import Path
 
 from nbvs_ros.launch import start_graph
 from nbvs_ros.procs import ProcessGroup
-from nbvs_ros.session import SessionClient, SessionError, SessionOptions
+from nbvs_ros.session import NodeDied, SessionClient, SessionError, SessionOptions
 
 
 class Graph:
@@ -32,7 +32,7 @@ class Graph:
     def check_alive(self) -> None:
         dead = self.group.first_dead()
         if dead is not None:
-            raise SessionError(f"node {dead.name} died (exit status {dead.returncode})")
+            raise NodeDied(f"node {dead.name} died (exit status {dead.returncode})", (dead.name,))
 
     def child(self, name: str):
         return next(c for c in self.group.children if c.name == name)

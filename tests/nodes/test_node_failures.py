@@ -51,7 +51,8 @@ def _kill_and_check(victim, ros_context, executor, domain_id):
         assert not th.is_alive(), "the session did not notice the dead node"
         assert "error" in box, "the session succeeded with a dead node"
         assert victim in box["error"]
-        assert box["error_t"] - t_kill < 5.0
+        took = box["error_t"] - t_kill
+        assert took < 5.0, f"noticed {took:.1f} s after the kill: {box['error']}"
     finally:
         codes = graph.stop()
     # Every survivor stopped cleanly on SIGINT (not killed by the escalation), and nothing of

@@ -135,7 +135,7 @@ def waveform(wid: str):
 
 
 def test_second_session_is_refused_and_the_first_bag_stays_open(tmp_path, rig_factory):
-    """Two session starts 0.3 s apart: A records on, B fails at once naming A."""
+    """B starts 0.3 s after A's bag opened: A records on, B fails at once naming A."""
     from nbvs_msgs.msg import SignalBlock
 
     rig = rig_factory(tmp_path / "bags")
@@ -148,6 +148,12 @@ def test_second_session_is_refused_and_the_first_bag_stays_open(tmp_path, rig_fa
 
     th = threading.Thread(target=start_a, daemon=True)
     th.start()
+    # B starts 0.3 s after A's bag is open (on a loaded machine A's start alone can take
+    # longer than 0.3 s, and then B would rightly win and A be refused).
+    deadline = time.monotonic() + 20
+    while link_b._by_session.get("sess-a", {}).get("state") != "recording":
+        assert time.monotonic() < deadline and th.is_alive(), f"A never started: {box}"
+        time.sleep(0.02)
     time.sleep(0.3)
     t0 = time.monotonic()
     with pytest.raises(SessionError) as refused:
