@@ -4,6 +4,10 @@
 <config_dir>/<node>.yaml`` (every file must exist: a missing one is refused before any node
 starts) on one DDS domain, prefixes their output with the node name and
 returns the :class:`~nbvs_ros.procs.ProcessGroup` that stops and reaps them all.
+Per-node ``overrides`` (a session's trajectory sample rate, a rig description) are written
+as a second params file ``<overrides_dir>/<node>.override.yaml`` after the first: rcl
+applies params files in order, so the override wins, and the file stays as a record of
+exactly what ran.
 """
 
 from __future__ import annotations
@@ -11,8 +15,11 @@ from __future__ import annotations
 import shutil
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 from .graph import GRAPH_NODES, RIG_NODES
 from .procs import ProcessGroup, ros_env
@@ -55,14 +62,37 @@ def params_file(name: str, config_dir: Path) -> Path:
     return path
 
 
-def node_argv(name: str, config_dir: Path) -> list[str]:
-    """The command line of node ``name`` with ``--params-file <config_dir>/<name>.yaml``."""
-    return [
+def node_argv(name: str, config_dir: Path, override: Path | None = None) -> list[str]:
+    """The command line of node ``name`` with ``--params-file <config_dir>/<name>.yaml``
+    (and a second ``--params-file override`` when given: later files win)."""
+    argv = [
         node_executable(name),
         "--ros-args",
         "--params-file",
         str(params_file(name, config_dir)),
     ]
+    if override is not None:
+        argv += ["--params-file", str(override)]
+    return argv
+
+
+def write_overrides(overrides: Mapping[str, Mapping[str, Any]], directory: Path) -> dict[str, Path]:
+    """Write ``{node: {parameter: value}}`` as ``<directory>/<node>.override.yaml`` files.
+
+    Values must be YAML scalars or lists of them (what ROS parameters hold); returns the
+    file of each node.  The directory is created; an existing override file is replaced.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for node, values in overrides.items():
+        if not values:
+            continue
+        path = directory / f"{node}.override.yaml"
+        doc = {node: {"ros__parameters": dict(values)}}
+        path.write_text(yaml.safe_dump(doc, sort_keys=True), encoding="utf-8")
+        paths[node] = path
+    return paths
 
 
 def start_graph(
@@ -73,16 +103,33 @@ def start_graph(
     sink: Callable[[str], None] | None = None,
     extra: tuple[str, ...] = (),
     cwd: Path | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    overrides_dir: Path | None = None,
 ) -> ProcessGroup:
     """Start the graph (with ``sim_plant`` when ``sim``) plus ``extra`` nodes.
 
     ``cwd``: working directory of the nodes (the recorder's relative ``bags/`` lives there).
+    ``overrides``: ``{node: {parameter: value}}`` applied over the config dir's files, written
+    to ``overrides_dir`` (default: a new temporary directory); a node not started is refused.
     """
+    import tempfile
+
     cdir = Path(config_dir) if config_dir is not None else default_config_dir()
     if not cdir.is_dir():
         raise FileNotFoundError(f"config directory {cdir} does not exist; pass --config-dir")
     names = (RIG_NODES if sim else ()) + GRAPH_NODES + tuple(extra)
-    argvs = {name: node_argv(name, cdir) for name in names}  # refuse before starting anything
+    unknown = sorted(set(overrides or {}) - set(names))
+    if unknown:
+        raise ValueError(
+            f"parameter overrides for {', '.join(unknown)}, which this graph does not start "
+            f"(it starts {', '.join(names)})"
+        )
+    files: dict[str, Path] = {}
+    if overrides:
+        odir = Path(overrides_dir or tempfile.mkdtemp(prefix="nbvs-overrides-"))
+        files = write_overrides(overrides, odir)
+    # refuse before starting anything
+    argvs = {name: node_argv(name, cdir, files.get(name)) for name in names}
     group = ProcessGroup(env=ros_env(domain_id), sink=sink)
     try:
         for name in names:

@@ -196,3 +196,22 @@ def test_measure_runs_a_session_on_an_already_running_graph(domain_id, tmp_path)
         os.kill(proc.pid, signal.SIGINT)
         proc.communicate(timeout=60)
     assert proc.returncode == 0
+
+
+def test_override_file_wins_over_the_config_file(domain_id, tmp_path):
+    """A second params file (launch overrides) replaces the first file's value: an override
+    noise of 5 V (out of range) is what the node sees, and refuses."""
+    from nbvs_ros.launch import write_overrides
+
+    files = write_overrides({"sim_plant": {"noise_v_rms": 5.0}}, tmp_path / "ov")
+    assert files["sim_plant"].name == "sim_plant.override.yaml"
+    argv = node_argv("sim_plant", default_config_dir(), files["sim_plant"])
+    out = subprocess.run(argv, env=ros_env(domain_id), capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "sim_plant.noise_v_rms = 5.0" in out.stderr, out.stderr
+
+
+def test_overrides_for_a_node_not_started_are_refused(domain_id):
+    from nbvs_ros.launch import start_graph
+
+    with pytest.raises(ValueError, match="sim_plant, which this graph does not start"):
+        start_graph(domain_id, sim=False, overrides={"sim_plant": {"seed": 1}})
