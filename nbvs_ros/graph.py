@@ -114,6 +114,11 @@ COMMAND_QOS = BLOCK_QOS
 LATCHED_QOS = QosSpec(depth=1, transient_local=True)
 #: Per-iteration reports and other events: reliable, generous depth.
 EVENT_QOS = QosSpec(depth=100)
+#: What rclpy's action servers offer on ``<action>/_action/feedback`` (its default: reliable,
+#: volatile, depth 10) and ``.../status`` (qos_profile_action_status_default: depth 1,
+#: transient local); the recorder's readers must be compatible with them.
+FEEDBACK_QOS = QosSpec(depth=10)
+ACTION_STATUS_QOS = QosSpec(depth=1, transient_local=True)
 
 
 # ------------------------------------------------------------------------------- names
@@ -135,6 +140,9 @@ class Topics:
     SESSION = "/nbvs/session"  # std_msgs/String JSON events
     RECORDER_STATUS = "/nbvs/recorder/status"  # std_msgs/String JSON, latched
     RIG_FAULT = "/nbvs/rig/fault"  # std_msgs/String JSON {run_id, node, message}: rig -> driver
+    # std_msgs/String JSON {event: "node_died", node, exit_status}, latched: `nbvs launch`
+    # says which child died before it stops the others (clients name it without guessing).
+    GRAPH_EVENTS = "/nbvs/graph/events"
     GENERATE_TRAJECTORY = "/nbvs/generate_trajectory"  # srv GenerateTrajectory
     GET_TRAJECTORY = "/nbvs/get_trajectory"  # srv GetTrajectory
     SELECT_SURFACE = "/nbvs/select_surface"  # srv SelectSurface
@@ -156,13 +164,21 @@ TOPIC_TYPES: dict[str, tuple[str, QosSpec]] = {
     Topics.PRONY: ("nbvs_msgs/msg/PronySeries", LATCHED_QOS),
     Topics.RIG: ("nbvs_msgs/msg/RigParameters", LATCHED_QOS),
     Topics.SESSION: ("std_msgs/msg/String", EVENT_QOS),
+    **{
+        f"{action}/_action/feedback": (f"nbvs_msgs/action/{name}_FeedbackMessage", FEEDBACK_QOS)
+        for action, name in ((Topics.LEARN, "LearnTrajectory"), (Topics.EXECUTE, "ExecuteWaveform"))
+    },
+    **{
+        f"{action}/_action/status": ("action_msgs/msg/GoalStatusArray", ACTION_STATUS_QOS)
+        for action in (Topics.LEARN, Topics.EXECUTE)
+    },
 }
 #: Topics that carry SignalBlock streams (runs of blocks with sample indices).
 BLOCK_TOPICS: frozenset[str] = frozenset(
     t for t, (typ, _) in TOPIC_TYPES.items() if typ == "nbvs_msgs/msg/SignalBlock"
 )
 
-#: Block streams that must be connected end to end before the first run: topic ->
+#: Streams that must be connected end to end before the first run: topic ->
 #: (publishing nodes, subscribing nodes).  The rig side of /nbvs/piezo/command and
 #: /nbvs/raw/photodiode is the sim_plant here and the DAQ backend's node on a real rig.
 STREAM_LINKS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
@@ -176,4 +192,10 @@ STREAM_LINKS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
         frozenset({"miic_learner", "compliance_estimator"}),
     ),
     Topics.DEFLECTION: (frozenset({"deflection_sensor"}), frozenset({"compliance_estimator"})),
+    # The actions' feedback goes to the session client (its own reader, matched when it
+    # sends the goal) and to the recorder: waited for so that the recorder, subscribed at
+    # its start-up, has matched before the first goal (its feedback was missing from bags
+    # when left to the recorder's discovery timer on a loaded machine).
+    f"{Topics.LEARN}/_action/feedback": (frozenset({"miic_learner"}), frozenset()),
+    f"{Topics.EXECUTE}/_action/feedback": (frozenset({"z_piezo_driver"}), frozenset()),
 }

@@ -140,13 +140,22 @@ def start_graph(
     return group
 
 
-def supervise(group: ProcessGroup, poll_s: float = 0.2) -> str:
-    """Block until a child exits (returns its description) or Ctrl-C (returns 'interrupted')."""
+def supervise(
+    group: ProcessGroup, poll_s: float = 0.2, on_death: Callable[[str, int], None] | None = None
+) -> str:
+    """Block until a child exits (returns its description) or Ctrl-C (returns 'interrupted').
+
+    ``on_death(name, exit_status)`` is called for the first child that exits, before this
+    returns (and so before the caller stops the others).
+    """
     try:
         while True:
             dead = group.first_dead()
             if dead is not None:
-                return f"node {dead.name} exited with status {dead.returncode}"
+                code = int(dead.returncode if dead.returncode is not None else -1)
+                if on_death is not None:
+                    on_death(dead.name, code)
+                return f"node {dead.name} exited with status {code}"
             time.sleep(poll_s)
     except KeyboardInterrupt:
         return "interrupted"

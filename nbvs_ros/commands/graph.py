@@ -126,16 +126,78 @@ def run_launch(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    announcer = _DeathAnnouncer(domain)
     try:
-        why = supervise(group)
+        why = supervise(group, on_death=announcer.announce)
         print(f"nbvs launch: {why}; stopping all nodes", flush=True)
     finally:
+        announcer.close()
         try:
             codes = group.stop()
         except KeyboardInterrupt:  # the first Ctrl-C came during the stop: finish it
             codes = group.stop()
     print("nbvs launch: stopped " + ", ".join(f"{k} ({v})" for k, v in codes.items()))
     return 0 if why == "interrupted" else 1
+
+
+class _DeathAnnouncer:
+    """The launcher's voice on the graph: latches ``node_died`` on /nbvs/graph/events.
+
+    A client (``nbvs measure``) then names the node that died at once instead of telling it
+    from the survivors the launcher stops by how long each stays listed.  Best effort: when
+    rclpy cannot start here, the launcher still supervises (clients fall back to the graph).
+    """
+
+    #: How long the announcement may hold up stopping the survivors (s).
+    ACK_S = 1.0
+
+    def __init__(self, domain_id: int) -> None:
+        self.ctx = self.node = self.pub = None
+        try:
+            import rclpy
+            from rclpy.context import Context
+            from rclpy.node import Node
+            from rclpy.signals import SignalHandlerOptions
+            from std_msgs.msg import String  # noqa: F401 - fail here, not in announce
+
+            from ..graph import LATCHED_QOS, Topics
+
+            ctx = Context()
+            rclpy.init(
+                context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO
+            )
+            self.ctx = ctx
+            self.node = Node("nbvs_launch", context=ctx)
+            self.pub = self.node.create_publisher(
+                String, Topics.GRAPH_EVENTS, LATCHED_QOS.profile()
+            )
+        except Exception as exc:  # noqa: BLE001 - supervision must not depend on it
+            print(f"nbvs launch: warning: cannot announce node deaths ({exc})", flush=True)
+            self.close()
+
+    def announce(self, name: str, exit_status: int) -> None:
+        if self.pub is None:
+            return
+        from rclpy.duration import Duration
+        from std_msgs.msg import String
+
+        event = {"event": "node_died", "node": name, "exit_status": exit_status}
+        try:
+            self.pub.publish(String(data=json.dumps(event)))
+            self.pub.wait_for_all_acked(Duration(seconds=self.ACK_S))
+        except Exception:  # noqa: BLE001 - best effort, see the class docstring
+            pass
+
+    def close(self) -> None:
+        import rclpy
+
+        if self.node is not None:
+            self.node.destroy_node()
+            self.node = None
+        if self.ctx is not None:
+            rclpy.try_shutdown(context=self.ctx)
+            self.ctx = None
+        self.pub = None
 
 
 def _options(args: argparse.Namespace):
@@ -427,6 +489,8 @@ SETTLE_S = 25.0
 def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
     """Liveness check for ``measure``: name the required node that stopped.
 
+    ``nbvs launch`` latches a ``node_died`` event on /nbvs/graph/events before it stops the
+    rest of the graph: when one arrives, that node is named.  Without it (another launcher):
     A node that exits cleanly leaves the graph at once; a killed one stays listed until its
     DDS lease expires (~20 s).  ``nbvs launch`` stops the whole graph when one node dies, so
     the survivors leave first and the dead node is the one still listed: when required nodes
@@ -435,16 +499,38 @@ def _graph_watch(holder: dict, gone_after_s: float = GONE_AFTER_S):
     ``SETTLE_S`` were only shutting down, and the one that stays is named as the node that
     died.
     """
-    from ..graph import REQUIRED_NODES
+    from ..graph import LATCHED_QOS, REQUIRED_NODES, Topics
     from ..session import NodeDied
 
     seen: set[str] = set()
     missing_since: dict[str, float] = {}
+    deaths: list[dict] = []
+
+    def on_event(msg) -> None:
+        try:
+            event = json.loads(msg.data)
+        except ValueError:
+            return
+        if isinstance(event, dict) and event.get("event") == "node_died":
+            deaths.append(event)
 
     def check() -> None:
         node = holder.get("node")
         if node is None:
             return
+        if holder.get("events_node") is not node:  # the launcher's announcements (if any)
+            from std_msgs.msg import String
+
+            node.create_subscription(String, Topics.GRAPH_EVENTS, on_event, LATCHED_QOS.profile())
+            holder["events_node"] = node
+        if deaths:
+            d = deaths[0]
+            name = str(d.get("node", "?"))
+            raise NodeDied(
+                f"node {name} died (exit status {d.get('exit_status')}, reported by nbvs "
+                "launch, which stopped the rest of the graph)",
+                (name,),
+            )
         names = set(node.get_node_names())
         now = time.monotonic()
         gone = []

@@ -49,9 +49,6 @@ def run_session(tmp_path: Path, node, domain_id: int, opts, config_dir: Path | N
     return result, error, recorder_log, tmp_path / "bags" / opts.session_id
 
 
-# Seen once in ~6 fresh-clone runs: the action feedback topic empty in the bag (rclpy's action
-# client/server may drop feedback, FACTS.md); rerun until the cause is pinned down.
-@pytest.mark.flaky(reruns=2)
 def test_demo_like_session_records_every_output_quietly(tmp_path, ros_context, executor, domain_id):
     from rclpy.node import Node
 

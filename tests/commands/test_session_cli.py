@@ -148,9 +148,6 @@ def test_sigkill_of_demo_leaves_no_orphans(tmp_path: Path) -> None:
     assert counts == [0, 0, 0], orphans
 
 
-# The dead node is told from the stopped ones by how long it stays listed (its DDS lease);
-# a survivor slow to exit on a loaded machine was named once in ~4 runs: rerun, see note.
-@pytest.mark.flaky(reruns=2)
 @pytest.mark.parametrize("victim", REQUIRED_NODES)
 def test_measure_names_the_killed_node(tmp_path: Path, domain_id: int, victim: str) -> None:
     """``nbvs launch --sim`` in the background, ``nbvs measure``, kill ``victim`` mid-session."""
@@ -174,6 +171,9 @@ def test_measure_names_the_killed_node(tmp_path: Path, domain_id: int, victim: s
         err = [ln for ln in measure.stderr().splitlines() if ln.startswith("error:")]
         assert err and victim in err[-1], measure.output()
         assert not any(n in err[-1] for n in set(REQUIRED_NODES) - {victim}), err[-1]
+        # Named from the launcher's announcement, not guessed from the graph (a survivor slow
+        # to leave the graph on a loaded machine was once named by that fallback).
+        assert "reported by nbvs launch" in err[-1], err[-1]
         result = _json(out)
         assert result["ok"] is False and victim in result["error"]
     finally:
