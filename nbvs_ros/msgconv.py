@@ -17,6 +17,7 @@ from nbvs_msgs.msg import (
     IterationReport,
     PronySeries,
     SignalBlock,
+    TrajectorySpec,
     Waveform,
 )
 from numpy.typing import NDArray
@@ -24,7 +25,7 @@ from numpy.typing import NDArray
 from .core.compliance import ComplianceSpectrum as CoreSpectrum
 from .core.miic import IterationReport as CoreReport
 from .core.prony import PronySeries as CorePronySeries
-from .core.trajectory import Trajectory, canonical_kind
+from .core.trajectory import Trajectory, TrajectorySettings, canonical_kind, resolve_settings
 
 
 def to_float_array(x: NDArray[np.float64]) -> array.array:
@@ -136,23 +137,82 @@ def trajectory_message(traj_id: str, traj: Trajectory) -> Waveform:
     return msg
 
 
-def spec_to_params(spec: Any) -> tuple[str, dict[str, Any]]:
-    """(kind, generator keyword arguments) from a TrajectorySpec; 0 / '' mean the default."""
-    kind = canonical_kind(spec.kind or "white_noise")
-    params: dict[str, Any] = {
-        "cutoff_Hz": spec.cutoff_hz or None,
-        "duration_s": spec.duration_s or None,
-        "sample_rate_Hz": spec.sample_rate_hz or None,
-        "rms_N": spec.rms_n or None,
-        "preload_N": spec.preload_n or None,
+def spec_settings(spec: Any, defaults: TrajectorySettings) -> TrajectorySettings:
+    """The settings a TrajectorySpec asks for, with ``defaults`` (the trajectory_server's
+    parameters) for every field left unset: 0 (numbers) or '' (kind) mean "the server's
+    default".  ``seed`` is always the spec's (0 is a seed).  ``f_start_hz`` is the multisine /
+    chirp lower frequency; non-zero with white noise is refused.  Raises ValueError (one line)
+    for invalid settings (:func:`~nbvs_ros.core.trajectory.resolve_settings`).
+
+    Note: a default-constructed ``TrajectorySpec()`` is *not* unset: the message's own
+    defaults are the paper's values (4.5 kHz, 6 s, ...).  Build requests with
+    :func:`trajectory_spec` to leave fields to the server.
+    """
+    return resolve_settings(
+        defaults,
+        kind=spec.kind or None,
+        cutoff_Hz=spec.cutoff_hz or None,
+        duration_s=spec.duration_s or None,
+        sample_rate_Hz=spec.sample_rate_hz or None,
+        rms_N=spec.rms_n or None,
+        preload_N=spec.preload_n or None,
+        f_min_Hz=spec.f_start_hz or None,
+        seed=int(spec.seed),
+    )
+
+
+def trajectory_spec(
+    *,
+    kind: str | None = None,
+    rms_N: float | None = None,
+    preload_N: float | None = None,
+    duration_s: float | None = None,
+    cutoff_Hz: float | None = None,
+    sample_rate_Hz: float | None = None,
+    f_min_Hz: float | None = None,
+    seed: int = 0,
+) -> TrajectorySpec:
+    """A TrajectorySpec request: the given settings, every other field 0 / '' (= the
+    trajectory_server's parameter, see :func:`spec_settings`)."""
+    spec = TrajectorySpec()
+    spec.kind = canonical_kind(kind) if kind else ""
+    spec.rms_n = float(rms_N or 0.0)
+    spec.preload_n = float(preload_N or 0.0)
+    spec.duration_s = float(duration_s or 0.0)
+    spec.cutoff_hz = float(cutoff_Hz or 0.0)
+    spec.sample_rate_hz = float(sample_rate_Hz or 0.0)
+    spec.f_start_hz = float(f_min_Hz or 0.0)
+    spec.seed = int(seed)
+    return spec
+
+
+def trajectory_record(waveform: Any) -> dict[str, Any]:
+    """The trajectory a Waveform from the trajectory_server was made with, SI names:
+    ``id``, ``kind``, ``rms_N``, ``preload_N``, ``duration_s``, ``cutoff_Hz``,
+    ``sample_rate_Hz``, ``f_min_Hz`` (None for white noise), ``seed`` (None unless white
+    noise), ``allow_low_preload``, ``n_samples``.  Values come from the resolved generator
+    parameters in ``parameters_json`` (what was generated, not what was asked)."""
+    try:
+        p = json.loads(waveform.parameters_json or "{}")
+    except ValueError:
+        p = {}
+    if not isinstance(p, dict):
+        p = {}
+    kind = canonical_kind(str(waveform.kind))
+    f_min = p.get("f_min_Hz", p.get("f0_Hz"))
+    return {
+        "id": str(waveform.waveform_id),
+        "kind": kind,
+        "rms_N": p.get("rms_N"),
+        "preload_N": p.get("preload_N"),
+        "duration_s": p.get("duration_s"),
+        "cutoff_Hz": float(waveform.cutoff_hz),
+        "sample_rate_Hz": float(waveform.sample_rate_hz),
+        "f_min_Hz": None if kind == "white_noise" else f_min,
+        "seed": p.get("seed") if kind == "white_noise" else None,
+        "allow_low_preload": bool(p.get("allow_low_preload", False)),
+        "n_samples": len(waveform.samples),
     }
-    if kind == "white_noise":
-        params["seed"] = int(spec.seed)
-    elif kind == "multisine":
-        params["f_min_Hz"] = spec.f_start_hz or None
-    elif kind == "log_chirp":
-        params["f0_Hz"] = spec.f_start_hz or None
-    return kind, params
 
 
 # ------------------------------------------------------------------------------- MIIC

@@ -91,3 +91,46 @@ prony_order = int_in(0, 12)  # 0 = choose by BIC; core.prony_fit.MAX_ORDER
 seed = int_in(0, 2**32 - 1)
 domain_id = int_in(0, MAX_DOMAIN_ID)
 target_e2_percent = float_in(0.0, 100.0, "%")
+
+
+#: The ``--kind`` names of the CLI (each maps to a core kind through
+#: :func:`nbvs_ros.core.trajectory.canonical_kind`, the one alias table).
+TRAJECTORY_KIND_NAMES = ("white_noise", "multisine", "chirp")
+
+
+def trajectory_kind(text: str) -> str:
+    """A trajectory kind: its canonical core name ('chirp' -> 'log_chirp')."""
+    from ..core.trajectory import TRAJECTORY_KINDS, canonical_kind
+
+    kind = canonical_kind(text)
+    if kind not in TRAJECTORY_KINDS:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a trajectory kind; allowed: {', '.join(TRAJECTORY_KIND_NAMES)}"
+        )
+    return kind
+
+
+def positive(unit: str, hi: float = 1e300) -> Callable[[str], float]:
+    """Converter to a finite float in (0, hi]."""
+    suffix = f" {unit}" if unit else ""
+
+    def convert(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a number; allowed: > 0{suffix}"
+            ) from None
+        if not math.isfinite(value) or not 0 < value <= hi:
+            raise argparse.ArgumentTypeError(
+                f"{value:g}{suffix} is out of range; allowed: > 0 and <= {hi:g}{suffix}"
+            )
+        return value
+
+    convert.__name__ = "number"
+    return convert
+
+
+force_N = positive("N", 1e-3)
+duration_s = positive("s", 1e5)
+frequency_Hz = positive("Hz", 1e8)

@@ -25,6 +25,7 @@ import threading
 import time
 from pathlib import Path
 
+from ..core.trajectory import MIN_PRELOAD_TO_RMS
 from ..launch import default_config_dir, start_graph, supervise
 from ..procs import ProcessGroup, allocate_domain_id, default_discovery, interrupt_on_termination
 from . import argtypes
@@ -73,6 +74,7 @@ def register(sub) -> None:
             help="bag and report folder name (letters, digits, '.', '_', '-')",
         )
         p.add_argument("--no-report", action="store_true", help="skip the HTML report at the end")
+        _add_trajectory_flags(p)
         if name == "measure":
             p.add_argument(
                 "--no-record",
@@ -138,16 +140,167 @@ def run_launch(args: argparse.Namespace) -> int:
     return 0 if why == "interrupted" else 1
 
 
-def _options(args: argparse.Namespace):
-    from nbvs_msgs.msg import TrajectorySpec
+# ------------------------------------------------------------------ trajectory settings
 
+
+def _add_trajectory_flags(p: argparse.ArgumentParser) -> None:
+    """``--kind --rms --preload --duration --cutoff --sample-rate --f-min --force-preload``.
+
+    Unset flags leave the setting to the trajectory_server's parameter (its params file;
+    defaults: the paper's white noise, 0.5 nN rms on 3 nN, 6 s at 50 kHz, 4.5 kHz band).
+    """
+    g = p.add_argument_group(
+        "trajectory (unset: the trajectory_server's parameters, config/trajectory_server.yaml)"
+    )
+    g.add_argument(
+        "--kind",
+        type=argtypes.trajectory_kind,
+        default=None,
+        metavar="{" + ",".join(argtypes.TRAJECTORY_KIND_NAMES) + "}",
+        help="desired force trajectory kind",
+    )
+    g.add_argument(
+        "--rms",
+        type=argtypes.force_N,
+        default=None,
+        metavar="N",
+        help="rms of the fluctuating force (N)",
+    )
+    g.add_argument(
+        "--preload",
+        type=argtypes.force_N,
+        default=None,
+        metavar="N",
+        help=f"static preload, the mean force (N); must be >= {MIN_PRELOAD_TO_RMS:g} x rms",
+    )
+    g.add_argument(
+        "--duration", type=argtypes.duration_s, default=None, metavar="S", help="record length (s)"
+    )
+    g.add_argument(
+        "--cutoff",
+        type=argtypes.frequency_Hz,
+        default=None,
+        metavar="HZ",
+        help="band limit (Hz), below sample rate / 2",
+    )
+    g.add_argument(
+        "--sample-rate",
+        type=argtypes.frequency_Hz,
+        default=None,
+        metavar="HZ",
+        help="sample rate (Hz): demo sets it on every node; measure requires the rig's",
+    )
+    g.add_argument(
+        "--f-min",
+        type=argtypes.frequency_Hz,
+        default=None,
+        metavar="HZ",
+        help="lower frequency of multisine / chirp (Hz), below the cutoff",
+    )
+    g.add_argument(
+        "--force-preload",
+        action="store_true",
+        help=f"allow preload < {MIN_PRELOAD_TO_RMS:g} x rms (the force must still stay > 0)",
+    )
+
+
+#: Core setting names as the flags spell them (the core's messages name the setting).
+_FLAGS = (
+    ("allow_low_preload", "--force-preload"),
+    ("sample_rate_Hz", "--sample-rate"),
+    ("duration_s", "--duration"),
+    ("preload_N", "--preload"),
+    ("cutoff_Hz", "--cutoff"),
+    ("f_min_Hz", "--f-min"),
+    ("rms_N", "--rms"),
+)
+
+
+def _flag_names(text: str) -> str:
+    """A settings message with the flags' names (``--rms`` for ``rms_N``)."""
+    for name, flag in _FLAGS:
+        text = text.replace(name, flag)
+    return text.replace("--force-preload / --force-preload", "--force-preload")
+
+
+def _trajectory_request(args: argparse.Namespace) -> dict:
+    """The settings the flags ask for, core (SI) names; None = the server's parameter."""
+    return {
+        "kind": args.kind,
+        "rms_N": args.rms,
+        "preload_N": args.preload,
+        "duration_s": args.duration,
+        "cutoff_Hz": args.cutoff,
+        "sample_rate_Hz": args.sample_rate,
+        "f_min_Hz": args.f_min,
+        "seed": args.seed,
+    }
+
+
+def _config_trajectory_defaults(config_dir: Path | None):
+    """(TrajectorySettings, max_samples) of ``<config_dir>/trajectory_server.yaml``: the
+    defaults the demo's trajectory_server will run with.  ValueError for a bad file."""
+    import yaml
+
+    from ..core.trajectory import TrajectorySettings
+    from ..graph import ros_name
+
+    path = (config_dir or default_config_dir()) / "trajectory_server.yaml"
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        values = doc["trajectory_server"]["ros__parameters"]
+        if not isinstance(values, dict):
+            raise TypeError
+    except FileNotFoundError:
+        raise ValueError(
+            f"params file {path} is missing; copy {default_config_dir() / path.name} there"
+        ) from None
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        raise ValueError(
+            f"{path} has no trajectory_server: ros__parameters: mapping; fix or regenerate it "
+            "(scripts/gen_config.py)"
+        ) from None
+    base = TrajectorySettings()
+    kw = {f: values[ros_name(f)] for f in base.__dict__ if ros_name(f) in values}
+    return TrajectorySettings(**{**base.__dict__, **kw}), int(values.get("max_samples", 10**7))
+
+
+def _demo_trajectory(args: argparse.Namespace):
+    """Check the demo's trajectory flags against its config; (settings, node overrides).
+
+    The same rule as the trajectory_server (:func:`~nbvs_ros.core.trajectory.check_settings`)
+    runs here, before anything is launched.  ``--sample-rate`` is set on every node that has
+    a rate (the rig refuses blocks at another rate); ``--cutoff`` also ends the estimator's
+    fitted band (above it nothing is excited); ``--force-preload`` sets the server's
+    ``allow_low_preload``.  ValueError (one line) for bad settings.
+    """
+    from ..core.trajectory import check_settings, resolve_settings
+
+    defaults, max_samples = _config_trajectory_defaults(args.config_dir)
+    request = dict(_trajectory_request(args), allow_low_preload=args.force_preload)
+    settings = resolve_settings(defaults, **request)
+    check_settings(settings, max_samples)
+    overrides: dict[str, dict] = {}
+    if args.sample_rate is not None:
+        for node in ("sim_plant", "z_piezo_driver", "trajectory_server"):
+            overrides.setdefault(node, {})["sample_rate_hz"] = float(args.sample_rate)
+    if args.cutoff is not None:
+        overrides.setdefault("compliance_estimator", {})["cutoff_hz"] = float(args.cutoff)
+    if args.force_preload:
+        overrides.setdefault("trajectory_server", {})["allow_low_preload"] = True
+    return settings, overrides
+
+
+def _options(args: argparse.Namespace):
+    from ..msgconv import trajectory_spec
     from ..session import SessionOptions
 
-    spec = TrajectorySpec()
-    spec.seed = args.seed
+    request = _trajectory_request(args)
     return SessionOptions(
         session_id=args.session_id or _session_id(),
-        spec=spec,
+        spec=trajectory_spec(**request),
+        trajectory_request=request,
+        force_preload=args.force_preload,
         max_iterations=args.iterations,
         target_e2_percent=args.target_e2,
         order=args.order,
@@ -315,9 +468,14 @@ def _stop(group: ProcessGroup) -> None:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    from ..session import SessionError
+    from ..session import SessionError, SettingsRefused
 
     t0 = time.monotonic()
+    try:
+        _settings, overrides = _demo_trajectory(args)
+    except ValueError as exc:
+        print(f"error: {_flag_names(str(exc))}", file=sys.stderr)
+        return 2
     opts = _options(args)
     log_path = args.log or (args.json.parent if args.json else Path(".")) / "nbvs-demo-nodes.log"
     log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -346,7 +504,14 @@ def run_demo(args: argparse.Namespace) -> int:
             flush=True,
         )
         try:
-            group = start_graph(lease.domain_id, sim=True, config_dir=args.config_dir, sink=sink)
+            group = start_graph(
+                lease.domain_id,
+                sim=True,
+                config_dir=args.config_dir,
+                sink=sink,
+                overrides=overrides or None,
+                overrides_dir=log_path.parent / f"nbvs-demo-overrides-{opts.session_id}",
+            )
         except (FileNotFoundError, OSError) as exc:
             log.close()
             _fail(_failed(opts, holder, str(exc), t0), args.json, str(exc))
@@ -358,6 +523,10 @@ def run_demo(args: argparse.Namespace) -> int:
         # A failure is reported (and its JSON written) before the graph is stopped.
         try:
             result = _client_session(lease.domain_id, _process_watch(group), opts, holder)
+        except SettingsRefused as exc:
+            what = _flag_names(str(exc))
+            _fail(_failed(opts, holder, what, t0), args.json, what)
+            return 2
         except SessionError as exc:
             _fail(_failed(opts, holder, str(exc), t0), args.json, f"session failed: {exc}")
             return 1
@@ -389,7 +558,7 @@ def _process_watch(group: ProcessGroup):
 
 
 def run_measure(args: argparse.Namespace) -> int:
-    from ..session import SessionError
+    from ..session import SessionError, SettingsRefused
 
     interrupt_on_termination()
     default_discovery()
@@ -405,6 +574,10 @@ def run_measure(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     try:
         result = _client_session(domain, check, opts, holder)
+    except SettingsRefused as exc:
+        what = _flag_names(str(exc))
+        _fail(_failed(opts, holder, what, t0), args.json, what)
+        return 2
     except SessionError as exc:
         _fail(_failed(opts, holder, str(exc), t0), args.json, f"session failed: {exc}")
         return 1

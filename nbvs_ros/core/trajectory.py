@@ -41,12 +41,16 @@ MIN_PRELOAD_TO_RMS: float = 5.0
 MIN_SAMPLES: int = 64
 
 __all__ = [
+    "DEFAULT_F_MIN_HZ",
     "DEFAULT_PRELOAD_N",
     "DEFAULT_RMS_N",
     "MIN_PRELOAD_TO_RMS",
     "MIN_SAMPLES",
     "TRAJECTORY_KINDS",
+    "TrajectorySettings",
     "canonical_kind",
+    "check_settings",
+    "resolve_settings",
     "Trajectory",
     "band_limited_white_noise",
     "log_chirp",
@@ -122,15 +126,20 @@ def _check_size(duration_s: float, sample_rate_Hz: float, max_samples: int) -> N
         )
 
 
-def _levels(rms_N: float, preload_N: float) -> tuple[float, float]:
+def _levels(rms_N: float, preload_N: float, allow_low_preload: bool = False) -> tuple[float, float]:
+    """Validate the force levels: ``preload_N >= MIN_PRELOAD_TO_RMS * rms_N`` unless
+    ``allow_low_preload`` (then only ``preload_N > 0``; the record must still stay > 0)."""
     rms_N = _positive("rms_N", rms_N, "N")
+    if allow_low_preload:
+        return rms_N, _positive("preload_N", preload_N, "N")
     preload_N = _finite("preload_N", preload_N, "N")
     need = MIN_PRELOAD_TO_RMS * rms_N
     if preload_N < need:
         raise ValueError(
             f"preload_N = {preload_N:g} N is out of range [{MIN_PRELOAD_TO_RMS:g} x rms_N = "
             f"{need:g} N, inf): the force could reach 0 and the tip pull off; raise preload_N "
-            f"to >= {need:g} N or lower rms_N to <= {preload_N / MIN_PRELOAD_TO_RMS:g} N"
+            f"to >= {need:g} N or lower rms_N to <= {preload_N / MIN_PRELOAD_TO_RMS:g} N "
+            "(or allow a lower preload explicitly: allow_low_preload / --force-preload)"
         )
     return rms_N, preload_N
 
@@ -177,6 +186,7 @@ def band_limited_white_noise(
     preload_N: float = DEFAULT_PRELOAD_N,
     seed: int = 0,
     bins: str = "flat",
+    allow_low_preload: bool = False,
 ) -> NDArray[np.float64]:
     """Ideal band-limited white-noise force record (N), periodic over the record.
 
@@ -191,7 +201,7 @@ def band_limited_white_noise(
     timing, ``preload_N < 5 rms_N`` or a record whose minimum would not stay > 0.
     """
     n, cutoff_Hz = _record(duration_s, sample_rate_Hz, cutoff_Hz)
-    rms_N, preload_N = _levels(rms_N, preload_N)
+    rms_N, preload_N = _levels(rms_N, preload_N, allow_low_preload)
     seed = _seed(seed)
     if bins not in ("flat", "gaussian"):
         raise ValueError(f"bins = {bins!r} is not one of 'flat', 'gaussian'; pick one of them")
@@ -218,6 +228,7 @@ def multisine(
     f_max_Hz: float | None = None,
     n_tones: int = 200,
     spacing: str = "log",
+    allow_low_preload: bool = False,
 ) -> NDArray[np.float64]:
     """Schroeder-phased multisine force record (N), tones on record bins.
 
@@ -239,6 +250,7 @@ def multisine(
         f_max_Hz,
         n_tones,
         spacing,
+        allow_low_preload,
     )[0]
 
 
@@ -252,9 +264,10 @@ def _multisine(
     f_max_Hz: float | None,
     n_tones: int,
     spacing: str,
+    allow_low_preload: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     n, cutoff_Hz = _record(duration_s, sample_rate_Hz, cutoff_Hz)
-    rms_N, preload_N = _levels(rms_N, preload_N)
+    rms_N, preload_N = _levels(rms_N, preload_N, allow_low_preload)
     df = sample_rate_Hz / n
     f_max_Hz = cutoff_Hz if f_max_Hz is None else _positive("f_max_Hz", f_max_Hz, "Hz")
     if f_max_Hz > cutoff_Hz:
@@ -307,6 +320,7 @@ def log_chirp(
     preload_N: float = DEFAULT_PRELOAD_N,
     f0_Hz: float = 10.0,
     f1_Hz: float | None = None,
+    allow_low_preload: bool = False,
 ) -> NDArray[np.float64]:
     """Logarithmic chirp force record (N) sweeping ``f0_Hz`` -> ``f1_Hz`` (default the cutoff).
 
@@ -316,7 +330,7 @@ def log_chirp(
     scaled to ``rms_N`` and offset by ``preload_N`` like the other generators.
     """
     n, cutoff_Hz = _record(duration_s, sample_rate_Hz, cutoff_Hz)
-    rms_N, preload_N = _levels(rms_N, preload_N)
+    rms_N, preload_N = _levels(rms_N, preload_N, allow_low_preload)
     f1_Hz = cutoff_Hz if f1_Hz is None else _positive("f1_Hz", f1_Hz, "Hz")
     if f1_Hz > cutoff_Hz:
         raise ValueError(
@@ -453,3 +467,119 @@ def make_trajectory(
         kind=canonical,
         parameters=resolved,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# the user-facing settings: one resolution and one validation rule for CLI and node
+# --------------------------------------------------------------------------------------------
+
+#: Default lower frequency (Hz) of the multisine (``f_min_Hz``) and the chirp (``f0_Hz``).
+DEFAULT_F_MIN_HZ: float = 10.0
+#: Kinds that have a lower frequency (``f_min_Hz``); white noise starts at the first bin.
+F_MIN_KINDS: tuple[str, ...] = ("multisine", "log_chirp")
+
+
+@dataclass(frozen=True)
+class TrajectorySettings:
+    """The settings a user chooses for a trajectory (SI units).
+
+    ``kind`` is canonical (:data:`TRAJECTORY_KINDS`); ``rms_N`` the rms of the fluctuating
+    force (N), ``preload_N`` its mean (N), ``duration_s`` the record length (s),
+    ``cutoff_Hz`` the band limit (Hz), ``sample_rate_Hz`` the rig's rate (Hz), ``f_min_Hz``
+    the lower frequency of the multisine / chirp (Hz; unused by white noise), ``seed`` the
+    white-noise phase seed and ``allow_low_preload`` lifts the ``preload_N >=
+    MIN_PRELOAD_TO_RMS * rms_N`` rule (the record must still stay > 0).  Defaults: the
+    paper's rig.
+    """
+
+    kind: str = "white_noise"
+    rms_N: float = DEFAULT_RMS_N
+    preload_N: float = DEFAULT_PRELOAD_N
+    duration_s: float = _SAMPLING.duration_s
+    cutoff_Hz: float = _SAMPLING.cutoff_Hz
+    sample_rate_Hz: float = _SAMPLING.sample_rate_Hz
+    f_min_Hz: float = DEFAULT_F_MIN_HZ
+    seed: int = 0
+    allow_low_preload: bool = False
+
+    @property
+    def n_samples(self) -> int:
+        """Samples of the record: round(duration_s * sample_rate_Hz)."""
+        return int(round(self.duration_s * self.sample_rate_Hz))
+
+    def generator_params(self) -> tuple[str, dict[str, Any]]:
+        """(kind, keyword arguments of :func:`make_trajectory`) for these settings."""
+        params: dict[str, Any] = {
+            "cutoff_Hz": self.cutoff_Hz,
+            "duration_s": self.duration_s,
+            "sample_rate_Hz": self.sample_rate_Hz,
+            "rms_N": self.rms_N,
+            "preload_N": self.preload_N,
+            "allow_low_preload": self.allow_low_preload,
+        }
+        if self.kind == "white_noise":
+            params["seed"] = self.seed
+        elif self.kind == "multisine":
+            params["f_min_Hz"] = self.f_min_Hz
+        else:
+            params["f0_Hz"] = self.f_min_Hz
+        return self.kind, params
+
+
+def resolve_settings(defaults: TrajectorySettings, **given: Any) -> TrajectorySettings:
+    """``defaults`` with every given, not-None value replacing its field; then checked.
+
+    This is the combination rule of a request and the server's defaults: a field the request
+    leaves unset (None here; 0 or '' in a TrajectorySpec) takes the default.  ``kind`` may be
+    an alias ('chirp', 'band_limited_white_noise'; :func:`canonical_kind`).  Asking for a
+    ``f_min_Hz`` with white noise is refused (white noise has no lower frequency); a white
+    noise default ``f_min_Hz`` inherited from ``defaults`` is simply unused.  Raises
+    ValueError (one line naming the setting and the fix) when the result is invalid, see
+    :func:`check_settings` (without the size limit: pass the result to it with
+    ``max_samples``).
+    """
+    fields_ = {f for f in TrajectorySettings.__dataclass_fields__}
+    unknown = sorted(set(given) - fields_)
+    if unknown:
+        raise ValueError(
+            f"unknown trajectory setting {unknown[0]!r}; allowed: {', '.join(sorted(fields_))}"
+        )
+    values = {k: v for k, v in given.items() if v is not None}
+    if "kind" in values:
+        values["kind"] = canonical_kind(str(values["kind"]))
+    merged = TrajectorySettings(**{**defaults.__dict__, **values})
+    if merged.kind == "white_noise" and "f_min_Hz" in values:
+        raise ValueError(
+            f"f_min_Hz = {values['f_min_Hz']:g} Hz does not apply to white noise (it excites "
+            "every bin up to cutoff_Hz); drop it or choose kind multisine or chirp"
+        )
+    check_settings(merged)
+    return merged
+
+
+def check_settings(s: TrajectorySettings, max_samples: int | None = None) -> None:
+    """ValueError (one line: the setting, its value, the allowed range, the fix) unless ``s``
+    can be generated: a known kind; ``rms_N > 0``; ``preload_N >= MIN_PRELOAD_TO_RMS *
+    rms_N`` (or ``> 0`` with ``allow_low_preload``); ``cutoff_Hz < sample_rate_Hz / 2``;
+    ``MIN_SAMPLES <= duration_s * sample_rate_Hz <= max_samples``; at least one bin in band
+    (``cutoff_Hz >= 1 / duration_s``); for multisine / chirp ``0 < f_min_Hz < cutoff_Hz``;
+    a seed in 0..2**32-1.  Nothing is generated (cheap: the CLI calls it before launching)."""
+    if s.kind not in _GENERATORS:
+        raise ValueError(
+            f"kind = {s.kind!r} is not one of {', '.join(TRAJECTORY_KINDS)} (or the alias "
+            "chirp); pick one of them"
+        )
+    _levels(s.rms_N, s.preload_N, s.allow_low_preload)
+    _record(s.duration_s, s.sample_rate_Hz, s.cutoff_Hz)
+    if max_samples is not None:
+        _check_size(s.duration_s, s.sample_rate_Hz, max_samples)
+    _seed(s.seed)
+    if s.seed > 2**32 - 1:
+        raise ValueError(f"seed = {s.seed} is out of range 0..{2**32 - 1}; pass a smaller seed")
+    if s.kind in F_MIN_KINDS:
+        f_min = _positive("f_min_Hz", s.f_min_Hz, "Hz")
+        if not f_min < s.cutoff_Hz:
+            raise ValueError(
+                f"f_min_Hz = {f_min:g} Hz is out of range (0, cutoff_Hz = {s.cutoff_Hz:g}) Hz; "
+                "lower f_min_Hz or raise cutoff_Hz"
+            )

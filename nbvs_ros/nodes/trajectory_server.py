@@ -3,6 +3,14 @@
 Services ``/nbvs/generate_trajectory`` (GenerateTrajectory) and ``/nbvs/get_trajectory``
 (GetTrajectory); the current trajectory is latched on ``/nbvs/trajectory`` (Waveform, N).
 Numerics: :func:`nbvs_ros.core.trajectory.make_trajectory`.
+
+Request and defaults: the parameters ``kind``, ``rms_n``, ``preload_n``, ``duration_s``,
+``cutoff_hz``, ``sample_rate_hz`` and ``f_min_hz`` are the defaults of a request.  A
+TrajectorySpec field that is 0 (numbers) or '' (kind) takes the parameter; any other value
+wins (:func:`nbvs_ros.msgconv.spec_settings`); ``seed`` is always the request's.  The merged
+settings are checked with :func:`nbvs_ros.core.trajectory.check_settings` (the rule the CLI
+applies before launching) and the reply's message states them all.  ``allow_low_preload``
+(parameter only) accepts preload < 5 x rms (the record must still stay > 0).
 """
 
 from __future__ import annotations
@@ -13,14 +21,66 @@ from nbvs_msgs.msg import Waveform
 from nbvs_msgs.srv import GenerateTrajectory, GetTrajectory
 from rclpy.node import Node
 
-from ..core.trajectory import make_trajectory
+from ..core.trajectory import (
+    MIN_PRELOAD_TO_RMS,
+    TRAJECTORY_KINDS,
+    TrajectorySettings,
+    check_settings,
+    make_trajectory,
+)
 from ..graph import LATCHED_QOS, Topics
-from ..msgconv import spec_to_params, trajectory_message
+from ..msgconv import spec_settings, trajectory_message
 from .guard import guarded_service
-from .params import Param, declare
+from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
 
+_T = TrajectorySettings()
+
+#: The defaults of a request's settings (a 0 / '' TrajectorySpec field takes these).
+SETTING_PARAMS = (
+    Param(
+        "kind",
+        _T.kind,
+        "trajectory kind of a request with kind ''",
+        choices=TRAJECTORY_KINDS,
+        field="kind",
+    ),
+    field_param(_T, "rms_N", "rms of the fluctuating force (request rms_n 0)", "N", 1e-15, 1e-3),
+    field_param(
+        _T,
+        "preload_N",
+        f"static preload, mean force (request preload_n 0); >= {MIN_PRELOAD_TO_RMS:g} x rms",
+        "N",
+        1e-15,
+        1e-3,
+    ),
+    field_param(_T, "duration_s", "record length (request duration_s 0)", "s", 1e-3, 1e5),
+    field_param(_T, "cutoff_Hz", "band limit (request cutoff_hz 0)", "Hz", 1e-3, 5e7),
+    field_param(
+        _T,
+        "sample_rate_Hz",
+        "sample rate (request sample_rate_hz 0); must be the rig's",
+        "Hz",
+        1.0,
+        1e8,
+    ),
+    field_param(
+        _T,
+        "f_min_Hz",
+        "multisine / chirp lower frequency (request f_start_hz 0); unused by white noise",
+        "Hz",
+        1e-3,
+        5e7,
+    ),
+    field_param(
+        _T,
+        "allow_low_preload",
+        f"accept preload < {MIN_PRELOAD_TO_RMS:g} x rms (the force must still stay > 0)",
+    ),
+)
+
 PARAMS = (
+    *SETTING_PARAMS,
     Param(
         "max_samples",
         10_000_000,
@@ -56,10 +116,16 @@ class TrajectoryServer(Node):
         self.create_service(GetTrajectory, Topics.GET_TRAJECTORY, self.on_get)
         self.get_logger().info("ready: /nbvs/generate_trajectory, /nbvs/get_trajectory")
 
+    def defaults(self) -> TrajectorySettings:
+        """The request defaults: the setting parameters' current values."""
+        return TrajectorySettings(**core_kwargs(TrajectorySettings, SETTING_PARAMS, self.p))
+
     @guarded_service("generate_trajectory")
     def on_generate(self, req, resp):
         try:
-            kind, params = spec_to_params(req.spec)
+            s = spec_settings(req.spec, self.defaults())
+            check_settings(s, self.p["max_samples"])
+            kind, params = s.generator_params()
             traj = make_trajectory(kind, max_samples=self.p["max_samples"], **params)
         except ValueError as exc:
             resp.success, resp.message = False, f"trajectory refused: {exc}"
@@ -76,10 +142,12 @@ class TrajectoryServer(Node):
         self.current_id = traj_id
         self.pub.publish(msg)
         resp.success, resp.trajectory = True, msg
+        f_min = f", f_min {s.f_min_Hz:g} Hz" if kind != "white_noise" else f", seed {s.seed}"
         resp.message = (
-            f"{traj_id}: {traj.n_samples} samples at {traj.sample_rate_Hz:g} Hz, "
-            f"cutoff {traj.cutoff_Hz:g} Hz, rms {traj.rms_N:.3g} N, preload "
-            f"{traj.preload_N:.3g} N"
+            f"{traj_id}: {traj.kind}, rms {s.rms_N:.4g} N, preload {s.preload_N:.4g} N, "
+            f"duration {s.duration_s:g} s, cutoff {traj.cutoff_Hz:g} Hz, sample rate "
+            f"{traj.sample_rate_Hz:g} Hz{f_min}; {traj.n_samples} samples"
+            + (" (low preload allowed)" if s.allow_low_preload else "")
         )
         self.get_logger().info(resp.message)
         return resp

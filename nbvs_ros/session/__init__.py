@@ -5,7 +5,7 @@ events and the rig parameters), ``results`` (summary and tables), ``options``.
 """
 
 from .client import SessionClient
-from .options import NodeDied, SessionError, SessionOptions
+from .options import NodeDied, SessionError, SessionOptions, SettingsRefused
 from .results import format_tables, summary
 
 __all__ = [
@@ -13,6 +13,7 @@ __all__ = [
     "SessionClient",
     "SessionError",
     "SessionOptions",
+    "SettingsRefused",
     "format_tables",
     "summary",
 ]

@@ -19,12 +19,14 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ..graph import EVENT_QOS, LIFECYCLE_NODES, Topics
+from ..msgconv import trajectory_record
 from ..nodes.actions import SafeActionClient as ActionClient
 from ..waiting import wait_until
 from .graph_client import GraphClient
 from .options import NodeDied, SessionError, SessionOptions
 from .recording import RecorderLink
 from .results import summary
+from .trajectory import check_against_graph
 
 
 class SessionClient(GraphClient):
@@ -185,6 +187,8 @@ class SessionClient(GraphClient):
         bag = self.bag = ""
         try:
             self.wait_ready()
+            if opts.trajectory_request is not None:
+                check_against_graph(self, opts.trajectory_request, opts.force_preload)
             for name in LIFECYCLE_NODES:
                 self.activate(name)
             self.wait_streams()
@@ -196,6 +200,10 @@ class SessionClient(GraphClient):
                     "order": opts.order,
                     "method": opts.method,
                     "preroll_s": opts.preroll_s,
+                    # asked for (None = the trajectory_server's parameter); what ran is the
+                    # latched /nbvs/trajectory and the end event's summary["trajectory"]
+                    "trajectory_request": opts.trajectory_request,
+                    "force_preload": opts.force_preload,
                 },
                 required=opts.record,
             )
@@ -212,6 +220,7 @@ class SessionClient(GraphClient):
             self._abandon(opts.session_id, bag, exc)
             raise
         result = {"ok": True, **summary(opts, learned, est, hard_id, time.monotonic() - t0)}
+        result["trajectory"] = trajectory_record(traj)
         result["bag"] = bag
         if bag:
             st = self.recorder.stop(opts.session_id, result)

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from nbvs_msgs.msg import TrajectorySpec
 
 
 class SessionError(RuntimeError):
     """The session cannot go on; the message names the step and the node."""
+
+
+class SettingsRefused(SessionError):
+    """The session's settings do not fit the running graph (a usage error: fix the flags)."""
 
 
 class NodeDied(SessionError):
@@ -32,3 +37,10 @@ class SessionOptions:
     #: Record the session: a recorder must answer (waited for up to RECORDER_WAIT_S).  False
     #: (``nbvs measure --no-record``) for a graph known to have no recorder.
     record: bool = True
+    #: The trajectory settings asked for (core SI names, None = the server's parameter), as
+    #: ``spec`` carries them.  When given, they are checked against the running graph's
+    #: trajectory_server, driver and estimator before anything is activated or recorded
+    #: (:func:`~nbvs_ros.session.trajectory.check_against_graph`).
+    trajectory_request: dict[str, Any] | None = None
+    #: The user allowed preload < 5 x rms (``--force-preload``).
+    force_preload: bool = False
