@@ -146,6 +146,42 @@ def _scan_content(
     return runs, iterations, sessions, events, notes
 
 
+#: The trajectory settings ``bag info`` shows (keys of the Waveform's parameters_json).
+_TRAJECTORY_KEYS = (
+    ("rms_N", "rms", "N"),
+    ("preload_N", "preload", "N"),
+    ("duration_s", "duration", "s"),
+    ("cutoff_Hz", "cutoff", "Hz"),
+    ("sample_rate_Hz", "sample rate", "Hz"),
+    ("f_min_Hz", "f_min", "Hz"),
+    ("f0_Hz", "f_min", "Hz"),
+    ("seed", "seed", ""),
+)
+
+
+def _trajectory_lines(reader: BagReader) -> list[str]:
+    """One ``trajectory:`` line per recorded /nbvs/trajectory Waveform (its settings)."""
+    t = reader.topics.get("/nbvs/trajectory")
+    if t is None or not t.in_file or not t.count:
+        return []
+    out = []
+    try:
+        for _topic, _t, msg in reader.deserialized("/nbvs/trajectory"):
+            try:
+                p = json.loads(msg.parameters_json or "{}")
+            except ValueError:
+                p = {}
+            parts = [
+                f"{label} {p[key]:g}{' ' + unit if unit else ''}"
+                for key, label, unit in _TRAJECTORY_KEYS
+                if isinstance(p, dict) and isinstance(p.get(key), int | float)
+            ]
+            out.append(f"trajectory: {msg.waveform_id} {msg.kind}: " + ", ".join(parts))
+    except BagError:
+        pass  # reported with the topic's other problems
+    return out
+
+
 def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
     """The text of ``bag info``.
 
@@ -191,6 +227,7 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
             f"sessions:   {', '.join(sorted(sessions)) or '(unnamed)'}"
             + (f"  ({events} session events)" if events else "")
         )
+    out.extend(_trajectory_lines(reader))
     shown = {k: v for k, v in custom.items() if not k.startswith("nbvs.")}
     if shown:
         out.append("custom data:")
