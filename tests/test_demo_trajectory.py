@@ -1,0 +1,122 @@
+"""Done-when of issue 12: ``nbvs demo`` runs the trajectory it is given, records it (session
+JSON and bag) and still recovers the simulated sample.
+
+Truths: the flags themselves (the record's mean / rms / length / band, computed from the
+bag's samples) and sim_plant's Prony series in config/sim_plant.yaml.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from nbvs_ros.bag.reader import BagReader
+from nbvs_ros.launch import default_config_dir
+from tests.commands.cli_procs import cli_env, session_events
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+FLAGS = ["--preload", "5e-9", "--rms", "8e-10", "--duration", "4", "--cutoff", "3000"]
+WANT = {
+    "kind": "white_noise",
+    "rms_N": 8e-10,
+    "preload_N": 5e-9,
+    "duration_s": 4.0,
+    "cutoff_Hz": 3000.0,
+    "sample_rate_Hz": 50000.0,
+    "f_min_Hz": None,
+    "seed": 0,
+}
+#: Per Prony parameter, relative (the issue's acceptance figure).
+TOLERANCE = 0.03
+
+
+def test_demo_runs_records_and_recovers_with_the_chosen_trajectory(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "nbvs_ros.cli", "demo", *FLAGS, "--json", "s.json", "--no-report"],
+        cwd=tmp_path,
+        env=cli_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    result = json.loads((tmp_path / "s.json").read_text())
+    traj = result["trajectory"]
+    assert {k: traj[k] for k in WANT} == WANT, traj
+    assert traj["id"].startswith("traj-") and traj["n_samples"] == 200_000  # 4 s x 50 kHz
+
+    # the bag: the latched trajectory, its samples and the end event's summary
+    bag = result["bag"]
+    msgs = [m for _t, _ns, m in BagReader(bag).deserialized("/nbvs/trajectory")]
+    assert len(msgs) == 1 and msgs[0].waveform_id == traj["id"]
+    x = np.asarray(msgs[0].samples)
+    assert x.size == 200_000 and msgs[0].sample_rate_hz == 50000.0
+    assert x.mean() == pytest.approx(5e-9, rel=1e-9) and x.std() == pytest.approx(8e-10, rel=1e-9)
+    spec = np.abs(np.fft.rfft(x - x.mean()))
+    f = np.fft.rfftfreq(x.size, 1 / 50000.0)
+    assert spec[f > 3000.0].max() < 1e-9 * spec.max() and spec[(f > 0) & (f <= 3000)].min() > 0
+    params = json.loads(msgs[0].parameters_json)
+    assert (params["rms_N"], params["preload_N"], params["cutoff_Hz"]) == (8e-10, 5e-9, 3000.0)
+    events = session_events(bag)
+    assert events[0]["options"]["trajectory_request"]["cutoff_Hz"] == 3000.0
+    assert events[-1]["summary"]["trajectory"] == traj
+    # the estimator fitted the excited band only (override recorded next to the log)
+    assert (
+        "cutoff_hz: 3000.0" in next(tmp_path.glob("nbvs-demo-overrides-*/compliance*")).read_text()
+    )
+
+    # the simulated sample is recovered within 3 % per Prony parameter
+    truth = yaml.safe_load((default_config_dir() / "sim_plant.yaml").read_text())
+    truth = truth["sim_plant"]["ros__parameters"]
+    p = result["prony"]
+    assert result["order"] == len(truth["prony_tau_s"])
+    pairs = [("J0", p["J0"], truth["prony_j0_per_pa"])]
+    for key, true in (("J", truth["prony_j_per_pa"]), ("tau", truth["prony_tau_s"])):
+        pairs += [
+            (f"{key}{i + 1}", a, b) for i, (a, b) in enumerate(zip(p[key], true, strict=True))
+        ]
+    errors = {name: abs(a / b - 1) for name, a, b in pairs}
+    print("relative Prony errors (%):", {k: round(100 * v, 3) for k, v in errors.items()})
+    assert max(errors.values()) < TOLERANCE, errors
+
+
+def test_measure_refuses_another_sample_rate_than_the_running_rigs(tmp_path, domain_id):
+    from nbvs_ros.launch import start_graph
+
+    group = start_graph(domain_id, sim=True, cwd=tmp_path)
+    try:
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "nbvs_ros.cli",
+                "measure",
+                "--sample-rate",
+                "100000",
+                "--cutoff",
+                "4500",
+                "--no-record",
+                "--no-report",
+                "--json",
+                "m.json",
+            ],
+            cwd=tmp_path,
+            env=cli_env(ROS_DOMAIN_ID=str(domain_id)),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        group.stop()
+    assert out.returncode == 2, out.stdout[-2000:] + out.stderr[-2000:]
+    lines = [ln for ln in out.stderr.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1, out.stderr
+    assert "--sample-rate 100000 Hz" in lines[0] and "z_piezo_driver's 50000 Hz" in lines[0]
+    assert "learning" not in out.stdout and "iteration 1" not in out.stdout
+    assert json.loads((tmp_path / "m.json").read_text())["ok"] is False
