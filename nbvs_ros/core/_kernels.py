@@ -137,6 +137,7 @@ def plant_block(
     x: np.ndarray,
     n_sub: int,
     hard: bool,
+    hard_compliance_m_per_N: float,
     surface_m: float,
     k_N_per_m: float,
     C: float,
@@ -191,8 +192,9 @@ def plant_block(
                 z += x[m, 0]
             delta = z - surface_m
             if hard:
-                d = delta if delta > 0.0 else 0.0
+                d = delta / (1.0 + k_N_per_m * hard_compliance_m_per_N) if delta > 0.0 else 0.0
                 P = k_N_per_m * d
+                h = hard_compliance_m_per_N * P
                 continue
             B = 0.0
             for i in range(n_j):

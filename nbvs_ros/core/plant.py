@@ -6,7 +6,10 @@ Signal chain per drive sample u (V, zero-order hold at ``sample_rate_Hz``):
 2. z dynamics z_p = G(s) v, DC 10 nm/V, exact ZOH at M internal substeps (:mod:`.zdynamics`);
    z_p > 0 moves the cantilever base toward the sample.
 3. Contact, solved at every substep, base travel delta = z_p - ``surface_position_m``:
-   hard reference: h = 0, d = max(delta, 0); soft sample: delta = d + h, P = k d and the
+   hard reference: springs in series, the lever (K_t) on the reference's contact stiffness
+   k_h (``hard_reference_stiffness_N_per_m``, default inf = rigid), P = K_t d = k_h h with
+   delta = d + h, i.e. d = max(delta, 0) k_h / (K_t + k_h) and h = P / k_h (h = 0 when
+   rigid); soft sample: delta = d + h, P = k d and the
    Lee-Radok viscoelastic contact law of the indenter, h^m = C int J(t-s) dP(s) (Eq. 9-10,
    :mod:`.contact`; m = 3/2 and C = C1 for the paper's spherical tip, m = 2 for a cone, m = 1
    for a flat punch, :mod:`.indenter`).  Cantilever quasi-static.
@@ -24,6 +27,7 @@ call, noise included (the numpy Generator draws sequentially).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal, cast, overload
 
@@ -70,7 +74,12 @@ class PlantConfig:
     :class:`~nbvs_ros.core.rig.Tip` is accepted and stored as its paraboloid indenter).
     prony: creep compliance of the soft sample (Table II average).  noise_V_rms: photodiode
     noise (0.5 mV).  surface_position_m: z_p at first contact (0).  seed: noise seed
-    (None = fresh entropy).
+    (None = fresh entropy).  hard_reference_stiffness_N_per_m: contact stiffness k_h of the
+    hard reference (N/m, > 0; default ``inf``: ideally rigid, as the paper assumes).  The
+    lever and the reference are springs in series, so a static base travel delta > 0 on the
+    hard reference gives
+
+        d = k_h / (K_t + k_h) * delta,    P = K_t d,    h = P / k_h = delta - d.
     """
 
     sample_rate_Hz: float = _SAMPLING.sample_rate_Hz
@@ -83,6 +92,7 @@ class PlantConfig:
     noise_V_rms: float = 0.5e-3
     surface_position_m: float = 0.0
     seed: int | None = 0
+    hard_reference_stiffness_N_per_m: float = math.inf
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.sample_rate_Hz) and 0 < self.sample_rate_Hz <= 100e6):
@@ -101,6 +111,13 @@ class PlantConfig:
         if not np.isfinite(self.surface_position_m):
             raise ValueError(
                 f"surface_position_m must be finite (m), got {self.surface_position_m}"
+            )
+        k_h = self.hard_reference_stiffness_N_per_m
+        if isinstance(k_h, bool) or not (
+            isinstance(k_h, (int, float, np.floating)) and not math.isnan(k_h) and k_h > 0
+        ):
+            raise ValueError(
+                f"hard_reference_stiffness_N_per_m must be > 0 N/m (inf = rigid), got {k_h!r}"
             )
         if self.seed is not None and (
             isinstance(self.seed, bool)
@@ -138,6 +155,11 @@ class PlantConfig:
     def substep_s(self) -> float:
         """Internal substep dt / M (s)."""
         return 1.0 / (self.sample_rate_Hz * self.oversampling)
+
+    @property
+    def hard_reference_compliance_m_per_N(self) -> float:
+        """c_h = 1 / k_h (m/N); 0 for the rigid reference."""
+        return 1.0 / float(self.hard_reference_stiffness_N_per_m)
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,7 +257,7 @@ class PlantSimulator:
             plant_block(
                 u, self._thr, self._w, self._play, self._Ad, self._Bd, self._x,
                 int(self.config.oversampling), self._surface == "hard",
-                float(self.config.surface_position_m), self._k, self._C, self._m, self._J,
+                self.config.hard_reference_compliance_m_per_N, float(self.config.surface_position_m), self._k, self._C, self._m, self._J,
                 self._a, self._b, self._A_eff, self._q, self._st, z, d, P, h,
             )  # fmt: skip
         volts = d / self._Ct
