@@ -16,6 +16,13 @@ sim_plant:
     prony_j_per_pa: [-2.37e-06, -1.51e-06, -1.53e-06, -2.08e-06]  # sample's Prony J_i; a list in 1/Pa
     prony_tau_s: [5.08e-05, 0.000465, 0.0029, 0.0253]  # sample's retardation times; a list in s
     surface_position_m: 0.0  # piezo travel at first contact; [-0.001, 0.001] m
+    z_dc_gain_m_per_v: 1e-08  # z-axis DC gain G_dc (piezo travel per hysteresis-output volt); [1e-12, 0.001] m/V
+    z_mode_frequency_hz: [1115.0, 1400.0, 2900.0]  # natural frequency f_i of each z mode (one entry per mode); a list of values in [0.001, 1e+09] Hz
+    z_mode_damping_ratio: [0.6, 0.03, 0.03]  # damping ratio zeta_i of each z mode (same length as z_mode_frequency_hz); a list of values in [1e-06, 9.99]
+    z_mode_weight: [0.94, 0.03, 0.03]  # relative weight g_i of each z mode, normalised to sum 1 (same length); a list of values in [0, 1e+06]
+    hysteresis_thresholds_v: [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]  # Prandtl-Ishlinskii play thresholds r_j (strictly increasing); a list of values in [0, 10000] V
+    hysteresis_weights: [0.67, 0.055, 0.055, 0.055, 0.055, 0.055, 0.055]  # Prandtl-Ishlinskii weights w_j, one per threshold (sum = branch slope); a list of values in [0, 1000]
+    hard_reference_stiffness_n_per_m: 0.0  # contact stiffness k_h of the hard reference, in series with the lever; 0 = rigid; [0, 1e+12] N/m
     initial_surface: soft  # surface at start-up; one of 'soft', 'hard'
     realtime: false  # pace output at the sample rate instead of as fast as possible; true or false
     watchdog_s: 3.0  # ramp to 0 V when a run's commands stop this long; [0.05, 600] s

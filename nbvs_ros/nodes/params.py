@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import yaml
@@ -53,6 +53,10 @@ class Param:
         if isinstance(self.default, bool):
             return "true or false"
         if isinstance(self.default, list):
+            if self.min is not None or self.max is not None:
+                lo = "-inf" if self.min is None else f"{self.min:g}"
+                hi = "inf" if self.max is None else f"{self.max:g}"
+                return f"a list of values in [{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
             return "a list" + (f" in {self.unit}" if self.unit else "")
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
@@ -64,6 +68,12 @@ class Param:
         """None if ``value`` is allowed, else the reason."""
         if self.choices is not None and value not in self.choices:
             return f"not {self.allowed()}"
+        if isinstance(value, list | tuple) and (self.min is not None or self.max is not None):
+            for i, v in enumerate(value):
+                reason = replace(self, default=0.0).check(v)
+                if reason:
+                    return f"element {i} = {v!r} is {reason}"
+            return None
         if isinstance(value, int | float) and not isinstance(value, bool):
             if isinstance(value, float) and not math.isfinite(value):
                 return "not finite"

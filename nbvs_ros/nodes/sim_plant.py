@@ -6,7 +6,13 @@ blocks (V) on ``/nbvs/raw/photodiode``, sample for sample with the same run id a
 Block 0 of a run starts from rest (retract and re-approach).  ``/nbvs/select_surface`` moves
 the tip to the soft sample or the hard reference.  The soft sample's contact is the
 Lee-Radok law of the simulated indenter (``indenter``: paraboloid, cone or flat punch, with
-``tip_radius_m`` / ``half_angle_deg`` / ``punch_radius_m`` and ``poisson_ratio``).  Runs as
+``tip_radius_m`` / ``half_angle_deg`` / ``punch_radius_m`` and ``poisson_ratio``).  The rig
+itself is set by ``z_dc_gain_m_per_v`` and the per-mode lists ``z_mode_frequency_hz``,
+``z_mode_damping_ratio``, ``z_mode_weight`` (one entry per mode), the Prandtl-Ishlinskii
+lists ``hysteresis_thresholds_v`` / ``hysteresis_weights`` and the hard reference's contact
+stiffness ``hard_reference_stiffness_n_per_m`` (0 = rigid); lists of unequal length or with
+values out of range are refused at start-up with one line (``nbvs_ros.io.rig_file`` writes
+them all from one rig description).  Runs as
 fast as blocks arrive, or paced at real time (``realtime: true``).  A watchdog ramps the
 simulated piezo to 0 V when the command stream stops mid-run (the driver died), as a DAQ
 output watchdog would.  A run commanded at another sample rate than the plant's, or with a
@@ -18,6 +24,7 @@ acknowledgements.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import replace
 
@@ -26,11 +33,13 @@ from nbvs_msgs.srv import SelectSurface
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from ..core.hysteresis import HysteresisParams
 from ..core.indenter import Indenter
 from ..core.plant import SURFACES, PlantConfig, PlantSimulator
 from ..core.prony import PronySeries
 from ..core.rig import TABLE_II_AVERAGE, Calibration
 from ..core.waveform import ramp_down
+from ..core.zdynamics import ZDynamics, ZMode
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
 from ..msgconv import derived_block
 from ..stream import block_data
@@ -74,6 +83,63 @@ _PARAMS = (
     Param("prony_j_per_pa", list(TABLE_II_AVERAGE.J_per_Pa), "sample's Prony J_i", "1/Pa"),
     Param("prony_tau_s", list(TABLE_II_AVERAGE.tau_s), "sample's retardation times", "s"),
     field_param(_D, "surface_position_m", "piezo travel at first contact", "m", -1e-3, 1e-3),
+    field_param(
+        _D.z_dynamics,
+        "dc_gain_m_per_V",
+        "z-axis DC gain G_dc (piezo travel per hysteresis-output volt)",
+        "m/V",
+        1e-12,
+        1e-3,
+        prefix="z_",
+    ),
+    Param(
+        "z_mode_frequency_hz",
+        [m.frequency_Hz for m in _D.z_dynamics.modes],
+        "natural frequency f_i of each z mode (one entry per mode)",
+        "Hz",
+        1e-3,
+        1e9,
+    ),
+    Param(
+        "z_mode_damping_ratio",
+        [m.damping_ratio for m in _D.z_dynamics.modes],
+        "damping ratio zeta_i of each z mode (same length as z_mode_frequency_hz)",
+        "",
+        1e-6,
+        9.99,
+    ),
+    Param(
+        "z_mode_weight",
+        [m.weight for m in _D.z_dynamics.modes],
+        "relative weight g_i of each z mode, normalised to sum 1 (same length)",
+        "",
+        0.0,
+        1e6,
+    ),
+    Param(
+        "hysteresis_thresholds_v",
+        list(_D.hysteresis.thresholds_V),
+        "Prandtl-Ishlinskii play thresholds r_j (strictly increasing)",
+        "V",
+        0.0,
+        1e4,
+    ),
+    Param(
+        "hysteresis_weights",
+        list(_D.hysteresis.weights),
+        "Prandtl-Ishlinskii weights w_j, one per threshold (sum = branch slope)",
+        "",
+        0.0,
+        1e3,
+    ),
+    Param(
+        "hard_reference_stiffness_n_per_m",
+        0.0,
+        "contact stiffness k_h of the hard reference, in series with the lever; 0 = rigid",
+        "N/m",
+        0.0,
+        1e12,
+    ),
     Param("initial_surface", "soft", "surface at start-up", choices=SURFACES),
     Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
     Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s", 0.05, 600.0),
@@ -84,8 +150,47 @@ LIVE_PARAMS = ("realtime", "watchdog_s")
 PARAMS = tuple(p if p.name in LIVE_PARAMS else replace(p, read_only=True) for p in _PARAMS)
 
 
+def _same_length(p: dict, names: tuple[str, ...]) -> None:
+    """ValueError naming the list parameters whose lengths disagree."""
+    lengths = {n: len(p[n]) for n in names}
+    if len(set(lengths.values())) > 1 or 0 in lengths.values():
+        given = ", ".join(f"{n} has {k}" for n, k in lengths.items())
+        raise ValueError(f"{given} entries; give one non-empty entry per item in each list")
+
+
+def z_dynamics(p: dict) -> ZDynamics:
+    """The modal z dynamics of the ``z_*`` parameters (ValueError naming the bad one)."""
+    names = ("z_mode_frequency_hz", "z_mode_damping_ratio", "z_mode_weight")
+    _same_length(p, names)
+    try:
+        modes = tuple(
+            ZMode(weight=float(g), frequency_Hz=float(f), damping_ratio=float(z))
+            for f, z, g in zip(*(p[n] for n in names), strict=True)
+        )
+        return ZDynamics(dc_gain_m_per_V=p["z_dc_gain_m_per_v"], modes=modes)
+    except ValueError as exc:
+        raise ValueError(f"{', '.join(names)}: {exc}") from None
+
+
+def hysteresis(p: dict) -> HysteresisParams:
+    """The PI operator of the ``hysteresis_*`` parameters (ValueError naming the bad one)."""
+    names = ("hysteresis_thresholds_v", "hysteresis_weights")
+    _same_length(p, names)
+    try:
+        return HysteresisParams(
+            thresholds_V=tuple(float(r) for r in p["hysteresis_thresholds_v"]),
+            weights=tuple(float(w) for w in p["hysteresis_weights"]),
+        )
+    except ValueError as exc:
+        raise ValueError(f"{', '.join(names)}: {exc}") from None
+
+
 def plant_config(p: dict) -> PlantConfig:
+    k_h = p["hard_reference_stiffness_n_per_m"]
     return PlantConfig(
+        z_dynamics=z_dynamics(p),
+        hysteresis=hysteresis(p),
+        hard_reference_stiffness_N_per_m=k_h if k_h > 0 else math.inf,
         calibration=Calibration(**core_kwargs(Calibration, PARAMS, p)),
         tip=Indenter(**core_kwargs(Indenter, PARAMS, p)),
         prony=PronySeries(
@@ -124,7 +229,15 @@ class SimPlant(Node):
         self.create_timer(0.1, self.watchdog)
         self.get_logger().info(
             f"ready on surface {self.plant.surface!r}, M = {self.config.oversampling}, "
-            f"noise {self.config.noise_V_rms * 1e3:g} mV rms, realtime={self.p['realtime']}"
+            f"noise {self.config.noise_V_rms * 1e3:g} mV rms, realtime={self.p['realtime']}; "
+            f"z {self.config.z_dynamics.dc_gain_m_per_V * 1e9:g} nm/V with "
+            f"{len(self.config.z_dynamics.modes)} modes, K_t "
+            f"{self.config.calibration.spring_constant_N_per_m:g} N/m, hard reference "
+            + (
+                "rigid"
+                if math.isinf(self.config.hard_reference_stiffness_N_per_m)
+                else f"{self.config.hard_reference_stiffness_N_per_m:g} N/m"
+            )
         )
 
     def on_command(self, msg: SignalBlock) -> None:
