@@ -257,7 +257,8 @@ class PlantSimulator:
             plant_block(
                 u, self._thr, self._w, self._play, self._Ad, self._Bd, self._x,
                 int(self.config.oversampling), self._surface == "hard",
-                self.config.hard_reference_compliance_m_per_N, float(self.config.surface_position_m), self._k, self._C, self._m, self._J,
+                self.config.hard_reference_compliance_m_per_N,
+                float(self.config.surface_position_m), self._k, self._C, self._m, self._J,
                 self._a, self._b, self._A_eff, self._q, self._st, z, d, P, h,
             )  # fmt: skip
         volts = d / self._Ct
