@@ -32,15 +32,17 @@ cantilever:
   spring_constant_N_per_m: 0.2    # K_t
   sensitivity_m_per_V: 60.0e-9    # C_t, deflection per photodiode volt
 
+# A stiffer lever deflects less per newton (3 nN is 15 nm here, 46 nm on the paper's rig):
+# this rig pairs it with a low-noise photodiode (9 pm rms of deflection per sample).
 noise:
-  photodiode_V_rms: 0.3e-3
+  photodiode_V_rms: 0.15e-3
 
 # The soft sample: creep compliance J(t) = J0 + sum J_i exp(-t / tau_i) and Poisson ratio.
 sample:
   prony:
     J0_per_Pa: 3.0e-6
-    J_per_Pa: [-0.55e-6, -0.45e-6, -0.40e-6, -0.35e-6]
-    tau_s: [8.0e-5, 7.0e-4, 5.0e-3, 4.0e-2]
+    J_per_Pa: [-0.55e-6, -0.45e-6, -0.40e-6, -0.50e-6]
+    tau_s: [8.0e-5, 7.0e-4, 4.0e-3, 2.0e-2]
   poisson_ratio: 0.45
 
 # The tip: kind paraboloid (tip_radius_m), cone (half_angle_deg) or flat (punch_radius_m).

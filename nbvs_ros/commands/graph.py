@@ -40,6 +40,7 @@ def register(sub) -> None:
         default=None,
         help="DDS domain 0..232 (default: $ROS_DOMAIN_ID or 0)",
     )
+    _add_rig_flag(p)
     p.set_defaults(func=run_launch)
 
     for name, helptext in (
@@ -92,6 +93,7 @@ def register(sub) -> None:
                 default=None,
                 help="node log file (default: <json dir or .>/nbvs-demo-nodes.log)",
             )
+            _add_rig_flag(p)
         p.set_defaults(func=run_demo if name == "demo" else run_measure)
 
 
@@ -120,8 +122,15 @@ def run_launch(args: argparse.Namespace) -> int:
             f"nbvs launch: domain {domain}, params from {cdir}"
             + (" (simulated plant)" if args.sim else "")
         )
+        rig = _load_rig(args)
+        if rig is not None and not args.sim:
+            raise ValueError("--rig describes the simulated rig; add --sim (or drop --rig)")
         group = start_graph(
-            domain, sim=args.sim, config_dir=cdir, sink=lambda line: print(line, flush=True)
+            domain,
+            sim=args.sim,
+            config_dir=cdir,
+            sink=lambda line: print(line, flush=True),
+            **_rig_graph_kwargs(rig, None),
         )
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -319,6 +328,11 @@ def run_demo(args: argparse.Namespace) -> int:
 
     t0 = time.monotonic()
     opts = _options(args)
+    try:
+        rig = _load_rig(args)
+    except ValueError as exc:
+        _fail(_failed(opts, {}, str(exc), t0), args.json, str(exc))
+        return 2
     log_path = args.log or (args.json.parent if args.json else Path(".")) / "nbvs-demo-nodes.log"
     log_path.parent.mkdir(parents=True, exist_ok=True)
     log = log_path.open("w")
@@ -346,8 +360,14 @@ def run_demo(args: argparse.Namespace) -> int:
             flush=True,
         )
         try:
-            group = start_graph(lease.domain_id, sim=True, config_dir=args.config_dir, sink=sink)
-        except (FileNotFoundError, OSError) as exc:
+            group = start_graph(
+                lease.domain_id,
+                sim=True,
+                config_dir=args.config_dir,
+                sink=sink,
+                **_rig_graph_kwargs(rig, _rig_record_dir(args, opts.session_id)),
+            )
+        except (FileNotFoundError, OSError, ValueError) as exc:
             log.close()
             _fail(_failed(opts, holder, str(exc), t0), args.json, str(exc))
             return 2
@@ -369,7 +389,41 @@ def run_demo(args: argparse.Namespace) -> int:
             _stop(group)
             log.close()
     result["wall_time_s"] = time.monotonic() - t0
+    if rig is not None:
+        result["rig"] = {"file": rig.path, **rig.description}
     return _finish(result, args.json, not args.no_report)
+
+
+def _add_rig_flag(p) -> None:
+    p.add_argument(
+        "--rig",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="rig description YAML for the simulated plant (see config/rigs/example_rig.yaml)",
+    )
+
+
+def _load_rig(args: argparse.Namespace):
+    """The loaded ``--rig`` description, or None; RigFileError (a ValueError) if bad."""
+    if getattr(args, "rig", None) is None:
+        return None
+    from ..io.rig_file import load_rig_file
+
+    return load_rig_file(args.rig)
+
+
+def _rig_record_dir(args: argparse.Namespace, session_id: str) -> Path:
+    """Where a demo keeps the rig's override params files: next to the session output."""
+    base = args.json.parent if args.json else Path(".")
+    return base / f"{session_id}-rig-params"
+
+
+def _rig_graph_kwargs(rig, overrides_dir: Path | None) -> dict:
+    """``start_graph`` keywords of a rig description (none without one)."""
+    if rig is None:
+        return {}
+    return {"overrides": rig.overrides, "overrides_dir": overrides_dir}
 
 
 def _process_watch(group: ProcessGroup):

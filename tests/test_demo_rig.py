@@ -1,0 +1,68 @@
+"""``nbvs demo --rig config/rigs/example_rig.yaml``: a rig with none of the paper's values,
+measured end to end; MIIC tracks it and the fit recovers the configured material."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parent.parent
+EXAMPLE = REPO / "config" / "rigs" / "example_rig.yaml"
+
+
+def _nbvs(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    return subprocess.run(
+        [sys.executable, "-m", "nbvs_ros.cli", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def test_demo_on_the_example_rig_tracks_and_recovers_its_material(tmp_path) -> None:
+    out = _nbvs("demo", "--rig", str(EXAMPLE), "--json", "s.json", "--no-report", cwd=tmp_path)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    result = json.loads((tmp_path / "s.json").read_text())
+    truth = yaml.safe_load(EXAMPLE.read_text())  # the file itself, not the loader
+    # The rig that ran is on record: in the JSON and as the nodes' override params files.
+    assert result["rig"]["file"] == str(EXAMPLE)
+    assert result["rig"]["cantilever"] == truth["cantilever"]
+    record = tmp_path / f"{result['session_id']}-rig-params" / "sim_plant.override.yaml"
+    plant = yaml.safe_load(record.read_text())["sim_plant"]["ros__parameters"]
+    assert plant["z_dc_gain_m_per_v"] == truth["z_dynamics"]["dc_gain_m_per_V"]
+    log = (tmp_path / "nbvs-demo-nodes.log").read_text()
+    assert "z 14 nm/V with 3 modes, K_t 0.2 N/m, hard reference 1000 N/m" in log
+    # MIIC: AC-part E2 of the best iteration <= 2 % within 6 iterations.
+    its = result["miic"]["iterations"]
+    assert 1 <= len(its) <= 6
+    best = next(i for i in its if i["run_id"] == result["miic"]["best_run_id"])
+    assert best["e2_ac_percent"] <= 2.0, its
+    # Prony: every parameter within 3 % of the configured material.
+    want = truth["sample"]["prony"]
+    got = result["prony"]
+    assert result["order"] == len(want["tau_s"])
+    assert got["J0"] == pytest.approx(want["J0_per_Pa"], rel=0.03)
+    assert got["J"] == pytest.approx(want["J_per_Pa"], rel=0.03)
+    assert got["tau"] == pytest.approx(want["tau_s"], rel=0.03)
+    # The 500 nm sphere at 3 nN stays in the Hertz range (h/R < 0.1): no such warning.
+    assert "hertz_large_indentation" not in [w["code"] for w in result["warnings"]]
+
+    def errs(a: list, b: list) -> str:
+        return ", ".join(f"{100 * (x / y - 1):+.2f}" for x, y in zip(a, b, strict=True))
+
+    print(
+        f"best AC E2 {best['e2_ac_percent']:.3f} % at iteration {best['iteration']}; Prony "
+        f"errors (%): J0 {100 * (got['J0'] / want['J0_per_Pa'] - 1):+.2f}, "
+        f"J {errs(got['J'], want['J_per_Pa'])}, tau {errs(got['tau'], want['tau_s'])}"
+    )
