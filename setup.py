@@ -34,6 +34,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/rigs", glob("config/rigs/*")),
     ],
     # Runtime deps come from requirements.lock (pip) or package.xml (rosdep); not repeated here.
     install_requires=[],

@@ -281,7 +281,11 @@ def _typename(v: Any) -> str:
         return f"a boolean ({str(v).lower()})"
     if isinstance(v, str):
         return f"text {v!r}"
-    return {dict: "a mapping", list: "a list"}.get(type(v), type(v).__name__)
+    if isinstance(v, dict):
+        return "a mapping"
+    if isinstance(v, list):
+        return "a list"
+    return type(v).__name__
 
 
 def _err(src: str, path: tuple[str, ...], what: str) -> RigFileError:
