@@ -41,6 +41,7 @@ def register(sub) -> None:
         default=None,
         help="DDS domain 0..232 (default: $ROS_DOMAIN_ID or 0)",
     )
+    _add_rig_flag(p)
     p.set_defaults(func=run_launch)
 
     for name, helptext in (
@@ -94,6 +95,7 @@ def register(sub) -> None:
                 default=None,
                 help="node log file (default: <json dir or .>/nbvs-demo-nodes.log)",
             )
+            _add_rig_flag(p)
         p.set_defaults(func=run_demo if name == "demo" else run_measure)
 
 
@@ -122,8 +124,17 @@ def run_launch(args: argparse.Namespace) -> int:
             f"nbvs launch: domain {domain}, params from {cdir}"
             + (" (simulated plant)" if args.sim else "")
         )
+        rig = _load_rig(args)
+        if rig is not None and not args.sim:
+            raise ValueError(
+                "--rig-file describes the simulated rig; add --sim (or drop --rig-file)"
+            )
         group = start_graph(
-            domain, sim=args.sim, config_dir=cdir, sink=lambda line: print(line, flush=True)
+            domain,
+            sim=args.sim,
+            config_dir=cdir,
+            sink=lambda line: print(line, flush=True),
+            **_rig_graph_kwargs(rig, None),
         )
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -539,6 +550,11 @@ def run_demo(args: argparse.Namespace) -> int:
         print(f"error: {_flag_names(str(exc))}", file=sys.stderr)
         return 2
     opts = _options(args)
+    try:
+        rig = _load_rig(args)
+    except ValueError as exc:
+        _fail(_failed(opts, {}, str(exc), t0), args.json, str(exc))
+        return 2
     log_path = args.log or (args.json.parent if args.json else Path(".")) / "nbvs-demo-nodes.log"
     log_path.parent.mkdir(parents=True, exist_ok=True)
     log = log_path.open("w")
@@ -571,10 +587,9 @@ def run_demo(args: argparse.Namespace) -> int:
                 sim=True,
                 config_dir=args.config_dir,
                 sink=sink,
-                overrides=overrides or None,
-                overrides_dir=log_path.parent / f"nbvs-demo-overrides-{opts.session_id}",
+                **_graph_overrides(rig, overrides, _rig_record_dir(args, opts.session_id)),
             )
-        except (FileNotFoundError, OSError) as exc:
+        except (FileNotFoundError, OSError, ValueError) as exc:
             log.close()
             _fail(_failed(opts, holder, str(exc), t0), args.json, str(exc))
             return 2
@@ -600,7 +615,51 @@ def run_demo(args: argparse.Namespace) -> int:
             _stop(group)
             log.close()
     result["wall_time_s"] = time.monotonic() - t0
+    if rig is not None:
+        result["rig"] = {"file": rig.path, **rig.description}
     return _finish(result, args.json, not args.no_report)
+
+
+def _add_rig_flag(p) -> None:
+    p.add_argument(
+        "--rig-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="rig description YAML for the simulated plant (see config/rigs/example_rig.yaml)",
+    )
+
+
+def _load_rig(args: argparse.Namespace):
+    """The loaded ``--rig-file`` description, or None; RigFileError (a ValueError) if bad."""
+    if getattr(args, "rig_file", None) is None:
+        return None
+    from ..io.rig_file import load_rig_file
+
+    return load_rig_file(args.rig_file)
+
+
+def _rig_record_dir(args: argparse.Namespace, session_id: str) -> Path:
+    """Where a demo keeps the rig's override params files: next to the session output."""
+    base = args.json.parent if args.json else Path(".")
+    return base / f"{session_id}-rig-params"
+
+
+def _rig_graph_kwargs(rig, overrides_dir: Path | None) -> dict:
+    """``start_graph`` keywords of a rig description (none without one)."""
+    return _graph_overrides(rig, {}, overrides_dir)
+
+
+def _graph_overrides(rig, flags: dict, overrides_dir: Path | None) -> dict:
+    """``start_graph`` keywords: the rig description's parameters, then the command line's
+    (trajectory flags such as ``--sample-rate``), which win for the same parameter."""
+    merged: dict[str, dict] = {}
+    for source in (rig.overrides if rig is not None else {}, flags or {}):
+        for node, values in source.items():
+            merged.setdefault(node, {}).update(values)
+    if not merged:
+        return {}
+    return {"overrides": merged, "overrides_dir": overrides_dir}
 
 
 def _process_watch(group: ProcessGroup):
