@@ -276,6 +276,21 @@ def prony_dict(msg: PronySeries) -> dict[str, Any]:
     }
 
 
+def prony_series(msg: PronySeries) -> CorePronySeries:
+    """The core Prony series of a PronySeries message (stderrs kept; empty ones as None)."""
+    n = int(msg.order)
+    j_sd = [float(x) for x in msg.j_stderr_per_pa]
+    t_sd = [float(x) for x in msg.tau_stderr_s]
+    return CorePronySeries(
+        J0_per_Pa=float(msg.j0_per_pa),
+        J_per_Pa=tuple(float(x) for x in msg.j_per_pa),
+        tau_s=tuple(float(x) for x in msg.tau_s),
+        J0_stderr=float(msg.j0_stderr_per_pa),
+        J_stderr=tuple(j_sd) if len(j_sd) == n else None,
+        tau_stderr=tuple(t_sd) if len(t_sd) == n else None,
+    )
+
+
 def spectrum_message(spec: CoreSpectrum, session_id: str) -> ComplianceSpectrum:
     """The binned complex compliance (Eq. 8-9) as a ComplianceSpectrum."""
     msg = ComplianceSpectrum(session_id=session_id)

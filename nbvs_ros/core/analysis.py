@@ -28,14 +28,14 @@ from .compliance import (
     self_consistent_static,
 )
 from .indenter import Indenter
-from .prony import PronySeries
+from .prony import PronySeries, creep_time_grid
 from .prony_fit import METHODS, WEIGHTINGS, PronyFit, fit_prony
 from .rheology import (
     DynamicModuli,
     creep_compliance_stderr,
     dynamic_moduli,
-    relaxation_modulus_stderr,
-    relaxation_series,
+    rheology_blocks,
+    rheology_frequencies_Hz,
 )
 from .rig import Calibration, Sampling, Tip, as_indenter
 from .uncertainty import (
@@ -149,29 +149,30 @@ class AnalysisResult:
 
     def rheology_frequencies_Hz(self, n_points: int = 40) -> NDArray[np.float64]:
         """Log-spaced frequencies (Hz) spanning the fitted band of the spectrum."""
-        f = self.spectrum.freq_Hz[self.spectrum.freq_Hz > 0]
-        return np.geomspace(float(f.min()), float(f.max()), n_points)
+        return rheology_frequencies_Hz(self.spectrum.freq_Hz, n_points)
 
     def dynamic_moduli(self, frequency_Hz: ArrayLike | None = None) -> DynamicModuli:
         """E', E'' (Pa) and tan(delta) of ``fit.series`` (:mod:`nbvs_ros.core.rheology`)."""
         f = self.rheology_frequencies_Hz() if frequency_Hz is None else frequency_Hz
         return dynamic_moduli(self.series, f, self.covariance)
 
+    def rheology_blocks(self) -> dict:
+        """``{"rheology": ..., "relaxation": ...}`` of :func:`core.rheology.rheology_blocks`:
+        E', E'', tan(delta) over the band and E(t) on ``creep_time_s``, statistical stderrs
+        from the fit's full covariance, the budget's common relative calibration error."""
+        b = self.budget
+        return rheology_blocks(
+            self.series,
+            self.rheology_frequencies_Hz(),
+            self.creep_time_s,
+            self.covariance,
+            calibration_relative_stderr=None if b is None else b.relative_calibration_stderr,
+        )
+
     def relaxation(self) -> dict | None:
         """E(t) on ``creep_time_s`` with stderr and its Prony form (None if not a solid)."""
-        try:
-            rel = relaxation_series(self.series)
-        except ValueError:
-            return None
-        t = self.creep_time_s
-        cov = self.covariance
-        se = relaxation_modulus_stderr(self.series, t, cov) if cov is not None else None
-        return {
-            "time_s": t.tolist(),
-            "modulus_Pa": rel.modulus(t).tolist(),
-            "modulus_stderr_Pa": None if se is None else se.tolist(),
-            "prony": rel.to_dict(),
-        }
+        rel: dict | None = self.rheology_blocks()["relaxation"]
+        return rel
 
     def creep_stderr_per_Pa(self) -> NDArray[np.float64] | None:
         """First-order stderr of J(t) on ``creep_time_s`` (1/Pa; None without covariance)."""
@@ -180,20 +181,8 @@ class AnalysisResult:
 
     def rheology_dict(self) -> dict:
         """The ``rheology`` block of ``to_dict``: E', E'', tan(delta) and their stderr."""
-        dm = self.dynamic_moduli()
-
-        def lst(a: NDArray[np.float64] | None) -> list | None:
-            return None if a is None else a.tolist()
-
-        return {
-            "frequency_Hz": dm.frequency_Hz.tolist(),
-            "storage_modulus_Pa": dm.storage_Pa.tolist(),
-            "loss_modulus_Pa": dm.loss_Pa.tolist(),
-            "tan_delta": dm.tan_delta.tolist(),
-            "storage_modulus_stderr_Pa": lst(dm.storage_stderr_Pa),
-            "loss_modulus_stderr_Pa": lst(dm.loss_stderr_Pa),
-            "tan_delta_stderr": lst(dm.tan_delta_stderr),
-        }
+        rh: dict = self.rheology_blocks()["rheology"]
+        return rh
 
     @property
     def warning_messages(self) -> tuple[str, ...]:
@@ -254,8 +243,7 @@ class AnalysisResult:
             "cutoff_Hz": self.cutoff_Hz,
             "n_clipped": self.n_clipped,
             "warnings": [w.to_dict() for w in self.warnings],
-            "rheology": self.rheology_dict(),
-            "relaxation": self.relaxation(),
+            **self.rheology_blocks(),
         }
         if self.indenter.kind == "paraboloid":  # the key of the spherical tip, as before
             out["C1_per_sqrt_m"] = self.indenter.constant
@@ -639,8 +627,7 @@ def analyze_records(
         warnings=budget_warn,
     )
     warnings.extend(_validity(p, h, hm, indenter, spectrum, s, float(sample_rate_Hz)))
-    t_lo, t_hi = min(s.tau_s) / 10.0, max(s.tau_s) * 10.0
-    t = np.r_[0.0, np.geomspace(t_lo, t_hi, max(2, n_creep_points - 1))]
+    t = creep_time_grid(s, n_creep_points)
     return AnalysisResult(
         spectrum=spectrum,
         fit=fit,

@@ -92,6 +92,14 @@ class PronySeries:
         return out
 
 
+def creep_time_grid(series: PronySeries, n_points: int = 200) -> NDArray[np.float64]:
+    """Times (s) on which J(t) and E(t) are tabulated: 0, then ``n_points - 1`` log-spaced
+    times from min(tau_i)/10 to 10 max(tau_i) (just 0 and 1 s for an order-0 series)."""
+    tau = np.asarray(series.tau_s, dtype=float)
+    t_lo, t_hi = (float(tau.min()) / 10.0, float(tau.max()) * 10.0) if tau.size else (0.1, 1.0)
+    return np.r_[0.0, np.geomspace(t_lo, t_hi, max(2, n_points - 1))]
+
+
 def creep_compliance(
     t_s: ArrayLike, J0: float, J: ArrayLike, tau_s: ArrayLike
 ) -> NDArray[np.float64]:

@@ -32,7 +32,18 @@ roots are found as companion-matrix eigenvalues of N in the scaled variable s ta
 
 Standard errors are first-order (delta-method) propagations of the fit covariance over
 (J0, J_1..J_n, tau_1..tau_n) (1/Pa, 1/Pa, s; see ``PronyFit.covariance``) through a
-central-difference Jacobian.
+central-difference Jacobian.  They are statistical only.  The calibration part of the
+uncertainty budget is a common relative error k on every J (taus fixed; see
+:mod:`nbvs_ros.core.uncertainty`), so it moves E', E'' and E(t) by the same relative k
+(E* = 1/J*) and leaves tan(delta) and the rho_k unchanged; the blocks carry k as
+``calibration_relative_stderr`` instead of repeating it per point.
+
+:func:`rheology_blocks` builds the ``rheology`` and ``relaxation`` JSON blocks; it is the one
+builder for ``nbvs analyze --json`` (with the fit's full covariance) and for the session
+summary of ``nbvs demo`` / ``nbvs measure`` (whose PronySeries message carries the parameter
+stderrs but not their correlations, so it passes no covariance and the stderr arrays are
+null there: a diagonal covariance overstated the stderrs of E', E'' and E(t) 1.2-50x in a
+synthetic check).
 """
 
 from __future__ import annotations
@@ -252,3 +263,95 @@ def creep_compliance_stderr(
     t = np.asarray(t_s, dtype=float).ravel()
     n = series.order
     return propagate(lambda q: _series(q, n).creep(t), _params(series), covariance)
+
+
+#: ``stderr_basis`` of the blocks: what the ``*_stderr*`` arrays are.
+STDERR_BASIS = {
+    "fit_covariance": "statistical (noise) standard errors: first-order propagation of the "
+    "fit's full covariance over (J0, J_i, tau_i); calibration not included, see "
+    "calibration_relative_stderr",
+    "unavailable": "no standard errors: the parameter correlations are not available here (the "
+    "PronySeries message carries per-parameter stderrs only); `nbvs analyze BAG --json` "
+    "gives them from the full covariance",
+}
+
+
+def rheology_frequencies_Hz(freq_Hz: ArrayLike, n_points: int = 40) -> NDArray[np.float64]:
+    """``n_points`` log-spaced frequencies (Hz) spanning the positive ``freq_Hz`` (the band)."""
+    f = np.asarray(freq_Hz, dtype=float)
+    f = f[np.isfinite(f) & (f > 0)]
+    if f.size == 0:
+        raise ValueError("no positive frequencies to span")
+    return np.geomspace(float(f.min()), float(f.max()), n_points)
+
+
+def _lst(a: NDArray[np.float64] | None) -> list | None:
+    return None if a is None else [float(v) for v in np.asarray(a, dtype=float).ravel()]
+
+
+def rheology_blocks(
+    series: PronySeries,
+    frequency_Hz: ArrayLike,
+    time_s: ArrayLike,
+    covariance: NDArray[np.float64] | None = None,
+    *,
+    calibration_relative_stderr: float | None = None,
+) -> dict:
+    """The ``rheology`` and ``relaxation`` JSON blocks of a Prony creep series.
+
+    Parameters
+    ----------
+    series : PronySeries
+        J(t) = J0 + sum J_i exp(-t/tau_i) (1/Pa, s).
+    frequency_Hz : array_like
+        Frequencies (Hz) of E'(f), E''(f), tan(delta)(f) (E* = 1/J*(2 pi f)).
+    time_s : array_like
+        Times (s) of E(t) (exact interconversion, :func:`relaxation_series`).
+    covariance : ndarray or None
+        (2n+1) x (2n+1) covariance over (J0, J_i, tau_i); None (or a wrong shape): the
+        ``*_stderr*`` entries are None and ``stderr_basis`` is ``'unavailable'``.
+    calibration_relative_stderr : float or None
+        Common relative calibration error k of every J (the budget's); copied into both
+        blocks: E', E'', E(t) carry the same relative error k, tan(delta) none.
+
+    Returns
+    -------
+    dict
+        ``{"rheology": {frequency_Hz, storage_modulus_Pa, loss_modulus_Pa, tan_delta,
+        storage_modulus_stderr_Pa, loss_modulus_stderr_Pa, tan_delta_stderr, stderr_basis,
+        stderr_note, calibration_relative_stderr}, "relaxation": {time_s, modulus_Pa,
+        modulus_stderr_Pa, prony: {E_inf_Pa, E_Pa, rho_s}, stderr_basis, stderr_note,
+        calibration_relative_stderr} or None}``; ``relaxation`` is None when the series has
+        no decaying relaxation form (not a passive solid).
+    """
+    cov = covariance if _check_cov(series, covariance) else None
+    basis = "fit_covariance" if cov is not None else "unavailable"
+    k = calibration_relative_stderr
+    k = None if k is None or not np.isfinite(k) else float(k)
+    common = {"stderr_basis": basis, "stderr_note": STDERR_BASIS[basis]}
+    common["calibration_relative_stderr"] = k
+    dm = dynamic_moduli(series, frequency_Hz, cov)
+    rheology = {
+        "frequency_Hz": _lst(dm.frequency_Hz),
+        "storage_modulus_Pa": _lst(dm.storage_Pa),
+        "loss_modulus_Pa": _lst(dm.loss_Pa),
+        "tan_delta": _lst(dm.tan_delta),
+        "storage_modulus_stderr_Pa": _lst(dm.storage_stderr_Pa),
+        "loss_modulus_stderr_Pa": _lst(dm.loss_stderr_Pa),
+        "tan_delta_stderr": _lst(dm.tan_delta_stderr),
+        **common,
+    }
+    try:
+        rel = relaxation_series(series)
+    except ValueError:
+        return {"rheology": rheology, "relaxation": None}
+    t = np.asarray(time_s, dtype=float).ravel()
+    se = relaxation_modulus_stderr(series, t, cov) if cov is not None else None
+    relaxation = {
+        "time_s": _lst(t),
+        "modulus_Pa": _lst(rel.modulus(t)),
+        "modulus_stderr_Pa": _lst(se),
+        "prony": rel.to_dict(),
+        **common,
+    }
+    return {"rheology": rheology, "relaxation": relaxation}

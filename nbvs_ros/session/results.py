@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from ..msgconv import prony_dict, warnings_of
+import numpy as np
+
+from ..core.prony import creep_time_grid
+from ..core.rheology import rheology_blocks, rheology_frequencies_Hz
+from ..msgconv import prony_dict, prony_series, warnings_of
 from .options import SessionOptions
 
 #: Summary keys of the uncertainty budget and the PronySeries fields they come from (the
@@ -34,6 +38,27 @@ def uncertainty_keys(prony) -> dict:
     if unknown is not None:
         out["unknown_calibration_sources"] = list(unknown)
     return out
+
+
+def session_rheology(prony, spectrum) -> dict:
+    """The ``rheology`` and ``relaxation`` blocks of the estimator's result messages.
+
+    The same builder as ``nbvs analyze --json`` (:func:`core.rheology.rheology_blocks`), on
+    the same frequencies (40 log-spaced over the spectrum's band) and times (the creep grid),
+    so for a recorded session the values equal those of ``nbvs analyze BAG``.  The message
+    carries no parameter covariance: the stderr arrays are None (``stderr_basis``
+    'unavailable'); ``calibration_relative_stderr`` is the budget's common relative error.
+    Both blocks are None when the message holds no usable series.
+    """
+    try:
+        series = prony_series(prony)
+        f = rheology_frequencies_Hz(np.asarray(spectrum.frequency_hz, dtype=float))
+        k = getattr(prony, "calibration_relative_stderr", None)
+        return rheology_blocks(
+            series, f, creep_time_grid(series), None, calibration_relative_stderr=k
+        )
+    except ValueError:
+        return {"rheology": None, "relaxation": None}
 
 
 def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> dict:
@@ -68,6 +93,7 @@ def summary(opts: SessionOptions, learned, est, hard_id: str, wall_s: float) -> 
             "n_points": len(est.spectrum.frequency_hz),
             "n_spikes": int(sum(est.spectrum.spike)),
         },
+        **session_rheology(p, est.spectrum),
         "wall_time_s": wall_s,
     }
 
