@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -149,7 +150,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="DIR",
         type=Path,
         default=None,
-        help="write spectrum.csv, rheology.csv, creep.csv and relaxation.csv (SI units) to DIR",
+        help="write spectrum.csv, rheology.csv, creep.csv and relaxation.csv (SI units) to DIR "
+        "(created); existing ones are refused unless --force",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="with --export-csv: overwrite the four CSV files if DIR already holds them",
     )
     parser.add_argument(
         "--report",
@@ -433,6 +440,10 @@ def run(args: argparse.Namespace) -> int:
     """Run ``analyze``; returns the exit status (0 ok, 2 bad input)."""
     from ..bag import BagError
 
+    problem = export_problem(args.export_csv, args.force) if args.export_csv else None
+    if problem is not None:  # before the analysis: it may take a while
+        print(f"error: {problem}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
     try:
         result = _analyze(args)
         return _output(args, result)
@@ -499,30 +510,86 @@ def _output(args: argparse.Namespace, result: AnalysisResult) -> int:
     return 0
 
 
+#: The files ``--export-csv`` writes, in this order.
+CSV_FILES = ("spectrum.csv", "rheology.csv", "creep.csv", "relaxation.csv")
+
+
+def export_problem(folder: Path, force: bool = False) -> str | None:
+    """Why ``--export-csv folder`` cannot be written (one line naming the fix), else None.
+
+    A lab user's folder may hold another sample's export under the same four fixed names, so
+    existing CSV files are refused unless ``force``; other files in the folder are left alone.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        return f"--export-csv {folder} is a file, not a folder: pass a folder path (it is created)"
+    if folder.is_dir():
+        there = [n for n in CSV_FILES if (folder / n).exists()]
+        if there and not force:
+            return (
+                f"--export-csv {folder} already holds {', '.join(there)}: pass --force to "
+                "overwrite them, or another folder"
+            )
+    anc = folder
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    where = f"cannot write CSV files to {folder}"
+    if not anc.is_dir():
+        return f"{where}: {anc} is a file, not a folder: pass a folder path that can be created"
+    if not os.access(anc, os.W_OK | os.X_OK):
+        return f"{where}: {anc} is not writable: pass a folder you can write"
+    return None
+
+
 def _write_csv(path: Path, columns: dict[str, object]) -> Path:
-    """Plain comma-separated table: one header line of names, then rows (nan for missing)."""
+    """Plain comma-separated table: one header line of names, then rows (nan for missing).
+
+    Written to a hidden temporary next to ``path`` (the caller renames it into place).
+    """
     n = max(np.size(v) for v in columns.values() if v is not None)
     cols = [
         np.full(n, np.nan) if v is None else np.asarray(v, dtype=float).ravel()
         for v in columns.values()
     ]
-    with path.open("w", newline="") as fh:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as fh:
         fh.write(",".join(columns) + "\n")
         for row in zip(*cols, strict=True):
             fh.write(",".join(repr(float(x)) for x in row) + "\n")
-    return path
+    return tmp
 
 
 def export_csv(result: AnalysisResult, folder: Path) -> list[Path]:
     """Write the spectrum, E'/E''/tan(delta), J(t) and E(t) tables to ``folder`` (SI units).
 
+    One header line of column names with their SI units (``frequency_Hz``, ``time_s``,
+    ``storage_modulus_Pa``, ...), then comma-separated rows; ``nan`` where a value is
+    unknown (e.g. stderrs of a 'paper' fit).  The four files are written to temporaries and
+    renamed into place only when all are complete, so a failure leaves no half-written set.
+    Existing files of the same names are replaced (check :func:`export_problem` first).
     Raises OSError when ``folder`` cannot be created or written.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    tmps: list[Path] = []
+    try:
+        _write_tables(result, folder, tmps)
+        done = []
+        for tmp in tmps:
+            final = tmp.with_name(tmp.name[1 : -len(".tmp")])
+            os.replace(tmp, final)
+            done.append(final)
+        return done
+    finally:  # temporaries of a failed write (none left after the renames)
+        for name in CSV_FILES:
+            (folder / f".{name}.tmp").unlink(missing_ok=True)
+
+
+def _write_tables(result: AnalysisResult, folder: Path, files: list[Path]) -> None:
+    """The four tables as temporaries in ``folder``, appended to ``files`` as written."""
     sp = result.spectrum
     sd = np.sqrt(np.clip(sp.variance, 0.0, None) / 2.0)
-    files = [
+    files.append(
         _write_csv(
             folder / "spectrum.csv",
             {
@@ -536,7 +603,7 @@ def export_csv(result: AnalysisResult, folder: Path) -> list[Path]:
                 "spike": sp.spike.astype(float),
             },
         )
-    ]
+    )
     dm = result.dynamic_moduli()
     files.append(
         _write_csv(
@@ -573,7 +640,6 @@ def export_csv(result: AnalysisResult, folder: Path) -> list[Path]:
             },
         )
     )
-    return files
 
 
 def _writing_report(args: argparse.Namespace, build) -> Path | None:

@@ -1,4 +1,7 @@
-"""``nbvs analyze --json`` rheology blocks and ``--export-csv`` against the true Table II series."""
+"""``nbvs analyze --json`` rheology blocks and ``--export-csv`` (CSV records and session bags)
+against the closed forms of the true Table II series (tests/helpers/rheology_truth.py: the
+complex-compliance inversion and a fixed-Talbot inversion of Ebar(s) = 1/(s J*(s)), written
+independently of core/rheology.py)."""
 
 from __future__ import annotations
 
@@ -12,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nbvs_ros.core.rheology import relaxation_series
 from nbvs_ros.core.rig import TABLE_II_AVERAGE, Sampling
 from nbvs_ros.core.synthetic import synthetic_record
+from tests.helpers import rheology_truth as truth
 from tests.helpers.records import write_record_csv
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,6 +44,29 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     return d, json.loads((d / "r.json").read_text())
 
 
+def check_against_true_series(out: dict, rtol: float = 0.01) -> dict[str, float]:
+    """The JSON's rheology/relaxation blocks vs the true Table II closed forms; max rel. errors."""
+    S = TABLE_II_AVERAGE
+    rh, rel = out["rheology"], out["relaxation"]
+    f = np.asarray(rh["frequency_Hz"])
+    E = truth.complex_modulus(S.J0_per_Pa, S.J_per_Pa, S.tau_s, f)
+    t = np.asarray(rel["time_s"])
+    Et = truth.relaxation_modulus(S.J0_per_Pa, S.J_per_Pa, S.tau_s, t)
+    err = {
+        "storage": truth.max_rel_error(rh["storage_modulus_Pa"], E.real),
+        "loss": truth.max_rel_error(rh["loss_modulus_Pa"], E.imag),
+        "tan_delta": truth.max_rel_error(rh["tan_delta"], E.imag / E.real),
+        "relaxation": truth.max_rel_error(rel["modulus_Pa"], Et),
+    }
+    print("max relative error vs the true series:", err)
+    assert all(v < rtol for v in err.values()), err
+    assert rel["prony"]["E_inf_Pa"] == pytest.approx(1 / S.J0_per_Pa, rel=rtol)
+    assert t[0] == 0 and rel["modulus_Pa"][0] == pytest.approx(
+        1 / S.J_instantaneous_per_Pa, rel=rtol
+    )
+    return err
+
+
 def test_json_moduli_match_true_series(exported: tuple[Path, dict]) -> None:
     _, out = exported
     rh = out["rheology"]
@@ -48,24 +74,20 @@ def test_json_moduli_match_true_series(exported: tuple[Path, dict]) -> None:
     assert f.size > 10 and np.all(np.diff(np.log(f)) > 0)
     band = out["spectrum"]["band_Hz"]
     assert f[0] >= band[0] * 0.99 and f[-1] <= band[1] * 1.01
-    w = 2 * np.pi * f
-    Jstar = TABLE_II_AVERAGE.J0_per_Pa + sum(
-        Ji * 1j * w * ti / (1 + 1j * w * ti)
-        for Ji, ti in zip(TABLE_II_AVERAGE.J_per_Pa, TABLE_II_AVERAGE.tau_s, strict=True)
-    )
-    E = 1 / Jstar
-    np.testing.assert_allclose(rh["storage_modulus_Pa"], E.real, rtol=0.01)
-    np.testing.assert_allclose(rh["loss_modulus_Pa"], E.imag, rtol=0.01)
-    np.testing.assert_allclose(rh["tan_delta"], E.imag / E.real, rtol=0.01)
+    check_against_true_series(out)
     for key in ("storage_modulus_stderr_Pa", "loss_modulus_stderr_Pa", "tan_delta_stderr"):
         assert len(rh[key]) == f.size and all(v >= 0 for v in rh[key])
     rel = out["relaxation"]
-    true = relaxation_series(TABLE_II_AVERAGE)
-    assert rel["prony"]["E_inf_Pa"] == pytest.approx(true.E_inf_Pa, rel=0.01)
+    assert len(rel["modulus_stderr_Pa"]) == len(rel["time_s"])
+    assert rh["stderr_basis"] == rel["stderr_basis"] == "fit_covariance"
     assert len(rel["prony"]["rho_s"]) == len(rel["prony"]["E_Pa"]) == out["order"]
-    np.testing.assert_allclose(
-        rel["modulus_Pa"], true.modulus(np.asarray(rel["time_s"])), rtol=0.01
-    )
+
+
+def read_both(path: Path) -> tuple[list[list[str]], np.ndarray]:
+    """(rows by the csv module, structured array by numpy.genfromtxt(names=True))."""
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows, np.genfromtxt(path, delimiter=",", names=True)
 
 
 def test_csv_files(exported: tuple[Path, dict]) -> None:
@@ -77,12 +99,15 @@ def test_csv_files(exported: tuple[Path, dict]) -> None:
         "relaxation.csv": ["time_s", "relaxation_modulus_Pa", "relaxation_modulus_stderr_Pa"],
     }
     for name, cols in heads.items():
-        with (d / "D" / name).open(newline="") as fh:
-            rows = list(csv.reader(fh))
+        rows, arr = read_both(d / "D" / name)
         assert rows[0][: len(cols)] == cols
-        data = np.loadtxt(d / "D" / name, delimiter=",", skiprows=1)
+        assert list(arr.dtype.names) == rows[0] and arr.size == len(rows) - 1
+        data = np.array(rows[1:], dtype=float)
         assert data.shape == (len(rows) - 1, len(rows[0]))
         assert np.all(np.isfinite(data))
+        for j, col in enumerate(rows[0]):
+            np.testing.assert_array_equal(arr[col], data[:, j])
+    assert sorted(p.name for p in (d / "D").iterdir()) == sorted(heads)  # no temporaries left
     rh = np.loadtxt(d / "D" / "rheology.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(rh[:, 1], out["rheology"]["storage_modulus_Pa"], rtol=1e-12)
     sp = np.loadtxt(d / "D" / "spectrum.csv", delimiter=",", skiprows=1)
@@ -96,3 +121,56 @@ def test_unwritable_dir_one_line(exported: tuple[Path, dict]) -> None:
     assert r.returncode == 2
     err = r.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: cannot write CSV files to afile/sub")
+
+
+def test_existing_files_refused_unless_force(exported: tuple[Path, dict]) -> None:
+    d, _ = exported
+    (d / "E").mkdir()
+    (d / "E" / "rheology.csv").write_text("old sample\n")
+    (d / "E" / "notes.txt").write_text("mine\n")
+    r = _nbvs("analyze", "x.csv", "--export-csv", "E", "--no-report", cwd=d)
+    assert r.returncode == 2 and r.stdout == ""  # refused before the analysis
+    err = r.stderr.strip().splitlines()
+    assert err == [
+        "error: --export-csv E already holds rheology.csv: pass --force to overwrite them, "
+        "or another folder"
+    ]
+    assert (d / "E" / "rheology.csv").read_text() == "old sample\n"
+    r = _nbvs("analyze", "x.csv", "--export-csv", "E", "--force", "--no-report", cwd=d)
+    assert r.returncode == 0, r.stderr
+    rows, _ = read_both(d / "E" / "rheology.csv")
+    assert rows[0][:2] == ["frequency_Hz", "storage_modulus_Pa"] and len(rows) > 10
+    assert (d / "E" / "notes.txt").read_text() == "mine\n"  # other files are left alone
+
+
+def test_dir_that_is_a_file_one_line(exported: tuple[Path, dict]) -> None:
+    d, _ = exported
+    (d / "plain").write_text("x")
+    r = _nbvs("analyze", "x.csv", "--export-csv", "plain", "--no-report", cwd=d)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [
+        "error: --export-csv plain is a file, not a folder: pass a folder path (it is created)"
+    ]
+
+
+def test_bag_export_matches_true_series(tmp_path: Path) -> None:
+    """``nbvs analyze BAG --export-csv``: a session bag (synthetic Table II runs, written with
+    the project's BagWriter) gives the same blocks and files as a record does."""
+    from tests.helpers.session_bag import write_session_bag
+
+    write_session_bag(tmp_path / "bag", "syn-rheo")
+    r = _nbvs(
+        "analyze", "bag", "--order", "4", "--export-csv", "out", "--json", "a.json",
+        "--no-report", cwd=tmp_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = json.loads((tmp_path / "a.json").read_text())
+    assert out["session_id"] == "syn-rheo"
+    check_against_true_series(out)
+    rows, arr = read_both(tmp_path / "out" / "rheology.csv")
+    assert rows[0][:4] == ["frequency_Hz", "storage_modulus_Pa", "loss_modulus_Pa", "tan_delta"]
+    np.testing.assert_allclose(arr["loss_modulus_Pa"], out["rheology"]["loss_modulus_Pa"], 1e-15)
+    rows, arr = read_both(tmp_path / "out" / "relaxation.csv")
+    assert rows[0] == ["time_s", "relaxation_modulus_Pa", "relaxation_modulus_stderr_Pa"]
+    np.testing.assert_allclose(arr["relaxation_modulus_Pa"], out["relaxation"]["modulus_Pa"], 1e-15)
+    assert np.all(np.isfinite(arr["relaxation_modulus_stderr_Pa"]))
