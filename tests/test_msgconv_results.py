@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from nbvs_msgs.msg import PronySeries
+from nbvs_msgs.msg import ComplianceSpectrum, PronySeries
 
 from nbvs_ros.core.analysis import analyze_records
 from nbvs_ros.core.rig import Tip
@@ -39,3 +39,40 @@ def test_warnings_and_budget_travel_in_the_message():
             keys[f"{name}_modulus_calibration_stderr_Pa"], 0.05 * modulus, rel_tol=1e-6
         )
     assert math.isfinite(msg.j0_dc_per_pa) and abs(msg.j0_dc_per_pa / 9.11e-6 - 1) < 0.01
+
+
+def test_session_rheology_blocks_from_the_messages():
+    """The session summary's rheology/relaxation blocks, built from the estimator's messages,
+    agree with the closed forms of the true series and with analyze's blocks (one builder);
+    the message has no covariance, so no stderr arrays, but the calibration part (J ~ sqrt(R):
+    a 10 % radius error is 5 % on every J, hence on E', E'' and E(t))."""
+    import numpy as np
+
+    from nbvs_ros.core.rig import TABLE_II_AVERAGE as S
+    from nbvs_ros.msgconv import prony_series, spectrum_message
+    from nbvs_ros.session.results import session_rheology
+    from tests.helpers import rheology_truth as truth
+
+    result = _paper_case(uncertainty=CalibrationUncertainty(size_stderr=0.1 * 57e-9))
+    msg = prony_message(result.fit.series, result.fit.method, "s1", result.fit.rms_residual)
+    set_prony_result(msg, result)
+    assert prony_series(msg) == result.fit.series
+    got = session_rheology(msg, spectrum_message(result.spectrum, "s1"))
+    rh, rel = got["rheology"], got["relaxation"]
+    E = truth.complex_modulus(S.J0_per_Pa, S.J_per_Pa, S.tau_s, np.asarray(rh["frequency_Hz"]))
+    assert truth.max_rel_error(rh["storage_modulus_Pa"], E.real) < 0.01
+    assert truth.max_rel_error(rh["loss_modulus_Pa"], E.imag) < 0.01
+    assert truth.max_rel_error(rh["tan_delta"], E.imag / E.real) < 0.01
+    Et = truth.relaxation_modulus(S.J0_per_Pa, S.J_per_Pa, S.tau_s, np.asarray(rel["time_s"]))
+    assert truth.max_rel_error(rel["modulus_Pa"], Et) < 0.01
+    for block in (rh, rel):
+        assert block["stderr_basis"] == "unavailable"
+        assert math.isclose(block["calibration_relative_stderr"], 0.05, rel_tol=1e-6)
+    assert rh["loss_modulus_stderr_Pa"] is None and rel["modulus_stderr_Pa"] is None
+    ref = result.rheology_blocks()  # analyze's blocks: the same numbers, plus stderrs
+    assert ref["rheology"]["storage_modulus_Pa"] == rh["storage_modulus_Pa"]
+    assert ref["relaxation"]["modulus_Pa"] == rel["modulus_Pa"]
+    assert ref["rheology"]["stderr_basis"] == "fit_covariance"
+    # an empty spectrum (no band): no blocks rather than an exception in the summary
+    empty = session_rheology(msg, ComplianceSpectrum())
+    assert empty == {"rheology": None, "relaxation": None}

@@ -328,8 +328,11 @@ def rheology_blocks(
     basis = "fit_covariance" if cov is not None else "unavailable"
     k = calibration_relative_stderr
     k = None if k is None or not np.isfinite(k) else float(k)
-    common = {"stderr_basis": basis, "stderr_note": STDERR_BASIS[basis]}
-    common["calibration_relative_stderr"] = k
+    common: dict[str, str | float | None] = {
+        "stderr_basis": basis,
+        "stderr_note": STDERR_BASIS[basis],
+        "calibration_relative_stderr": k,
+    }
     dm = dynamic_moduli(series, frequency_Hz, cov)
     rheology = {
         "frequency_Hz": _lst(dm.frequency_Hz),
