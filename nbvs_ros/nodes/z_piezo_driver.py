@@ -37,6 +37,10 @@ from .lifecycle import guard_transitions
 from .params import Param, declare, field_param
 from .runner import run_node
 
+#: At shutdown: the longest wait (s) for the rig to acknowledge the final ramp (and for DDS
+#: to deliver it); the ramp itself is always sent.
+SHUTDOWN_ACK_S = 1.0
+
 PARAMS = (
     Param("backend", "sim", "hardware backend", choices=BACKENDS, read_only=True),
     field_param(Sampling(), "sample_rate_Hz", "output sample rate", "Hz", 1.0, 1e8),
@@ -74,6 +78,7 @@ class ZPiezoDriver(LifecycleNode):
         self.run_params: dict = dict(self.p)  # the parameters of the run in progress
         self.busy = threading.Lock()
         self.abort = threading.Event()
+        self.shutting_down = False
         self.group = ReentrantCallbackGroup()
         self.server = ActionServer(
             self,
@@ -124,10 +129,16 @@ class ZPiezoDriver(LifecycleNode):
         return super().on_shutdown(state)
 
     def before_shutdown(self) -> None:
-        """SIGINT/SIGTERM (runner) or the lifecycle shutdown transition: output to 0 V."""
+        """SIGINT/SIGTERM (runner) or the lifecycle shutdown transition: output to 0 V.
+
+        The final ramp is always played; its acknowledgement is waited for at most
+        SHUTDOWN_ACK_S (the rig side is often going down too, e.g. the launcher was killed
+        and every node got SIGTERM): shutdown ends within a few seconds, never 2 x ack_timeout_s.
+        """
+        self.shutting_down = True
         self.stop_output("shutting down")
         if self.backend is not None:  # let the final ramp reach the rig before exiting
-            self.backend.flush(2.0)
+            self.backend.flush(SHUTDOWN_ACK_S)
 
     def stop_output(self, why: str) -> None:
         """Abort a run in progress (it ramps down to 0 V itself) and wait for it to end."""
@@ -299,6 +310,8 @@ class ZPiezoDriver(LifecycleNode):
                     stopped = True
             if stopped:
                 # Finish the run with a paced ramp from the last played sample to 0 V.
+                if self.shutting_down:
+                    timeout = min(timeout, SHUTDOWN_ACK_S)
                 down = ramp_down(backend.last_output_V, rate, p["ramp_down_s"])
                 backend.write(down, a, True, timeout, final=True)  # cancel() cannot cut it
                 backend.finish_run(timeout, final=True)

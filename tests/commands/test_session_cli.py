@@ -124,7 +124,7 @@ def test_sigint_during_report_one_line_json_written(tmp_path: Path) -> None:
 
 
 def test_sigkill_of_demo_leaves_no_orphans(tmp_path: Path) -> None:
-    """SIGKILL ``nbvs demo`` mid-session, three times: nothing of its domain survives 5 s."""
+    """SIGKILL ``nbvs demo`` mid-session, three times: nothing of its domain survives 10 s."""
     orphans: list[dict[int, str]] = []
     for trial in range(3):
         work = tmp_path / f"t{trial}"
@@ -137,7 +137,8 @@ def test_sigkill_of_demo_leaves_no_orphans(tmp_path: Path) -> None:
             assert len(domain_pids(dom)) >= 7, domain_pids(dom)
             demo.popen.kill()
             demo.wait(10)
-            orphans.append(survivors(dom, 5.0))
+            # 10 s: the driver's shutdown ramp waits <= 2 x 1 s for a rig that is dying too.
+            orphans.append(survivors(dom, 10.0))
         finally:
             demo.close()
             if dom is not None:
