@@ -38,6 +38,8 @@ setup(
     ],
     # Runtime deps come from requirements.lock (pip) or package.xml (rosdep); not repeated here.
     install_requires=[],
+    # The NI-DAQmx rig path (backends/nidaqmx, daq_rig, nbvs sim-daq); core and sim never import it.
+    extras_require={"daq": ["nidaqmx[grpc]==1.7.0"]},
     zip_safe=True,
     entry_points={
         "console_scripts": ["nbvs = nbvs_ros.cli:main"]
