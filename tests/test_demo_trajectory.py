@@ -67,9 +67,7 @@ def test_demo_runs_records_and_recovers_with_the_chosen_trajectory(tmp_path):
     assert events[0]["options"]["trajectory_request"]["cutoff_Hz"] == 3000.0
     assert events[-1]["summary"]["trajectory"] == traj
     # the estimator fitted the excited band only (override recorded next to the log)
-    assert (
-        "cutoff_hz: 3000.0" in next(tmp_path.glob("nbvs-demo-overrides-*/compliance*")).read_text()
-    )
+    assert "cutoff_hz: 3000.0" in next(tmp_path.glob("*-params/compliance*")).read_text()
 
     # the simulated sample is recovered within 3 % per Prony parameter
     truth = yaml.safe_load((default_config_dir() / "sim_plant.yaml").read_text())

@@ -587,7 +587,7 @@ def run_demo(args: argparse.Namespace) -> int:
                 sim=True,
                 config_dir=args.config_dir,
                 sink=sink,
-                **_graph_overrides(rig, overrides, _rig_record_dir(args, opts.session_id)),
+                **_graph_overrides(rig, overrides, _overrides_record_dir(args, opts.session_id)),
             )
         except (FileNotFoundError, OSError, ValueError) as exc:
             log.close()
@@ -639,10 +639,11 @@ def _load_rig(args: argparse.Namespace):
     return load_rig_file(args.rig_file)
 
 
-def _rig_record_dir(args: argparse.Namespace, session_id: str) -> Path:
-    """Where a demo keeps the rig's override params files: next to the session output."""
+def _overrides_record_dir(args: argparse.Namespace, session_id: str) -> Path:
+    """Where a demo keeps its override params files (rig file, trajectory flags): next to
+    the session output, as the record of what ran."""
     base = args.json.parent if args.json else Path(".")
-    return base / f"{session_id}-rig-params"
+    return base / f"{session_id}-params"
 
 
 def _rig_graph_kwargs(rig, overrides_dir: Path | None) -> dict:

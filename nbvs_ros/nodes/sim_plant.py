@@ -266,6 +266,7 @@ class SimPlant(Node):
             self.plant.reset()
             self.run_id, self.next_index, self.in_run = msg.run_id, 0, True
             self.t0 = time.monotonic()
+            self.get_logger().info(f"run {msg.run_id}: playing")
         if msg.run_id != self.run_id or msg.first_sample_index != self.next_index:
             self.end_run(
                 f"command gap: expected {self.run_id} sample {self.next_index}, got "

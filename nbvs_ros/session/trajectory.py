@@ -48,28 +48,27 @@ def check_against_graph(
             "allow_low_preload: true in its params file (or `ros2 param set "
             "/trajectory_server allow_low_preload true`), or raise --preload"
         )
-    names = set(graph.node.get_node_names())
-    if "z_piezo_driver" in names:
-        rate = float(graph.node_parameters("z_piezo_driver").get("sample_rate_hz", 0.0))
-        if rate and abs(settings.sample_rate_Hz - rate) > 1e-9 * rate:
-            asked = (
-                f"--sample-rate {settings.sample_rate_Hz:g} Hz"
-                if request.get("sample_rate_Hz") is not None
-                else f"the trajectory_server's sample_rate_hz {settings.sample_rate_Hz:g} Hz"
-            )
-            raise SettingsRefused(
-                f"{asked} differs from the running z_piezo_driver's {rate:g} Hz (the rig "
-                f"refuses blocks at another rate); omit --sample-rate, or restart the graph "
-                f"with sample_rate_hz {settings.sample_rate_Hz:g} for the rig, z_piezo_driver "
-                "and trajectory_server"
-            )
-    if "compliance_estimator" in names:
-        band = float(graph.node_parameters("compliance_estimator").get("cutoff_hz", 0.0))
-        if band > settings.cutoff_Hz * (1 + 1e-9):
-            raise SettingsRefused(
-                f"the running compliance_estimator fits up to cutoff_hz {band:g} Hz but the "
-                f"trajectory's band ends at {settings.cutoff_Hz:g} Hz (nothing excited above "
-                f"it); set `ros2 param set /compliance_estimator cutoff_hz "
-                f"{settings.cutoff_Hz:g}`, or raise --cutoff to {band:g}"
-            )
+    # Both nodes are required by every session (wait_ready waited for them); their parameters
+    # are always read: a look at the node names can miss a node discovery has not listed yet.
+    rate = float(graph.node_parameters("z_piezo_driver").get("sample_rate_hz", 0.0))
+    if rate and abs(settings.sample_rate_Hz - rate) > 1e-9 * rate:
+        asked = (
+            f"--sample-rate {settings.sample_rate_Hz:g} Hz"
+            if request.get("sample_rate_Hz") is not None
+            else f"the trajectory_server's sample_rate_hz {settings.sample_rate_Hz:g} Hz"
+        )
+        raise SettingsRefused(
+            f"{asked} differs from the running z_piezo_driver's {rate:g} Hz (the rig "
+            f"refuses blocks at another rate); omit --sample-rate, or restart the graph "
+            f"with sample_rate_hz {settings.sample_rate_Hz:g} for the rig, z_piezo_driver "
+            "and trajectory_server"
+        )
+    band = float(graph.node_parameters("compliance_estimator").get("cutoff_hz", 0.0))
+    if band > settings.cutoff_Hz * (1 + 1e-9):
+        raise SettingsRefused(
+            f"the running compliance_estimator fits up to cutoff_hz {band:g} Hz but the "
+            f"trajectory's band ends at {settings.cutoff_Hz:g} Hz (nothing excited above "
+            f"it); set `ros2 param set /compliance_estimator cutoff_hz "
+            f"{settings.cutoff_Hz:g}`, or raise --cutoff to {band:g}"
+        )
     return settings

@@ -72,6 +72,10 @@ def _kill_and_check(victim, ros_context, executor, domain_id):
         # (the plant's shutdown or watchdog); a driver killed between runs left 0 V anyway.
         plant = graph.log("sim_plant")
         for run in cut:
+            if f"run {run}: playing" not in plant:
+                # The plant never got the run's first block (the driver died with it
+                # unacknowledged): its piezo stayed at the previous run's final 0 V.
+                continue
             assert re.search(rf"run {run}\S*.*piezo ramped from \S+ V to 0 V", plant), plant
     else:
         # The driver ramped every run to 0 V, the one cut short included: seen on the command
