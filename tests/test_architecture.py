@@ -32,6 +32,8 @@ ALLOWED: dict[str, set[str]] = {
     "io": {"core"},
     "bag": {"core", "graph", "stream", "session_data", "ids"},
     "backends": {"core", "graph", "stream", "msgconv", "waiting"},
+    # the simulated NI-DAQmx device (nbvs sim-daq): a device, not a node; the plant and rig files
+    "backends.simdaq": {"core", "io"},
     "report": {"core", "session_data", "ids"},
     "nodes": {
         "core",
@@ -63,11 +65,17 @@ ROS_FREE = (
     "nbvs_ros.session_data",
     "nbvs_ros.ids",
     "nbvs_ros.msgconv",
+    "nbvs_ros.backends.simdaq",
 )
+
+#: sub-packages that form a layer of their own (``nbvs_ros.<a>.<b>`` -> ``"a.b"``).
+SUBLAYERS = ("backends.simdaq",)
 
 
 def _layer(module: str) -> str:
     parts = module.split(".")
+    if ".".join(parts[1:3]) in SUBLAYERS:
+        return ".".join(parts[1:3])
     return parts[1] if len(parts) > 1 else ""
 
 
@@ -129,7 +137,7 @@ def test_imports_only_point_down():
 def test_nothing_below_nodes_imports_nodes():
     for path in sorted(PKG.rglob("*.py")):
         layer = _layer(_module_name(path))
-        if layer in ("core", "bag", "backends", "io", "report"):
+        if layer in ("core", "bag", "backends", "backends.simdaq", "io", "report"):
             assert not [t for _, t in _imports(path) if t.startswith("nbvs_ros.nodes")], path
 
 

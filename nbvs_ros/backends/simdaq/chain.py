@@ -1,0 +1,111 @@
+"""What is wired to the simulated board: amplifier -> piezo -> plant -> photodiode, and a loopback.
+
+Per AO sample clock tick j the board's output x_i[j] (V at ``Dev1/ao<i>``) reaches the
+analog inputs after the board latency L (``latency_samples``): every input at tick j sees
+the output of tick j - L; before the generation began the outputs held their previous
+values, so the chain is primed with L samples of those.  With u_i[j] = x_i[j - L]:
+
+* ``ai0`` = photodiode volts of :class:`~nbvs_ros.core.plant.PlantSimulator` driven by the
+  piezo voltage g u_0 (g = ``amplifier_gain_V_per_V``, piezo V per AO V); the plant is
+  strictly proper, so ai0[j] is its state before g u_0[j] acts;
+* ``ai1`` = u_0[j] (a loopback of ao0, for the latency probe);
+* ``ao1`` drives the stage x axis, x = s u_1 (s = ``stage_gain_m_per_V``): the tip is on the
+  hard reference while x >= ``hard_x_m``, else on the soft sample.  Moving across the
+  threshold retracts and re-approaches (:meth:`PlantSimulator.select_surface`).
+* every other input reads 0 V.
+
+The plant runs per chunk of ticks (numba kernel), never per sample in Python, and only while
+a sample clock ticks: between generations it is frozen (no time passes for it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...core.plant import PlantConfig, PlantSimulator, check_surface
+
+#: defaults of the simulated rig's wiring
+DEFAULT_AMPLIFIER_GAIN_V_PER_V = 15.0  # +-10 V AO -> +-150 V at the piezo
+DEFAULT_LATENCY_SAMPLES = 3
+DEFAULT_STAGE_GAIN_M_PER_V = 10e-6  # 10 um per AO volt
+DEFAULT_HARD_X_M = 50e-6  # x >= 50 um: the hard reference (5 V on ao1)
+
+
+@dataclass(frozen=True)
+class Wiring:
+    """The simulated rig behind the board (SI units; see the module docstring)."""
+
+    plant: PlantConfig = PlantConfig()
+    amplifier_gain_V_per_V: float = DEFAULT_AMPLIFIER_GAIN_V_PER_V
+    latency_samples: int = DEFAULT_LATENCY_SAMPLES
+    stage_gain_m_per_V: float = DEFAULT_STAGE_GAIN_M_PER_V
+    hard_x_m: float = DEFAULT_HARD_X_M
+    reset_on_start: bool = False
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.amplifier_gain_V_per_V) and self.amplifier_gain_V_per_V > 0):
+            raise ValueError(f"amplifier gain must be > 0 V/V, got {self.amplifier_gain_V_per_V!r}")
+        if not 0 <= self.latency_samples <= 100_000:
+            raise ValueError(f"latency must be 0..100000 samples, got {self.latency_samples}")
+        if not (np.isfinite(self.stage_gain_m_per_V) and self.stage_gain_m_per_V > 0):
+            raise ValueError(f"stage gain must be > 0 m/V, got {self.stage_gain_m_per_V!r}")
+        if not np.isfinite(self.hard_x_m):
+            raise ValueError(f"hard_x_m must be finite (m), got {self.hard_x_m!r}")
+
+    def surface_at(self, ao1_V: float) -> str:
+        """'hard' when the stage x = s * ao1 is at or beyond ``hard_x_m``, else 'soft'."""
+        return "hard" if ao1_V * self.stage_gain_m_per_V >= self.hard_x_m else "soft"
+
+
+class SignalChain:
+    """Streams AO ticks through the delay line and the plant; returns (ai0, ai1) per tick."""
+
+    def __init__(self, wiring: Wiring) -> None:
+        self.wiring = wiring
+        self.plant = PlantSimulator(wiring.plant, check_surface(wiring.surface_at(0.0)))
+        self._delay = np.zeros((2, wiring.latency_samples))
+        self.last_photodiode_V = 0.0
+
+    def warm_up(self) -> None:
+        """Compile (or load) the numba kernel now, not on the first streamed block."""
+        PlantSimulator(replace(self.wiring.plant, noise_V_rms=0.0)).process(np.zeros(16))
+
+    def begin(self, rate_Hz: float, held_V: tuple[float, float]) -> None:
+        """A generation starts at ``rate_Hz``; outputs held ``held_V`` (ao0, ao1) before it."""
+        w = self.wiring
+        if rate_Hz != self.plant.config.sample_rate_Hz:
+            # the plant is discretised at the sample rate: a new rate is a new plant (at rest)
+            cfg = replace(w.plant, sample_rate_Hz=float(rate_Hz))
+            self.plant = PlantSimulator(cfg, check_surface(self.plant.surface))
+        elif w.reset_on_start:
+            self.plant.reset()
+        self._delay = np.repeat(np.asarray(held_V, dtype=float)[:, None], w.latency_samples, 1)
+
+    def feed(
+        self, ao0_V: NDArray[np.float64], ao1_V: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The inputs (ai0 photodiode V, ai1 loopback V) at the ticks of these outputs."""
+        n = ao0_V.size
+        if n == 0:
+            return np.zeros(0), np.zeros(0)
+        L = self.wiring.latency_samples
+        u = np.concatenate([self._delay, np.vstack([ao0_V, ao1_V])], axis=1)
+        self._delay = u[:, n:].copy() if L else np.zeros((2, 0))
+        u0, u1 = u[0, :n], u[1, :n]
+        ai0 = np.empty(n)
+        hard = u1 * self.wiring.stage_gain_m_per_V >= self.wiring.hard_x_m
+        i = 0
+        while i < n:
+            cur = self.plant.surface == "hard"
+            change = np.flatnonzero(hard[i:] != cur)
+            j = n if change.size == 0 else i + int(change[0])
+            if j > i:
+                ai0[i:j] = self.plant.process(self.wiring.amplifier_gain_V_per_V * u0[i:j])
+            if j < n:
+                self.plant.select_surface("soft" if cur else "hard")
+            i = j
+        self.last_photodiode_V = float(ai0[-1])
+        return ai0, u0.copy()
