@@ -735,7 +735,10 @@ class Device:
                             f"Task Name: {t.name}",
                             samps_written=0,
                         )
-                    self._wait(deadline, now, 1.0 / t.timing.rate_Hz * n)
+                    gen = t.generation
+                    need = t.buffer.written + n - t.out_buf_size  # samples to be generated
+                    hint = 0.05 if gen is None else gen.t0 + need / gen.rate_Hz - now
+                    self._wait(deadline, now, hint)
                     self.advance(self.clock())
             t.buffer.write(np.ascontiguousarray(data, dtype=float), keep_pattern=regen)
             if auto_start and t.state == "idle":
