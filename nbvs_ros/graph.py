@@ -29,8 +29,10 @@ def ros_name(identifier: str) -> str:
 class NodeSpec:
     """One node executable of the package.
 
-    role: ``rig`` (stands in for hardware; started by ``nbvs launch --sim``), ``graph``
-    (always started by the launcher), ``tool`` (run by hand, e.g. bag_analysis).
+    role: ``rig`` (stands in for hardware; started by ``nbvs launch --sim``), ``hardware``
+    (drives a real rig in the sim plant's place; started only when asked for, e.g.
+    ``start_graph(rig=("daq_rig",))``), ``graph`` (always started by the launcher), ``tool``
+    (run by hand, e.g. bag_analysis).
     lifecycle: a managed node the session configures and activates (in registry order).
     required: a session cannot run without it (its death fails the session).
     """
@@ -55,12 +57,15 @@ NODES: tuple[NodeSpec, ...] = (
     NodeSpec("miic_learner", "graph", required=True),
     NodeSpec("compliance_estimator", "graph", required=True),
     NodeSpec("bag_analysis", "tool"),
+    NodeSpec("daq_rig", "hardware"),
 )
 NODE_NAMES: tuple[str, ...] = tuple(n.name for n in NODES)
 #: Nodes the launcher starts: the rig stand-ins (only with ``--sim``) and the graph.
 RIG_NODES: tuple[str, ...] = tuple(n.name for n in NODES if n.role == "rig")
 GRAPH_NODES: tuple[str, ...] = tuple(n.name for n in NODES if n.role == "graph")
 LAUNCHED_NODES: tuple[str, ...] = RIG_NODES + GRAPH_NODES
+#: Nodes that take the rig stand-ins' place on a real rig (started only when asked for).
+HARDWARE_NODES: tuple[str, ...] = tuple(n.name for n in NODES if n.role == "hardware")
 LIFECYCLE_NODES: tuple[str, ...] = tuple(n.name for n in NODES if n.lifecycle)
 REQUIRED_NODES: tuple[str, ...] = tuple(n.name for n in NODES if n.required)
 
@@ -140,6 +145,9 @@ class Topics:
     SESSION = "/nbvs/session"  # std_msgs/String JSON events
     RECORDER_STATUS = "/nbvs/recorder/status"  # std_msgs/String JSON, latched
     RIG_FAULT = "/nbvs/rig/fault"  # std_msgs/String JSON {run_id, node, message}: rig -> driver
+    # std_msgs/String JSON, latched: the hardware rig's description (backend, transport,
+    # nidaqmx_version, device, channels, measured latency_samples, ...) from daq_rig.
+    RIG_INFO = "/nbvs/rig/info"
     # std_msgs/String JSON {event: "node_died", node, exit_status}, latched: `nbvs launch`
     # says which child died before it stops the others (clients name it without guessing).
     GRAPH_EVENTS = "/nbvs/graph/events"

@@ -21,7 +21,7 @@ from typing import Any
 
 import yaml
 
-from .graph import GRAPH_NODES, RIG_NODES
+from .graph import GRAPH_NODES, HARDWARE_NODES, RIG_NODES
 from .procs import ProcessGroup, ros_env
 
 
@@ -95,6 +95,20 @@ def write_overrides(overrides: Mapping[str, Mapping[str, Any]], directory: Path)
     return paths
 
 
+def rig_nodes(sim: bool = True, rig: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """The rig side of a graph: ``rig`` if given (checked against the registry), else the
+    sim plant when ``sim``; ValueError naming an unknown node and the allowed ones."""
+    if rig is None:
+        return RIG_NODES if sim else ()
+    allowed = RIG_NODES + HARDWARE_NODES
+    unknown = [name for name in rig if name not in allowed]
+    if unknown:
+        raise ValueError(
+            f"unknown rig node {', '.join(unknown)}; the rig side is one of {', '.join(allowed)}"
+        )
+    return tuple(dict.fromkeys(rig))
+
+
 def start_graph(
     domain_id: int,
     *,
@@ -105,8 +119,13 @@ def start_graph(
     cwd: Path | None = None,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
     overrides_dir: Path | None = None,
+    rig: tuple[str, ...] | None = None,
 ) -> ProcessGroup:
     """Start the graph (with ``sim_plant`` when ``sim``) plus ``extra`` nodes.
+
+    ``rig``: the rig nodes to start instead of the ``sim`` choice, e.g. ``("daq_rig",)`` on
+    a real rig (any ``rig`` or ``hardware`` node of the registry; unknown names are refused
+    before anything starts); None (default) = the sim plant when ``sim``, else none.
 
     ``cwd``: working directory of the nodes (the recorder's relative ``bags/`` lives there).
     ``overrides``: ``{node: {parameter: value}}`` applied over the config dir's files, written
@@ -117,7 +136,7 @@ def start_graph(
     cdir = Path(config_dir) if config_dir is not None else default_config_dir()
     if not cdir.is_dir():
         raise FileNotFoundError(f"config directory {cdir} does not exist; pass --config-dir")
-    names = (RIG_NODES if sim else ()) + GRAPH_NODES + tuple(extra)
+    names = rig_nodes(sim, rig) + GRAPH_NODES + tuple(extra)
     unknown = sorted(set(overrides or {}) - set(names))
     if unknown:
         raise ValueError(

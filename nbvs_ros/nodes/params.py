@@ -332,7 +332,7 @@ def params_yaml(node_name: str, params: Sequence[Param]) -> str:
             if p.default is True
             else "false"
             if p.default is False
-            else (p.default if isinstance(p.default, str) else json.dumps(p.default))
+            else (p.default if isinstance(p.default, str) and p.default else json.dumps(p.default))
         )
         lines.append(f"    {p.name}: {value}  # {p.description}; {p.allowed()}")
     return "\n".join(lines) + "\n"
