@@ -183,3 +183,22 @@ def test_node_registry_is_the_one_list():
             '"compliance_estimator", "recorder"' not in text
             and '("deflection_sensor", "z_piezo_driver")' not in text
         ), f"node list in {path}"
+
+
+def test_core_and_the_sim_path_do_not_load_nidaqmx():
+    """nidaqmx is the optional ``daq`` extra: only talking to a DAQ imports it (lazily)."""
+    code = (
+        "import importlib, json, pkgutil, sys\n"
+        "m = importlib.import_module('nbvs_ros.core')\n"
+        "for info in pkgutil.walk_packages(m.__path__, 'nbvs_ros.core.'):\n"
+        "    importlib.import_module(info.name)\n"
+        "for name in ('nbvs_ros.backends', 'nbvs_ros.backends.sim', "
+        "'nbvs_ros.backends.nidaqmx_io', 'nbvs_ros.nodes.sim_plant', "
+        "'nbvs_ros.nodes.z_piezo_driver', 'nbvs_ros.nodes.daq_rig', 'nbvs_ros.launch'):\n"
+        "    importlib.import_module(name)\n"
+        "print(json.dumps(sorted(k for k in sys.modules if k.split('.')[0] == 'nidaqmx')))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == []

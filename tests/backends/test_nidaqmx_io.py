@@ -1,0 +1,102 @@
+"""The NI-DAQmx transport through the REAL nidaqmx library over REAL gRPC (simulated device).
+
+Truths are the device's own wiring, independent of the transport: ai0 = 0.5 ao0 + 0.25 on
+the same sample clock, ai1 = the same of ao0 delayed by the device's configured latency.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nbvs_ros.backends.nidaqmx_io import (
+    INVALID_AO_DATA_WRITE,
+    BlockStreamer,
+    DaqConfig,
+    DaqFault,
+    DaqTransport,
+)
+from nbvs_ros.core.latency import estimate_latency, probe_signal
+from tests.backends.fake_daq import start_fake_daq
+
+pytest.importorskip("nidaqmx")
+LATENCY = 5  # samples, the simulated board's AO -> ai1 delay
+
+
+@pytest.fixture
+def daq(tmp_path):
+    fake = start_fake_daq(tmp_path, latency_samples=LATENCY)
+    try:
+        yield fake
+    finally:
+        fake.kill()
+
+
+def transport(daq, **kw) -> DaqTransport:
+    return DaqTransport(DaqConfig(grpc_address=daq.address, **kw))
+
+
+def test_latency_estimate_finds_a_known_delay_with_gain_and_offset():
+    x = probe_signal(1000, 0.05, 100)
+    for delay in (0, 1, 7, 40):
+        y = -2.0 * np.concatenate((np.zeros(delay), x[: x.size - delay])) + 0.3
+        lat = estimate_latency(x, y, 99)
+        # a negative gain is no loopback: rho < 0 at every lag
+        assert not lat.measured
+        lat = estimate_latency(x, -y, 99)
+        assert lat.samples == delay and lat.correlation > 0.999
+
+
+def test_latency_probe_measures_the_boards_delay(daq):
+    lat = transport(daq).measure_latency(0.05, 2000)
+    assert lat.samples == LATENCY
+    assert lat.correlation > 0.99
+
+
+def test_blocks_stream_on_one_clock_and_ai_is_the_wired_function_of_ao(daq):
+    rate = 50e3
+    t = transport(daq, sample_rate_Hz=rate)
+    streamer = BlockStreamer(t, prefill_blocks=3, ramp_s=0.01)
+    streamer.begin()
+    n, nblocks = 2500, 10
+    k = np.arange(n * nblocks)
+    ao = 2.0 * np.sin(2 * np.pi * 700.0 * k / rate) * np.hanning(k.size)  # ends at 0 V
+    got = []
+    for b in range(nblocks):
+        got += streamer.feed(ao[b * n : (b + 1) * n], b, last=b == nblocks - 1)
+    assert [tag for tag, _ in got] == list(range(nblocks))
+    assert all(ai.size == n for _, ai in got)
+    ai = np.concatenate([ai for _, ai in got])
+    np.testing.assert_allclose(ai, 0.5 * ao + 0.25, rtol=0, atol=1e-12)
+    assert not streamer.active and streamer.warnings == []
+    assert daq.rpcs("ClearTask") == daq.rpcs("CreateTask")  # every task cleared
+
+
+def test_out_of_range_samples_are_refused_before_writing(daq):
+    t = transport(daq, ao_max_V=5.0)
+    streamer = BlockStreamer(t, prefill_blocks=2, ramp_s=0.01)
+    streamer.begin()
+    writes = daq.rpcs("WriteAnalogF64")
+    with pytest.raises(DaqFault) as err:
+        streamer.feed(np.array([0.0, 4.0, 5.5, 0.0]), 0, last=False)
+    assert err.value.code == INVALID_AO_DATA_WRITE and err.value.channel == "Dev1/ao0"
+    assert "ao_max_v" in str(err.value)
+    assert daq.rpcs("WriteAnalogF64") == writes
+    streamer.abort()
+
+
+def test_a_dead_server_is_a_fault_naming_the_fix(daq):
+    t = transport(daq)
+    daq.kill()
+    with pytest.raises(DaqFault) as err:
+        t.open_run()
+    assert err.value.code is None
+    assert "UNAVAILABLE" in str(err.value) and daq.address in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_bad_channel_is_the_daqmx_code_and_the_config_to_fix(daq):
+    with pytest.raises(DaqFault) as err:
+        transport(daq, ai_channel="Dev1/ai99").open_run()
+    assert err.value.code == -200170 and err.value.channel == "Dev1/ai99"
+    assert "config/daq_rig.yaml" in str(err.value)
