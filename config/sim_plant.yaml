@@ -23,6 +23,7 @@ sim_plant:
     hysteresis_thresholds_v: [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]  # Prandtl-Ishlinskii play thresholds r_j (strictly increasing); a list of values in [0, 10000] V
     hysteresis_weights: [0.67, 0.055, 0.055, 0.055, 0.055, 0.055, 0.055]  # Prandtl-Ishlinskii weights w_j, one per threshold (sum = branch slope); a list of values in [0, 1000]
     hard_reference_stiffness_n_per_m: 0.0  # contact stiffness k_h of the hard reference, in series with the lever; 0 = rigid; [0, 1e+12] N/m
-    initial_surface: soft  # surface at start-up; one of 'soft', 'hard'
+    hard_reference_x_m: 0.0025  # stage x from which the hard reference is under the tip (below it: the soft sample); [-1, 1] m
+    initial_surface: soft  # surface under the tip until the stage's position arrives; one of 'soft', 'hard'
     realtime: false  # pace output at the sample rate instead of as fast as possible; true or false
     watchdog_s: 3.0  # ramp to 0 V when a run's commands stop this long; [0.05, 600] s

@@ -48,6 +48,10 @@ class NodeSpec:
 #: Every node, in start order (the rig first, the recorder before anything it records).
 NODES: tuple[NodeSpec, ...] = (
     NodeSpec("sim_plant", "rig"),
+    # Serves /nbvs/select_surface: the stage moves the sample, not the plant.  Its ``sim``
+    # backend (the default config) moves the simulated plant's stage; ``daq``/``manual``
+    # serve a real rig (started with the real rig's node in sim_plant's place).
+    NodeSpec("xy_stage", "rig"),
     NodeSpec("recorder", "graph"),
     NodeSpec("trajectory_server", "graph", required=True),
     NodeSpec("deflection_sensor", "graph", lifecycle=True, required=True),
@@ -145,7 +149,14 @@ class Topics:
     GRAPH_EVENTS = "/nbvs/graph/events"
     GENERATE_TRAJECTORY = "/nbvs/generate_trajectory"  # srv GenerateTrajectory
     GET_TRAJECTORY = "/nbvs/get_trajectory"  # srv GetTrajectory
-    SELECT_SURFACE = "/nbvs/select_surface"  # srv SelectSurface
+    SELECT_SURFACE = "/nbvs/select_surface"  # srv SelectSurface: served by xy_stage
+    # geometry_msgs/PointStamped (m), latched: where the stage is; header.frame_id = the
+    # surface it was moved to (soft, hard).  Recorded in every bag: where each run was taken.
+    STAGE_POSITION = "/nbvs/stage/position"
+    STAGE_CONFIRM = "/nbvs/xy_stage/confirm"  # srv std_srvs/Trigger: the operator moved it
+    # std_msgs/String JSON {surface, x_m, y_m, position_stamp_ns}, latched: the surface
+    # sim_plant simulates after following the stage (private: the sim stage waits for it).
+    SIM_PLANT_SURFACE = "/nbvs/sim_plant/surface"
     ESTIMATE = "/nbvs/estimate_compliance"  # srv EstimateCompliance
     EXECUTE = "/nbvs/execute_waveform"  # action ExecuteWaveform
     LEARN = "/nbvs/learn_trajectory"  # action LearnTrajectory
@@ -164,6 +175,7 @@ TOPIC_TYPES: dict[str, tuple[str, QosSpec]] = {
     Topics.PRONY: ("nbvs_msgs/msg/PronySeries", LATCHED_QOS),
     Topics.RIG: ("nbvs_msgs/msg/RigParameters", LATCHED_QOS),
     Topics.SESSION: ("std_msgs/msg/String", EVENT_QOS),
+    Topics.STAGE_POSITION: ("geometry_msgs/msg/PointStamped", LATCHED_QOS),
     **{
         f"{action}/_action/feedback": (f"nbvs_msgs/action/{name}_FeedbackMessage", FEEDBACK_QOS)
         for action, name in ((Topics.LEARN, "LearnTrajectory"), (Topics.EXECUTE, "ExecuteWaveform"))

@@ -47,6 +47,19 @@ def node_executable(name: str) -> str:
     return found
 
 
+def node_command(name: str) -> list[str]:
+    """How to run node ``name``: its console script, else ``python -m nbvs_ros.nodes.<name>``.
+
+    The fallback runs a node of this source tree whose console script is not installed yet
+    (a node added since the last ``pip install -e`` / bootstrap)."""
+    try:
+        return [node_executable(name)]
+    except FileNotFoundError:
+        if (Path(__file__).resolve().parent / "nodes" / f"{name}.py").is_file():
+            return [sys.executable, "-m", f"nbvs_ros.nodes.{name}"]
+        raise
+
+
 def params_file(name: str, config_dir: Path) -> Path:
     """``<config_dir>/<name>.yaml``; FileNotFoundError naming it and the fix when missing.
 
@@ -66,7 +79,7 @@ def node_argv(name: str, config_dir: Path, override: Path | None = None) -> list
     """The command line of node ``name`` with ``--params-file <config_dir>/<name>.yaml``
     (and a second ``--params-file override`` when given: later files win)."""
     argv = [
-        node_executable(name),
+        *node_command(name),
         "--ros-args",
         "--params-file",
         str(params_file(name, config_dir)),
@@ -105,8 +118,12 @@ def start_graph(
     cwd: Path | None = None,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
     overrides_dir: Path | None = None,
+    rig_nodes: tuple[str, ...] | None = None,
 ) -> ProcessGroup:
-    """Start the graph (with ``sim_plant`` when ``sim``) plus ``extra`` nodes.
+    """Start the graph (with the rig nodes when ``sim``) plus ``extra`` nodes.
+
+    ``rig_nodes``: the rig side to start (default with ``sim``: the registry's rig nodes,
+    sim_plant and xy_stage; e.g. a real rig's node and xy_stage instead).
 
     ``cwd``: working directory of the nodes (the recorder's relative ``bags/`` lives there).
     ``overrides``: ``{node: {parameter: value}}`` applied over the config dir's files, written
@@ -117,7 +134,8 @@ def start_graph(
     cdir = Path(config_dir) if config_dir is not None else default_config_dir()
     if not cdir.is_dir():
         raise FileNotFoundError(f"config directory {cdir} does not exist; pass --config-dir")
-    names = (RIG_NODES if sim else ()) + GRAPH_NODES + tuple(extra)
+    rig = tuple(rig_nodes) if rig_nodes is not None else (RIG_NODES if sim else ())
+    names = rig + GRAPH_NODES + tuple(extra)
     unknown = sorted(set(overrides or {}) - set(names))
     if unknown:
         raise ValueError(

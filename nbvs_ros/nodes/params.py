@@ -60,6 +60,8 @@ class Param:
             return "a list" + (f" in {self.unit}" if self.unit else "")
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
+        if isinstance(self.default, str):
+            return "a string"
         lo = "-inf" if self.min is None else f"{self.min:g}"
         hi = "inf" if self.max is None else f"{self.max:g}"
         return f"[{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
@@ -332,7 +334,15 @@ def params_yaml(node_name: str, params: Sequence[Param]) -> str:
             if p.default is True
             else "false"
             if p.default is False
-            else (p.default if isinstance(p.default, str) else json.dumps(p.default))
+            else (_yaml_str(p.default) if isinstance(p.default, str) else json.dumps(p.default))
         )
         lines.append(f"    {p.name}: {value}  # {p.description}; {p.allowed()}")
     return "\n".join(lines) + "\n"
+
+
+def _yaml_str(text: str) -> str:
+    """``text`` as a YAML scalar that reads back as this string (quoted when needed: an
+    empty string would otherwise read as null)."""
+    import json
+
+    return text if text and yaml.safe_load(text) == text else json.dumps(text)

@@ -3,8 +3,16 @@
 Subscribes command blocks (V) on ``/nbvs/piezo/command``, runs
 :class:`nbvs_ros.core.plant.PlantSimulator` block by block and publishes the photodiode
 blocks (V) on ``/nbvs/raw/photodiode``, sample for sample with the same run id and indices.
-Block 0 of a run starts from rest (retract and re-approach).  ``/nbvs/select_surface`` moves
-the tip to the soft sample or the hard reference.  The soft sample's contact is the
+Block 0 of a run starts from rest (retract and re-approach).  The plant follows the sample
+stage: it subscribes the latched ``/nbvs/stage/position`` (published by the ``xy_stage``
+node, which serves ``/nbvs/select_surface``) and knows which surface is under the tip only
+from where the stage is: the hard reference from stage x >= ``hard_reference_x_m`` (the
+sample holder's layout), the soft sample below; the position's label is never read.  Every
+stage move retracts and re-approaches the tip; a move during a run ends the run (the tip
+would be dragged across the sample) with a fault.  After each move the plant answers on
+its private latched ``/nbvs/sim_plant/surface`` (JSON: surface, x_m, y_m,
+position_stamp_ns), which xy_stage's ``sim`` backend waits for.  ``initial_surface`` holds
+until a stage position arrives.  The soft sample's contact is the
 Lee-Radok law of the simulated indenter (``indenter``: paraboloid, cone or flat punch, with
 ``tip_radius_m`` / ``half_angle_deg`` / ``punch_radius_m`` and ``poisson_ratio``).  The rig
 itself is set by ``z_dc_gain_m_per_v`` and the per-mode lists ``z_mode_frequency_hz``,
@@ -28,8 +36,8 @@ import math
 import time
 from dataclasses import replace
 
+from geometry_msgs.msg import PointStamped
 from nbvs_msgs.msg import SignalBlock
-from nbvs_msgs.srv import SelectSurface
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -40,10 +48,9 @@ from ..core.prony import PronySeries
 from ..core.rig import TABLE_II_AVERAGE, Calibration
 from ..core.waveform import ramp_down
 from ..core.zdynamics import ZDynamics, ZMode
-from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
+from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
 from ..msgconv import derived_block
 from ..stream import block_data
-from .guard import guarded_service
 from .params import Param, core_kwargs, declare, field_param, indenter_params
 from .runner import run_node
 
@@ -140,7 +147,20 @@ _PARAMS = (
         0.0,
         1e12,
     ),
-    Param("initial_surface", "soft", "surface at start-up", choices=SURFACES),
+    Param(
+        "hard_reference_x_m",
+        2.5e-3,
+        "stage x from which the hard reference is under the tip (below it: the soft sample)",
+        "m",
+        -1.0,
+        1.0,
+    ),
+    Param(
+        "initial_surface",
+        "soft",
+        "surface under the tip until the stage's position arrives",
+        choices=SURFACES,
+    ),
     Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
     Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s", 0.05, 600.0),
 )
@@ -225,7 +245,13 @@ class SimPlant(Node):
         self.create_subscription(
             SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS.profile()
         )
-        self.create_service(SelectSurface, Topics.SELECT_SURFACE, self.on_select)
+        self.stage_xy: tuple[float, float] | None = None
+        self.pub_surface = self.create_publisher(
+            String, Topics.SIM_PLANT_SURFACE, LATCHED_QOS.profile()
+        )
+        self.create_subscription(
+            PointStamped, Topics.STAGE_POSITION, self.on_stage, LATCHED_QOS.profile()
+        )
         self.create_timer(0.1, self.watchdog)
         self.get_logger().info(
             f"ready on surface {self.plant.surface!r}, M = {self.config.oversampling}, "
@@ -330,20 +356,24 @@ class SimPlant(Node):
         text = json.dumps({"run_id": run_id, "node": self.get_name(), "message": why})
         self.pub_fault.publish(String(data=text))
 
-    @guarded_service("select_surface")
-    def on_select(self, req, resp):
-        if req.surface not in SURFACES:
-            resp.success = False
-            resp.message = f"unknown surface {req.surface!r}; use one of {', '.join(SURFACES)}"
-        elif self.in_run:
-            resp.success = False
-            resp.message = f"run {self.run_id} in progress; select the surface between runs"
-        else:
-            self.plant.select_surface(req.surface)
-            resp.success, resp.message = True, f"tip on the {req.surface} surface"
-            self.get_logger().info(resp.message)
-        resp.surface = self.plant.surface
-        return resp
+    def on_stage(self, msg: PointStamped) -> None:
+        """Follow the stage: the surface under the tip is where the stage put the holder."""
+        x, y = float(msg.point.x), float(msg.point.y)
+        surface = "hard" if x >= self.p["hard_reference_x_m"] else "soft"
+        # The same position again during a run (a restarted stage's latch): nothing moved.
+        if not self.in_run or (x, y) != self.stage_xy:
+            if self.in_run:
+                self.end_run(
+                    f"the stage moved to x={x:g}, y={y:g} m during run {self.run_id}: the tip "
+                    "was dragged across the sample; move the stage between runs"
+                )
+            self.stage_xy = (x, y)
+            self.plant.select_surface(surface)  # retract, move, re-approach
+            self.get_logger().info(f"stage at x={x:g}, y={y:g} m: tip on the {surface} surface")
+        surface = self.plant.surface
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        state = {"surface": surface, "x_m": x, "y_m": y, "position_stamp_ns": stamp_ns}
+        self.pub_surface.publish(String(data=json.dumps(state)))
 
 
 def main() -> int:

@@ -12,13 +12,14 @@ import threading
 import time
 from collections.abc import Callable
 
+from geometry_msgs.msg import PointStamped
 from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
 from nbvs_msgs.msg import IterationReport, TrajectorySpec
 from nbvs_msgs.srv import EstimateCompliance, GenerateTrajectory, SelectSurface
 from rclpy.duration import Duration
 from rclpy.node import Node
 
-from ..graph import EVENT_QOS, LIFECYCLE_NODES, Topics
+from ..graph import EVENT_QOS, LATCHED_QOS, LIFECYCLE_NODES, Topics
 from ..msgconv import trajectory_record
 from ..nodes.actions import SafeActionClient as ActionClient
 from ..waiting import wait_until
@@ -42,6 +43,16 @@ class SessionClient(GraphClient):
         self.select_srv = node.create_client(SelectSurface, Topics.SELECT_SURFACE)
         self.estimate_srv = node.create_client(EstimateCompliance, Topics.ESTIMATE)
         self.recorder = RecorderLink(self)
+        # Where the stage put each surface (from the latched /nbvs/stage/position), for the
+        # session JSON; the bag has the messages themselves.
+        self.stage: dict[str, dict[str, float]] = {}
+        self._positions: dict[str, PointStamped] = {}
+        node.create_subscription(
+            PointStamped,
+            Topics.STAGE_POSITION,
+            lambda m: self._positions.__setitem__(m.header.frame_id, m),
+            LATCHED_QOS.profile(),
+        )
         self._inflight = None  # goal handle of the action in progress (cancelled on failure)
         self.bag = ""  # the bag of the session in progress (known to the caller on failure)
 
@@ -49,7 +60,7 @@ class SessionClient(GraphClient):
         """Wait until every service and action server of the graph is discoverable."""
         pending = {
             "trajectory_server (/nbvs/generate_trajectory)": self.gen.service_is_ready,
-            "sim_plant or rig (/nbvs/select_surface)": self.select_srv.service_is_ready,
+            "xy_stage (/nbvs/select_surface)": self.select_srv.service_is_ready,
             "compliance_estimator (/nbvs/estimate_compliance)": self.estimate_srv.service_is_ready,
             "miic_learner (/nbvs/learn_trajectory)": self.learn_client.server_is_ready,
             "z_piezo_driver (/nbvs/execute_waveform)": self.exec_client.server_is_ready,
@@ -86,14 +97,27 @@ class SessionClient(GraphClient):
         return resp.trajectory
 
     def select(self, surface: str) -> None:
+        """Move the stage to ``surface``; its position goes to ``self.stage``."""
+        since_ns = self.node.get_clock().now().nanoseconds
         resp = self.wait(
             self.select_srv.call_async(SelectSurface.Request(surface=surface)),
-            30.0,
-            "select_surface",
+            SELECT_TIMEOUT_S,
+            "xy_stage select_surface",
         )
         if not resp.success:
             raise self.failure(f"select_surface {surface}: {resp.message}")
         self.say(f"surface: {resp.message}")
+
+        def moved():
+            m = self._positions.get(surface)
+            stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec if m else 0
+            return m if stamp >= since_ns else None
+
+        try:  # published before the answer, but on another topic: it may come a bit later
+            m = wait_until(moved, 2.0, "", poll_s=0.02)
+            self.stage[surface] = {"x_m": m.point.x, "y_m": m.point.y}
+        except TimeoutError:
+            self.stage.pop(surface, None)  # a stage that does not publish its position
 
     def learn(self, opts: SessionOptions, trajectory_id: str, on_report):
         """LearnTrajectory; progress comes from /nbvs/miic/iteration (reliable, depth 100).
@@ -221,6 +245,7 @@ class SessionClient(GraphClient):
             raise
         result = {"ok": True, **summary(opts, learned, est, hard_id, time.monotonic() - t0)}
         result["trajectory"] = trajectory_record(traj)
+        result["stage"] = dict(self.stage)
         result["bag"] = bag
         if bag:
             st = self.recorder.stop(opts.session_id, result)
@@ -255,6 +280,9 @@ class SessionClient(GraphClient):
             pass
 
 
+#: The longest select_surface: above xy_stage's longest manual confirm_timeout_s (3600 s);
+#: a dead stage node is still noticed at once by the liveness checks.
+SELECT_TIMEOUT_S = 3700.0
 #: After a failure: how long to wait for the recorder to acknowledge the ``end`` event, and
 #: then for it to report the bag closed (it drains incomplete runs up to its drain_s; the
 #: graph's shutdown closes the bag otherwise, with the event in it).  Short: a dead recorder
