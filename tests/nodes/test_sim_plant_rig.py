@@ -3,7 +3,7 @@ reference and the z DC gain show in the photodiode output as the closed form say
 
 from __future__ import annotations
 
-import threading
+import json
 import time
 
 import numpy as np
@@ -30,13 +30,6 @@ RIG = {
 }
 
 
-def _wait(fut, timeout: float = 30.0):
-    done = threading.Event()
-    fut.add_done_callback(lambda _f: done.set())
-    assert done.wait(timeout), "no answer"
-    return fut.result()
-
-
 def _start_plant(processes, tmp_path, rig: dict):
     files = write_overrides(parse_rig(rig, "test").overrides, tmp_path)
     processes.start("sim_plant", node_argv("sim_plant", default_config_dir(), files["sim_plant"]))
@@ -45,10 +38,11 @@ def _start_plant(processes, tmp_path, rig: dict):
 def test_sim_plant_plays_the_rig_files_dc_gain_and_hard_reference(
     ros_context, executor, processes, tmp_path
 ) -> None:
+    from geometry_msgs.msg import PointStamped
     from nbvs_msgs.msg import SignalBlock
-    from nbvs_msgs.srv import SelectSurface
+    from std_msgs.msg import String
 
-    from nbvs_ros.graph import BLOCK_QOS, COMMAND_QOS, Topics
+    from nbvs_ros.graph import BLOCK_QOS, COMMAND_QOS, LATCHED_QOS, Topics
     from nbvs_ros.msgconv import make_block
 
     _start_plant(processes, tmp_path, RIG)
@@ -57,9 +51,22 @@ def test_sim_plant_plays_the_rig_files_dc_gain_and_hard_reference(
     got: list = []
     node.create_subscription(SignalBlock, Topics.PHOTODIODE, got.append, BLOCK_QOS.profile())
     pub = node.create_publisher(SignalBlock, Topics.COMMAND, COMMAND_QOS.profile())
-    cli = node.create_client(SelectSurface, Topics.SELECT_SURFACE)
-    assert cli.wait_for_service(timeout_sec=60.0), "sim_plant did not come up"
-    assert _wait(cli.call_async(SelectSurface.Request(surface="hard"))).success
+    # The test is the stage: the plant follows its latched position (x past the plant's
+    # hard_reference_x_m, 2.5 mm by default, puts the hard reference under the tip).
+    answers: list = []
+    node.create_subscription(
+        String, Topics.SIM_PLANT_SURFACE, answers.append, LATCHED_QOS.profile()
+    )
+    stage = node.create_publisher(PointStamped, Topics.STAGE_POSITION, LATCHED_QOS.profile())
+    at = PointStamped()
+    at.header.frame_id = "somewhere"  # the plant must not read the label
+    at.point.x = 5e-3
+    stage.publish(at)
+    deadline = time.monotonic() + 60.0
+    while not answers and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert answers, "sim_plant did not follow the stage"
+    assert json.loads(answers[-1].data)["surface"] == "hard"
     deadline = time.monotonic() + 30.0
     while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.05)
