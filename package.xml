@@ -11,6 +11,9 @@
   <depend>std_msgs</depend>
   <depend>lifecycle_msgs</depend>
   <depend>nbvs_msgs</depend>
+  <depend>action_msgs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>std_srvs</depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -97,6 +97,8 @@ _PARAMS = (
 #: Read at every move; the others configure the stage once at start-up.
 LIVE_PARAMS = ("settle_s", "move_timeout_s", "confirm_timeout_s")
 PARAMS = tuple(p if p.name in LIVE_PARAMS else replace(p, read_only=True) for p in _PARAMS)
+#: How long a move waits for a goal that just ended to say so on its status topic (s).
+STATUS_GRACE_S = 3.0
 #: Goal states in which the tip may be in contact: no stage move then.
 _ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING, GoalStatus.STATUS_CANCELING)
 
@@ -179,6 +181,10 @@ class XyStage(Node):
         }[self.backend]
         self.get_logger().info(f"ready, backend {self.backend} ({how}); {where}")
 
+    def busy(self) -> list[str]:
+        """The actions with a goal in progress (the tip may be in contact)."""
+        return [a for a, on in self.active_goals.items() if on]
+
     # -- callbacks -------------------------------------------------------------------------
     def on_status(self, action: str, msg: GoalStatusArray) -> None:
         self.active_goals[action] = any(s.status in _ACTIVE for s in msg.status_list)
@@ -211,8 +217,12 @@ class XyStage(Node):
             resp.success = False
             resp.message = f"unknown surface {req.surface!r}; use one of {', '.join(SURFACES)}"
             return resp
-        busy = [a for a, on in self.active_goals.items() if on]
-        if busy:
+        # A goal's final status travels apart from its result: a session that just got the
+        # learner's result may be here before the status says the goal is done.
+        try:
+            wait_until(lambda: not self.busy(), STATUS_GRACE_S, "", poll_s=0.02)
+        except TimeoutError:
+            busy = self.busy()
             resp.success = False
             resp.message = (
                 f"a run is in progress ({', '.join(busy)}); the tip is in contact: move the "

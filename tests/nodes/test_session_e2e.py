@@ -95,3 +95,41 @@ def test_every_run_starts_and_ends_at_zero_volts(session):
     assert set(runs) <= set(ends), f"command streams seen: {sorted(ends)}"
     for run_id, (first, last) in ends.items():
         assert first == 0.0 and last == 0.0, f"{run_id}: starts at {first} V, ends at {last} V"
+
+
+def test_the_stage_position_of_every_run_is_in_the_json_and_the_bag(session):
+    """xy_stage put the soft sample under the tip for learning and the hard reference for
+    the replay: the session JSON says where (config/xy_stage.yaml), and the bag, read with
+    rosbags, has the latched position before each run's first photodiode block."""
+    from pathlib import Path
+
+    import yaml
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from nbvs_ros.launch import default_config_dir
+
+    result, _, _graph = session
+    cfg = yaml.safe_load((default_config_dir() / "xy_stage.yaml").read_text())
+    cfg = cfg["xy_stage"]["ros__parameters"]
+    where = {s: {"x_m": cfg[f"{s}_x_m"], "y_m": cfg[f"{s}_y_m"]} for s in ("soft", "hard")}
+    assert result["stage"] == where
+    positions: list[tuple[int, str, float, float]] = []
+    first_block: dict[str, int] = {}
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with AnyReader([Path(result["bag"])], default_typestore=store) as reader:
+        for conn, t, raw in reader.messages():
+            if conn.topic == "/nbvs/stage/position":
+                m = reader.deserialize(raw, conn.msgtype)
+                positions.append((t, m.header.frame_id, m.point.x, m.point.y))
+            elif conn.topic == "/nbvs/raw/photodiode":
+                m = reader.deserialize(raw, conn.msgtype)
+                first_block.setdefault(m.run_id, t)
+    assert [(s, x, y) for _t, s, x, y in positions] == [
+        (s, where[s]["x_m"], where[s]["y_m"]) for s in ("soft", "hard")
+    ]
+    runs = [r["run_id"] for r in result["miic"]["iterations"]] + [result["hard_run_id"]]
+    for run in runs:
+        before = [s for t, s, _x, _y in positions if t < first_block[run]]
+        expect = "hard" if run == result["hard_run_id"] else "soft"
+        assert before and before[-1] == expect, (run, positions, first_block[run])

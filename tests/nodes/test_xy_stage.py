@@ -153,6 +153,31 @@ def test_sim_stage_fails_clearly_without_a_plant(ros_context, executor, processe
     assert processes.first_dead() is None
 
 
+def test_no_move_while_the_driver_executes_a_run(ros_context, executor, processes) -> None:
+    """The driver's action status says a goal executes: the tip is in contact, no move."""
+    from action_msgs.msg import GoalStatus, GoalStatusArray
+
+    from nbvs_ros.graph import ACTION_STATUS_QOS, Topics
+
+    _stage(processes, "move_timeout_s:=1.0", "settle_s:=0.0")
+    node = Node("driver_status", context=ros_context)
+    executor.add_node(node)
+    pub = node.create_publisher(
+        GoalStatusArray, f"{Topics.EXECUTE}/_action/status", ACTION_STATUS_QOS.profile()
+    )
+
+    def status(code: int) -> None:
+        pub.publish(GoalStatusArray(status_list=[GoalStatus(status=code)]))
+
+    status(GoalStatus.STATUS_EXECUTING)
+    assert _until(lambda: pub.get_subscription_count() > 0)
+    resp = _select(node, "hard")
+    assert not resp.success and "a run is in progress" in resp.message, resp.message
+    status(GoalStatus.STATUS_SUCCEEDED)
+    resp = _select(node, "hard")  # allowed now (and fails only for want of a plant)
+    assert "sim_plant did not follow" in resp.message, resp.message
+
+
 def test_manual_stage_waits_for_the_operators_confirmation(
     ros_context, executor, processes
 ) -> None:
