@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..core.plant import SURFACES
+from ..core.rig import STAGE_GAIN_M_PER_V
 from .base import BackendError
 
 __all__ = ["SURFACES", "DaqStage", "DaqStageConfig", "StageError", "StagePosition"]
@@ -81,7 +82,7 @@ class DaqStageConfig:
     device: str = "Dev1"
     x_channel: str = "Dev1/ao1"
     y_channel: str = ""
-    gain_m_per_V: float = 1e-3
+    gain_m_per_V: float = STAGE_GAIN_M_PER_V
     ao_min_V: float = -10.0
     ao_max_V: float = 10.0
     grpc_address: str = ""

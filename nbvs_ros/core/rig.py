@@ -117,3 +117,12 @@ class Sampling:
     @property
     def n_samples(self) -> int:
         return int(round(self.duration_s * self.sample_rate_Hz))
+
+
+#: The simulated rig's sample stage (one layout for xy_stage, sim_plant and nbvs sim-daq):
+#: the soft sample at x = 0, the hard reference at x = 5 mm, the plant switching surfaces at
+#: x = 2.5 mm, and a stage driven by an AO voltage at 1 mm/V (5 V on ao1 for the hard one).
+STAGE_GAIN_M_PER_V = 1e-3
+SOFT_X_M = 0.0
+HARD_X_M = 5e-3
+HARD_REFERENCE_FROM_X_M = 2.5e-3

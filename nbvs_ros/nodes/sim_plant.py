@@ -45,7 +45,7 @@ from ..core.hysteresis import HysteresisParams
 from ..core.indenter import Indenter
 from ..core.plant import SURFACES, PlantConfig, PlantSimulator
 from ..core.prony import PronySeries
-from ..core.rig import TABLE_II_AVERAGE, Calibration
+from ..core.rig import HARD_REFERENCE_FROM_X_M, TABLE_II_AVERAGE, Calibration
 from ..core.waveform import ramp_down
 from ..core.zdynamics import ZDynamics, ZMode
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
@@ -149,7 +149,7 @@ _PARAMS = (
     ),
     Param(
         "hard_reference_x_m",
-        2.5e-3,
+        HARD_REFERENCE_FROM_X_M,
         "stage x from which the hard reference is under the tip (below it: the soft sample)",
         "m",
         -1.0,

@@ -48,6 +48,7 @@ from ..backends.stage import (
     stage_positions,
     stage_volts,
 )
+from ..core.rig import HARD_X_M, SOFT_X_M
 from ..graph import ACTION_STATUS_QOS, LATCHED_QOS, Topics
 from ..waiting import wait_until
 from .guard import guarded_service
@@ -58,9 +59,9 @@ BACKENDS = ("sim", "daq", "manual")
 _D = DaqStageConfig()
 _PARAMS = (
     Param("backend", "sim", "what moves the stage", choices=BACKENDS),
-    Param("soft_x_m", 0.0, "stage x of the soft sample", "m", -1.0, 1.0),
+    Param("soft_x_m", SOFT_X_M, "stage x of the soft sample", "m", -1.0, 1.0),
     Param("soft_y_m", 0.0, "stage y of the soft sample", "m", -1.0, 1.0),
-    Param("hard_x_m", 5e-3, "stage x of the hard reference", "m", -1.0, 1.0),
+    Param("hard_x_m", HARD_X_M, "stage x of the hard reference", "m", -1.0, 1.0),
     Param("hard_y_m", 0.0, "stage y of the hard reference", "m", -1.0, 1.0),
     Param("settle_s", 0.2, "wait after a move before answering", "s", 0.0, 600.0),
     Param(

@@ -243,7 +243,7 @@ def test_bad_parameters_are_one_line_and_exit_2(domain_id, extra, needle):
 
 
 def test_start_graph_rig_choice():
-    assert rig_nodes() == ("sim_plant",) and rig_nodes(sim=False) == ()
-    assert rig_nodes(rig=("daq_rig",)) == ("daq_rig",)
+    assert rig_nodes() == ("sim_plant", "xy_stage") and rig_nodes(sim=False) == ()
+    assert rig_nodes(rig=("daq_rig", "xy_stage")) == ("daq_rig", "xy_stage")
     with pytest.raises(ValueError, match="unknown rig node recorder"):
         rig_nodes(rig=("recorder",))

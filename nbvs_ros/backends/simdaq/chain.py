@@ -26,12 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...core.plant import PlantConfig, PlantSimulator, check_surface
+from ...core.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V
 
 #: defaults of the simulated rig's wiring
 DEFAULT_AMPLIFIER_GAIN_V_PER_V = 15.0  # +-10 V AO -> +-150 V at the piezo
 DEFAULT_LATENCY_SAMPLES = 3
-DEFAULT_STAGE_GAIN_M_PER_V = 10e-6  # 10 um per AO volt
-DEFAULT_HARD_X_M = 50e-6  # x >= 50 um: the hard reference (5 V on ao1)
+DEFAULT_STAGE_GAIN_M_PER_V = STAGE_GAIN_M_PER_V  # 1 mm per AO volt (core.rig: one stage layout)
+DEFAULT_HARD_X_M = HARD_REFERENCE_FROM_X_M  # x >= 2.5 mm: the hard reference (xy_stage: 5 V)
 
 
 @dataclass(frozen=True)
