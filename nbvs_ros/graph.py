@@ -123,10 +123,12 @@ COMMAND_QOS = BLOCK_QOS
 LATCHED_QOS = QosSpec(depth=1, transient_local=True)
 #: Per-iteration reports and other events: reliable, generous depth.
 EVENT_QOS = QosSpec(depth=100)
-#: What rclpy's action servers offer on ``<action>/_action/feedback`` (its default: reliable,
-#: volatile, depth 10) and ``.../status`` (qos_profile_action_status_default: depth 1,
-#: transient local); the recorder's readers must be compatible with them.
-FEEDBACK_QOS = QosSpec(depth=10)
+#: The actions' ``<action>/_action/feedback``: our servers offer it reliable and
+#: transient-local, depth 100 (rclpy's default is volatile, depth 10: a recorder whose reader
+#: the server matched late - seconds under load - lost every feedback message of a short
+#: goal).  Action clients' volatile readers are compatible.  ``.../status`` is rclpy's
+#: qos_profile_action_status_default (depth 1, transient local).
+FEEDBACK_QOS = QosSpec(depth=100, transient_local=True)
 ACTION_STATUS_QOS = QosSpec(depth=1, transient_local=True)
 
 

@@ -25,7 +25,7 @@ from ..core.approach import hold_plan
 from ..core.measurement import MeasurementCancelled, learn_input
 from ..core.miic import IterationReport as CoreReport
 from ..core.miic import MIICConfig, MIICDivergedError
-from ..graph import EVENT_QOS, LATCHED_QOS, Topics
+from ..graph import EVENT_QOS, FEEDBACK_QOS, LATCHED_QOS, Topics
 from ..ids import check_id, check_session_id
 from ..msgconv import input_waveform, report_message, waveform_samples
 from ..stream import StreamError
@@ -109,6 +109,7 @@ class MIICLearner(Node):
             cancel_callback=lambda _g: CancelResponse.ACCEPT,
             callback_group=self.group,
             result_timeout=RESULT_TIMEOUT_S,
+            feedback_pub_qos_profile=FEEDBACK_QOS.profile(),
         )
         self.learning = threading.Lock()  # one learning goal at a time: they share the rig
         self.stopping = threading.Event()  # set on SIGINT/SIGTERM: every wait gives up

@@ -27,7 +27,7 @@ from ..backends.base import BackendCancelled, RunInfo
 from ..core.limits import LimitViolation, check_limits
 from ..core.rig import Sampling
 from ..core.waveform import compose_run, ramp_down
-from ..graph import Topics
+from ..graph import FEEDBACK_QOS, Topics
 from ..ids import check_id
 from ..msgconv import waveform_samples
 from ..stream import split_blocks
@@ -89,6 +89,7 @@ class ZPiezoDriver(LifecycleNode):
             cancel_callback=lambda _g: CancelResponse.ACCEPT,
             callback_group=self.group,
             result_timeout=RESULT_TIMEOUT_S,
+            feedback_pub_qos_profile=FEEDBACK_QOS.profile(),
         )
         self.get_logger().info("unconfigured; configure + activate to enable the output")
 

@@ -61,8 +61,11 @@ def test_demo_like_session_records_every_output_quietly(tmp_path, ros_context, e
     for topic in LATCHED:
         assert reader.counts.get(topic, 0) >= 1, (topic, reader.counts)
     assert reader.counts[Topics.LEARNED_INPUT] == 1
+    assert reader.counts[Topics.ITERATION] == 2, reader.counts
     for topic in FEEDBACK:
-        assert reader.counts.get(topic, 0) > 0, (topic, reader.counts)
+        assert reader.counts.get(topic, 0) > 0, (topic, dict(reader.counts))
+    # One feedback per learning iteration (the learner's), nothing of other goals.
+    assert reader.counts[FEEDBACK[0]] == 2, dict(reader.counts)
     assert reader.topics[FEEDBACK[0]].type == "nbvs_msgs/action/LearnTrajectory_FeedbackMessage"
     # rosbags decodes every message (feedback included) from the bag's own schemas.
     got = run_interop(bag)

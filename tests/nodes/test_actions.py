@@ -27,6 +27,7 @@ def wait_future(fut, timeout=30.0):
 def rig(ros_context, executor, processes):
     for name in (
         "sim_plant",
+        "xy_stage",
         "deflection_sensor",
         "z_piezo_driver",
         "trajectory_server",
