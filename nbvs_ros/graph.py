@@ -149,8 +149,9 @@ class Topics:
     SESSION = "/nbvs/session"  # std_msgs/String JSON events
     RECORDER_STATUS = "/nbvs/recorder/status"  # std_msgs/String JSON, latched
     RIG_FAULT = "/nbvs/rig/fault"  # std_msgs/String JSON {run_id, node, message}: rig -> driver
-    # std_msgs/String JSON, latched: the hardware rig's description (backend, transport,
-    # nidaqmx_version, device, channels, measured latency_samples, ...) from daq_rig.
+    # std_msgs/String JSON, latched: the rig's description (backend, transport,
+    # nidaqmx_version, device, channels, measured latency_samples, ...) from daq_rig, or
+    # {backend: sim, transport: dds, ...} from sim_plant; recorded and put in the session JSON.
     RIG_INFO = "/nbvs/rig/info"
     # std_msgs/String JSON {event: "node_died", node, exit_status}, latched: `nbvs launch`
     # says which child died before it stops the others (clients name it without guessing).
@@ -184,6 +185,7 @@ TOPIC_TYPES: dict[str, tuple[str, QosSpec]] = {
     Topics.RIG: ("nbvs_msgs/msg/RigParameters", LATCHED_QOS),
     Topics.SESSION: ("std_msgs/msg/String", EVENT_QOS),
     Topics.STAGE_POSITION: ("geometry_msgs/msg/PointStamped", LATCHED_QOS),
+    Topics.RIG_INFO: ("std_msgs/msg/String", LATCHED_QOS),
     **{
         f"{action}/_action/feedback": (f"nbvs_msgs/action/{name}_FeedbackMessage", FEEDBACK_QOS)
         for action, name in ((Topics.LEARN, "LearnTrajectory"), (Topics.EXECUTE, "ExecuteWaveform"))

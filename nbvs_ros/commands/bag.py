@@ -182,6 +182,32 @@ def _trajectory_lines(reader: BagReader) -> list[str]:
     return out
 
 
+def _rig_lines(reader: BagReader) -> list[str]:
+    """``rig: <backend> via <transport>, latency N samples`` of the recorded /nbvs/rig/info."""
+    t = reader.topics.get("/nbvs/rig/info")
+    if t is None or not t.in_file or not t.count:
+        return []
+    out = []
+    try:
+        for _topic, _t, msg in reader.deserialized("/nbvs/rig/info"):
+            try:
+                info = json.loads(msg.data or "{}")
+            except ValueError:
+                info = None
+            if not isinstance(info, dict):
+                out.append("rig:        (unreadable /nbvs/rig/info)")
+                continue
+            line = f"rig:        {info.get('backend', '?')} via {info.get('transport', '?')}"
+            if isinstance(info.get("latency_samples"), int):
+                line += f", latency {info['latency_samples']} samples"
+            if info.get("nidaqmx_version"):
+                line += f" (nidaqmx {info['nidaqmx_version']}, {info.get('ai_channel', '?')})"
+            out.append(line)
+    except BagError:
+        pass  # reported with the topic's other problems
+    return out
+
+
 def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
     """The text of ``bag info``.
 
@@ -228,6 +254,7 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
             + (f"  ({events} session events)" if events else "")
         )
     out.extend(_trajectory_lines(reader))
+    out.extend(_rig_lines(reader))
     shown = {k: v for k, v in custom.items() if not k.startswith("nbvs.")}
     if shown:
         out.append("custom data:")

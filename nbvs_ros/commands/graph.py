@@ -28,12 +28,26 @@ from pathlib import Path
 from ..core.trajectory import MIN_PRELOAD_TO_RMS
 from ..launch import default_config_dir, start_graph, supervise
 from ..procs import ProcessGroup, allocate_domain_id, default_discovery, interrupt_on_termination
-from . import argtypes
+from . import argtypes, rigs
 
 
 def register(sub) -> None:
     p = sub.add_parser("launch", help="start the node graph as separate processes")
-    p.add_argument("--sim", action="store_true", help="include the simulated plant")
+    p.add_argument(
+        "--rig",
+        choices=rigs.LAUNCH_RIGS,
+        default=None,
+        help="the rig side: sim = the simulated plant and stage; nidaqmx = daq_rig and "
+        "xy_stage through NI-DAQmx (default: the graph only, rig nodes started by hand)",
+    )
+    p.add_argument("--sim", action="store_true", help="the same as --rig sim")
+    p.add_argument(
+        "--grpc-address",
+        default=None,
+        metavar="HOST:PORT",
+        help="with --rig nidaqmx: the NI gRPC Device Server (daq_rig and xy_stage "
+        "grpc_address); default: the params files' (empty = the local NI-DAQmx driver)",
+    )
     p.add_argument("--config-dir", type=Path, default=None, help="params YAML directory")
     p.add_argument(
         "--domain-id",
@@ -96,6 +110,14 @@ def register(sub) -> None:
                 help="node log file (default: <json dir or .>/nbvs-demo-nodes.log)",
             )
             _add_rig_flag(p)
+            p.add_argument(
+                "--rig",
+                choices=rigs.DEMO_RIGS,
+                default="sim",
+                help="sim = the simulated plant node; nidaqmx-sim = daq_rig and xy_stage "
+                "through the real nidaqmx library against a private `nbvs sim-daq` "
+                "(default: sim)",
+            )
         p.set_defaults(func=run_demo if name == "demo" else run_measure)
 
 
@@ -118,23 +140,38 @@ def _session_id() -> str:
 def run_launch(args: argparse.Namespace) -> int:
     interrupt_on_termination()
     try:
+        which = rigs.launch_rig(args)
         domain = args.domain_id if args.domain_id is not None else _env_domain()
         cdir = args.config_dir or default_config_dir()
+        rig = _load_rig(args)
+        kwargs = _rig_graph_kwargs(rig, None)
+        nodes = None
+        if which == "nidaqmx":
+            nodes = rigs.DAQ_RIG_NODES
+            extra = rigs.daq_overrides(args.grpc_address, rigs.config_stage_backend(cdir))
+            if extra:
+                kwargs = {"overrides": extra}
         print(
             f"nbvs launch: domain {domain}, params from {cdir}"
-            + (" (simulated plant)" if args.sim else "")
+            + {
+                "sim": " (simulated plant)",
+                "nidaqmx": " (NI-DAQmx rig via "
+                + (
+                    f"the gRPC device server {args.grpc_address}"
+                    if args.grpc_address
+                    else "daq_rig's grpc_address (empty: the local driver)"
+                )
+                + ")",
+                None: "",
+            }[which]
         )
-        rig = _load_rig(args)
-        if rig is not None and not args.sim:
-            raise ValueError(
-                "--rig-file describes the simulated rig; add --sim (or drop --rig-file)"
-            )
         group = start_graph(
             domain,
-            sim=args.sim,
+            sim=which == "sim",
             config_dir=cdir,
             sink=lambda line: print(line, flush=True),
-            **_rig_graph_kwargs(rig, None),
+            rig=nodes,
+            **kwargs,
         )
     except (ValueError, FileNotFoundError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -540,6 +577,12 @@ def _stop(group: ProcessGroup) -> None:
         group.stop()
 
 
+def _stop_board(board: ProcessGroup | None) -> None:
+    """Stop the demo's private sim-daq (after the graph: daq_rig ramps to 0 V through it)."""
+    if board is not None:
+        _stop(board)
+
+
 def run_demo(args: argparse.Namespace) -> int:
     from ..session import SessionError, SettingsRefused
 
@@ -575,25 +618,43 @@ def run_demo(args: argparse.Namespace) -> int:
         _fail(_failed(opts, {}, str(exc), t0), args.json, str(exc))
         return 2
     holder: dict = {}
+    board: ProcessGroup | None = None  # the private nbvs sim-daq of --rig nidaqmx-sim
     with lease:
         print(
-            f"nbvs demo: session {opts.session_id}, simulated graph on DDS domain "
-            f"{lease.domain_id}, node logs in {log_path}",
+            f"nbvs demo: session {opts.session_id}, "
+            + (
+                "simulated graph"
+                if args.rig == "sim"
+                else "daq_rig via nidaqmx + gRPC on a private nbvs sim-daq"
+            )
+            + f" on DDS domain {lease.domain_id}, node logs in {log_path}",
             flush=True,
         )
         try:
+            merged = rigs.for_rig_nodes(
+                rigs.merge(rig.overrides if rig is not None else {}, overrides), args.rig
+            )
+            nodes = None
+            if args.rig == "nidaqmx-sim":
+                board, address = rigs.start_sim_daq(args.rig_file, sink=sink)
+                print(f"nbvs demo: sim-daq listening on {address}", flush=True)
+                merged = rigs.merge(merged, rigs.daq_overrides(address, "sim"))
+                nodes = rigs.DAQ_RIG_NODES
             group = start_graph(
                 lease.domain_id,
                 sim=True,
                 config_dir=args.config_dir,
                 sink=sink,
-                **_graph_overrides(rig, overrides, _overrides_record_dir(args, opts.session_id)),
+                rig=nodes,
+                **_graph_overrides(None, merged, _overrides_record_dir(args, opts.session_id)),
             )
-        except (FileNotFoundError, OSError, ValueError) as exc:
+        except (FileNotFoundError, OSError, ValueError, RuntimeError) as exc:
+            _stop_board(board)
             log.close()
             _fail(_failed(opts, holder, str(exc), t0), args.json, str(exc))
             return 2
         except KeyboardInterrupt:
+            _stop_board(board)
             log.close()
             _fail(_failed(opts, holder, "interrupted", t0), args.json, "interrupted")
             return 130
@@ -612,11 +673,14 @@ def run_demo(args: argparse.Namespace) -> int:
             _fail(_failed(opts, holder, "interrupted", t0), args.json, what)
             return 130
         finally:
-            _stop(group)
-            log.close()
+            try:
+                _stop(group)
+            finally:
+                _stop_board(board)
+                log.close()
     result["wall_time_s"] = time.monotonic() - t0
     if rig is not None:
-        result["rig"] = {"file": rig.path, **rig.description}
+        result["rig_description"] = {"file": rig.path, **rig.description}
     return _finish(result, args.json, not args.no_report)
 
 

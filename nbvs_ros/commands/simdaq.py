@@ -57,14 +57,15 @@ def register(sub) -> None:
     p.add_argument(
         "--stage-gain",
         type=argtypes.float_in(1e-12, 1.0, "m/V"),
-        default=10e-6,
-        help="stage x per ao1 volt (default 1e-05 m/V)",
+        default=None,
+        help="stage x per ao1 volt (default: core.rig's layout, 0.001 m/V)",
     )
     p.add_argument(
         "--hard-x-m",
         type=argtypes.float_in(-1.0, 1.0, "m"),
-        default=50e-6,
-        help="stage x at/above which the tip is on the hard reference (default 5e-05 m)",
+        default=None,
+        help="stage x at/above which the tip is on the hard reference (default: core.rig's "
+        "layout, 0.0025 m)",
     )
     p.add_argument(
         "--noise-v-rms",
@@ -101,6 +102,7 @@ def _options(args: argparse.Namespace):
     from dataclasses import replace
 
     from ..backends.simdaq import FaultPlan, ServerOptions, Wiring
+    from ..backends.simdaq.chain import DEFAULT_HARD_X_M, DEFAULT_STAGE_GAIN_M_PER_V
     from ..core.plant import PlantConfig
 
     plant = PlantConfig()
@@ -112,12 +114,13 @@ def _options(args: argparse.Namespace):
         plant = replace(plant, noise_V_rms=args.noise_v_rms)
     if args.seed is not None:
         plant = replace(plant, seed=args.seed)
+    stage_gain = args.stage_gain
     wiring = Wiring(
         plant=plant,
         amplifier_gain_V_per_V=args.amplifier_gain,
         latency_samples=args.latency_samples,
-        stage_gain_m_per_V=args.stage_gain,
-        hard_x_m=args.hard_x_m,
+        stage_gain_m_per_V=DEFAULT_STAGE_GAIN_M_PER_V if stage_gain is None else stage_gain,
+        hard_x_m=DEFAULT_HARD_X_M if args.hard_x_m is None else args.hard_x_m,
         reset_on_start=args.reset_on_start,
     )
     faults = FaultPlan.from_specs(args.fault, args.exit_after_samples)
@@ -132,9 +135,12 @@ def _options(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     import logging
+    import os
 
-    from ..procs import interrupt_on_termination
+    from ..procs import PARENT_PID_VAR, die_with_parent, interrupt_on_termination
 
+    if PARENT_PID_VAR in os.environ:  # started by a launcher (nbvs demo): die with it
+        die_with_parent()
     interrupt_on_termination()
     try:
         options = _options(args)

@@ -105,6 +105,11 @@ EXPECTED_LATCHED = (
     Topics.SPECTRUM,
     Topics.PRONY,
 )
+#: Latched descriptions of the graph that hold for every session and are published once, at
+#: a node's start-up (before any bag is open): the last one seen is written into every bag
+#: when it opens.  Other latched topics are not carried over: an earlier session's
+#: trajectory or Prony fit must not appear in the next session's bag.
+CARRIED_LATCHED = (Topics.RIG_INFO,)
 #: The recorder's readers keep at least this many messages per topic: a latched topic
 #: published twice before the executor takes the first (depth 1) would lose that one.
 MIN_READER_DEPTH = 100
@@ -128,6 +133,7 @@ class Recorder(Node):
         self.subs: dict[str, object] = {}
         self.nonce = ""  # of the start event of the session being recorded
         self.client = ""  # node that started the session being recorded ('' = unknown)
+        self.carried: dict[str, bytes] = {}  # last message of each CARRIED_LATCHED topic
         self.client_missing_since: float | None = None
         self.next_client_check = 0.0
         self.closing: tuple[dict, float] | None = None
@@ -210,6 +216,8 @@ class Recorder(Node):
     # -- hot path ---------------------------------------------------------------------------
     def on_message(self, topic: str, data: bytes) -> None:
         with self.lock:
+            if topic in CARRIED_LATCHED:
+                self.carried[topic] = data
             if self.writer is None:
                 return
             try:
@@ -370,6 +378,10 @@ class Recorder(Node):
             writer.set_custom_data("software_versions", json.dumps(software_versions()))
             for topic, type_name in self.types.items():
                 writer.add_topic(topic, type_name, [self.qos[topic]])
+            with self.lock:
+                carried = dict(self.carried)
+            for topic, data in carried.items():  # e.g. the rig description
+                writer.write(topic, data, time.time_ns())
         except (BagError, OSError) as exc:
             if isinstance(exc, OSError):
                 text = (

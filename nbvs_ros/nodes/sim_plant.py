@@ -253,6 +253,9 @@ class SimPlant(Node):
             PointStamped, Topics.STAGE_POSITION, self.on_stage, LATCHED_QOS.profile()
         )
         self.create_timer(0.1, self.watchdog)
+        # Which rig this is, latched like daq_rig's, so every session and bag names its rig.
+        self.pub_info = self.create_publisher(String, Topics.RIG_INFO, LATCHED_QOS.profile())
+        self.pub_info.publish(String(data=json.dumps(self.rig_info())))
         self.get_logger().info(
             f"ready on surface {self.plant.surface!r}, M = {self.config.oversampling}, "
             f"noise {self.config.noise_V_rms * 1e3:g} mV rms, realtime={self.p['realtime']}; "
@@ -265,6 +268,18 @@ class SimPlant(Node):
                 else f"{self.config.hard_reference_stiffness_N_per_m:g} N/m"
             )
         )
+
+    def rig_info(self) -> dict:
+        """The rig description latched on /nbvs/rig/info (the simulated plant over DDS)."""
+        return {
+            "backend": "sim",
+            "transport": "dds",
+            "latency_samples": 0,
+            "sample_rate_hz": self.config.sample_rate_Hz,
+            "oversampling": self.config.oversampling,
+            "noise_v_rms": self.config.noise_V_rms,
+            "realtime": bool(self.p["realtime"]),
+        }
 
     def on_command(self, msg: SignalBlock) -> None:
         if msg.run_id == self.broken_run:

@@ -8,6 +8,7 @@ the session then fails within about a second with a message naming the node.
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections.abc import Callable
@@ -18,6 +19,7 @@ from nbvs_msgs.msg import IterationReport, TrajectorySpec
 from nbvs_msgs.srv import EstimateCompliance, GenerateTrajectory, SelectSurface
 from rclpy.duration import Duration
 from rclpy.node import Node
+from std_msgs.msg import String
 
 from ..graph import EVENT_QOS, LATCHED_QOS, LIFECYCLE_NODES, Topics
 from ..msgconv import trajectory_record
@@ -53,6 +55,9 @@ class SessionClient(GraphClient):
             lambda m: self._positions.__setitem__(m.header.frame_id, m),
             LATCHED_QOS.profile(),
         )
+        # The rig's description (latched /nbvs/rig/info from sim_plant or daq_rig).
+        self._rig_info: dict | None = None
+        node.create_subscription(String, Topics.RIG_INFO, self._on_rig_info, LATCHED_QOS.profile())
         self._inflight = None  # goal handle of the action in progress (cancelled on failure)
         self.bag = ""  # the bag of the session in progress (known to the caller on failure)
 
@@ -66,6 +71,30 @@ class SessionClient(GraphClient):
             "z_piezo_driver (/nbvs/execute_waveform)": self.exec_client.server_is_ready,
         }
         self._wait_all(pending, timeout_s)
+
+    def _on_rig_info(self, msg) -> None:
+        try:
+            info = json.loads(msg.data)
+        except ValueError:
+            return  # not a rig description: never let it stop our executor
+        if isinstance(info, dict):
+            self._rig_info = info
+
+    def rig_info(self, timeout_s: float | None = None) -> dict:
+        """The latched rig description (backend, transport, latency_samples, ...).
+
+        Waited for briefly (it is latched at the rig node's start-up); a rig node that does
+        not publish it gives ``{"backend": "unknown"}`` and a warning, never a failure.
+        """
+        timeout_s = RIG_INFO_WAIT_S if timeout_s is None else timeout_s
+        try:
+            return dict(wait_until(lambda: self._rig_info, timeout_s, "", poll_s=0.05))
+        except TimeoutError:
+            self.say(
+                f"warning: no rig description on {Topics.RIG_INFO} within {timeout_s:g} s; "
+                "the session JSON says rig backend 'unknown'"
+            )
+            return {"backend": "unknown"}
 
     def failure(self, message: str) -> SessionError:
         """The error for a step a node answered with failure - or for the node behind it.
@@ -216,6 +245,7 @@ class SessionClient(GraphClient):
             for name in LIFECYCLE_NODES:
                 self.activate(name)
             self.wait_streams()
+            rig = self.rig_info()
             bag = self.recorder.start(
                 opts.session_id,
                 {
@@ -246,6 +276,7 @@ class SessionClient(GraphClient):
         result = {"ok": True, **summary(opts, learned, est, hard_id, time.monotonic() - t0)}
         result["trajectory"] = trajectory_record(traj)
         result["stage"] = dict(self.stage)
+        result["rig"] = rig
         result["bag"] = bag
         if bag:
             st = self.recorder.stop(opts.session_id, result)
@@ -280,6 +311,9 @@ class SessionClient(GraphClient):
             pass
 
 
+#: How long a session waits for the rig node's latched /nbvs/rig/info (s): it is published
+#: at the rig node's start-up, so it is normally there at once.
+RIG_INFO_WAIT_S = 3.0
 #: The longest select_surface: above xy_stage's longest manual confirm_timeout_s (3600 s);
 #: a dead stage node is still noticed at once by the liveness checks.
 SELECT_TIMEOUT_S = 3700.0
