@@ -38,6 +38,7 @@ def test_demo_on_the_example_rig_tracks_and_recovers_its_material(tmp_path) -> N
     # The rig that ran is on record: in the JSON and as the nodes' override params files.
     assert result["rig_description"]["file"] == str(EXAMPLE)
     assert result["rig_description"]["cantilever"] == truth["cantilever"]
+    assert result["rig"]["backend"] == "sim" and result["rig"]["transport"] == "dds"
     record = tmp_path / f"{result['session_id']}-params" / "sim_plant.override.yaml"
     plant = yaml.safe_load(record.read_text())["sim_plant"]["ros__parameters"]
     assert plant["z_dc_gain_m_per_v"] == truth["z_dynamics"]["dc_gain_m_per_V"]

@@ -1,0 +1,114 @@
+"""``nbvs demo --rig nidaqmx-sim``: the whole session through the real nidaqmx library over
+gRPC against a private ``nbvs sim-daq``; it recovers Table II like the sim path, the JSON and
+the bag say which rig recorded it, and nothing is left running afterwards."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parent.parent
+
+#: Table II of the paper (the simulated sample: config/sim_plant.yaml, core.rig), 1/Pa and s.
+J0 = 9.11e-6
+J = (-2.37e-6, -1.51e-6, -1.53e-6, -2.08e-6)
+TAU = (5.08e-5, 4.65e-4, 2.9e-3, 2.53e-2)
+#: The moduli of that series: E(0) = 1 / J(0) = 1 / (J0 + sum J_i), E(inf) = 1 / J0.
+E_INSTANT_PA = 1.0 / (J0 + sum(J))
+E_RELAXED_PA = 1.0 / J0
+#: nbvs sim-daq's default board latency (AO -> AI), samples.
+SIM_DAQ_LATENCY = 3
+
+
+def _tagged(tag: str) -> list[str]:
+    """Live processes whose environment carries ``NBVS_TEST_TAG=<tag>`` (the demo's tree)."""
+    want = f"NBVS_TEST_TAG={tag}".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            env = (entry / "environ").read_bytes().split(b"\0")
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, IndexError):
+            continue
+        if want in env and state != "Z":
+            found.append(f"{entry.name}: {cmd[:120]}")
+    return found
+
+
+def _bag_rig_info(bag: Path) -> list[dict]:
+    """/nbvs/rig/info messages of the bag, read with rosbags (not the project's reader)."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/nbvs/rig/info"]
+        return [
+            json.loads(reader.deserialize(raw, c.msgtype).data)
+            for c, _t, raw in reader.messages(connections=conns)
+        ]
+
+
+def test_demo_through_nidaqmx_and_sim_daq_recovers_table_ii(tmp_path: Path) -> None:
+    tag = uuid.uuid4().hex
+    env = dict(os.environ, PYTHONPATH=str(REPO), NBVS_TEST_TAG=tag)
+    env.pop("ROS_DOMAIN_ID", None)
+    t0 = time.monotonic()
+    out = subprocess.run(
+        [sys.executable, "-m", "nbvs_ros.cli", "demo", "--rig", "nidaqmx-sim"]
+        + ["--json", "s.json", "--no-report"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    wall = time.monotonic() - t0
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert "sim-daq listening on 127.0.0.1:" in out.stdout
+    result = json.loads((tmp_path / "s.json").read_text())
+
+    # Table II within 3 % per parameter, the moduli within 0.5 %, like the sim path.
+    fit = result["prony"]
+    errors = {"J0": fit["J0"] / J0 - 1}
+    for i, (j, tau) in enumerate(zip(J, TAU, strict=True), 1):
+        errors[f"J{i}"] = fit["J"][i - 1] / j - 1
+        errors[f"tau{i}"] = fit["tau"][i - 1] / tau - 1
+    e_instant = result["instantaneous_modulus_Pa"] / E_INSTANT_PA - 1
+    e_relaxed = result["relaxed_modulus_Pa"] / E_RELAXED_PA - 1
+    print(
+        f"nidaqmx-sim demo in {wall:.1f} s: "
+        + ", ".join(f"{k} {100 * v:+.3f} %" for k, v in errors.items())
+        + f"; E(0) {100 * e_instant:+.3f} %, E(inf) {100 * e_relaxed:+.3f} %"
+    )
+    assert all(abs(v) <= 0.03 for v in errors.values()), errors
+    assert abs(e_instant) <= 0.005 and abs(e_relaxed) <= 0.005, (e_instant, e_relaxed)
+
+    # The rig that ran: the JSON and the bag say the same.
+    rig = result["rig"]
+    assert rig["backend"] == "nidaqmx"
+    assert rig["transport"] == "grpc"
+    assert rig["nidaqmx_version"] == "1.7.0"
+    assert (rig["device"], rig["ao_channel"], rig["ai_channel"]) == ("Dev1", "Dev1/ao0", "Dev1/ai0")
+    assert rig["latency_samples"] == SIM_DAQ_LATENCY
+    recorded = _bag_rig_info(Path(result["bag"]))
+    assert recorded, "the bag has no /nbvs/rig/info"
+    assert all(r == rig for r in recorded), (recorded, rig)
+    # The stage was driven through the board (ao1), soft at x = 0 and hard at 5 mm (core.rig).
+    assert result["stage"]["soft"]["x_m"] == 0.0 and result["stage"]["hard"]["x_m"] == 0.005
+
+    # Nothing of the demo (graph nodes, the sim-daq server) is left running.
+    deadline = time.monotonic() + 10.0
+    while _tagged(tag) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _tagged(tag), _tagged(tag)
