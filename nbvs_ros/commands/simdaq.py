@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..core.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V
 from . import argtypes
 
 FAULT_HELP = (
@@ -57,14 +58,15 @@ def register(sub) -> None:
     p.add_argument(
         "--stage-gain",
         type=argtypes.float_in(1e-12, 1.0, "m/V"),
-        default=10e-6,
-        help="stage x per ao1 volt (default 1e-05 m/V)",
+        default=STAGE_GAIN_M_PER_V,
+        help=f"stage x per ao1 volt (default {STAGE_GAIN_M_PER_V:g} m/V, like xy_stage)",
     )
     p.add_argument(
         "--hard-x-m",
         type=argtypes.float_in(-1.0, 1.0, "m"),
-        default=50e-6,
-        help="stage x at/above which the tip is on the hard reference (default 5e-05 m)",
+        default=HARD_REFERENCE_FROM_X_M,
+        help="stage x at/above which the tip is on the hard reference "
+        f"(default {HARD_REFERENCE_FROM_X_M:g} m: xy_stage puts it at 5 mm)",
     )
     p.add_argument(
         "--noise-v-rms",

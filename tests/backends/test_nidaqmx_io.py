@@ -1,7 +1,8 @@
 """The NI-DAQmx transport through the REAL nidaqmx library over REAL gRPC (simulated device).
 
-Truths are the device's own wiring, independent of the transport: ai0 = 0.5 ao0 + 0.25 on
-the same sample clock, ai1 = the same of ao0 delayed by the device's configured latency.
+The device is the project's ``nbvs sim-daq``.  Truths are its wiring, independent of the
+transport: ai1 = ao0 looped back, delayed by the configured latency (``--latency-samples``)
+on the same sample clock, the output before the generation held at 0 V.
 """
 
 from __future__ import annotations
@@ -17,19 +18,19 @@ from nbvs_ros.backends.nidaqmx_io import (
     DaqTransport,
 )
 from nbvs_ros.core.latency import estimate_latency, probe_signal
-from tests.backends.fake_daq import start_fake_daq
+from tests.backends.simdaq_proc import start_sim_daq
 
 pytest.importorskip("nidaqmx")
 LATENCY = 5  # samples, the simulated board's AO -> ai1 delay
 
 
 @pytest.fixture
-def daq(tmp_path):
-    fake = start_fake_daq(tmp_path, latency_samples=LATENCY)
+def daq():
+    dev = start_sim_daq("--latency-samples", str(LATENCY))
     try:
-        yield fake
+        yield dev
     finally:
-        fake.kill()
+        dev.stop()
 
 
 def transport(daq, **kw) -> DaqTransport:
@@ -53,9 +54,9 @@ def test_latency_probe_measures_the_boards_delay(daq):
     assert lat.correlation > 0.99
 
 
-def test_blocks_stream_on_one_clock_and_ai_is_the_wired_function_of_ao(daq):
+def test_blocks_stream_on_one_clock_and_ai_is_the_loopback_of_ao(daq):
     rate = 50e3
-    t = transport(daq, sample_rate_Hz=rate)
+    t = transport(daq, sample_rate_Hz=rate, ai_channel="Dev1/ai1")
     streamer = BlockStreamer(t, prefill_blocks=3, ramp_s=0.01)
     streamer.begin()
     n, nblocks = 2500, 10
@@ -67,7 +68,8 @@ def test_blocks_stream_on_one_clock_and_ai_is_the_wired_function_of_ao(daq):
     assert [tag for tag, _ in got] == list(range(nblocks))
     assert all(ai.size == n for _, ai in got)
     ai = np.concatenate([ai for _, ai in got])
-    np.testing.assert_allclose(ai, 0.5 * ao + 0.25, rtol=0, atol=1e-12)
+    delayed = np.concatenate((np.zeros(LATENCY), ao))[: ao.size]
+    np.testing.assert_array_equal(ai, delayed)
     assert not streamer.active and streamer.warnings == []
     assert daq.rpcs("ClearTask") == daq.rpcs("CreateTask")  # every task cleared
 

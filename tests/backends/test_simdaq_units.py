@@ -94,7 +94,7 @@ def _ao_ai(ch, n_chan_ao=1, mode=AcquisitionType.FINITE, n=1000):
 
 
 def test_stage_input_on_ao1_switches_to_the_hard_reference():
-    """ao1 at 6 V = 60 um >= 50 um: the plant follows the hard reference from that tick on."""
+    """ao1 at 6 V = 6 mm >= 2.5 mm: the plant follows the hard reference from that tick on."""
     n, switch, latency = 1000, 400, 3
     wiring = Wiring(plant=PlantConfig(noise_V_rms=0.0), latency_samples=latency)
     with server(wiring=wiring) as (ch, _):

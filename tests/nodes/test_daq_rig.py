@@ -2,8 +2,9 @@
 
 A real daq_rig process on the test's domain; the test plays the driver's part (command
 blocks in piezo volts, at most 8 ahead of the acknowledgements, like z_piezo_driver) and
-checks the photodiode blocks against the device's wiring (ai0 = 0.5 ao0 + 0.25, AO = piezo
-V / amplifier gain), the faults on /nbvs/rig/fault and the RPCs the device received.
+checks the photodiode blocks against the wiring of the device, the project's ``nbvs sim-daq``
+(here read on its loopback ai1 = ao0 delayed by ``--latency-samples``; AO = piezo V /
+amplifier gain), the faults on /nbvs/rig/fault and the RPCs the device received.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import pytest
 
 from nbvs_ros.launch import default_config_dir, rig_nodes
 from nbvs_ros.procs import ros_env
-from tests.backends.fake_daq import start_fake_daq
+from tests.backends.simdaq_proc import start_sim_daq
 
 pytest.importorskip("nidaqmx")
 
@@ -123,11 +124,13 @@ class Driver:
 
 
 @pytest.fixture
-def rig(ros_context, executor, processes, tmp_path):
+def rig(ros_context, executor, processes, domain_id):
     from rclpy.node import Node
 
-    daq = start_fake_daq(tmp_path, latency_samples=LATENCY)
-    child = processes.start("daq_rig", daq_rig_argv(daq.address, "watchdog_s:=1.0"))
+    daq = start_sim_daq("--latency-samples", str(LATENCY), env=ros_env(domain_id))
+    # the photodiode input is the loopback: the blocks must be the commanded AO, delayed
+    argv = daq_rig_argv(daq.address, "watchdog_s:=1.0", "ai_channel:=Dev1/ai1")
+    child = processes.start("daq_rig", argv)
     node = Node("fake_driver", context=ros_context)
     executor.add_node(node)
     driver = Driver(node)
@@ -139,7 +142,7 @@ def rig(ros_context, executor, processes, tmp_path):
             time.sleep(0.05)
         yield driver, daq, child
     finally:
-        daq.kill()
+        daq.stop()
 
 
 def piezo_run(nblocks: int, n: int, amp_V: float = 30.0) -> np.ndarray:
@@ -153,7 +156,7 @@ def test_photodiode_blocks_answer_every_command_block_with_identical_indices(rig
     info = driver.info
     assert info["latency_samples"] == LATENCY  # the device's configured delay, measured
     assert info["backend"] == "nidaqmx" and info["transport"] == "grpc"
-    assert info["nidaqmx_version"] == "1.7.0" and info["ai_channel"] == "Dev1/ai0"
+    assert info["nidaqmx_version"] == "1.7.0" and info["ai_channel"] == "Dev1/ai1"
     u = piezo_run(14, 2000)
     driver.play("r1", u, 2000)
     driver.wait(lambda: any(m.last for m in driver.acks.get("r1", [])), 30, "the last block")
@@ -164,7 +167,9 @@ def test_photodiode_blocks_answer_every_command_block_with_identical_indices(rig
     assert all(m.record_start_index == 1000 and m.record_length == u.size - 2000 for m in acks)
     assert {m.signal for m in acks} == {"photodiode"} and {m.surface for m in acks} == {"hard"}
     ai = np.concatenate([np.frombuffer(m.data) for m in acks])
-    np.testing.assert_allclose(ai, 0.5 * (u / GAIN) + 0.25, rtol=0, atol=1e-12)
+    # AO held 0 V before the run; the board delays it by LATENCY samples
+    expect = np.concatenate((np.zeros(LATENCY), u / GAIN))[: u.size]
+    np.testing.assert_allclose(ai, expect, rtol=0, atol=1e-15)
     assert driver.fault_of("r1") is None
     # a second run on the same node: the tasks were cleared, AO held 0 V in between
     driver.play("r2", u[:5000], 2000)

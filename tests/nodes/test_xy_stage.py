@@ -1,16 +1,14 @@
 """xy_stage over DDS: the sim stage moves the simulated plant (the closed-form rigid-surface
 response proves it), the position is latched, the manual backend waits for the operator,
-the daq backend writes position / gain volts through the real nidaqmx library, and bad
+the daq backend's position / gain volts on ao1 of ``nbvs sim-daq`` (through the real nidaqmx
+library) put the board's plant on the surface asked for, and bad
 parameters are refused in one line."""
 
 from __future__ import annotations
 
-import re
 import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +16,7 @@ from rclpy.node import Node
 
 from nbvs_ros.launch import default_config_dir, node_argv, write_overrides
 from nbvs_ros.procs import ros_env
+from tests.backends.simdaq_proc import start_sim_daq
 
 pytestmark = [pytest.mark.ros]
 
@@ -35,7 +34,7 @@ PLANT = {
     "noise_v_rms": 0.0,
 }
 HARD_X_M = 5e-3  # config/xy_stage.yaml: hard_x_m (soft at 0, 0)
-FAKE_DAQ = Path(__file__).resolve().parents[1] / "backends" / "_fake_daqmx_server.py"
+STAGE_GAIN = 2e-3  # m/V, the daq stage tests' stage gain (xy_stage and sim-daq alike)
 
 
 def _wait(fut, timeout: float = 30.0):
@@ -219,62 +218,67 @@ def test_manual_stage_waits_for_the_operators_confirmation(
 
 
 @pytest.fixture
-def fake_daq(tmp_path):
-    """The fake NI-DAQmx gRPC server (temporary stand-in of nbvs sim-daq): (address, log)."""
-    log = tmp_path / "rpc.log"
-    proc = subprocess.Popen(
-        [sys.executable, str(FAKE_DAQ), "--port", "0", "--log", str(log)],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
+def sim_daq(domain_id):
+    """``nbvs sim-daq`` (noise-free plant; its stage input ao1 at the test's stage gain)."""
+    dev = start_sim_daq(
+        "--noise-v-rms", "0", "--stage-gain", str(STAGE_GAIN), "--hard-x-m", "4.9e-3",
+        env=ros_env(domain_id),
+    )  # fmt: skip
     try:
-        line = proc.stdout.readline() if proc.stdout else ""
-        m = re.search(r"listening on (127\.0\.0\.1:\d+)", line)
-        assert m, f"fake DAQ server did not start: {line!r}"
-        yield m.group(1), log
+        yield dev
     finally:
-        proc.terminate()
-        proc.wait(timeout=10)
+        dev.stop()
 
 
-def _writes(log: Path) -> list[tuple[str, float]]:
-    """(task, value) of every WriteAnalogF64 the fake received, after the channel it made."""
-    text = log.read_text()
-    chans = dict(
-        re.findall(
-            r'CreateAOVoltageChan task \{ name: "([^"]+)" \} physical_channel: "([^"]+)"', text
-        )
-    )
-    writes = re.findall(r'WriteAnalogF64 task \{ name: "([^"]+)" \}.*write_array: (\S+)', text)
-    return [(chans[t], float(v)) for t, v in writes]
+def _play_on_the_piezo(address: str, u: np.ndarray) -> np.ndarray:
+    """Play ``u`` (AO V) on Dev1/ao0 through the real nidaqmx library; ai0 on the same clock."""
+    from nbvs_ros.backends.nidaqmx_io import DaqConfig, DaqTransport
+
+    ai = DaqTransport(DaqConfig(grpc_address=address)).play_finite(u, "Dev1/ai0")
+    assert ai is not None
+    return ai
 
 
-def test_daq_stage_writes_position_over_gain_volts_through_nidaqmx(
-    ros_context, executor, processes, fake_daq
+def test_daq_stage_moves_the_plant_of_the_simulated_board_through_nidaqmx(
+    ros_context, executor, processes, sim_daq
 ) -> None:
-    addr, log = fake_daq
-    gain = 2e-3  # m/V
+    from nbvs_ros.core.plant import PlantConfig, PlantSimulator
+
     _stage(
-        processes, "backend:=daq", f"grpc_address:={addr}", f"stage_gain_m_per_v:={gain}",
-        "x_channel:=Dev1/ao1", "settle_s:=0.0",
+        processes, "backend:=daq", f"grpc_address:={sim_daq.address}",
+        f"stage_gain_m_per_v:={STAGE_GAIN}", "x_channel:=Dev1/ao1", "settle_s:=0.0",
     )  # fmt: skip
     node = Node("stage_probe", context=ros_context)
     executor.add_node(node)
+    # 0 -> 1 V -> 0 at AO (15 V at the piezo): the board's plant answers on ai0
+    u = np.concatenate([np.linspace(0, 1, 2000), np.ones(3000), np.linspace(1, 0, 2000)])
     resp = _select(node, "hard")
     assert resp.success, resp.message
+    on_hard = _play_on_the_piezo(sim_daq.address, u)
     resp = _select(node, "soft")
     assert resp.success, resp.message
-    # V = x / gain: 5 mm / 2 mm/V = 2.5 V for the hard reference, 0 V for the sample.
-    assert _writes(log) == [("Dev1/ao1", HARD_X_M / gain), ("Dev1/ao1", 0.0)]
+    on_soft = _play_on_the_piezo(sim_daq.address, u)
+    # one static write per move (V = x / gain: 5 mm / 2 mm/V = 2.5 V, then 0 V)
+    assert sim_daq.rpcs("WriteAnalogF64") == 4  # two moves, two probes
+    # Truth: a second plant in this process, on the surface the stage voltage selects
+    # (x = 2.5 V * 2 mm/V = 5 mm >= the board's threshold 4.9 mm; 2.45 V would not be), fed the AO
+    # delayed by the board latency (3 samples, 0 V held before) times the amplifier gain.
+    delayed = 15.0 * np.concatenate([np.zeros(3), u])[: u.size]
+    plant = PlantSimulator(PlantConfig(noise_V_rms=0.0), "soft")
+    plant.select_surface("hard")
+    np.testing.assert_allclose(on_hard, plant.process(delayed), rtol=0, atol=1e-12)
+    plant.select_surface("soft")
+    np.testing.assert_allclose(on_soft, plant.process(delayed), rtol=0, atol=1e-12)
+    # the hard reference deflects by the whole travel: far more than the soft sample
+    assert abs(on_hard[4000]) > 2 * abs(on_soft[4000])
     pos = _latched_position(node)
     assert pos is not None and pos.header.frame_id == "soft"
 
 
 def test_daq_stage_fault_names_the_channel_and_code(
-    ros_context, executor, processes, fake_daq
+    ros_context, executor, processes, sim_daq
 ) -> None:
-    addr, log = fake_daq
-    _stage(processes, "backend:=daq", f"grpc_address:={addr}", "x_channel:=Dev1/ao7")
+    _stage(processes, "backend:=daq", f"grpc_address:={sim_daq.address}", "x_channel:=Dev1/ao7")
     node = Node("stage_probe", context=ros_context)
     executor.add_node(node)
     resp = _select(node, "hard")
@@ -282,7 +286,7 @@ def test_daq_stage_fault_names_the_channel_and_code(
     assert "Dev1/ao7" in resp.message and "-200170" in resp.message, resp.message
     assert "x_channel" in resp.message  # the fix
     assert processes.first_dead() is None
-    assert _writes(log) == []
+    assert sim_daq.rpcs("WriteAnalogF64") == 0
 
 
 @pytest.mark.parametrize(
