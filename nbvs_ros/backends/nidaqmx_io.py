@@ -199,6 +199,11 @@ class DaqTransport:
         try:
             yield
         except nidaqmx.errors.Error as exc:
+            if isinstance(exc, nidaqmx.errors.RpcError):
+                # The server died or is unreachable: the next task gets a new channel (tasks
+                # still holding this one fail as before).  A kept channel sits in gRPC's
+                # reconnect backoff (1 s, growing): a server back at once was refused again.
+                self._channel = None
             raise as_fault(exc, self.cfg, channel) from None
 
     def task(self, role: str) -> Any:
@@ -211,7 +216,10 @@ class DaqTransport:
         import grpc
 
         if self._channel is None:
-            self._channel = grpc.insecure_channel(self.cfg.grpc_address)
+            # its own subchannel: not one shared with (and backing off like) a dead channel's
+            self._channel = grpc.insecure_channel(
+                self.cfg.grpc_address, options=[("grpc.use_local_subchannel_pool", 1)]
+            )
         return nidaqmx.Task(name, grpc_options=nidaqmx.GrpcSessionOptions(self._channel, name))
 
     def _ao(self, task: Any) -> None:

@@ -7,6 +7,8 @@ on the same sample clock, the output before the generation held at 0 V.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -95,6 +97,25 @@ def test_a_dead_server_is_a_fault_naming_the_fix(daq):
     assert err.value.code is None
     assert "UNAVAILABLE" in str(err.value) and daq.address in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_a_server_back_on_its_address_serves_the_next_run_at_once(daq):
+    t = transport(daq)
+    t.play_finite(np.zeros(64))
+    daq.kill()
+    with pytest.raises(DaqFault) as err:
+        t.play_finite(np.zeros(64))
+    assert "UNAVAILABLE" in str(err.value)
+    # the board is back: no wait for gRPC's reconnect backoff of the dead channel
+    back = start_sim_daq("--latency-samples", str(LATENCY), port=daq.port)
+    try:
+        time.sleep(1.5)  # the dead channel would be backing off now
+        t0 = time.monotonic()
+        ai = t.play_finite(np.full(64, 0.5), "Dev1/ai1")
+        assert ai is not None and ai[-1] == 0.5
+        assert time.monotonic() - t0 < 1.0
+    finally:
+        back.stop()
 
 
 def test_bad_channel_is_the_daqmx_code_and_the_config_to_fix(daq):
