@@ -14,7 +14,10 @@ Counts are samples per channel since the server started, over every task:
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
+
+log = logging.getLogger(__name__)
 
 KINDS = ("underflow", "read-timeout", "overflow", "exit")
 
@@ -56,4 +59,7 @@ class FaultPlan:
         return self.at.get(kind)
 
     def fire(self, kind: str) -> None:
-        self.at.pop(kind, None)
+        """The fault fires now: logged (a warning, also without ``--verbose``), then gone."""
+        n = self.at.pop(kind, None)
+        if n is not None:
+            log.warning("fault %s@%d fired", kind, n)
