@@ -27,6 +27,8 @@ class SimDaq:
     group: ProcessGroup
     child: Child
     address: str
+    #: (time.monotonic() when it arrived, line) of every output line
+    stamped: list[tuple[float, str]]
 
     @property
     def lines(self) -> list[str]:
@@ -39,6 +41,14 @@ class SimDaq:
         """How many ``name`` RPCs the device received so far."""
         want = f"sim-daq DEBUG {name}"
         return sum(1 for line in list(self.child.lines) if line == want)
+
+    def first(self, needle: str) -> float | None:
+        """When the first line containing ``needle`` arrived (time.monotonic()), or None."""
+        return next((t for t, line in list(self.stamped) if needle in line), None)
+
+    @property
+    def port(self) -> int:
+        return int(self.address.rsplit(":", 1)[1])
 
     def alive(self) -> bool:
         return self.child.returncode is None
@@ -57,19 +67,27 @@ class SimDaq:
         return self.group.stop(grace_s=5.0)["sim-daq"]
 
 
-def start_sim_daq(*flags: str, env: dict[str, str] | None = None, timeout_s: float = 30.0):
-    """``nbvs sim-daq --port 0 --verbose FLAGS`` started and listening: a :class:`SimDaq`."""
+def start_sim_daq(
+    *flags: str, env: dict[str, str] | None = None, port: int = 0, timeout_s: float = 30.0
+) -> SimDaq:
+    """``nbvs sim-daq --port PORT --verbose FLAGS`` started and listening: a :class:`SimDaq`."""
     child_env = dict(os.environ if env is None else env)
     child_env["PYTHONPATH"] = str(REPO) + os.pathsep + child_env.get("PYTHONPATH", "")
     child_env.setdefault("PYTHONUNBUFFERED", "1")
-    group = ProcessGroup(env=child_env, keep_lines=10**7)
-    argv = [sys.executable, "-m", "nbvs_ros.cli", "sim-daq", "--port", "0", "--verbose"]
+    stamped: list[tuple[float, str]] = []
+    prefix = "[sim-daq] "
+    group = ProcessGroup(
+        env=child_env,
+        keep_lines=10**7,
+        sink=lambda line: stamped.append((time.monotonic(), line[len(prefix) :])),
+    )
+    argv = [sys.executable, "-m", "nbvs_ros.cli", "sim-daq", "--port", str(port), "--verbose"]
     child = group.start("sim-daq", argv + list(flags), cwd=REPO)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         ready = next((ln for ln in list(child.lines) if ln.startswith(READY)), None)
         if ready is not None:
-            return SimDaq(group, child, ready[len(READY) :].strip())
+            return SimDaq(group, child, ready[len(READY) :].strip(), stamped)
         if child.returncode is not None:
             break
         time.sleep(0.02)
