@@ -18,6 +18,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from nbvs_ros.procs import ProcessGroup, allocate_domain_id, ros_env  # noqa: E402
+from tests.helpers.procscan import processes_with_env  # noqa: E402
 
 
 @pytest.fixture
@@ -151,19 +152,7 @@ def fault_ledger() -> FaultLedger:
 
 def processes_on_domain(domain: int) -> list[int]:
     """PIDs (other than this one) whose environment has ROS_DOMAIN_ID=<domain>."""
-    want = f"ROS_DOMAIN_ID={domain}".encode()
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            env = (entry / "environ").read_bytes().split(b"\0")
-            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        except (OSError, IndexError):
-            continue
-        if want in env and state != "Z":
-            found.append(int(entry.name))
-    return found
+    return list(processes_with_env("ROS_DOMAIN_ID", str(domain)))
 
 
 @pytest.fixture(autouse=True)

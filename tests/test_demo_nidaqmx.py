@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers.procscan import processes_with_env
+
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parent.parent
@@ -31,20 +33,7 @@ SIM_DAQ_LATENCY = 3
 
 def _tagged(tag: str) -> list[str]:
     """Live processes whose environment carries ``NBVS_TEST_TAG=<tag>`` (the demo's tree)."""
-    want = f"NBVS_TEST_TAG={tag}".encode()
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            env = (entry / "environ").read_bytes().split(b"\0")
-            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except (OSError, IndexError):
-            continue
-        if want in env and state != "Z":
-            found.append(f"{entry.name}: {cmd[:120]}")
-    return found
+    return [f"{pid}: {cmd[:120]}" for pid, cmd in processes_with_env("NBVS_TEST_TAG", tag).items()]
 
 
 def _bag_rig_info(bag: Path) -> list[dict]:
