@@ -493,11 +493,14 @@ def _spin(executor, stopping: threading.Event) -> None:
 
 def _failed(opts, holder: dict, error: str, t0: float) -> dict:
     """The session result of a failed or interrupted session: whatever is known."""
+    from ..session.results import error_fields
+
     client = holder.get("client")
     return {
         "ok": False,
         "session_id": opts.session_id,
         "error": error,
+        **error_fields(error),
         "bag": getattr(client, "bag", "") or "",
         "wall_time_s": time.monotonic() - t0,
     }

@@ -28,7 +28,7 @@ from ..waiting import wait_until
 from .graph_client import GraphClient
 from .options import NodeDied, SessionError, SessionOptions
 from .recording import RecorderLink
-from .results import summary
+from .results import error_fields, summary
 from .trajectory import check_against_graph
 
 
@@ -303,7 +303,14 @@ class SessionClient(GraphClient):
         error = session_error_text(exc)
         try:
             self.recorder.event(
-                "end", session_id, summary={"ok": False, "session_id": session_id, "error": error}
+                "end",
+                session_id,
+                summary={
+                    "ok": False,
+                    "session_id": session_id,
+                    "error": error,
+                    **error_fields(error),
+                },
             )
             self.recorder.pub_session.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
             self.recorder.wait_closed(session_id, CLOSE_WAIT_S)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from ..core.prony import creep_time_grid
@@ -22,6 +24,18 @@ UNCERTAINTY_KEYS = (
     ("J0_dc_per_Pa", "j0_dc_per_pa"),
     ("J0_dc_stderr_per_Pa", "j0_dc_stderr_per_pa"),
 )
+
+
+_DAQMX_CODE = re.compile(r"DAQmx error (-?\d+)")
+
+
+def error_fields(error: str) -> dict:
+    """Machine-readable parts of a failed session's one-line error: the NI-DAQmx error code
+    (``daqmx_error_code``) when a DAQ call failed.  The code travels as text through the
+    driver's and the learner's results (the actions carry a message only), in the fixed form
+    ``DAQmx error <code>`` written by :class:`nbvs_ros.backends.nidaqmx_io.DaqFault`."""
+    m = _DAQMX_CODE.search(error)
+    return {"daqmx_error_code": int(m.group(1))} if m else {}
 
 
 def uncertainty_keys(prony) -> dict:

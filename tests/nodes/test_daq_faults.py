@@ -23,6 +23,7 @@ from rclpy.node import Node
 
 from nbvs_ros.msgconv import trajectory_spec
 from nbvs_ros.session import SessionOptions
+from nbvs_ros.session.results import error_fields
 from tests.nodes.graph_helpers import DaqGraph, run_session_in_thread
 
 pytest.importorskip("nidaqmx")
@@ -196,6 +197,7 @@ def test_sim_daq_killed_mid_learning(ros_context, executor, domain_id, fault_led
             address = graph.daq.address
             box = fail_session(graph, probe, "dk", inject=lambda g: g.daq.kill())
             assert "UNAVAILABLE" in box["error"] and address in box["error"], box["error"]
+            assert error_fields(box["error"]) == {}  # no DAQmx code: the server is gone
             check_fast_and_at_zero(graph, probe, box, detect_s=0.0, board_ramp=False)
             assert graph.group.first_dead() is None  # daq_rig and all nodes live on
             # the board is back on the same address: the next session runs through
@@ -225,6 +227,8 @@ def test_board_fault_in_learning_fails_the_session(
             assert graph.daq.first("fired") is not None, "the fault never fired"
             assert box["run"] == f"{kind[:2]}-it01-soft"  # the first learning run
             assert str(code) in box["error"] and channel in box["error"], box["error"]
+            # The code is kept machine-readable in the session result (and the bag's end event).
+            assert error_fields(box["error"]) == {"daqmx_error_code": code}
             # a stalled acquisition is a timeout only after daq_rig's read_timeout_s (2 s)
             check_fast_and_at_zero(graph, probe, box, detect_s=2.0 if kind == "read-timeout" else 0)
             assert graph.group.first_dead() is None
@@ -246,6 +250,7 @@ def test_over_range_write_fails_the_session(ros_context, executor, domain_id, fa
         try:
             box = fail_session(graph, probe, "or")
             assert "-200561" in box["error"] and "Dev1/ao0" in box["error"], box["error"]
+            assert error_fields(box["error"]) == {"daqmx_error_code": -200561}
             assert "not written" in box["error"] and "amplifier gain 2" in box["error"]
             check_fast_and_at_zero(graph, probe, box, detect_s=0.0)
             assert graph.group.first_dead() is None
