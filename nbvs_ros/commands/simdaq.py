@@ -161,10 +161,10 @@ def run(args: argparse.Namespace) -> int:
         format="sim-daq %(levelname)s %(message)s",
         stream=sys.stderr,
     )
-    server = None
+    server = device = None
     try:
         try:
-            server, port, _device = serve(options)
+            server, port, device = serve(options)
         except OSError as e:
             print(f"nbvs sim-daq: error: {e}", file=sys.stderr)
             return 2
@@ -175,4 +175,5 @@ def run(args: argparse.Namespace) -> int:
         return 0
     finally:
         if server is not None:
+            device.shutdown()  # ends every blocked read/write/wait: no thread holds the exit
             server.stop(grace=0.5).wait(2.0)

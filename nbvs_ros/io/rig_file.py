@@ -279,8 +279,8 @@ def _typename(v: Any) -> str:
         return "nothing (null)"
     if isinstance(v, bool):
         return f"a boolean ({str(v).lower()})"
-    if isinstance(v, str):
-        return f"text {v!r}"
+    if isinstance(v, str):  # cut: a wrong file (e.g. /etc/passwd) must not be echoed whole
+        return f"text {v[:60]!r}" + ("..." if len(v) > 60 else "")
     if isinstance(v, dict):
         return "a mapping"
     if isinstance(v, list):

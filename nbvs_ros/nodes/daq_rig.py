@@ -261,6 +261,9 @@ class DaqRig(Node):
         except DaqFault as fault:
             self.fail(msg.run_id, str(fault), fault)
             return
+        except Exception as exc:  # noqa: BLE001 - any other failure must still ramp AO to 0 V
+            self.fail(msg.run_id, f"internal error in daq_rig: {type(exc).__name__}: {exc}")
+            return
         self.next_index += int(ao_V.size)
         self.last_command_t = time.monotonic()
         for cmd, ai_V in done:

@@ -53,7 +53,17 @@ def run_node(
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     die_with_parent()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: a malformed --ros-args
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(
+            f"error: cannot start: {first}; quote string values in --ros-args, e.g. "
+            "-p grpc_address:=\"'127.0.0.1:31763'\"",
+            file=sys.stderr,
+            flush=True,
+        )
+        return 2
     if stop:  # signalled while starting up (e.g. the launcher died)
         rclpy.try_shutdown()
         return 0

@@ -42,6 +42,16 @@ class SimDaq:
         want = f"sim-daq DEBUG {name}"
         return sum(1 for line in list(self.child.lines) if line == want)
 
+    def rpcs_equal(self, a: str, b: str, timeout_s: float = 5.0) -> bool:
+        """Whether the counts of RPCs ``a`` and ``b`` become equal within ``timeout_s``: the
+        log reaches us through a pipe and a pump thread, so the last lines may lag."""
+        deadline = time.monotonic() + timeout_s
+        while self.rpcs(a) != self.rpcs(b):
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
+        return True
+
     def first(self, needle: str) -> float | None:
         """When the first line containing ``needle`` arrived (time.monotonic()), or None."""
         return next((t for t, line in list(self.stamped) if needle in line), None)
@@ -82,6 +92,9 @@ def start_sim_daq(
         sink=lambda line: stamped.append((time.monotonic(), line[len(prefix) :])),
     )
     argv = [sys.executable, "-m", "nbvs_ros.cli", "sim-daq", "--port", str(port), "--verbose"]
+    if not any(f.startswith("--stall-underflow-s") for f in flags):
+        # A test process stalled > 1 s on a loaded machine is not the underflow under test.
+        argv += ["--stall-underflow-s", "5"]
     child = group.start("sim-daq", argv + list(flags), cwd=REPO)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

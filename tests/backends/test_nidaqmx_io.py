@@ -73,7 +73,7 @@ def test_blocks_stream_on_one_clock_and_ai_is_the_loopback_of_ao(daq):
     delayed = np.concatenate((np.zeros(LATENCY), ao))[: ao.size]
     np.testing.assert_array_equal(ai, delayed)
     assert not streamer.active and streamer.warnings == []
-    assert daq.rpcs("ClearTask") == daq.rpcs("CreateTask")  # every task cleared
+    assert daq.rpcs_equal("ClearTask", "CreateTask")  # every task cleared
 
 
 def test_out_of_range_samples_are_refused_before_writing(daq):

@@ -189,3 +189,87 @@ def test_signal_stops_cleanly(sig):
         assert time.monotonic() - t0 < 5.0
         err = proc.stderr.read() if proc.stderr else ""
     assert "Traceback" not in err, err
+
+
+_BLOCKED_READ = """
+import sys, grpc, nidaqmx
+from nidaqmx.constants import AcquisitionType
+name = sys.argv[3]  # one task per client: the same name would attach to another's task
+opts = nidaqmx.GrpcSessionOptions(grpc.insecure_channel(sys.argv[1]), name)
+with nidaqmx.Task(name, grpc_options=opts) as ai:
+    ai.ai_channels.add_ai_voltage_chan("Dev1/ai0")
+    ai.timing.cfg_samp_clk_timing(
+        1000.0, source="/Dev1/ao/SampleClock", sample_mode=AcquisitionType.CONTINUOUS
+    )
+    ai.start()
+    print("reading", flush=True)
+    ai.read(10, timeout=float(sys.argv[2]))  # nothing clocks it: blocks
+"""
+
+
+def _blocked_reader(address: str, timeout: str) -> subprocess.Popen:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    _blocked_reader.n = getattr(_blocked_reader, "n", 0) + 1  # type: ignore[attr-defined]
+    name = f"ai{_blocked_reader.n}"  # type: ignore[attr-defined]
+    proc = subprocess.Popen(
+        [PY, "-c", _BLOCKED_READ, address, timeout, name],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd="/",
+    )
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "reading"
+    return proc
+
+
+def test_sigterm_with_a_client_blocked_in_an_infinite_read_still_exits():
+    """Hostile-review finding: a read with timeout -1 (legal) held a server thread, so
+    SIGTERM left the server running.  Now every blocked call ends and the server exits."""
+    with sim_daq() as (address, proc):
+        reader = _blocked_reader(address, "-1")
+        try:
+            time.sleep(0.5)
+            proc.send_signal(signal.SIGTERM)
+            assert proc.wait(10) == 0
+        finally:
+            reader.kill()
+            reader.wait(10)
+
+
+def test_abandoned_infinite_reads_do_not_wedge_the_server():
+    """Dead clients blocked in infinite reads release their server threads: two rounds of
+    12 (together more than the server's 16 threads), then a whole scenario is still served."""
+    with sim_daq() as (address, _proc):
+        for _round in range(2):
+            readers = [_blocked_reader(address, "-1") for _ in range(12)]
+            for r in readers:
+                r.kill()
+                r.wait(10)
+            time.sleep(1.0)
+        result = _client(address, "errors")  # a whole scenario of the plain script
+    assert result
+
+
+def test_nan_timeout_is_refused_not_an_infinite_wait():
+    with sim_daq() as (address, _proc):
+        reader = _blocked_reader(address, "nan")
+        try:
+            out, err = reader.communicate(timeout=20)
+        finally:
+            reader.kill()
+    assert reader.returncode != 0 and "-200077" in err, err
+
+
+def test_a_taken_port_is_refused():
+    with sim_daq() as (address, _proc):
+        port = address.rsplit(":", 1)[1]
+        out = subprocess.run(
+            [PY, "-m", "nbvs_ros.cli", "sim-daq", "--port", port],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            env=_env(),
+            cwd=REPO,
+        )
+    assert out.returncode == 2 and "cannot listen" in out.stderr, out.stderr

@@ -174,7 +174,7 @@ def test_photodiode_blocks_answer_every_command_block_with_identical_indices(rig
     # a second run on the same node: the tasks were cleared, AO held 0 V in between
     driver.play("r2", u[:5000], 2000)
     driver.wait(lambda: any(m.last for m in driver.acks.get("r2", [])), 30, "run 2")
-    assert daq.rpcs("ClearTask") == daq.rpcs("CreateTask")
+    assert daq.rpcs_equal("ClearTask", "CreateTask")
 
 
 @pytest.mark.ros

@@ -27,6 +27,7 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -225,6 +226,24 @@ class Task:
 # -- the device ------------------------------------------------------------------------------
 
 
+class CallAbandoned(Exception):
+    """A blocking call ended because the server stops or its client has gone."""
+
+
+def _deadline(timeout_s: float, now: float) -> float | None:
+    """The deadline of a DAQmx timeout (s): -1 (WAIT_INFINITELY) = none; NaN, inf or another
+    negative value is refused (-200077), as a NaN would otherwise wait for ever."""
+    if timeout_s == -1.0:
+        return None
+    if not math.isfinite(timeout_s) or timeout_s < 0:
+        raise DaqmxError(
+            "INVALID_ATTRIBUTE_VALUE",
+            f"Property: timeout; Requested value: {timeout_s!r}",
+            "Possible values: a finite number of seconds >= 0, or -1 (wait infinitely)",
+        )
+    return now + timeout_s
+
+
 class Device:
     """The simulated board and its tasks (thread-safe; every public method takes the lock)."""
 
@@ -252,6 +271,16 @@ class Device:
         self.total_ao_ticks = 0
         self.total_ai_samples = 0
         self._unnamed = 0
+        self.closing = False
+        #: Installed by the servicer: False once the calling client has gone (its RPC was
+        #: cancelled), so a blocking read/write/wait never holds a server thread for it.
+        self.call_active: Callable[[], bool] = lambda: True
+
+    def shutdown(self) -> None:
+        """The server is stopping: every blocked read, write and wait ends (CallAbandoned)."""
+        with self.cond:
+            self.closing = True
+            self.cond.notify_all()
 
     # ---------------------------------------------------------------- tasks and channels
     def create_task(self, name: str, behavior: int) -> tuple[str, bool]:
@@ -679,7 +708,7 @@ class Device:
         self, task_name: str, data: NDArray[np.float64], auto_start: bool, timeout_s: float
     ) -> int:
         """Write (n_chan, n) volts; returns samples per channel written."""
-        deadline = None if timeout_s < 0 else self.clock() + timeout_s
+        deadline = _deadline(timeout_s, self.clock())
         with self.cond:
             t = self.task(task_name)
             if t.kind != "ao":
@@ -712,8 +741,7 @@ class Device:
             if t.timing is None:  # on demand: the pins take the last sample now
                 for ci, c in enumerate(t.channels):
                     self.held_V[c.index] = data[ci, -1]
-                if t.state == "idle" and auto_start:
-                    t.state = "running"
+                # DAQmx starts an on-demand task for an auto-start write and stops it again.
                 self.cond.notify_all()
                 return n
             if t.buffer is None:
@@ -750,6 +778,10 @@ class Device:
             return n
 
     def _wait(self, deadline: float | None, now: float, hint_s: float) -> None:
+        if self.closing:
+            raise CallAbandoned("sim-daq is shutting down")
+        if not self.call_active():
+            raise CallAbandoned("the client went away")
         wait = 0.05 if deadline is None else max(0.0, min(0.05, deadline - now))
         self.cond.wait(min(wait, max(hint_s, 1e-4)) if self.realtime else wait)
 
@@ -757,7 +789,7 @@ class Device:
         self, task_name: str, n_req: int, timeout_s: float
     ) -> tuple[NDArray[np.float64], DaqmxError | None]:
         """(n_chan, got) volts and the error to raise after delivering them (a timeout)."""
-        deadline = None if timeout_s < 0 else self.clock() + timeout_s
+        deadline = _deadline(timeout_s, self.clock())
         with self.cond:
             t = self.task(task_name)
             if t.kind != "ai":
@@ -841,7 +873,7 @@ class Device:
         return n >= t.timing.samps_per_chan
 
     def wait_until_done(self, task_name: str, timeout_s: float) -> None:
-        deadline = None if timeout_s < 0 else self.clock() + timeout_s
+        deadline = _deadline(timeout_s, self.clock())
         with self.cond:
             while True:
                 now = self.clock()

@@ -41,10 +41,18 @@ def serve(options: ServerOptions):
         options=[
             ("grpc.max_receive_message_length", 64 << 20),
             ("grpc.max_send_message_length", 64 << 20),
+            # gRPC's default SO_REUSEPORT let a second server bind the same port silently
+            # (two "Dev1" boards sharing connections): a taken port is refused instead.
+            ("grpc.so_reuseport", 0),
         ],
+        # Calls beyond the workers get RESOURCE_EXHAUSTED instead of queueing unseen.
+        maximum_concurrent_rpcs=options.max_workers,
     )
     pb_grpc.add_NiDAQmxServicer_to_server(SimDaqServicer(device), server)
-    port = server.add_insecure_port(f"127.0.0.1:{options.port}")
+    try:
+        port = server.add_insecure_port(f"127.0.0.1:{options.port}")
+    except RuntimeError:  # grpcio raises when the bind fails (port taken, SO_REUSEPORT off)
+        port = 0
     if port == 0:
         raise OSError(
             f"cannot listen on 127.0.0.1:{options.port} (in use?); pick another --port or 0"

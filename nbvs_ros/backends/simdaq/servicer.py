@@ -16,6 +16,7 @@ reads int32 attributes from ``value_raw`` (see ``nidaqmx/_grpc_interpreter.py``)
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -27,7 +28,7 @@ from nidaqmx.utils import flatten_channel_string, unflatten_channel_string
 from session_pb2 import Session
 
 from . import constants as C
-from .device import Device, Task, Timing
+from .device import CallAbandoned, Device, Task, Timing
 from .errors import DaqmxError, error_string
 
 log = logging.getLogger("nbvs.sim_daq")
@@ -194,6 +195,7 @@ class SimDaqServicer(pb_grpc.NiDAQmxServicer):
 
     def __init__(self, device: Device) -> None:
         self.device = device
+        device.call_active = call_active
 
     # -- system, device, errors ---------------------------------------------------------------
     def GetSystemInfoAttributeUInt32(self, req, ctx):
@@ -368,7 +370,16 @@ class SimDaqServicer(pb_grpc.NiDAQmxServicer):
 
     def ReadAnalogF64(self, req, ctx):
         d = self.device
-        data, err = d.read(req.task.name, int(req.num_samps_per_chan), float(req.timeout))
+        n_req = int(req.num_samps_per_chan)
+        n_chan = len(d.task(req.task.name).channels)
+        if n_req > 0 and req.array_size_in_samps < n_req * n_chan:  # before samples are taken
+            raise DaqmxError(
+                "READ_BUFFER_TOO_SMALL",
+                f"Buffer size: {req.array_size_in_samps}; samples to read: {n_req * n_chan}",
+                f"Task Name: {req.task.name}",
+                samps_read=0,
+            )
+        data, err = d.read(req.task.name, n_req, float(req.timeout))
         if err is not None:  # the real server: error status; the partial data do not travel
             raise err
         if req.array_size_in_samps < data.size:
@@ -447,11 +458,24 @@ ALL_RPCS: tuple[str, ...] = tuple(m.name for m in pb.DESCRIPTOR.services_by_name
 IMPLEMENTED: tuple[str, ...] = tuple(n for n in ALL_RPCS if n in SimDaqServicer.__dict__)
 
 
+_CALL = threading.local()  # the grpc context of the RPC this server thread is serving
+
+
+def call_active() -> bool:
+    """False once the client of this thread's RPC has gone (cancelled, disconnected)."""
+    ctx = getattr(_CALL, "ctx", None)
+    return ctx is None or ctx.is_active()
+
+
 def _handler(name: str, fn: Callable) -> Callable:
     def rpc(self, req, ctx):
         log.debug("%s", name)
+        _CALL.ctx = ctx
         try:
             return fn(self, req, ctx)
+        except CallAbandoned as e:
+            log.info("%s -> abandoned (%s)", name, e)
+            ctx.abort(grpc.StatusCode.UNAVAILABLE, f"sim-daq: {name} abandoned: {e}")
         except DaqmxError as e:
             log.info("%s -> DAQmx error %d", name, e.code)
             ctx.set_trailing_metadata(e.trailing_metadata())
@@ -459,6 +483,8 @@ def _handler(name: str, fn: Callable) -> Callable:
         except Exception as e:  # a device bug must not kill the server: report it
             log.exception("%s failed", name)
             ctx.abort(grpc.StatusCode.INTERNAL, f"sim-daq: {name} failed: {type(e).__name__}: {e}")
+        finally:
+            _CALL.ctx = None
 
     rpc.__name__ = name
     return rpc
