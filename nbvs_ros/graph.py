@@ -123,6 +123,11 @@ COMMAND_QOS = BLOCK_QOS
 LATCHED_QOS = QosSpec(depth=1, transient_local=True)
 #: Per-iteration reports and other events: reliable, generous depth.
 EVENT_QOS = QosSpec(depth=100)
+#: Per-iteration reports (/nbvs/miic/iteration): reliable and transient-local, depth 100.
+#: Volatile, a recorder the learner matched late (seen in loaded CI runs: the bag had every
+#: transient-local block and latched topic but none of a short session's reports) lost them.
+#: Readers select reports by run id (the session client does); volatile readers still match.
+ITERATION_QOS = QosSpec(depth=100, transient_local=True)
 #: The actions' ``<action>/_action/feedback``: our servers offer it reliable and
 #: transient-local, depth 100 (rclpy's default is volatile, depth 10: a recorder whose reader
 #: the server matched late - seconds under load - lost every feedback message of a short
@@ -180,7 +185,7 @@ TOPIC_TYPES: dict[str, tuple[str, QosSpec]] = {
     Topics.PHOTODIODE: ("nbvs_msgs/msg/SignalBlock", BLOCK_QOS),
     Topics.DEFLECTION: ("nbvs_msgs/msg/SignalBlock", BLOCK_QOS),
     Topics.FORCE: ("nbvs_msgs/msg/SignalBlock", BLOCK_QOS),
-    Topics.ITERATION: ("nbvs_msgs/msg/IterationReport", EVENT_QOS),
+    Topics.ITERATION: ("nbvs_msgs/msg/IterationReport", ITERATION_QOS),
     Topics.LEARNED_INPUT: ("nbvs_msgs/msg/Waveform", LATCHED_QOS),
     Topics.SPECTRUM: ("nbvs_msgs/msg/ComplianceSpectrum", LATCHED_QOS),
     Topics.PRONY: ("nbvs_msgs/msg/PronySeries", LATCHED_QOS),

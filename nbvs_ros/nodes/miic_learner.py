@@ -25,7 +25,7 @@ from ..core.approach import hold_plan
 from ..core.measurement import MeasurementCancelled, learn_input
 from ..core.miic import IterationReport as CoreReport
 from ..core.miic import MIICConfig, MIICDivergedError
-from ..graph import EVENT_QOS, FEEDBACK_QOS, LATCHED_QOS, Topics
+from ..graph import FEEDBACK_QOS, ITERATION_QOS, LATCHED_QOS, Topics
 from ..ids import check_id, check_session_id
 from ..msgconv import input_waveform, report_message, waveform_samples
 from ..stream import StreamError
@@ -95,7 +95,7 @@ class MIICLearner(Node):
             GetTrajectory, Topics.GET_TRAJECTORY, callback_group=self.group
         )
         self.pub_iter = self.create_publisher(
-            IterationReport, Topics.ITERATION, EVENT_QOS.profile()
+            IterationReport, Topics.ITERATION, ITERATION_QOS.profile()
         )
         self.pub_input = self.create_publisher(
             Waveform, Topics.LEARNED_INPUT, LATCHED_QOS.profile()
