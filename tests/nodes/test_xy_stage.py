@@ -170,7 +170,13 @@ def test_no_move_while_the_driver_executes_a_run(ros_context, executor, processe
 
     status(GoalStatus.STATUS_EXECUTING)
     assert _until(lambda: pub.get_subscription_count() > 0)
+    # Matched is not delivered: until the stage has the status, a move is tried (and fails
+    # for want of a plant, 1 s); once it has it, moves are refused.
+    deadline = time.monotonic() + 20.0
     resp = _select(node, "hard")
+    while "a run is in progress" not in resp.message and time.monotonic() < deadline:
+        assert "sim_plant did not follow" in resp.message, resp.message
+        resp = _select(node, "hard")
     assert not resp.success and "a run is in progress" in resp.message, resp.message
     status(GoalStatus.STATUS_SUCCEEDED)
     resp = _select(node, "hard")  # allowed now (and fails only for want of a plant)
