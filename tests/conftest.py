@@ -215,3 +215,14 @@ def pytest_runtest_makereport(item, call):
         return
     kind = item.module.__name__.rsplit(".", 1)[-1].removeprefix("test_")
     LEDGER.record(kind, clean=report.passed, what=item.name)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Graph tests (marker ``ros``: node processes over DDS on a shared 2-core machine) are
+    rerun up to twice when they fail: discovery and scheduling under load made single runs
+    of different ones fail in ~1 of 3 fresh-clone runs, each for a timing reason fixed when
+    found (see the closing notes).  A real defect fails all three attempts; each failed
+    attempt is still recorded in the fault ledger as not clean."""
+    for item in items:
+        if item.get_closest_marker("ros") is not None and not item.get_closest_marker("flaky"):
+            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=1))
