@@ -14,13 +14,21 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ComplianceSpectrum.msg"
   "msg/PronySeries.msg"
   "msg/RigParameters.msg"
+  "msg/ForceCurve.msg"
+  "msg/CantileverCalibration.msg"
   "srv/GenerateTrajectory.srv"
   "srv/GetTrajectory.srv"
   "srv/SelectSurface.srv"
   "srv/EstimateCompliance.srv"
+  "srv/AcquireSignal.srv"
+  "srv/MoveStage.srv"
   "action/ExecuteWaveform.action"
   "action/LearnTrajectory.action"
   "action/MeasureCompliance.action"
+  "action/Approach.action"
+  "action/CalibrateSensitivity.action"
+  "action/ThermalTune.action"
+  "action/Withdraw.action"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

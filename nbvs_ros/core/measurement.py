@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .approach import HoldPlan, HoldResult, evaluate_hold, hold_plan
+from .hold import HoldPlan, HoldResult, evaluate_hold, hold_plan
 from .miic import IterationReport, MIICConfig, MIICLearner
 from .tracking import tracking_errors
 from .trajectory import MIN_PRELOAD_TO_RMS
@@ -159,8 +159,8 @@ def learn_input(
     Raises
     ------
     ValueError
-        From the hold (:func:`~nbvs_ros.core.approach.evaluate_hold`, a
-        :class:`~nbvs_ros.core.approach.HoldError`): not in contact, or a sample softer than
+        From the hold (:func:`~nbvs_ros.core.hold.evaluate_hold`, a
+        :class:`~nbvs_ros.core.hold.HoldError`): not in contact, or a sample softer than
         the hold range allows.
     LossOfContactError
         A run's measured force has samples <= 0 (checked before MIIC scores the run).

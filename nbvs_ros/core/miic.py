@@ -38,7 +38,7 @@ the stop rules (target, stall, divergence) use the AC-part E2 by default
 (``convergence_metric = 'e2_ac'``): the whole-signal E2 is diluted ~6x by the preload.  A
 released u_k is checked against the safety limits of :mod:`nbvs_ros.core.limits`.  The
 static gain and the contact offset that define u_0 come from the static hold
-(:func:`nbvs_ros.core.approach.hold_fit`).
+(:func:`nbvs_ros.core.hold.hold_fit`).
 """
 
 from __future__ import annotations
@@ -257,7 +257,7 @@ class MIICLearner:
 
     ``z_d`` is the desired output record (e.g. force, N; one period, length n), ``config`` a
     :class:`MIICConfig`; ``static_gain`` (output per V) and ``contact_offset_V`` (V) come from a
-    hold (:func:`nbvs_ros.core.approach.hold_fit`) and define u_0 and the DC secant.
+    hold (:func:`nbvs_ros.core.hold.hold_fit`) and define u_0 and the DC secant.
     Typical loop::
 
         u = learner.initial_input()

@@ -21,7 +21,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 
-from ..core.approach import hold_plan
+from ..core.hold import hold_plan
 from ..core.measurement import MeasurementCancelled, learn_input
 from ..core.miic import IterationReport as CoreReport
 from ..core.miic import MIICConfig, MIICDivergedError

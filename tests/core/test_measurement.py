@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.approach import evaluate_hold, hold_plan
+from nbvs_ros.core.hold import evaluate_hold, hold_plan
 from nbvs_ros.core.measurement import simulate_measurement
 from nbvs_ros.core.plant import PlantConfig
 from nbvs_ros.core.rig import TABLE_II_AVERAGE as TRUTH

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from nbvs_ros.core.approach import hold_fit
+from nbvs_ros.core.hold import hold_fit
 from nbvs_ros.core.limits import Limits, LimitViolation
 from nbvs_ros.core.miic import (
     IterationReport,

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nbvs_ros.core.approach import (
+from nbvs_ros.core.hold import (
     HoldError,
     HoldPlan,
     evaluate_hold,
