@@ -60,6 +60,10 @@ NODES: tuple[NodeSpec, ...] = (
     NodeSpec("z_piezo_driver", "graph", lifecycle=True, required=True),
     NodeSpec("miic_learner", "graph", required=True),
     NodeSpec("compliance_estimator", "graph", required=True),
+    # Approach, force-curve sensitivity, thermal tune and withdraw (actions); needs the
+    # stage's z axis and the rig's /nbvs/rig/acquire.  Not required: a session without
+    # --calibrate never calls it.
+    NodeSpec("probe_controller", "graph"),
     NodeSpec("bag_analysis", "tool"),
     NodeSpec("daq_rig", "hardware"),
 )
@@ -135,6 +139,9 @@ ITERATION_QOS = QosSpec(depth=100, transient_local=True)
 #: qos_profile_action_status_default (depth 1, transient local).
 FEEDBACK_QOS = QosSpec(depth=100, transient_local=True)
 ACTION_STATUS_QOS = QosSpec(depth=1, transient_local=True)
+#: Calibration records and results (/nbvs/calibration/*): a few per session, each kept for
+#: a recorder that matched late (transient local, depth 20).
+CALIBRATION_QOS = QosSpec(depth=20, transient_local=True)
 
 
 # ------------------------------------------------------------------------------- names
@@ -176,7 +183,25 @@ class Topics:
     ESTIMATE = "/nbvs/estimate_compliance"  # srv EstimateCompliance
     EXECUTE = "/nbvs/execute_waveform"  # action ExecuteWaveform
     LEARN = "/nbvs/learn_trajectory"  # action LearnTrajectory
+    # -- the probe: approach, calibration, withdraw (probe_controller) --------------------
+    APPROACH = "/nbvs/approach"  # action Approach
+    CALIBRATE_SENSITIVITY = "/nbvs/calibrate_sensitivity"  # action CalibrateSensitivity
+    THERMAL_TUNE = "/nbvs/thermal_tune"  # action ThermalTune
+    WITHDRAW = "/nbvs/withdraw"  # action Withdraw
+    CAL_FORCE_CURVE = "/nbvs/calibration/force_curve"  # ForceCurve, transient local
+    CAL_THERMAL = "/nbvs/calibration/thermal"  # SignalBlock (V): the thermal noise record
+    CAL_RESULT = "/nbvs/calibration/result"  # CantileverCalibration, latched
 
+
+#: Every action of the graph and its type name (their feedback and status are recorded).
+ACTIONS: tuple[tuple[str, str], ...] = (
+    (Topics.LEARN, "LearnTrajectory"),
+    (Topics.EXECUTE, "ExecuteWaveform"),
+    (Topics.APPROACH, "Approach"),
+    (Topics.CALIBRATE_SENSITIVITY, "CalibrateSensitivity"),
+    (Topics.THERMAL_TUNE, "ThermalTune"),
+    (Topics.WITHDRAW, "Withdraw"),
+)
 
 #: Message type and QoS of every graph topic (the recorder subscribes to these at start-up).
 TOPIC_TYPES: dict[str, tuple[str, QosSpec]] = {
@@ -193,13 +218,16 @@ TOPIC_TYPES: dict[str, tuple[str, QosSpec]] = {
     Topics.SESSION: ("std_msgs/msg/String", EVENT_QOS),
     Topics.STAGE_POSITION: ("geometry_msgs/msg/PointStamped", LATCHED_QOS),
     Topics.RIG_INFO: ("std_msgs/msg/String", LATCHED_QOS),
+    Topics.CAL_FORCE_CURVE: ("nbvs_msgs/msg/ForceCurve", CALIBRATION_QOS),
+    Topics.CAL_THERMAL: ("nbvs_msgs/msg/SignalBlock", CALIBRATION_QOS),
+    Topics.CAL_RESULT: ("nbvs_msgs/msg/CantileverCalibration", CALIBRATION_QOS),
     **{
         f"{action}/_action/feedback": (f"nbvs_msgs/action/{name}_FeedbackMessage", FEEDBACK_QOS)
-        for action, name in ((Topics.LEARN, "LearnTrajectory"), (Topics.EXECUTE, "ExecuteWaveform"))
+        for action, name in ACTIONS
     },
     **{
         f"{action}/_action/status": ("action_msgs/msg/GoalStatusArray", ACTION_STATUS_QOS)
-        for action in (Topics.LEARN, Topics.EXECUTE)
+        for action, _ in ACTIONS
     },
 }
 #: Topics that carry SignalBlock streams (runs of blocks with sample indices).

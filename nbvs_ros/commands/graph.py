@@ -89,6 +89,13 @@ def register(sub) -> None:
             help="bag and report folder name (letters, digits, '.', '_', '-')",
         )
         p.add_argument("--no-report", action="store_true", help="skip the HTML report at the end")
+        p.add_argument(
+            "--calibrate",
+            action="store_true",
+            help="approach and calibrate first (InvOLS from a force curve on the hard "
+            "reference, K_t from a thermal tune), apply it to the deflection sensor, approach "
+            "the sample to the preload; withdraw at the end and on any failure",
+        )
         _add_trajectory_flags(p)
         if name == "measure":
             p.add_argument(
@@ -119,6 +126,57 @@ def register(sub) -> None:
                 "(default: sim)",
             )
         p.set_defaults(func=run_demo if name == "demo" else run_measure)
+
+    p = sub.add_parser(
+        "calibrate",
+        help="approach -> sensitivity (force curve) -> withdraw -> thermal tune; prints K_t "
+        "and C_t with their uncertainties",
+    )
+    p.add_argument("--json", type=Path, default=None, help="write the calibration summary")
+    p.add_argument("--session-id", type=argtypes.session_id, default=None)
+    p.add_argument(
+        "--running",
+        action="store_true",
+        help="calibrate the graph already running on $ROS_DOMAIN_ID (like nbvs measure); "
+        "default: launch a simulated graph (like nbvs demo)",
+    )
+    p.add_argument(
+        "--apply",
+        action="store_true",
+        help="with --running: set the result on the running deflection_sensor",
+    )
+    p.add_argument("--config-dir", type=Path, default=None, help="params YAML directory")
+    p.add_argument("--log", type=Path, default=None, help="node log file")
+    p.add_argument("--rig", choices=rigs.DEMO_RIGS, default="sim", help="as for nbvs demo")
+    _add_rig_flag(p)
+    p.set_defaults(func=run_calibrate)
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """``nbvs calibrate``: a calibration-only session (launched graph, or --running)."""
+    for key, value in (
+        ("iterations", 1),
+        ("target_e2", 0.0),
+        ("order", 4),
+        ("method", "joint"),
+        ("seed", 0),
+        ("no_report", True),
+        ("calibrate", False),
+        ("no_record", False),
+        ("force_preload", False),
+        *((k, None) for k in ("kind", "rms", "preload", "duration", "cutoff")),
+        *((k, None) for k in ("sample_rate", "f_min")),
+    ):
+        setattr(args, key, value)
+    args.calibrate_only = True
+    if args.apply and not args.running:
+        print(
+            "error: --apply sets the result on a running graph's sensor: use it with "
+            "--running (a launched demo graph is stopped at the end)",
+            file=sys.stderr,
+        )
+        return 2
+    return run_measure(args) if args.running else run_demo(args)
 
 
 def _env_domain() -> int:
@@ -416,6 +474,9 @@ def _options(args: argparse.Namespace):
         order=args.order,
         method=args.method,
         record=not getattr(args, "no_record", False),
+        calibrate=getattr(args, "calibrate", False),
+        calibrate_only=getattr(args, "calibrate_only", False),
+        apply_calibration=getattr(args, "apply", False),
     )
 
 
@@ -496,7 +557,7 @@ def _failed(opts, holder: dict, error: str, t0: float) -> dict:
     from ..session.results import error_fields
 
     client = holder.get("client")
-    return {
+    out = {
         "ok": False,
         "session_id": opts.session_id,
         "error": error,
@@ -504,6 +565,9 @@ def _failed(opts, holder: dict, error: str, t0: float) -> dict:
         "bag": getattr(client, "bag", "") or "",
         "wall_time_s": time.monotonic() - t0,
     }
+    if opts.calibrate or opts.calibrate_only:
+        out["withdrawn"] = bool(getattr(client, "withdrawn", False))
+    return out
 
 
 def _write_json(result: dict, json_path: Path | None) -> None:
@@ -522,12 +586,14 @@ def _finish(result: dict, json_path: Path | None, report: bool = True) -> int:
     status 130.  A JSON path that cannot be written is one line and exit status 1.
     """
     from ..session import format_tables
+    from ..session.results import calibration_table
 
     code = 0
     try:
         if not _try_write_json(result, json_path):
             code = 1
-        print(format_tables(result))
+        print(format_tables(result) if "prony" in result else "")
+        print(calibration_table(result))
         print(
             f"\nsession {result['session_id']} done in {result['wall_time_s']:.1f} s"
             + (f"; bag {result['bag']}" if result.get("bag") else ""),

@@ -7,6 +7,11 @@ P = F_soft (Eq. 6), indentation Z_I = d_H - d_S (Eq. 7), then
 ``indenter`` (paraboloid, cone or flat punch), ``tip_radius_m``, ``half_angle_deg``,
 ``punch_radius_m`` and ``poisson_ratio`` (read at every request).  The spectrum and the Prony
 series are latched on ``/nbvs/compliance/spectrum`` and ``/nbvs/compliance/prony``.
+The uncertainty budget takes the calibration's standard errors from
+``spring_constant_stderr_n_per_m`` / ``sensitivity_stderr_m_per_v`` at the calibration
+``spring_constant_n_per_m`` / ``sensitivity_m_per_v`` (the deflection sensor's, set with
+it: a session that calibrates sets both nodes), and the indenter's from
+``tip_radius_stderr_m`` / ``poisson_ratio_stderr`` (0 = unknown, named in the budget).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from ..core.analysis import AnalysisInputError, analyze_records
 from ..core.compliance import indentation_m
 from ..core.indenter import Indenter
 from ..core.prony_fit import METHODS
-from ..core.rig import Sampling
+from ..core.rig import Calibration, Sampling
 from ..core.uncertainty import CalibrationUncertainty
 from ..graph import LATCHED_QOS, Topics
 from ..ids import check_id
@@ -35,8 +40,41 @@ from .runner import run_node
 
 _T = Indenter()
 _S = Sampling()
+_C = Calibration()
 PARAMS = (
     *indenter_params(_T),
+    field_param(
+        _C,
+        "spring_constant_N_per_m",
+        "K_t the deflection sensor uses (for the uncertainty budget)",
+        "N/m",
+        1e-4,
+        1e3,
+    ),
+    field_param(
+        _C,
+        "sensitivity_m_per_V",
+        "C_t the deflection sensor uses (for the uncertainty budget)",
+        "m/V",
+        1e-12,
+        1e-3,
+    ),
+    Param(
+        "spring_constant_stderr_n_per_m",
+        0.0,
+        "standard error of K_t for the uncertainty budget (0 = unknown)",
+        "N/m",
+        0.0,
+        1e3,
+    ),
+    Param(
+        "sensitivity_stderr_m_per_v",
+        0.0,
+        "standard error of C_t for the uncertainty budget (0 = unknown)",
+        "m/V",
+        0.0,
+        1e-3,
+    ),
     Param(
         "tip_radius_stderr_m",
         0.0,
@@ -146,8 +184,13 @@ class ComplianceEstimator(Node):
                 bins_per_decade=self.p["bins_per_decade"],
                 max_order=self.p["max_order"],
                 static=self.p["static_indentation"],
+                calibration=Calibration(**core_kwargs(Calibration, PARAMS, self.p)),
                 uncertainty=CalibrationUncertainty.from_recorded(
                     {
+                        "spring_constant_stderr_N_per_m": self.p[
+                            "spring_constant_stderr_n_per_m"
+                        ],
+                        "sensitivity_stderr_m_per_V": self.p["sensitivity_stderr_m_per_v"],
                         "size_stderr": self.p["tip_radius_stderr_m"],
                         "poisson_ratio_stderr": self.p["poisson_ratio_stderr"],
                     }

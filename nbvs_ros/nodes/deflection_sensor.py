@@ -4,11 +4,20 @@ Subscribes raw photodiode blocks (``/nbvs/raw/photodiode``, V).  While active it
 block for block with the same run id and sample indices, the deflection d = C_t V on
 ``/nbvs/deflection`` and the force F = K_t C_t V (Eq. 6) on ``/nbvs/force``.  Sample gaps
 are never bridged: they are logged and passed on, so every consumer's assembler fails the run.
+
+The calibration (``spring_constant_n_per_m``, ``sensitivity_m_per_v`` and their stderrs) can
+be set while the node runs - that is how a session applies a fresh calibration (``nbvs demo
+--calibrate``) - but only between runs: a change while a run's blocks are streaming would
+mix two scales in one record, and is refused naming the run.  Each block is converted with
+the calibration in force when its run began.
 """
 
 from __future__ import annotations
 
+import time
+
 from nbvs_msgs.msg import SignalBlock
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecyclePublisher, TransitionCallbackReturn
 from rclpy.lifecycle import Node as LifecycleNode
 
@@ -22,7 +31,7 @@ from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
 
 _C = Calibration()
-#: Read-only: the calibration is built once (a change mid-run would mix two scales in a run).
+#: Settable between runs (a change during a run is refused: it would mix two scales in it).
 PARAMS = (
     field_param(
         _C,
@@ -31,7 +40,6 @@ PARAMS = (
         "N/m",
         1e-4,
         1e3,
-        read_only=True,
     ),
     field_param(
         _C,
@@ -40,7 +48,6 @@ PARAMS = (
         "m/V",
         1e-12,
         1e-3,
-        read_only=True,
     ),
     Param(
         "spring_constant_stderr_n_per_m",
@@ -49,7 +56,6 @@ PARAMS = (
         "N/m",
         0.0,
         1e3,
-        read_only=True,
     ),
     Param(
         "sensitivity_stderr_m_per_v",
@@ -58,9 +64,11 @@ PARAMS = (
         "m/V",
         0.0,
         1e-3,
-        read_only=True,
     ),
 )
+CALIBRATION_PARAMS = frozenset(p.name for p in PARAMS)
+#: A run without a block for this long (s) is no longer streaming (it was cut short).
+STALE_RUN_S = 5.0
 
 
 class DeflectionSensor(LifecycleNode):
@@ -73,10 +81,45 @@ class DeflectionSensor(LifecycleNode):
         self.pub_f: LifecyclePublisher | None = None
         self.create_subscription(SignalBlock, Topics.PHOTODIODE, self.on_raw, BLOCK_QOS.profile())
         self.expected: dict[str, int] = {}
+        # the calibration of each run in flight (taken at its first block)
+        self.run_calibration: dict[str, Calibration] = {}
+        self.last_block_t: dict[str, float] = {}
+        self.add_on_set_parameters_callback(self.on_set)
+        self.add_post_set_parameters_callback(self.after_set)
         self.get_logger().info(
             f"K_t = {self.calibration.spring_constant_N_per_m:g} N/m, C_t = "
             f"{self.calibration.sensitivity_m_per_V:g} m/V; configure + activate to stream"
         )
+
+    def on_set(self, changes) -> SetParametersResult:
+        """Refuse a calibration change while a run streams, or one Calibration rejects."""
+        names = {c.name for c in changes} & CALIBRATION_PARAMS
+        if not names:
+            return SetParametersResult(successful=True)
+        now = time.monotonic()
+        # a run whose blocks stopped (cut by a failure, never 'last') is not streaming
+        streaming = [r for r, t in self.last_block_t.items() if now - t < STALE_RUN_S]
+        if streaming:
+            runs = ", ".join(sorted(streaming))
+            return SetParametersResult(
+                successful=False,
+                reason=(
+                    f"deflection_sensor: {', '.join(sorted(names))} cannot change while run "
+                    f"{runs} streams (it would mix two calibrations in one record); set it "
+                    "between runs"
+                ),
+            )
+        return SetParametersResult(successful=True)
+
+    def after_set(self, changes) -> None:
+        if {c.name for c in changes} & CALIBRATION_PARAMS:
+            values = dict(self.p)
+            values.update({c.name: c.value for c in changes if c.name in CALIBRATION_PARAMS})
+            self.calibration = Calibration(**core_kwargs(Calibration, PARAMS, values))
+            self.get_logger().info(
+                f"calibration set: K_t = {self.calibration.spring_constant_N_per_m:g} N/m, "
+                f"C_t = {self.calibration.sensitivity_m_per_V:g} m/V"
+            )
 
     # -- lifecycle: publishers live from configure to cleanup; activation gates them -------
     def on_configure(self, state) -> TransitionCallbackReturn:
@@ -111,13 +154,15 @@ class DeflectionSensor(LifecycleNode):
                 f"{msg.first_sample_index}; the run is invalid"
             )
         v = block_data(msg)
+        cal = self.run_calibration.setdefault(msg.run_id, self.calibration)
         self.expected[msg.run_id] = msg.first_sample_index + v.size
+        self.last_block_t[msg.run_id] = time.monotonic()
         if msg.last:
             self.expected.pop(msg.run_id, None)
-        pub_d.publish(
-            derived_block(msg, "deflection", "m", deflection_from_volts(v, self.calibration))
-        )
-        pub_f.publish(derived_block(msg, "force", "N", force_from_deflection(v, self.calibration)))
+            self.run_calibration.pop(msg.run_id, None)
+            self.last_block_t.pop(msg.run_id, None)
+        pub_d.publish(derived_block(msg, "deflection", "m", deflection_from_volts(v, cal)))
+        pub_f.publish(derived_block(msg, "force", "N", force_from_deflection(v, cal)))
 
 
 def main() -> int:

@@ -27,9 +27,17 @@ from ..nodes.actions import SafeActionClient as ActionClient
 from ..waiting import wait_until
 from .graph_client import GraphClient
 from .options import NodeDied, SessionError, SessionOptions
+from .probe import ProbeClient
 from .recording import RecorderLink
 from .results import error_fields, summary
 from .trajectory import check_against_graph
+
+
+def traj_preload(traj) -> float:
+    """The preload (mean force, N) of a Waveform trajectory."""
+    import numpy as np
+
+    return float(np.asarray(traj.samples, dtype=np.float64).mean())
 
 
 class SessionClient(GraphClient):
@@ -60,9 +68,13 @@ class SessionClient(GraphClient):
         node.create_subscription(String, Topics.RIG_INFO, self._on_rig_info, LATCHED_QOS.profile())
         self._inflight = None  # goal handle of the action in progress (cancelled on failure)
         self.bag = ""  # the bag of the session in progress (known to the caller on failure)
+        self.probe = ProbeClient(self)
+        self.calibration: dict | None = None
+        self.withdrawn = False  # a failed session lifted the tip
 
-    def wait_ready(self, timeout_s: float = 60.0) -> None:
-        """Wait until every service and action server of the graph is discoverable."""
+    def wait_ready(self, timeout_s: float = 60.0, probe: bool = False) -> None:
+        """Wait until every service and action server of the graph is discoverable
+        (``probe``: probe_controller's and the stage's z move too)."""
         pending = {
             "trajectory_server (/nbvs/generate_trajectory)": self.gen.service_is_ready,
             "xy_stage (/nbvs/select_surface)": self.select_srv.service_is_ready,
@@ -70,6 +82,8 @@ class SessionClient(GraphClient):
             "miic_learner (/nbvs/learn_trajectory)": self.learn_client.server_is_ready,
             "z_piezo_driver (/nbvs/execute_waveform)": self.exec_client.server_is_ready,
         }
+        if probe:
+            pending.update(self.probe.pending())
         self._wait_all(pending, timeout_s)
 
     def _on_rig_info(self, msg) -> None:
@@ -236,10 +250,12 @@ class SessionClient(GraphClient):
         On any failure (a dead node, a timeout, Ctrl-C) the goal in flight is cancelled (the
         driver ramps down) and an open bag gets an ``end`` event carrying the error.
         """
+        if opts.calibrate_only:
+            return self.run_calibration(opts)
         t0 = time.monotonic()
         bag = self.bag = ""
         try:
-            self.wait_ready()
+            self.wait_ready(probe=opts.calibrate)
             if opts.trajectory_request is not None:
                 check_against_graph(self, opts.trajectory_request, opts.force_preload)
             for name in LIFECYCLE_NODES:
@@ -264,19 +280,33 @@ class SessionClient(GraphClient):
             self.bag = bag
             self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
             traj = self.generate(opts.spec)
-            self.select("soft")
+            approach = None
+            if opts.calibrate:
+                self.calibration = self.probe.calibrate(opts.session_id)
+                self.probe.apply(self.calibration)
+                # the bag's last /nbvs/rig_parameters is the calibration the runs used
+                self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
+                self.select("soft")
+                approach = self.probe.approach(opts.session_id, traj_preload(traj))
+            else:
+                self.select("soft")
             learned = self.learn(opts, traj.waveform_id, on_report)
-            self.select("hard")
+            self.probe.change_surface(opts.session_id, "hard")
             hard_id = f"{opts.session_id}-replay-hard"
             self.execute(hard_id, "hard", learned.learned_input, opts)
             est = self.estimate(opts, learned.best_run_id, hard_id)
+            if opts.calibrate:
+                self.probe.withdraw(opts.session_id)
         except BaseException as exc:
-            self._abandon(opts.session_id, bag, exc)
+            self._abandon(opts.session_id, bag, exc, withdraw=opts.calibrate)
             raise
         result = {"ok": True, **summary(opts, learned, est, hard_id, time.monotonic() - t0)}
         result["trajectory"] = trajectory_record(traj)
         result["stage"] = dict(self.stage)
         result["rig"] = rig
+        if self.calibration is not None:
+            result["calibration"] = {**self.calibration, "applied": True}
+            result["approach"] = approach
         result["bag"] = bag
         if bag:
             st = self.recorder.stop(opts.session_id, result)
@@ -284,8 +314,49 @@ class SessionClient(GraphClient):
             result["bag_incomplete"] = st.get("incomplete", [])
         return result
 
-    def _abandon(self, session_id: str, bag: str, exc: BaseException) -> None:
-        """Best effort after a failure: cancel the goal in flight, close the bag.
+    def run_calibration(self, opts: SessionOptions) -> dict:
+        """``nbvs calibrate``: hard reference -> approach -> sensitivity -> withdraw ->
+        thermal tune, recorded in its own bag; applied to the sensor when asked."""
+        t0 = time.monotonic()
+        bag = self.bag = ""
+        try:
+            self.wait_ready(probe=True)
+            for name in LIFECYCLE_NODES:
+                self.activate(name)
+            rig = self.rig_info()
+            bag = self.recorder.start(
+                opts.session_id, {"calibrate_only": True}, required=opts.record
+            )
+            self.bag = bag
+            self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
+            self.calibration = self.probe.calibrate(opts.session_id)
+            if opts.apply_calibration:
+                self.probe.apply(self.calibration)
+                self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
+        except BaseException as exc:
+            self._abandon(opts.session_id, bag, exc, withdraw=True)
+            raise
+        result = {
+            "ok": True,
+            "session_id": opts.session_id,
+            "kind": "calibration",
+            "calibration": {**self.calibration, "applied": opts.apply_calibration},
+            "stage": dict(self.stage),
+            "rig": rig,
+            "bag": bag,
+            "wall_time_s": time.monotonic() - t0,
+        }
+        if bag:
+            st = self.recorder.stop(opts.session_id, result)
+            result["bag_messages"] = st.get("messages", 0)
+            result["bag_incomplete"] = st.get("incomplete", [])
+        return result
+
+    def _abandon(
+        self, session_id: str, bag: str, exc: BaseException, withdraw: bool = False
+    ) -> None:
+        """Best effort after a failure: cancel the goal in flight, withdraw the tip (when
+        the session approached it), close the bag.
 
         The ``end`` event carries the error.  It is volatile and dies with this process if
         unacknowledged, and the graph may be stopped right after: wait (bounded, without
@@ -298,6 +369,8 @@ class SessionClient(GraphClient):
                 gh.cancel_goal_async()
             except Exception:  # noqa: BLE001 - the session is failing already
                 pass
+        if withdraw:
+            self._withdraw_after_failure(session_id, exc)
         if not bag or (isinstance(exc, NodeDied) and "recorder" in exc.nodes):
             return  # nothing to close, or nobody left to close it (the bag stays unclosed)
         error = session_error_text(exc)
@@ -317,7 +390,31 @@ class SessionClient(GraphClient):
         except Exception:  # noqa: BLE001 - a dead recorder, a timeout: the failure stands
             pass
 
+    def _withdraw_after_failure(self, session_id: str, exc: BaseException) -> None:
+        """Lift the tip after a failure, without liveness checks (a node is dead already);
+        when probe_controller or the stage is gone, the stage node's own shutdown parks z."""
+        self.withdrawn = False
+        if isinstance(exc, NodeDied) and {"probe_controller", "xy_stage"} & set(exc.nodes):
+            return
+        try:
+            client = self.probe.withdraw_client
+            from nbvs_msgs.action import Withdraw
 
+            from ..waiting import wait_future
+
+            gh = wait_future(
+                client.send_goal_async(Withdraw.Goal(session_id=session_id)), 3.0, "withdraw"
+            )
+            if gh.accepted:
+                res = wait_future(gh.get_result_async(), WITHDRAW_WAIT_S, "withdraw")
+                self.withdrawn = bool(res.result.success)
+                self.say(f"after the failure: {res.result.message}")
+        except Exception as why:  # noqa: BLE001 - the failure stands; the stage parks at exit
+            self.say(f"after the failure: withdraw did not complete ({why})")
+
+
+#: After a failure: how long the session waits for probe_controller's withdraw (s).
+WITHDRAW_WAIT_S = 8.0
 #: How long a session waits for the rig node's latched /nbvs/rig/info (s): it is published
 #: at the rig node's start-up, so it is normally there at once.
 RIG_INFO_WAIT_S = 3.0

@@ -44,3 +44,12 @@ class SessionOptions:
     trajectory_request: dict[str, Any] | None = None
     #: The user allowed preload < 5 x rms (``--force-preload``).
     force_preload: bool = False
+    #: ``--calibrate``: approach and calibrate the cantilever (hard reference: force-curve
+    #: sensitivity, then a thermal tune) before learning, apply the calibration to the
+    #: deflection sensor, approach the sample to the preload, and withdraw at the end and
+    #: on any failure.
+    calibrate: bool = False
+    #: ``nbvs calibrate``: only the calibration sequence (no learning); ``apply_calibration``
+    #: then also sets it on the running deflection sensor.
+    calibrate_only: bool = False
+    apply_calibration: bool = False

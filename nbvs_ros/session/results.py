@@ -176,3 +176,33 @@ def format_tables(result: dict) -> str:
                 + " / ".join("NA" if v is None else f"{v / 1e6:.2g}" for v in parts)
             )
     return "\n".join(lines)
+
+
+def calibration_table(result: dict) -> str:
+    """The cantilever calibration of a session as text (``nbvs calibrate``, ``--calibrate``)."""
+    c = result.get("calibration")
+    if not c:
+        return ""
+    k, sk = c["spring_constant_N_per_m"], c["spring_constant_N_per_m_stderr"]
+    s, ss = c["sensitivity_m_per_V"], c["sensitivity_m_per_V_stderr"]
+    lines = [
+        "",
+        "CANTILEVER CALIBRATION (force curve on the hard reference + thermal tune)",
+        f"  spring constant K_t  {k:.5g} +- {sk:.2g} N/m ({100 * sk / k:.2f} %)",
+        f"  sensitivity C_t      {s * 1e9:.5g} +- {ss * 1e9:.2g} nm/V ({100 * ss / s:.3f} %), "
+        f"R^2 {c['sensitivity_r_squared']:.6f} over {c['sensitivity_points']} points",
+        f"  resonance f0         {c['f0_Hz'] / 1e3:.5g} +- {c['f0_Hz_stderr'] / 1e3:.2g} kHz, "
+        f"Q {c['Q']:.4g} +- {c['Q_stderr']:.2g}",
+        f"  temperature          {c['temperature_K']:g} K; optical-lever factor "
+        f"{c['optical_lever_factor']:.4f}; thermal fit reduced chi2 "
+        f"{c['thermal_fit_reduced_chi2']:.2f}",
+    ]
+    if c.get("approach"):
+        a = c["approach"]
+        lines.append(
+            f"  approach             contact at z = {a['contact_z_m']:.5g} m, "
+            f"{a['final_force_N']:.3g} N after {a['steps']} steps "
+            f"(overshoot {100 * a['overshoot_fraction']:+.1f} %)"
+        )
+    lines.append("  applied to the deflection sensor: " + ("yes" if c.get("applied") else "no"))
+    return "\n".join(lines)
