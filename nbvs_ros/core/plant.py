@@ -203,12 +203,33 @@ class PlantSimulator:
         self._m = cfg.tip.exponent
         self._k = cfg.calibration.spring_constant_N_per_m
         self._Ct = cfg.calibration.sensitivity_m_per_V
+        self._surface_position_m = float(cfg.surface_position_m)
         self.reset()
 
     # -- state --------------------------------------------------------------------------
     @property
     def surface(self) -> str:
         return self._surface
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The noise generator (shared by every draw of this plant, never re-seeded)."""
+        return self._rng
+
+    @property
+    def surface_position_m(self) -> float:
+        """z_p at first contact (m): ``config.surface_position_m`` until set.
+
+        Setting it moves the surface (a z stage raising the sample by dz lowers it by dz)
+        without a reset: time, the contact history and the creep state continue.
+        """
+        return self._surface_position_m
+
+    @surface_position_m.setter
+    def surface_position_m(self, value: float) -> None:
+        if not math.isfinite(value):
+            raise ValueError(f"surface_position_m must be finite (m), got {value}")
+        self._surface_position_m = float(value)
 
     @property
     def sample_index(self) -> int:
@@ -258,7 +279,7 @@ class PlantSimulator:
                 u, self._thr, self._w, self._play, self._Ad, self._Bd, self._x,
                 int(self.config.oversampling), self._surface == "hard",
                 self.config.hard_reference_compliance_m_per_N,
-                float(self.config.surface_position_m), self._k, self._C, self._m, self._J,
+                self._surface_position_m, self._k, self._C, self._m, self._J,
                 self._a, self._b, self._A_eff, self._q, self._st, z, d, P, h,
             )  # fmt: skip
         volts = d / self._Ct
