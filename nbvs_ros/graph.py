@@ -160,6 +160,8 @@ class Topics:
     # nidaqmx_version, device, channels, measured latency_samples, ...) from daq_rig, or
     # {backend: sim, transport: dds, ...} from sim_plant; recorded and put in the session JSON.
     RIG_INFO = "/nbvs/rig/info"
+    # srv AcquireSignal: the photodiode alone at a chosen rate, the drive held (sim_plant).
+    RIG_ACQUIRE = "/nbvs/rig/acquire"
     # std_msgs/String JSON {event: "node_died", node, exit_status}, latched: `nbvs launch`
     # says which child died before it stops the others (clients name it without guessing).
     GRAPH_EVENTS = "/nbvs/graph/events"
@@ -169,6 +171,8 @@ class Topics:
     # geometry_msgs/PointStamped (m), latched: where the stage is; header.frame_id = the
     # surface it was moved to (soft, hard).  Recorded in every bag: where each run was taken.
     STAGE_POSITION = "/nbvs/stage/position"
+    # srv MoveStage: served by xy_stage; z (sample height, larger = smaller gap), xy or xyz.
+    STAGE_MOVE = "/nbvs/stage/move"
     STAGE_CONFIRM = "/nbvs/xy_stage/confirm"  # srv std_srvs/Trigger: the operator moved it
     # std_msgs/String JSON {surface, x_m, y_m, position_stamp_ns}, latched: the surface
     # sim_plant simulates after following the stage (private: the sim stage waits for it).

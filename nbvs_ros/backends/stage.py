@@ -12,7 +12,10 @@ on-demand task per move (no sample clock: a software-timed write), through NI's 
 from __future__ import annotations
 
 import itertools
+import math
 import os
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,7 +23,17 @@ from ..core.plant import SURFACES
 from ..core.rig import STAGE_GAIN_M_PER_V
 from .base import BackendError
 
-__all__ = ["SURFACES", "DaqStage", "DaqStageConfig", "StageError", "StagePosition"]
+__all__ = [
+    "MANUAL_NO_Z",
+    "NO_Z_AXIS",
+    "SURFACES",
+    "DaqStage",
+    "DaqStageConfig",
+    "StageError",
+    "StagePosition",
+    "z_steps",
+    "z_volts",
+]
 
 
 class StageError(BackendError):
@@ -36,11 +49,16 @@ class StageError(BackendError):
 
 @dataclass(frozen=True)
 class StagePosition:
-    """Where the stage is (or goes): the surface under the tip and x, y (m)."""
+    """Where the stage is (or goes): the surface under the tip, x, y and the height z (m).
+
+    surface: 'soft', 'hard', or '' for a lateral position that is neither surface's place.
+    z_m: sample height; larger z raises the sample toward the tip (smaller gap).
+    """
 
     surface: str
     x_m: float
     y_m: float
+    z_m: float = 0.0
 
     def describe(self) -> str:
         return f"the {self.surface} surface (x={self.x_m:.6g}, y={self.y_m:.6g} m)"
@@ -76,7 +94,9 @@ class DaqStageConfig:
     """The stage amplifier's AO inputs.
 
     gain_m_per_V: stage travel per AO volt (m/V), the same for x and y.  y_channel empty:
-    the stage has no y axis (a y position other than 0 is then refused).
+    the stage has no y axis (a y position other than 0 is then refused).  z_channel: AO of
+    the z positioner (sample height), empty = no z axis (z moves refused); z_gain_m_per_V:
+    its travel per AO volt (m/V).
     """
 
     device: str = "Dev1"
@@ -87,12 +107,50 @@ class DaqStageConfig:
     ao_max_V: float = 10.0
     grpc_address: str = ""
     timeout_s: float = 10.0
+    z_channel: str = ""
+    z_gain_m_per_V: float = 10e-6
 
     @property
     def channels(self) -> tuple[str, ...]:
         x = physical_channel(self.device, self.x_channel)
         y = physical_channel(self.device, self.y_channel)
         return (x, y) if y else (x,)
+
+    @property
+    def z_physical_channel(self) -> str:
+        """The z AO's physical name ('' = no z axis)."""
+        return physical_channel(self.device, self.z_channel)
+
+
+#: The refusal of a z move on a daq stage without a z axis.
+NO_Z_AXIS = (
+    "this stage has no z axis; set z_channel (AO channel of the z positioner) and z_gain_m_per_v"
+)
+#: The refusal of a z move on the manual stage.
+MANUAL_NO_Z = (
+    "the manual stage has no z axis (the operator moves only x and y); use the sim or daq "
+    "backend (with z_channel) for z moves"
+)
+
+
+def z_volts(cfg: DaqStageConfig, z_m: float) -> float:
+    """AO volts of stage height ``z_m``: V = z / z_gain; StageError naming the fix."""
+    if not cfg.z_channel.strip():
+        raise StageError(NO_Z_AXIS)
+    v = z_m / cfg.z_gain_m_per_V
+    if not cfg.ao_min_V <= v <= cfg.ao_max_V:
+        raise StageError(
+            f"stage z = {z_m:g} m needs {v:.4g} V on {cfg.z_physical_channel}, outside its AO "
+            f"range [{cfg.ao_min_V:g}, {cfg.ao_max_V:g}] V (z gain {cfg.z_gain_m_per_V:g} "
+            "m/V); check z_min_m / z_max_m, z_gain_m_per_v or the ao range"
+        )
+    return v
+
+
+def z_steps(z_from_m: float, z_to_m: float, speed_m_per_s: float, step_s: float) -> list[float]:
+    """Heights of a software-timed z ramp, one every ``step_s``, ending at ``z_to_m``."""
+    n = max(1, math.ceil(abs(z_to_m - z_from_m) / speed_m_per_s / step_s))
+    return [z_from_m + (z_to_m - z_from_m) * (i + 1) / n for i in range(n)]
 
 
 def stage_volts(cfg: DaqStageConfig, target: StagePosition) -> tuple[float, ...]:
@@ -130,6 +188,26 @@ class DaqStage:
     def move(self, target: StagePosition) -> tuple[float, ...]:
         """Write the AO volts of ``target`` (returned, V); StageError naming the cause."""
         volts = stage_volts(self.cfg, target)
+        self._write(self.cfg.channels, [volts])
+        return volts
+
+    def move_z(
+        self, z_from_m: float, z_to_m: float, speed_m_per_s: float, step_s: float = 0.02
+    ) -> float:
+        """Ramp the z AO from ``z_from_m`` to ``z_to_m`` at ``speed_m_per_s`` (software-timed
+        static writes every ``step_s`` in one task); the final volts, or StageError."""
+        heights = z_steps(z_from_m, z_to_m, speed_m_per_s, step_s)
+        volts = [(z_volts(self.cfg, z),) for z in heights]  # every step checked first
+        self._write((self.cfg.z_physical_channel,), volts, step_s)
+        return volts[-1][0]
+
+    def _write(
+        self,
+        channels: Sequence[str],
+        steps: Sequence[tuple[float, ...]],
+        step_s: float = 0.0,
+    ) -> None:
+        """Write each of ``steps`` (volts per channel) in one on-demand task, ``step_s`` apart."""
         try:
             import nidaqmx
             import nidaqmx.errors
@@ -151,30 +229,34 @@ class DaqStage:
             else:
                 task = nidaqmx.Task(name)
             with task:
-                for chan in self.cfg.channels:
+                for chan in channels:
                     task.ao_channels.add_ao_voltage_chan(
                         chan, min_val=self.cfg.ao_min_V, max_val=self.cfg.ao_max_V
                     )
-                data = volts[0] if len(volts) == 1 else list(volts)
-                task.write(data, auto_start=True, timeout=self.cfg.timeout_s)
+                for i, volts in enumerate(steps):
+                    if i:
+                        time.sleep(step_s)
+                    data = volts[0] if len(volts) == 1 else list(volts)
+                    task.write(data, auto_start=True, timeout=self.cfg.timeout_s)
                 task.stop()  # an on-demand AO keeps its last value after the task ends
         except nidaqmx.errors.DaqError as exc:
-            raise StageError(self._fault_text(exc.error_code, str(exc)), exc.error_code) from None
+            raise StageError(
+                self._fault_text(exc.error_code, str(exc), channels), exc.error_code
+            ) from None
         except nidaqmx.errors.RpcError as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise StageError(
-                f"stage AO {', '.join(self.cfg.channels)}: the NI gRPC Device Server at "
+                f"stage AO {', '.join(channels)}: the NI gRPC Device Server at "
                 f"{self.cfg.grpc_address} failed ({first}); is it running? check "
                 "xy_stage.grpc_address"
             ) from None
         finally:
             if channel is not None:
                 channel.close()
-        return volts
 
-    def _fault_text(self, code: int, text: str) -> str:
+    def _fault_text(self, code: int, text: str, channels: Sequence[str]) -> str:
         first = text.strip().splitlines()[0] if text.strip() else "no message"
-        chans = ", ".join(self.cfg.channels)
+        chans = ", ".join(channels)
         hint = _HINTS.get(code, "see the NI-DAQmx error code")
         return f"stage AO {chans} ({self.transport}): DAQmx error {code}: {first}; {hint}"
 
@@ -182,7 +264,7 @@ class DaqStage:
 #: One fix per DAQmx error a stage move is likely to meet.
 _HINTS = {
     -200220: "the device does not exist: check xy_stage.device and the channel names",
-    -200170: "no such physical channel: check xy_stage.x_channel / y_channel",
+    -200170: "no such physical channel: check xy_stage.x_channel / y_channel / z_channel",
     -200561: "the value is outside the AO range: check the positions and stage_gain_m_per_v",
     -200077: "a setting is out of range: check xy_stage.ao_min_v / ao_max_v",
     -50103: "the AO channels are reserved by another task: put the stage on channels "

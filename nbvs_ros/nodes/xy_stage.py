@@ -19,6 +19,16 @@ so every bag records where each of its runs was taken.  Backends (``backend``):
   /nbvs/xy_stage/confirm" and waits up to ``confirm_timeout_s`` for a std_srvs/Trigger on
   ``/nbvs/xy_stage/confirm``; no confirmation answers select_surface with success = false.
 
+The stage also has a z axis (the sample height; larger z raises the sample toward the tip,
+a smaller gap), moved by ``/nbvs/stage/move`` (nbvs_msgs/MoveStage: axes "z", "xy" or
+"xyz") within [``z_min_m``, ``z_max_m``] at most at ``max_speed_m_per_s`` (a request's speed
+is capped by it); ``select_surface`` keeps z.  ``point.z`` of the position is the stage z.
+sim: the move takes |dz| / speed (sleeps; refused when longer than ``move_timeout_s``), then
+the plant follows the position.  daq: a software-timed ramp of static AO writes on
+``z_channel`` (V = z / ``z_gain_m_per_v``); no ``z_channel``, no z axis.  manual: no z axis.
+At shutdown (also on SIGINT/SIGTERM) a stage above ``park_z_m`` moves z down to it: the tip
+is withdrawn from the sample (logged "withdrawn: z from A to B m").
+
 A move is refused while the driver executes a run or the learner learns (their action
 status), since the tip is in contact then, and while another move is in progress.  A move
 that succeeded waits ``settle_s`` before it is answered.
@@ -27,19 +37,22 @@ that succeeded waits ``settle_s`` before it is answered.
 from __future__ import annotations
 
 import json
+import math
 import threading
 import time
 from dataclasses import replace
 
 from action_msgs.msg import GoalStatus, GoalStatusArray
 from geometry_msgs.msg import PointStamped
-from nbvs_msgs.srv import SelectSurface
+from nbvs_msgs.srv import MoveStage, SelectSurface
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..backends.stage import (
+    MANUAL_NO_Z,
+    NO_Z_AXIS,
     SURFACES,
     DaqStage,
     DaqStageConfig,
@@ -47,6 +60,7 @@ from ..backends.stage import (
     StagePosition,
     stage_positions,
     stage_volts,
+    z_volts,
 )
 from ..core.rig import HARD_X_M, SOFT_X_M
 from ..graph import ACTION_STATUS_QOS, LATCHED_QOS, Topics
@@ -86,6 +100,34 @@ _PARAMS = (
     Param("ao_min_v", _D.ao_min_V, "daq: AO range minimum of the stage channels", "V", -10.0, 10.0),
     Param("ao_max_v", _D.ao_max_V, "daq: AO range maximum of the stage channels", "V", -10.0, 10.0),
     Param("grpc_address", _D.grpc_address, "daq: NI gRPC Device Server host:port; empty = local"),
+    Param("initial_z_m", 0.0, "stage z (sample height) at start-up", "m", -1e-2, 1e-2),
+    Param("z_min_m", -100e-6, "lowest stage z (sample lowered: largest gap)", "m", -1e-2, 1e-2),
+    Param("z_max_m", 100e-6, "highest stage z (sample raised toward the tip)", "m", -1e-2, 1e-2),
+    Param(
+        "max_speed_m_per_s",
+        20e-6,
+        "fastest z move (a request's max_speed_m_per_s is capped by it)",
+        "m/s",
+        1e-12,
+        1.0,
+    ),
+    Param(
+        "park_z_m",
+        0.0,
+        "safe z: at shutdown a stage above it moves down to it (tip withdrawn)",
+        "m",
+        -1e-2,
+        1e-2,
+    ),
+    Param("z_channel", _D.z_channel, "daq: AO channel of the z positioner; empty = no z axis"),
+    Param(
+        "z_gain_m_per_v",
+        _D.z_gain_m_per_V,
+        "daq: z positioner travel per AO volt",
+        "m/V",
+        1e-12,
+        1.0,
+    ),
     Param(
         "confirm_timeout_s",
         300.0,
@@ -114,7 +156,47 @@ def daq_config(p: dict) -> DaqStageConfig:
         ao_max_V=p["ao_max_v"],
         grpc_address=p["grpc_address"],
         timeout_s=p["move_timeout_s"],
+        z_channel=p["z_channel"],
+        z_gain_m_per_V=p["z_gain_m_per_v"],
     )
+
+
+#: The axes of a MoveStage request.
+AXES = ("z", "xy", "xyz")
+
+
+def z_travel_problem(p: dict) -> str | None:
+    """Why the z parameters are inconsistent (one line), or None."""
+    lo, hi = p["z_min_m"], p["z_max_m"]
+    if lo >= hi:
+        return f"z_min_m = {lo:g} m is not below z_max_m = {hi:g} m; give z_min_m < z_max_m"
+    for name in ("initial_z_m", "park_z_m"):
+        if not lo <= p[name] <= hi:
+            return (
+                f"{name} = {p[name]:g} m is outside the z travel [{lo:g}, {hi:g}] m; put it "
+                "inside z_min_m..z_max_m"
+            )
+    return None
+
+
+def move_problem(req, p: dict) -> str | None:
+    """Why a MoveStage request is refused before anything moves (one line), or None."""
+    if req.axes not in AXES:
+        return f"unknown axes {req.axes!r}; use one of {', '.join(AXES)}"
+    for name in (("x_m", "y_m") if "xy" in req.axes else ()) + (
+        ("z_m",) if "z" in req.axes else ()
+    ):
+        if not math.isfinite(getattr(req, name)):
+            return f"{name} = {getattr(req, name)!r} is not finite; give a position in m"
+    if "z" in req.axes and not p["z_min_m"] <= req.z_m <= p["z_max_m"]:
+        return (
+            f"z_m = {req.z_m:g} m is outside the z travel [{p['z_min_m']:g}, "
+            f"{p['z_max_m']:g}] m (z_min_m, z_max_m); give a height inside it"
+        )
+    speed = req.max_speed_m_per_s
+    if not (math.isfinite(speed) and speed > 0):
+        return f"max_speed_m_per_s = {speed!r} must be finite and > 0 m/s; give a speed"
+    return None
 
 
 class XyStage(Node):
@@ -126,6 +208,9 @@ class XyStage(Node):
             self.places = stage_positions(
                 self.p["soft_x_m"], self.p["soft_y_m"], self.p["hard_x_m"], self.p["hard_y_m"]
             )
+            why = z_travel_problem(self.p)
+            if why is not None:
+                raise ValueError(why)
             self.daq: DaqStage | None = None
             if self.backend == "daq":
                 cfg = daq_config(self.p)
@@ -138,6 +223,9 @@ class XyStage(Node):
                     raise ValueError("x_channel is empty; name the stage x AO (e.g. Dev1/ao1)")
                 for place in self.places.values():
                     stage_volts(cfg, place)  # both surfaces reachable, or refuse now
+                if cfg.z_channel.strip():
+                    for z in (self.p["z_min_m"], self.p["z_max_m"]):
+                        z_volts(cfg, z)  # the whole z travel reachable, or refuse now
                 self.daq = DaqStage(cfg)
         except (ValueError, StageError) as exc:
             raise ParameterError(f"xy_stage parameters are inconsistent: {exc}") from None
@@ -148,11 +236,13 @@ class XyStage(Node):
         self.confirmed = False  # manual: the operator's confirmation of the pending move
         self.pending: StagePosition | None = None
         self.position: StagePosition | None = None
+        self.z_m = float(self.p["initial_z_m"])  # stage z, known from the start
         self.active_goals: dict[str, bool] = {}
         self.pub = self.create_publisher(PointStamped, Topics.STAGE_POSITION, LATCHED_QOS.profile())
         self.create_service(
             SelectSurface, Topics.SELECT_SURFACE, self.on_select, callback_group=self.group
         )
+        self.create_service(MoveStage, Topics.STAGE_MOVE, self.on_move, callback_group=self.group)
         if self.backend == "manual":
             self.create_service(
                 Trigger, Topics.STAGE_CONFIRM, self.on_confirm, callback_group=self.group
@@ -180,7 +270,30 @@ class XyStage(Node):
             f"({self.daq.transport if self.daq else ''})",
             "manual": f"the operator confirms on {Topics.STAGE_CONFIRM}",
         }[self.backend]
-        self.get_logger().info(f"ready, backend {self.backend} ({how}); {where}")
+        self.get_logger().info(
+            f"ready, backend {self.backend} ({how}); {where}; z = {self.z_m:g} m in "
+            f"[{self.p['z_min_m']:g}, {self.p['z_max_m']:g}] m, {self.z_axis()}"
+        )
+
+    def z_axis(self) -> str:
+        if self.backend == "manual" or (self.daq is not None and not self.daq.cfg.z_channel):
+            return "no z axis"
+        if self.daq is not None:
+            return f"z on {self.daq.cfg.z_physical_channel}"
+        return "z simulated"
+
+    def busy_problem(self) -> str | None:
+        """Why no move may start now (a run in progress), or None."""
+        # A goal's final status travels apart from its result: a session that just got the
+        # learner's result may be here before the status says the goal is done.
+        try:
+            wait_until(lambda: not self.busy(), STATUS_GRACE_S, "", poll_s=0.02)
+        except TimeoutError:
+            return (
+                f"a run is in progress ({', '.join(self.busy())}); the tip is in contact: "
+                "move the stage between runs"
+            )
+        return None
 
     def busy(self) -> list[str]:
         """The actions with a goal in progress (the tip may be in contact)."""
@@ -218,23 +331,15 @@ class XyStage(Node):
             resp.success = False
             resp.message = f"unknown surface {req.surface!r}; use one of {', '.join(SURFACES)}"
             return resp
-        # A goal's final status travels apart from its result: a session that just got the
-        # learner's result may be here before the status says the goal is done.
-        try:
-            wait_until(lambda: not self.busy(), STATUS_GRACE_S, "", poll_s=0.02)
-        except TimeoutError:
-            busy = self.busy()
-            resp.success = False
-            resp.message = (
-                f"a run is in progress ({', '.join(busy)}); the tip is in contact: move the "
-                "stage between runs"
-            )
+        busy = self.busy_problem()
+        if busy is not None:
+            resp.success, resp.message = False, busy
             return resp
         if not self.moving.acquire(blocking=False):
             resp.success, resp.message = False, "another stage move is in progress; try again"
             return resp
         try:
-            target = self.places[req.surface]
+            target = replace(self.places[req.surface], z_m=self.z_m)
             try:
                 done = self.move(target)
             except StageError as exc:
@@ -249,30 +354,159 @@ class XyStage(Node):
         finally:
             self.moving.release()
 
+    @guarded_service("stage move")
+    def on_move(self, req, resp):
+        try:
+            return self._on_move(req, resp)
+        finally:
+            here = self.position
+            resp.x_m = here.x_m if here else math.nan
+            resp.y_m = here.y_m if here else math.nan
+            resp.z_m = self.z_m
+
+    def _on_move(self, req, resp):
+        why = move_problem(req, self.p)
+        if why is None and "z" in req.axes and self.backend == "manual":
+            why = MANUAL_NO_Z
+        if why is None and "z" in req.axes and self.daq is not None and not self.daq.cfg.z_channel:
+            why = NO_Z_AXIS
+        if why is None and req.axes == "z" and self.position is None:
+            why = (
+                "the stage's x, y are not known yet; select a surface (/nbvs/select_surface) "
+                "or move with axes 'xyz' first"
+            )
+        speed = min(float(req.max_speed_m_per_s), self.p["max_speed_m_per_s"])
+        dz = abs(req.z_m - self.z_m) if "z" in req.axes else 0.0
+        if why is None and dz / speed > self.p["move_timeout_s"]:
+            why = (
+                f"the z move of {dz:g} m at {speed:g} m/s takes {dz / speed:g} s, more than "
+                f"move_timeout_s = {self.p['move_timeout_s']:g} s; move faster or in steps"
+            )
+        if why is None:
+            why = self.busy_problem()
+        if why is not None:
+            resp.success, resp.message = False, why
+            self.get_logger().warning(f"move refused: {why}")
+            return resp
+        if not self.moving.acquire(blocking=False):
+            resp.success, resp.message = False, "another stage move is in progress; try again"
+            return resp
+        try:
+            here = self.position
+            if "xy" in req.axes:
+                x, y = float(req.x_m), float(req.y_m)
+            else:
+                assert here is not None
+                x, y = here.x_m, here.y_m
+            label = next((s for s, q in self.places.items() if (q.x_m, q.y_m) == (x, y)), "")
+            z = float(req.z_m) if "z" in req.axes else self.z_m
+            target = StagePosition(label, x, y, z)
+            try:
+                done = self.move(target, speed) if "xy" in req.axes else self.move_z(z, speed)
+            except StageError as exc:
+                resp.success, resp.message = False, str(exc)
+                self.get_logger().error(resp.message)
+                return resp
+            time.sleep(self.p["settle_s"])
+            resp.success = True
+            resp.message = f"stage at x={x:.6g}, y={y:.6g}, z={z:.6g} m: {done}"
+            self.get_logger().info(resp.message)
+            return resp
+        finally:
+            self.moving.release()
+
+    def before_shutdown(self) -> None:
+        """SIGINT/SIGTERM (runner): a stage above park_z_m moves down to it (tip withdrawn).
+
+        Like the driver's ramp to 0 V, this always happens: a move in progress is waited for
+        (at most move_timeout_s); the simulated plant's answer is not (it is often going down
+        too), the latched position says where the stage went.
+        """
+        park = self.p["park_z_m"]
+        if self.z_m <= park:
+            return
+        got = self.moving.acquire(timeout=self.p["move_timeout_s"])
+        try:
+            start = self.z_m
+            if start <= park:
+                return
+            speed = self.p["max_speed_m_per_s"]
+            try:
+                if self.backend == "sim":
+                    time.sleep((start - park) / speed)
+                    self.z_m = park
+                    if self.position is not None:
+                        self.publish(replace(self.position, z_m=park))
+                else:
+                    self.move_z(park, speed)
+            except StageError as exc:
+                self.get_logger().error(f"withdraw failed: {exc}")
+                return
+            self.get_logger().info(f"withdrawn: z from {start:.6g} to {park:.6g} m")
+        finally:
+            if got:
+                self.moving.release()
+
     # -- backends --------------------------------------------------------------------------
-    def move(self, target: StagePosition) -> str:
-        """Move to ``target`` with the configured backend; what happened, or StageError."""
+    def move_z(self, z_m: float, speed_m_per_s: float) -> str:
+        """Move z alone to ``z_m`` at ``speed_m_per_s``; what happened, or StageError."""
+        start = self.z_m
+        if self.backend == "daq":
+            assert self.daq is not None
+            volts = self.daq.move_z(start, z_m, speed_m_per_s)
+            self.z_m = z_m
+            if self.position is not None:
+                self.publish(replace(self.position, z_m=z_m))
+            return f"{self.daq.cfg.z_physical_channel} = {volts:.6g} V"
+        if self.backend == "manual":
+            raise StageError(MANUAL_NO_Z)
+        time.sleep(abs(z_m - start) / speed_m_per_s)  # the simulated positioner's travel
+        self.z_m = z_m
+        if self.position is None:
+            return "z moved (the plant follows at the first xy position)"
+        return self.move_sim(replace(self.position, z_m=z_m))
+
+    def move(self, target: StagePosition, speed_m_per_s: float | None = None) -> str:
+        """Move to ``target`` with the configured backend; what happened, or StageError.
+
+        A z other than the stage's (an "xyz" move, at ``speed_m_per_s``) is moved first
+        when it lowers the sample, last when it raises it (the gap only grows mid-move).
+        """
+        speed = speed_m_per_s or self.p["max_speed_m_per_s"]
+        lower = target.z_m < self.z_m
+        notes = []
+        if target.z_m != self.z_m and lower:
+            notes.append(self.move_z(target.z_m, speed))
         if self.backend == "sim":
-            return self.move_sim(target)
+            if target.z_m != self.z_m:
+                time.sleep(abs(target.z_m - self.z_m) / speed)
+                self.z_m = target.z_m
+            notes.append(self.move_sim(target))
+            return "; ".join(notes)
         if self.backend == "daq":
             assert self.daq is not None
             volts = self.daq.move(target)
-            self.publish(target)
+            self.publish(replace(target, z_m=self.z_m))
             chans = self.daq.cfg.channels
-            return ", ".join(f"{c} = {v:.6g} V" for c, v in zip(chans, volts, strict=False))
-        return self.move_manual(target)
+            notes.append(", ".join(f"{c} = {v:.6g} V" for c, v in zip(chans, volts, strict=False)))
+        else:
+            notes.append(self.move_manual(target))
+        if target.z_m != self.z_m:
+            notes.append(self.move_z(target.z_m, speed))
+        return "; ".join(notes)
 
-    def move_sim(self, target: StagePosition) -> str:
+    def move_sim(self, target: StagePosition, timeout_s: float | None = None) -> str:
         stamp_ns = self.publish(target)
+        timeout = self.p["move_timeout_s"] if timeout_s is None else timeout_s
         state = wait_until(
             lambda: self.plant if self.plant.get("position_stamp_ns") == stamp_ns else None,
-            self.p["move_timeout_s"],
-            f"sim_plant did not follow the stage within {self.p['move_timeout_s']:g} s "
+            timeout,
+            f"sim_plant did not follow the stage within {timeout:g} s "
             f"(it answers on {Topics.SIM_PLANT_SURFACE}); is sim_plant running?",
             error=StageError,
             cond=self.cond,
         )
-        if state.get("surface") != target.surface:
+        if target.surface and state.get("surface") != target.surface:
             raise StageError(
                 f"the stage is at x={target.x_m:g} m but sim_plant put the tip on the "
                 f"{state.get('surface')} surface: its hard_reference_x_m disagrees with "
@@ -308,7 +542,7 @@ class XyStage(Node):
         msg = PointStamped()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = target.surface
-        msg.point.x, msg.point.y, msg.point.z = target.x_m, target.y_m, 0.0
+        msg.point.x, msg.point.y, msg.point.z = target.x_m, target.y_m, target.z_m
         self.position = target
         self.pub.publish(msg)
         return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
