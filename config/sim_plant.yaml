@@ -25,5 +25,11 @@ sim_plant:
     hard_reference_stiffness_n_per_m: 0.0  # contact stiffness k_h of the hard reference, in series with the lever; 0 = rigid; [0, 1e+12] N/m
     hard_reference_x_m: 0.0025  # stage x from which the hard reference is under the tip (below it: the soft sample); [-1, 1] m
     initial_surface: soft  # surface under the tip until the stage's position arrives; one of 'soft', 'hard'
+    cantilever_resonance_hz: 30000.0  # first flexural resonance f0 of the simulated lever (thermal motion of an acquire); [1, 1e+08] Hz
+    cantilever_quality_factor: 20.0  # quality factor Q of the lever's first mode (in the medium); [0.01, 1e+06]
+    temperature_k: 298.15  # temperature of the lever (thermal motion); [0.001, 10000] K
+    hamaker_constant_j: 0.0  # Hamaker constant of tip and surface: static vdW pull of a free tip; 0 = none; [0, 1e-17] J
+    max_acquire_samples: 2000000  # largest n_samples of /nbvs/rig/acquire (also the most plant samples it simulates); [1, 1e+08]
+    max_acquire_rate_hz: 2000000.0  # highest sample rate of /nbvs/rig/acquire (the photodiode ADC); [1, 1e+09] Hz
     realtime: false  # pace output at the sample rate instead of as fast as possible; true or false
     watchdog_s: 3.0  # ramp to 0 V when a run's commands stop this long; [0.05, 600] s

@@ -27,6 +27,17 @@ output watchdog would.  A run commanded at another sample rate than the plant's,
 sample gap, is refused; every refusal is published on ``/nbvs/rig/fault`` (JSON: run_id,
 node, message), so the driver fails the run at once with the cause instead of waiting for
 acknowledgements.
+
+The stage's z (``point.z``, sample height) moves the surface: the piezo travel at first
+contact is ``surface_position_m`` - z (``surface_position_m`` > 0: the tip starts that far
+above the surface at 0 V).  A z move between runs keeps the contact history (time and creep
+go on); a lateral move resets it.  ``/nbvs/rig/acquire`` (nbvs_msgs/AcquireSignal, refused
+while a run plays) records the photodiode alone at up to ``max_acquire_rate_hz`` and
+``max_acquire_samples``: the drive held at its last value, the plant simulated at its own
+rate for the record's duration (sample-and-hold to the asked rate), the runs' white noise
+density, and for a free tip the lever's thermal motion (``cantilever_resonance_hz``,
+``cantilever_quality_factor``, ``temperature_k``) plus the static van der Waals pull
+(``hamaker_constant_j``; a snapped-in tip counts as in contact at the surface).
 """
 
 from __future__ import annotations
@@ -36,11 +47,14 @@ import math
 import time
 from dataclasses import replace
 
+import numpy as np
 from geometry_msgs.msg import PointStamped
 from nbvs_msgs.msg import SignalBlock
+from nbvs_msgs.srv import AcquireSignal
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from ..core.cantilever import Cantilever, thermal_photodiode_record, van_der_waals_deflection_m
 from ..core.hysteresis import HysteresisParams
 from ..core.indenter import Indenter
 from ..core.plant import SURFACES, PlantConfig, PlantSimulator
@@ -49,7 +63,7 @@ from ..core.rig import HARD_REFERENCE_FROM_X_M, TABLE_II_AVERAGE, Calibration
 from ..core.waveform import ramp_down
 from ..core.zdynamics import ZDynamics, ZMode
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
-from ..msgconv import derived_block
+from ..msgconv import derived_block, make_block
 from ..stream import block_data
 from .params import Param, core_kwargs, declare, field_param, indenter_params
 from .runner import run_node
@@ -161,6 +175,46 @@ _PARAMS = (
         "surface under the tip until the stage's position arrives",
         choices=SURFACES,
     ),
+    Param(
+        "cantilever_resonance_hz",
+        30e3,
+        "first flexural resonance f0 of the simulated lever (thermal motion of an acquire)",
+        "Hz",
+        1.0,
+        1e8,
+    ),
+    Param(
+        "cantilever_quality_factor",
+        20.0,
+        "quality factor Q of the lever's first mode (in the medium)",
+        "",
+        0.01,
+        1e6,
+    ),
+    Param("temperature_k", 298.15, "temperature of the lever (thermal motion)", "K", 1e-3, 1e4),
+    Param(
+        "hamaker_constant_j",
+        0.0,
+        "Hamaker constant of tip and surface: static vdW pull of a free tip; 0 = none",
+        "J",
+        0.0,
+        1e-17,
+    ),
+    Param(
+        "max_acquire_samples",
+        2_000_000,
+        "largest n_samples of /nbvs/rig/acquire (also the most plant samples it simulates)",
+        min=1,
+        max=100_000_000,
+    ),
+    Param(
+        "max_acquire_rate_hz",
+        2e6,
+        "highest sample rate of /nbvs/rig/acquire (the photodiode ADC)",
+        "Hz",
+        1.0,
+        1e9,
+    ),
     Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
     Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s", 0.05, 600.0),
 )
@@ -246,6 +300,15 @@ class SimPlant(Node):
             SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS.profile()
         )
         self.stage_xy: tuple[float, float] | None = None
+        self.stage_z_m = 0.0  # sample height: the surface sits stage_z_m closer to the tip
+        self.snapped_logged = False
+        self.lever = Cantilever(
+            self.config.calibration.spring_constant_N_per_m,
+            resonance_Hz=self.p["cantilever_resonance_hz"],
+            quality_factor=self.p["cantilever_quality_factor"],
+            temperature_K=self.p["temperature_k"],
+        )
+        self.create_service(AcquireSignal, Topics.RIG_ACQUIRE, self.on_acquire)
         self.pub_surface = self.create_publisher(
             String, Topics.SIM_PLANT_SURFACE, LATCHED_QOS.profile()
         )
@@ -279,6 +342,9 @@ class SimPlant(Node):
             "oversampling": self.config.oversampling,
             "noise_v_rms": self.config.noise_V_rms,
             "realtime": bool(self.p["realtime"]),
+            "acquire": True,
+            "max_acquire_rate_hz": self.p["max_acquire_rate_hz"],
+            "max_acquire_samples": self.p["max_acquire_samples"],
         }
 
     def on_command(self, msg: SignalBlock) -> None:
@@ -373,23 +439,151 @@ class SimPlant(Node):
         self.pub_fault.publish(String(data=text))
 
     def on_stage(self, msg: PointStamped) -> None:
-        """Follow the stage: the surface under the tip is where the stage put the holder."""
-        x, y = float(msg.point.x), float(msg.point.y)
+        """Follow the stage: the surface under the tip is where the stage put the holder.
+
+        A lateral move retracts, moves and re-approaches (the plant resets); a z move only
+        shifts the surface (``surface_position_m`` - stage z): time and creep go on.  Either
+        during a run ends the run.
+        """
+        x, y, z = float(msg.point.x), float(msg.point.y), float(msg.point.z)
         surface = "hard" if x >= self.p["hard_reference_x_m"] else "soft"
+        lateral = (x, y) != self.stage_xy
         # The same position again during a run (a restarted stage's latch): nothing moved.
-        if not self.in_run or (x, y) != self.stage_xy:
+        if lateral or z != self.stage_z_m:
             if self.in_run:
                 self.end_run(
-                    f"the stage moved to x={x:g}, y={y:g} m during run {self.run_id}: the tip "
-                    "was dragged across the sample; move the stage between runs"
+                    f"the stage moved to x={x:g}, y={y:g}, z={z:g} m during run {self.run_id}: "
+                    "the tip was dragged across (or pushed into) the sample; move the stage "
+                    "between runs"
                 )
-            self.stage_xy = (x, y)
-            self.plant.select_surface(surface)  # retract, move, re-approach
-            self.get_logger().info(f"stage at x={x:g}, y={y:g} m: tip on the {surface} surface")
+            if lateral:
+                self.stage_xy = (x, y)
+                self.plant.select_surface(surface)  # retract, move, re-approach
+                self.get_logger().info(f"stage at x={x:g}, y={y:g} m: tip on the {surface} surface")
+            if z != self.stage_z_m:
+                self.get_logger().info(
+                    f"stage z from {self.stage_z_m:g} to {z:g} m: surface at "
+                    f"{self.p['surface_position_m'] - z:g} m of piezo travel"
+                )
+            self.stage_z_m = z
+            self.plant.surface_position_m = self.p["surface_position_m"] - z
         surface = self.plant.surface
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        state = {"surface": surface, "x_m": x, "y_m": y, "position_stamp_ns": stamp_ns}
+        state = {
+            "surface": surface,
+            "x_m": x,
+            "y_m": y,
+            "z_m": z,
+            "position_stamp_ns": stamp_ns,
+        }
         self.pub_surface.publish(String(data=json.dumps(state)))
+
+    # -- /nbvs/rig/acquire ------------------------------------------------------------------
+    def acquire_problem(self, req) -> str | None:
+        """Why ``req`` is refused (one line), or None."""
+        rate, n = float(req.sample_rate_hz), int(req.n_samples)
+        max_rate, max_n = self.p["max_acquire_rate_hz"], self.p["max_acquire_samples"]
+        if self.in_run:
+            return f"run {self.run_id} is playing; acquire the photodiode between runs"
+        if not math.isfinite(rate) or not 0 < rate <= max_rate:
+            return (
+                f"sample_rate_hz = {rate:g} Hz is outside (0, {max_rate:g}] Hz "
+                "(max_acquire_rate_hz); give a rate in that range"
+            )
+        if not 1 <= n <= max_n:
+            return (
+                f"n_samples = {n} is outside [1, {max_n}] (max_acquire_samples); "
+                "give a sample count in that range"
+            )
+        plant_n = math.ceil(n / rate * self.config.sample_rate_Hz)
+        if plant_n > max_n:
+            return (
+                f"{n} samples at {rate:g} Hz last {n / rate:g} s: the plant would simulate "
+                f"{plant_n} samples, more than max_acquire_samples = {max_n}; take fewer "
+                "samples or a higher rate"
+            )
+        return None
+
+    def on_acquire(self, req, resp):
+        """The photodiode alone, the drive held at its last value (0 V between runs)."""
+        try:
+            return self._acquire(req, resp)
+        except Exception as exc:  # noqa: BLE001 - answer, never die
+            resp.success, resp.message = False, f"acquire failed: {type(exc).__name__}: {exc}"
+            self.get_logger().error(resp.message)
+            return resp
+
+    def _acquire(self, req, resp):
+        why = self.acquire_problem(req)
+        if why is not None:
+            resp.success, resp.message = False, why
+            self.get_logger().warning(f"acquire refused: {why}")
+            return resp
+        rate, n = float(req.sample_rate_hz), int(req.n_samples)
+        fs = self.config.sample_rate_Hz
+        plant_n = max(1, math.ceil(n / rate * fs))
+        deflection = np.empty(plant_n)
+        z_p = end_force = 0.0
+        free = True
+        chunk = 1 << 16
+        for start in range(0, plant_n, chunk):
+            m = min(chunk, plant_n - start)
+            blk = self.plant.process(np.full(m, self.last_u), return_internals=True)
+            deflection[start : start + m] = blk.deflection_m
+            free = free and not bool(np.any(blk.force_N > 0))
+            z_p = float(blk.z_piezo_m[-1])
+            end_force = float(blk.force_N[-1])
+        # Sample and hold: requested sample i shows the plant's state at floor(t_i fs).
+        idx = np.minimum((np.arange(n) * (fs / rate)).astype(np.int64), plant_n - 1)
+        d = deflection[idx]
+        c_t = self.config.calibration.sensitivity_m_per_V
+        in_contact = end_force > 0
+        how = "in contact" if in_contact else "free"
+        if free:
+            gap = self.plant.surface_position_m - z_p  # base-level tip-sample gap (m)
+            h = self.p["hamaker_constant_j"]
+            vdw = 0.0
+            snapped = False
+            if h > 0:
+                pulled = van_der_waals_deflection_m(
+                    gap, h, self.config.tip.radius_m, self.lever.spring_constant_N_per_m
+                )
+                if pulled is None:
+                    snapped, vdw = True, -max(gap, 0.0)
+                else:
+                    vdw = pulled
+            if snapped:
+                # Snapped in: the lever is pulled down until the tip touches the surface.
+                in_contact, how = True, f"snapped in (gap {gap:.4g} m)"
+                if not self.snapped_logged:
+                    self.snapped_logged = True
+                    self.get_logger().warning(
+                        f"the tip snapped in to the surface from a gap of {gap:.4g} m "
+                        f"(Hamaker {h:g} J): treated as contact at the surface"
+                    )
+                d = d + vdw
+            else:
+                self.snapped_logged = False
+                d = d + vdw
+        volts = d / c_t
+        if free and not in_contact:
+            volts = volts + thermal_photodiode_record(self.lever, c_t, rate, n, self.plant.rng)
+        noise = self.config.noise_V_rms * math.sqrt(rate / fs)
+        if noise > 0:
+            volts = volts + noise * self.plant.rng.standard_normal(n)
+        resp.record = make_block(
+            req.run_id, "photodiode", "V", volts, first_sample_index=0, sample_rate_hz=rate,
+            block_index=0, last=True, record_start_index=0, record_length=n,
+            surface=self.plant.surface, stamp=self.get_clock().now().to_msg(),
+        )  # fmt: skip
+        resp.in_contact = bool(in_contact)
+        resp.success = True
+        resp.message = (
+            f"acquired {n} samples at {rate:g} Hz ({n / rate:g} s, drive held at "
+            f"{self.last_u:.3g} V): tip {how}"
+        )
+        self.get_logger().info(f"{req.run_id}: {resp.message}")
+        return resp
 
 
 def main() -> int:
