@@ -5,7 +5,10 @@ reference, cantilever, photodiode noise, sample material, indenter) and, because
 simulated lab knows its own lever and tip, the matching calibration of
 ``deflection_sensor`` and indenter of ``compliance_estimator``.  An optional
 ``calibration:`` section says what the lab *believes* instead (to simulate a
-miscalibration); an optional ``drive:`` section sets the drive limits of ``z_piezo_driver``
+miscalibration); ``cantilever.resonance_Hz`` / ``quality_factor``, ``environment.temperature_K``
+and an ``approach:`` section (``start_gap_m``: the tip that far above the surface at 0 V;
+``hamaker_constant_J``) set the free lever of sim_plant's ``/nbvs/rig/acquire``; an optional
+``drive:`` section sets the drive limits of ``z_piezo_driver``
 and the static hold range of ``miic_learner`` for a rig that needs other voltages.  Every
 section is optional; a section left out keeps the values of the params files (the paper's
 rig by default).  See ``config/rigs/example_rig.yaml`` and ``config/rigs/README.md``.
@@ -97,6 +100,15 @@ FIELDS: dict[str, dict[str, Any]] = {
     "cantilever": {
         "spring_constant_N_per_m": Field("N/m", 1e-4, 1e3, "true lever stiffness K_t"),
         "sensitivity_m_per_V": Field("m/V", 1e-12, 1e-3, "true photodiode sensitivity C_t"),
+        "resonance_Hz": Field("Hz", 1.0, 1e8, "first flexural resonance f0 (thermal motion)"),
+        "quality_factor": Field("", 0.01, 1e6, "quality factor Q of the first mode"),
+    },
+    "environment": {
+        "temperature_K": Field("K", 0.0, 1e4, "temperature of the lever", lo_open=True),
+    },
+    "approach": {
+        "start_gap_m": Field("m", 0.0, 1e-3, "tip height above the surface at 0 V, stage z 0"),
+        "hamaker_constant_J": Field("J", 0.0, 1e-17, "Hamaker constant; 0 = no vdW pull"),
     },
     "noise": {"photodiode_V_rms": Field("V", 0.0, 1.0, "white photodiode noise (rms)")},
     "sample": {
@@ -323,6 +335,9 @@ def _plant(d: dict, src: str) -> PlantConfig:
             c.get("spring_constant_N_per_m", base.calibration.spring_constant_N_per_m),
             c.get("sensitivity_m_per_V", base.calibration.sensitivity_m_per_V),
         )
+        section = "approach"
+        if "start_gap_m" in d.get("approach", {}):
+            kw["surface_position_m"] = d["approach"]["start_gap_m"]
         section = "noise"
         if "photodiode_V_rms" in d.get("noise", {}):
             kw["noise_V_rms"] = d["noise"]["photodiode_V_rms"]
@@ -397,6 +412,20 @@ def _overrides(d: dict) -> dict[str, dict[str, Any]]:
         if key in d.get("cantilever", {})
     }
     sim.update(lever)
+    c = d.get("cantilever", {})
+    for key, ros in (
+        ("resonance_Hz", "cantilever_resonance_hz"),
+        ("quality_factor", "cantilever_quality_factor"),
+    ):
+        if key in c:
+            sim[ros] = c[key]
+    if "temperature_K" in d.get("environment", {}):
+        sim["temperature_k"] = d["environment"]["temperature_K"]
+    a = d.get("approach", {})
+    if "start_gap_m" in a:
+        sim["surface_position_m"] = a["start_gap_m"]
+    if "hamaker_constant_J" in a:
+        sim["hamaker_constant_j"] = a["hamaker_constant_J"]
     if "photodiode_V_rms" in d.get("noise", {}):
         sim["noise_v_rms"] = d["noise"]["photodiode_V_rms"]
     s = d.get("sample", {})

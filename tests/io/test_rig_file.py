@@ -162,3 +162,50 @@ def test_numbers_yaml_reads_as_text_and_empty_file(tmp_path) -> None:
     assert load_rig_file(_write(tmp_path, "# nothing\n")).overrides == {}
     rigid = load_rig_file(_write(tmp_path, "hard_reference: {stiffness_N_per_m: 0}\n"))
     assert rigid.plant.hard_reference_stiffness_N_per_m == math.inf
+
+
+MISCALIBRATED = REPO / "config" / "rigs" / "miscalibrated_rig.yaml"
+
+
+def test_miscalibrated_rig_gives_the_true_lever_to_the_plant_and_the_belief_to_the_sensor():
+    pytest.importorskip("rclpy")
+    from nbvs_ros.nodes import deflection_sensor, sim_plant
+
+    rig = load_rig_file(MISCALIBRATED)
+    assert rig.overrides["sim_plant"] == {
+        "spring_constant_n_per_m": 0.08,
+        "sensitivity_m_per_v": 70e-9,
+        "cantilever_resonance_hz": 30e3,
+        "cantilever_quality_factor": 20.0,
+        "temperature_k": 298.15,
+        "surface_position_m": 1e-6,
+    }
+    assert rig.overrides["deflection_sensor"] == {
+        "spring_constant_n_per_m": 0.065,
+        "sensitivity_m_per_v": 85e-9,
+    }
+    assert rig.plant.surface_position_m == 1e-6  # the tip 1 um above the surface at 0 V
+    assert rig.plant.calibration.spring_constant_N_per_m == 0.08
+    for node, table in (("sim_plant", sim_plant.PARAMS), ("deflection_sensor",
+                                                          deflection_sensor.PARAMS)):  # fmt: skip
+        params = {p.name: p for p in table}
+        for name, value in rig.overrides[node].items():
+            assert params[name].check(value) is None, (node, name, value)
+    p = {q.name: q.default for q in sim_plant.PARAMS} | rig.overrides["sim_plant"]
+    assert sim_plant.plant_config(p) == rig.plant
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ("approach: {start_gap_m: -1e-9}\n", "approach.start_gap_m"),
+        ("approach: {start_gap_m: 2e-3}\n", "approach.start_gap_m"),
+        ("approach: {hamaker_constant_J: -1e-20}\n", "approach.hamaker_constant_J"),
+        ("environment: {temperature_K: 0}\n", "environment.temperature_K"),
+        ("cantilever: {quality_factor: .nan}\n", "cantilever.quality_factor"),
+        ("cantilever: {temperature_K: 300}\n", "cantilever.temperature_K"),
+    ],
+)
+def test_approach_and_thermal_fields_are_checked(tmp_path, text, key) -> None:
+    msg = _refused(tmp_path, text)
+    assert f": {key}:" in msg, msg

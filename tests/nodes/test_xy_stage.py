@@ -303,6 +303,12 @@ def test_daq_stage_fault_names_the_channel_and_code(
         (("backend:=daq", "stage_gain_m_per_v:=1e-6"), "needs 5000 V on Dev1/ao1"),
         (("backend:=daq", "ao_min_v:=5.0", "ao_max_v:=1.0"), "ao_min_v = 5 V is not below"),
         (("backend:=daq", "hard_y_m:=1e-3"), "y_channel is empty"),
+        (("z_min_m:=1e-5", "z_max_m:=0.0"), "z_min_m = 1e-05 m is not below z_max_m = 0 m"),
+        (("park_z_m:=0.005",), "park_z_m = 0.005 m is outside the z travel"),
+        (
+            ("backend:=daq", "z_channel:=Dev1/ao2", "z_gain_m_per_v:=1e-7"),
+            "stage z = -0.0001 m needs -1000 V on Dev1/ao2",
+        ),
     ],
 )
 def test_bad_parameters_are_refused_in_one_line(params, expect, domain_id) -> None:
