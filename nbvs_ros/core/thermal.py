@@ -154,12 +154,17 @@ def _pow2_floor(n: float) -> int:
 def _auto_segment(x: NDArray[np.float64], fs: float) -> int:
     """Power-of-two segment giving ~1/20 of the peak's FWHM, at least 8 averages."""
     cap = max(_MIN_SEGMENT, _pow2_floor(x.size / 8))
-    coarse = min(4096, cap)
-    f, p = signal.welch(x, fs=fs, window="hann", nperseg=coarse)
-    fwhm = _coarse_fwhm(f[1:], p[1:])
-    if fwhm is None:
-        return min(_DEFAULT_SEGMENT, cap)
-    return int(min(cap, max(_MIN_SEGMENT, 2 ** math.ceil(math.log2(20.0 * fs / fwhm)))))
+    m = min(4096, cap)
+    for attempt in range(2):  # a sharp peak is unresolved at first: measure it again finer
+        f, p = signal.welch(x, fs=fs, window="hann", nperseg=m)
+        fwhm = _coarse_fwhm(f[1:], p[1:])
+        if fwhm is None:
+            return min(_DEFAULT_SEGMENT, cap) if attempt == 0 else m
+        m_new = int(min(cap, max(_MIN_SEGMENT, 2 ** math.ceil(math.log2(20.0 * fs / fwhm)))))
+        if m_new <= m:
+            return m_new
+        m = m_new
+    return m
 
 
 def _coarse_fwhm(f: NDArray[np.float64], p: NDArray[np.float64]) -> float | None:
