@@ -1,6 +1,6 @@
-"""The stand-in core.cantilever (replaced on merge) against closed forms: the first-mode
-thermal variance 0.971 kT / (K (1.09 C_t)^2) and the sphere-plane vdW equilibrium and
-snap-in gap; and PlantSimulator's settable surface position (no reset)."""
+"""core.cantilever's sphere-plane vdW equilibrium and snap-in gap against the closed forms
+(written against the agreed interface, before the module existed), and PlantSimulator's
+settable surface position (no reset)."""
 
 from __future__ import annotations
 
@@ -9,35 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from nbvs_ros.core.cantilever import (
-    Cantilever,
-    thermal_photodiode_record,
-    van_der_waals_deflection_m,
-)
+from nbvs_ros.core.cantilever import van_der_waals_deflection_m
 from nbvs_ros.core.hysteresis import HysteresisParams
 from nbvs_ros.core.plant import PlantConfig, PlantSimulator
 
 KB = 1.380649e-23  # J/K (exact, SI 2019)
-
-
-@pytest.mark.parametrize("rate_hz", [2e6, 50e3])  # above and below the 30 kHz resonance
-def test_thermal_record_variance_is_the_first_mode_equipartition(rate_hz) -> None:
-    lever = Cantilever(0.08, 30e3, 20.0, 298.15)
-    c_t = 70e-9
-    expect = 0.971 * KB * 298.15 / 0.08 / (1.09 * c_t) ** 2  # V^2
-    rng = np.random.default_rng(1)
-    v = np.concatenate([thermal_photodiode_record(lever, c_t, rate_hz, 400_000, rng)
-                        for _ in range(5)])  # fmt: skip
-    assert abs(np.mean(v)) < 1e-12
-    # 5 records of >= 0.2 s with a 1.5 kHz line width: ~1.5 % standard error
-    assert np.var(v) == pytest.approx(expect, rel=0.08)
-
-
-def test_thermal_record_peaks_at_the_resonance() -> None:
-    v = thermal_photodiode_record(Cantilever(0.1, 40e3, 50.0), 50e-9, 1e6, 2**18,
-                                  np.random.default_rng(2))  # fmt: skip
-    f = np.fft.rfftfreq(v.size, 1e-6)
-    assert abs(f[np.argmax(np.abs(np.fft.rfft(v)))] - 40e3) < 2e3
 
 
 def test_vdw_deflection_solves_the_sphere_plane_equilibrium() -> None:
