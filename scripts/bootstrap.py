@@ -32,6 +32,7 @@ VENV = ROOT / ".venv"
 LOCK = ROOT / "requirements.lock"
 VPY = VENV / "bin" / "python"
 STAMPS = VENV / ".nbvs-stamps"
+GRAPH_PY = ROOT / "nbvs_ros" / "graph.py"
 BUILD = VENV / ".nbvs-build" / "nbvs_msgs"
 
 
@@ -271,7 +272,9 @@ def ensure_interfaces(force: bool) -> None:
 
 
 def ensure_project(force: bool) -> None:
-    key = digest(ROOT / "setup.py", ROOT / "setup.cfg", ROOT / "pyproject.toml", LOCK)
+    # graph.py holds the node registry setup.py makes the executables from: a new node
+    # needs the reinstall too
+    key = digest(ROOT / "setup.py", ROOT / "setup.cfg", ROOT / "pyproject.toml", LOCK, GRAPH_PY)
     if not force and stamp_ok("nbvs_ros", key) and (VENV / "bin" / "nbvs").exists():
         return
     log("installing nbvs_ros (editable) and its executables into .venv/bin")

@@ -59,9 +59,17 @@ class _Track:
 class Completeness:
     """Tracks one session's recorded messages; see the module docstring."""
 
-    def __init__(self, block_topics: Iterable[str], latched_topics: Iterable[str]) -> None:
+    def __init__(
+        self,
+        block_topics: Iterable[str],
+        latched_topics: Iterable[str],
+        solo_topics: Iterable[str] = (),
+    ) -> None:
+        """``solo_topics``: block topics whose runs live on that topic alone (e.g. the
+        thermal noise record of a calibration): checked there, never expected elsewhere."""
         self.block_topics = frozenset(block_topics)
         self.latched_topics = tuple(latched_topics)
+        self.solo_topics = frozenset(solo_topics)
         self.tracks: dict[tuple[str, str], _Track] = {}
         self.counts: dict[str, int] = {}
 
@@ -85,7 +93,7 @@ class Completeness:
         heartbeat period) arrives late - closing on silence alone lost them.
         """
         out = [f"{t} run {r}" for t, r in self.open_runs()]
-        topics = sorted({t for t, _r in self.tracks})
+        topics = self._run_topics()
         for run in _summary_runs(summary):
             out.extend(
                 f"{t} run {run}"
@@ -96,6 +104,10 @@ class Completeness:
             out.extend(t for t in self.latched_topics if not self.counts.get(t))
         return out
 
+    def _run_topics(self) -> list[str]:
+        """The block topics on which every (non-solo) run is expected."""
+        return sorted({t for t, _r in self.tracks if t not in self.solo_topics})
+
     def problems(self, summary: Mapping | None = None, latched: bool = True) -> list[str]:
         """What is missing, one line per topic and run (empty: nothing is).
 
@@ -105,9 +117,10 @@ class Completeness:
         """
         out: list[str] = []
         runs = sorted({r for _t, r in self.tracks} | set(_summary_runs(summary)))
-        topics = sorted({t for t, _r in self.tracks})
+        topics = self._run_topics()
         for run in runs:
-            for topic in topics:
+            solo = sorted(t for t, r in self.tracks if r == run and t in self.solo_topics)
+            for topic in solo or topics:
                 t = self.tracks.get((topic, run))
                 if t is None:
                     out.append(f"{topic} run {run}: not recorded")

@@ -187,9 +187,7 @@ class ComplianceEstimator(Node):
                 calibration=Calibration(**core_kwargs(Calibration, PARAMS, self.p)),
                 uncertainty=CalibrationUncertainty.from_recorded(
                     {
-                        "spring_constant_stderr_N_per_m": self.p[
-                            "spring_constant_stderr_n_per_m"
-                        ],
+                        "spring_constant_stderr_N_per_m": self.p["spring_constant_stderr_n_per_m"],
                         "sensitivity_stderr_m_per_V": self.p["sensitivity_stderr_m_per_v"],
                         "size_stderr": self.p["tip_radius_stderr_m"],
                         "poisson_ratio_stderr": self.p["poisson_ratio_stderr"],

@@ -411,7 +411,7 @@ class ProbeController(Node):
         result.overshoot_fraction = (force - setpoint) / setpoint
         result.steps = steps
         result.message = (
-            f"approach on the {surface or 'unknown'} surface: contact at z = {zc:.5g} m, "
+            f"on the {surface or 'unknown'} surface: contact at z = {zc:.5g} m, "
             f"stopped at z = {z:.5g} m with {force:.3g} N (setpoint {setpoint:.3g} N, "
             f"overshoot {100 * result.overshoot_fraction:+.1f} %) after {steps} steps"
         )
@@ -585,7 +585,7 @@ class ProbeController(Node):
         self.pub_result.publish(cal)
         result.calibration = cal
         result.message = (
-            f"thermal tune: K_t = {k.spring_constant_N_per_m:.5g} +- {k.stderr_N_per_m:.2g} N/m "
+            f"K_t = {k.spring_constant_N_per_m:.5g} +- {k.stderr_N_per_m:.2g} N/m "
             f"(f0 {fit.resonance_Hz / 1e3:.4g} kHz, Q {fit.quality_factor:.3g}, reduced chi2 "
             f"{fit.reduced_chi2:.2f}; the sensor held {K_nom:.4g} N/m)"
         )

@@ -105,6 +105,22 @@ EXPECTED_LATCHED = (
     Topics.SPECTRUM,
     Topics.PRONY,
 )
+#: Block topics whose runs are on that topic only (a calibration's thermal noise record).
+SOLO_BLOCK_TOPICS = (Topics.CAL_THERMAL,)
+
+
+def expected_latched(options: object) -> tuple[str, ...]:
+    """The latched outputs a session's bag must hold, from its start event's options: a
+    calibration-only session (``nbvs calibrate``) has no trajectory or estimate, and one
+    that calibrates has the calibration result too."""
+    opts = options if isinstance(options, dict) else {}
+    if opts.get("calibrate_only") is True:
+        return (Topics.RIG, Topics.CAL_RESULT)
+    if opts.get("calibrate") is True:
+        return (*EXPECTED_LATCHED, Topics.CAL_RESULT)
+    return EXPECTED_LATCHED
+
+
 #: Latched descriptions of the graph that hold for every session and are published once, at
 #: a node's start-up (before any bag is open): the last one seen is written into every bag
 #: when it opens.  Other latched topics are not carried over: an earlier session's
@@ -140,7 +156,7 @@ class Recorder(Node):
         self.last_data_t = 0.0
         # Per (block topic, run) continuity and per-topic counts of the open bag: after the
         # session's end event the bag closes only when every run begun has its last block.
-        self.track = Completeness(BLOCK_TOPICS, EXPECTED_LATCHED)
+        self.track = Completeness(BLOCK_TOPICS, EXPECTED_LATCHED, SOLO_BLOCK_TOPICS)
         self.warned: set[str] = set()  # each warning once per process
         self.types: dict[str, str] = {}
         self.qos: dict[str, QoSProfile] = {}
@@ -326,7 +342,7 @@ class Recorder(Node):
                 self.refuse(sid, nonce)
             return
         if kind == "start" and sid:
-            if not self.open(sid, nonce):
+            if not self.open(sid, nonce, expected_latched(event.get("options"))):
                 return  # refused (unsafe id, unwritable root): nothing written anywhere
             self.client = _short_text(event.get("client"))
             self.client_missing_since = None
@@ -357,7 +373,9 @@ class Recorder(Node):
         self.get_logger().warning(f"refused session {session_id}: {text}")
         self.publish_status("error", session_id=session_id, error=text, bag="", nonce=nonce)
 
-    def open(self, session_id: str, nonce: str = "") -> bool:
+    def open(
+        self, session_id: str, nonce: str = "", expected: tuple[str, ...] = EXPECTED_LATCHED
+    ) -> bool:
         """Open the session's bag; False (status ``error`` published) when it cannot.
 
         ``nonce`` (from the start event) is echoed in every status of this session, so its
@@ -401,7 +419,7 @@ class Recorder(Node):
         with self.lock:
             self.writer, self.session_id, self.bag_dir = writer, session_id, bag_dir
             self.nonce = nonce
-            self.track = Completeness(BLOCK_TOPICS, EXPECTED_LATCHED)
+            self.track = Completeness(BLOCK_TOPICS, expected, SOLO_BLOCK_TOPICS)
         self.get_logger().info(f"session {session_id}: recording to {bag_dir}")
         self.publish_status("recording", session_id=session_id)
         return True

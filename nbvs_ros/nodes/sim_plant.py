@@ -525,6 +525,11 @@ class SimPlant(Node):
         deflection = np.empty(plant_n)
         z_p = end_force = 0.0
         free = True
+        # The plant is strictly proper (output k = the state before input k acts): one held
+        # sample first, so that sample 0 of the record shows the state after the last stage
+        # move, not before it (seen: a thermal record opening with 5 samples of the previous
+        # contact deflection).
+        self.plant.process(np.full(1, self.last_u))
         chunk = 1 << 16
         for start in range(0, plant_n, chunk):
             m = min(chunk, plant_n - start)

@@ -274,6 +274,7 @@ class SessionClient(GraphClient):
                     # latched /nbvs/trajectory and the end event's summary["trajectory"]
                     "trajectory_request": opts.trajectory_request,
                     "force_preload": opts.force_preload,
+                    "calibrate": opts.calibrate,
                 },
                 required=opts.record,
             )

@@ -28,7 +28,9 @@ RIG = default_config_dir() / "rigs" / "miscalibrated_rig.yaml"
 
 def _positions(node) -> list[PointStamped]:
     seen: list[PointStamped] = []
-    node.create_subscription(PointStamped, Topics.STAGE_POSITION, seen.append, LATCHED_QOS.profile())
+    node.create_subscription(
+        PointStamped, Topics.STAGE_POSITION, seen.append, LATCHED_QOS.profile()
+    )
     return seen
 
 
@@ -39,9 +41,7 @@ def _graph(domain_id, node, **over):
     return Graph(domain_id, node, overrides=overrides)
 
 
-def test_approach_from_1um_reaches_the_preload_within_20_percent(
-    ros_context, executor, domain_id
-):
+def test_approach_from_1um_reaches_the_preload_within_20_percent(ros_context, executor, domain_id):
     node = Node("test_probe", context=ros_context)
     executor.add_node(node)
     graph = _graph(domain_id, node)

@@ -121,10 +121,11 @@ def test_z_move_is_latched_and_moves_the_simulated_surface(
     assert pos.header.frame_id == "hard" and pos.point.x == 5e-3
     touch = probe.acquire(50e3, 1000, "touch")
     assert touch.success and touch.in_contact, touch.message
-    # rigid reference, 0 V: the lever deflects by the whole 30 nm, read as d / C_t (sample
-    # 0 is still the state before the move: the plant is strictly proper)
+    # rigid reference, 0 V: the lever deflects by the whole 30 nm, read as d / C_t from the
+    # first sample on (the acquire lets the strictly proper plant catch up with the move)
     v = np.frombuffer(touch.record.data)
-    assert np.mean(v[1:]) == pytest.approx(30e-9 / C_T, rel=1e-6)
+    assert v[0] == pytest.approx(30e-9 / C_T, rel=1e-3)
+    assert np.mean(v) == pytest.approx(30e-9 / C_T, rel=1e-6)
     assert probe.select("soft").success  # a lateral move keeps z
     pos = _until(lambda: (p := latest()) is not None and p.header.frame_id == "soft" and p)
     assert pos and pos.point.z == pytest.approx(GAP + 30e-9)
