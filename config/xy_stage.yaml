@@ -7,6 +7,7 @@ xy_stage:
     hard_x_m: 0.005  # stage x of the hard reference; [-1, 1] m
     hard_y_m: 0.0  # stage y of the hard reference; [-1, 1] m
     settle_s: 0.2  # wait after a move before answering; [0, 600] s
+    z_settle_s: 0.002  # wait after a z-only move (approach step) before answering; [0, 600] s
     move_timeout_s: 10.0  # longest move: the simulated plant's answer, the DAQ write; [0.1, 600] s
     device: Dev1  # daq: NI-DAQmx device of the stage's AO channels; a string
     x_channel: Dev1/ao1  # daq: AO channel of the stage x input (e.g. Dev1/ao1); a string

@@ -134,3 +134,26 @@ def test_demo_calibrate_recovers_the_moduli_on_the_miscalibrated_rig(tmp_path):
     assert sensor["spring_constant_n_per_m"] == cal["spring_constant_N_per_m"]
     assert sensor["sensitivity_m_per_v"] == cal["sensitivity_m_per_V"]
     assert "withdrawn" in out.stdout
+
+
+def test_without_calibrate_the_moduli_are_off_by_the_calibration_error(tmp_path):
+    """The same rig with the tip already in contact, measured with the believed lever.
+
+    Closed form: F = K C V (Eq. 6) and h = C (V_H - V_S) (Eq. 7), so h^(3/2) / F scales as
+    C^(1/2) / K and every modulus as K / C^(1/2): with K and C believed 0.065 N/m and
+    85 nm/V for a true 0.08 N/m and 70 nm/V, E_believed / E_true = 0.8125 / 1.1019 = 0.737.
+    """
+    doc = _truth()
+    doc["approach"] = {"start_gap_m": 0.0}  # in contact at 0 V, as the paper's rig
+    rig = tmp_path / "in_contact.yaml"
+    rig.write_text(yaml.safe_dump(doc))
+    out = _nbvs(tmp_path, "demo", "--rig-file", str(rig), "--json", "s.json", "--no-report")
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    res = json.loads((tmp_path / "s.json").read_text())
+    e0_true, einf_true = _moduli(doc["sample"]["prony"])
+    K, C = doc["calibration"]["spring_constant_N_per_m"], doc["calibration"]["sensitivity_m_per_V"]
+    Kt, Ct = doc["cantilever"]["spring_constant_N_per_m"], doc["cantilever"]["sensitivity_m_per_V"]
+    ratio = (K / Kt) / (C / Ct) ** 0.5
+    assert ratio == pytest.approx(0.737, abs=1e-3)
+    assert res["instantaneous_modulus_Pa"] / e0_true == pytest.approx(ratio, rel=0.02)
+    assert res["relaxed_modulus_Pa"] / einf_true == pytest.approx(ratio, rel=0.02)

@@ -21,3 +21,11 @@ approach:
 calibration:
   spring_constant_N_per_m: 0.065
   sensitivity_m_per_V: 85.0e-9
+
+# The sample (sim_plant): the paper's Table II average, written out so the file holds the
+# truth a test compares with.
+sample:
+  prony:
+    J0_per_Pa: 9.11e-6
+    J_per_Pa: [-2.37e-6, -1.51e-6, -1.53e-6, -2.08e-6]
+    tau_s: [5.08e-5, 4.65e-4, 2.90e-3, 2.53e-2]

@@ -41,6 +41,7 @@ def next_approach_step_m(
     max_step_m: float,
     overshoot_fraction: float = 0.2,
     min_step_m: float = 0.2e-9,
+    contact_stiffness_N_per_m: float | None = None,
 ) -> float:
     """Next approach step toward the surface (m, >= 0) for a force setpoint F_sp.
 
@@ -50,7 +51,11 @@ def next_approach_step_m(
 
     in contact it closes half of the remaining force gap,
 
-        s = clamp((1/2) (F_sp - F) / K, s_min, s_free),
+        s = clamp((1/2) (F_sp - F) / k, s_min, s_free),
+
+    with k = K, or the measured contact stiffness k_c = dF/dz of the last steps when it is
+    given and positive (a soft sample in series with the lever is far softer than K: steps
+    sized by K crawl there, while s_free still bounds every step's force rise by K_true s);
 
     and it is 0 once F >= F_sp (the setpoint is reached; stop approaching).
 
@@ -79,6 +84,10 @@ def next_approach_step_m(
         eps in (0, 1], the tolerated force overshoot as a fraction of F_sp.  Default 0.2.
     min_step_m : float, optional
         Smallest useful in-contact step s_min (m), >= 0 (stage resolution).  Default 0.2 nm.
+    contact_stiffness_N_per_m : float or None, optional
+        Measured dF/dz of the last in-contact steps (N/m); None or <= 0: use K.  Hertz
+        contact stiffens with load, so k_c from the last step underestimates the next one
+        by less than the factor 2 the halving tolerates.
 
     Returns
     -------
@@ -105,6 +114,9 @@ def next_approach_step_m(
         return float(bound)
     if force_N >= setpoint_N:
         return 0.0
+    kc = contact_stiffness_N_per_m
+    if kc is not None and math.isfinite(kc) and kc > 0:
+        k = kc
     step = 0.5 * (setpoint_N - force_N) / k
     return float(min(max(step, min_step_m), bound))
 

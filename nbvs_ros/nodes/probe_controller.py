@@ -56,7 +56,7 @@ from ..core.thermal import ThermalFitError, fit_sho, spring_constant, thermal_ps
 from ..core.trajectory import DEFAULT_PRELOAD_N
 from ..graph import ACTION_STATUS_QOS, CALIBRATION_QOS, FEEDBACK_QOS, LATCHED_QOS, Topics
 from ..ids import check_session_id
-from ..waiting import wait_future
+from ..waiting import wait_future, wait_until
 from .actions import RESULT_TIMEOUT_S
 from .guard import guarded_action
 from .params import Param, declare
@@ -125,6 +125,8 @@ PARAMS = (
     Param("rig_timeout_s", 20.0, "longest wait for one stage move or record", "s", 0.1, 600.0),
 )
 
+#: How long a goal waits for the stage's latched position (s).
+POSITION_WAIT_S = 3.0
 #: Goal states in which another node is using the rig for a session step.
 _ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING, GoalStatus.STATUS_CANCELING)
 
@@ -279,10 +281,31 @@ class ProbeController(Node):
         return vals[0], vals[1], vals[2], vals[3]
 
     def stage_z(self) -> float:
-        pos = self.position
-        if pos is None:
-            raise ProbeError(f"no stage position on {Topics.STAGE_POSITION}: is xy_stage running?")
+        try:  # latched: normally there at once, but a goal can beat a new subscription
+            pos = wait_until(lambda: self.position, POSITION_WAIT_S, "", poll_s=0.02)
+        except TimeoutError:
+            raise ProbeError(
+                f"no stage position on {Topics.STAGE_POSITION} within {POSITION_WAIT_S:g} s: "
+                "is xy_stage running?"
+            ) from None
         return float(pos.point.z)
+
+    def on_surface(self, surface: str, handle) -> str:
+        """Wait until the stage's latched position says ``surface`` ("" = any); its name."""
+        self.stage_z()
+
+        def there() -> bool:
+            pos = self.position
+            return pos is not None and (not surface or pos.header.frame_id == surface)
+
+        try:
+            wait_until(there, POSITION_WAIT_S, "", poll_s=0.02, check=lambda: self._check(handle))
+        except TimeoutError:
+            raise ProbeError(
+                f"the stage is at {self.surface() or 'an unnamed position'}, not on the "
+                f"{surface} surface: select_surface {surface} first"
+            ) from None
+        return self.surface()
 
     def surface(self) -> str:
         pos = self.position
@@ -364,14 +387,17 @@ class ProbeController(Node):
                 raise ProbeError(f"approach {name} = {v!r} must be finite and > 0")
         if not (math.isfinite(travel) and 0 < travel <= 1e-3):
             raise ProbeError(f"approach max_travel_m = {travel!r} must lie in (0, 1e-3] m")
+        if goal.surface and goal.surface not in ("soft", "hard"):
+            raise ProbeError(f"approach surface {goal.surface!r} must be 'soft', 'hard' or ''")
+        surface = self.on_surface(goal.surface, handle)
         K, C, _, _ = self.calibration()
-        surface = self.surface()
         z0 = z = self.stage_z()
         free_V, sem_V = self.reading(f"{session}-approach-0", handle)
         noise_N = K * C * sem_V * math.sqrt(2.0)
         threshold = contact_threshold_N(noise_N, setpoint)
         zs, forces = [z], [0.0]
         force, steps, contact = 0.0, 0, False
+        k_c: float | None = None  # measured contact stiffness dF/dz of the last step
         while True:
             self._check(handle)
             step = next_approach_step_m(
@@ -381,6 +407,7 @@ class ProbeController(Node):
                 contact,
                 self.p["approach_max_step_m"],
                 self.p["approach_overshoot_fraction"],
+                contact_stiffness_N_per_m=k_c,
             )
             if z + step - z0 > travel:
                 self.move_z(z0, speed, handle)
@@ -396,6 +423,8 @@ class ProbeController(Node):
             force = K * C * (mean_V - free_V)
             zs.append(z)
             forces.append(force)
+            if contact and forces[-2] > threshold:
+                k_c = (forces[-1] - forces[-2]) / (zs[-1] - zs[-2])
             contact = contact or force > threshold
             handle.publish_feedback(
                 Approach.Feedback(
@@ -404,7 +433,11 @@ class ProbeController(Node):
             )
             if force >= setpoint:
                 break
-        zc = contact_point_z_m(np.array(zs), np.array(forces), threshold)
+        # the contact point from the first part of the loading only (a Hertz contact's
+        # force curve bends up: a line through all of it meets zero too late)
+        za, fa = np.array(zs), np.array(forces)
+        early = fa <= max(0.3 * setpoint, 2 * threshold)
+        zc = contact_point_z_m(za[early], fa[early], threshold)
         self.contact[surface] = zc
         self.in_contact = True
         result.contact_z_m, result.final_z_m, result.final_force_n = zc, z, force
@@ -437,7 +470,10 @@ class ProbeController(Node):
         points = goal.points or self.p["ramp_points"]
         if not 8 <= points <= 10_000:
             raise ProbeError(f"calibrate_sensitivity points = {points} must lie in [8, 10000]")
-        surface = self.surface()
+        try:
+            surface = self.on_surface("hard", handle)
+        except ProbeError:
+            surface = self.surface()
         if surface != "hard":
             raise ProbeError(
                 f"the tip is over the {surface or 'unknown'} surface: a sensitivity ramp "

@@ -218,6 +218,8 @@ _PARAMS = (
     Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
     Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s", 0.05, 600.0),
 )
+#: Acquires of at least this many samples are logged at info level (others at debug).
+LOGGED_ACQUIRE_SAMPLES = 10_000
 #: Read at every block or timer tick; every other parameter builds the simulated rig once at
 #: start-up and is read-only (restart the node to change the rig).
 LIVE_PARAMS = ("realtime", "watchdog_s")
@@ -460,8 +462,8 @@ class SimPlant(Node):
                 self.stage_xy = (x, y)
                 self.plant.select_surface(surface)  # retract, move, re-approach
                 self.get_logger().info(f"stage at x={x:g}, y={y:g} m: tip on the {surface} surface")
-            if z != self.stage_z_m:
-                self.get_logger().info(
+            if z != self.stage_z_m:  # approach steps come by the hundred: debug level
+                self.get_logger().debug(
                     f"stage z from {self.stage_z_m:g} to {z:g} m: surface at "
                     f"{self.p['surface_position_m'] - z:g} m of piezo travel"
                 )
@@ -587,7 +589,9 @@ class SimPlant(Node):
             f"acquired {n} samples at {rate:g} Hz ({n / rate:g} s, drive held at "
             f"{self.last_u:.3g} V): tip {how}"
         )
-        self.get_logger().info(f"{req.run_id}: {resp.message}")
+        # the short readings of an approach or a ramp come by the hundred: debug level
+        log = self.get_logger()
+        (log.info if n >= LOGGED_ACQUIRE_SAMPLES else log.debug)(f"{req.run_id}: {resp.message}")
         return resp
 
 

@@ -79,6 +79,14 @@ _PARAMS = (
     Param("hard_y_m", 0.0, "stage y of the hard reference", "m", -1.0, 1.0),
     Param("settle_s", 0.2, "wait after a move before answering", "s", 0.0, 600.0),
     Param(
+        "z_settle_s",
+        0.002,
+        "wait after a z-only move (approach step) before answering",
+        "s",
+        0.0,
+        600.0,
+    ),
+    Param(
         "move_timeout_s",
         10.0,
         "longest move: the simulated plant's answer, the DAQ write",
@@ -138,7 +146,7 @@ _PARAMS = (
     ),
 )
 #: Read at every move; the others configure the stage once at start-up.
-LIVE_PARAMS = ("settle_s", "move_timeout_s", "confirm_timeout_s")
+LIVE_PARAMS = ("settle_s", "z_settle_s", "move_timeout_s", "confirm_timeout_s")
 PARAMS = tuple(p if p.name in LIVE_PARAMS else replace(p, read_only=True) for p in _PARAMS)
 #: How long a move waits for a goal that just ended to say so on its status topic (s).
 STATUS_GRACE_S = 3.0
@@ -407,10 +415,12 @@ class XyStage(Node):
                 resp.success, resp.message = False, str(exc)
                 self.get_logger().error(resp.message)
                 return resp
-            time.sleep(self.p["settle_s"])
+            time.sleep(self.p["settle_s" if "xy" in req.axes else "z_settle_s"])
             resp.success = True
             resp.message = f"stage at x={x:.6g}, y={y:.6g}, z={z:.6g} m: {done}"
-            self.get_logger().info(resp.message)
+            # z-only steps come by the hundred during an approach: debug level
+            log = self.get_logger()
+            (log.info if "xy" in req.axes else log.debug)(resp.message)
             return resp
         finally:
             self.moving.release()

@@ -288,7 +288,12 @@ class SessionClient(GraphClient):
                 # the bag's last /nbvs/rig_parameters is the calibration the runs used
                 self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
                 self.select("soft")
-                approach = self.probe.approach(opts.session_id, traj_preload(traj))
+                approach = self.probe.approach(opts.session_id, traj_preload(traj), "soft")
+                # The approach proved the surface and the preload in reach; the loading is
+                # the piezo's: the stage goes back to the contact point, so 0 V is first
+                # contact as the learner's static hold assumes (a soft sample held at the
+                # preload at 0 V leaves the piezo too little range below it: seen, -10.3 V).
+                approach["hold_z_m"] = self.probe.move_z(approach["contact_z_m"])
             else:
                 self.select("soft")
             learned = self.learn(opts, traj.waveform_id, on_report)

@@ -98,12 +98,9 @@ class ProbeClient:
         return self.graph._action(client, goal, PROBE_STEP_TIMEOUT_S, "probe_controller", step)
 
     # -- steps -----------------------------------------------------------------------------
-    def approach(self, session_id: str, setpoint_N: float = 0.0) -> dict:
-        res = self._goal(
-            self.approach_client,
-            Approach.Goal(session_id=session_id, setpoint_n=float(setpoint_N)),
-            "approach",
-        )
+    def approach(self, session_id: str, setpoint_N: float = 0.0, surface: str = "") -> dict:
+        goal = Approach.Goal(session_id=session_id, surface=surface, setpoint_n=float(setpoint_N))
+        res = self._goal(self.approach_client, goal, "approach")
         self.in_contact = True
         return approach_record(res)
 
@@ -139,7 +136,7 @@ class ProbeClient:
     def calibrate(self, session_id: str) -> dict:
         """hard reference -> approach -> sensitivity -> withdraw -> thermal tune."""
         self.graph.select("hard")
-        approach = self.approach(session_id)
+        approach = self.approach(session_id, surface="hard")
         sens = self.sensitivity(session_id)
         self.withdraw(session_id)
         res = self.thermal(session_id, sens.sensitivity_m_per_v, sens.sensitivity_stderr_m_per_v)

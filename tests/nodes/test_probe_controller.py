@@ -52,7 +52,7 @@ def test_approach_from_1um_reaches_the_preload_within_20_percent(ros_context, ex
             c.activate(name)
         c.select("soft")
         setpoint = 3e-9
-        rec = c.probe.approach("approach-test", setpoint)
+        rec = c.probe.approach("approach-test", setpoint, "soft")
         # the tip started 1 um above the surface: contact needs ~1 um of stage travel
         gap = load_rig_file(RIG).overrides["sim_plant"]["surface_position_m"]
         assert gap == pytest.approx(1e-6)
