@@ -228,7 +228,12 @@ class ProbeController(Node):
             return "probe_controller is shutting down"
         if not exclusive:
             return ""
-        busy = [a.rsplit("/", 1)[-1] for a, ids in self.active.items() if ids]
+        # a server that died mid-goal leaves its latched "executing" status: not busy
+        busy = [
+            a.rsplit("/", 1)[-1]
+            for a, ids in self.active.items()
+            if ids and self.count_publishers(f"{a}/_action/status") > 0
+        ]
         if busy:
             return (
                 f"a session step is using the rig ({', '.join(busy)} in progress); wait for "
@@ -669,9 +674,10 @@ class ProbeController(Node):
         if not (math.isfinite(d) and 0 < d <= 1e-3):
             raise ProbeError(f"withdraw distance_m = {d!r} must lie in (0, 1e-3] m")
         z0 = self.stage_z()
-        # the stage refuses moves while a run plays: a failing session's run is being
-        # cancelled, so retry for a few seconds
-        deadline = time.monotonic() + 5.0
+        # The stage refuses moves while a run plays: a failing session's run is being
+        # cancelled - or, when its learner died, plays to its end (up to a record, ~7 s):
+        # retry until it is over (rig_timeout_s).
+        deadline = time.monotonic() + self.p["rig_timeout_s"]
         while True:
             try:
                 z = self.move_z(z0 - d, self.p["approach_speed_m_per_s"] * 10.0, handle)

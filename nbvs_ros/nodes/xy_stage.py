@@ -304,8 +304,17 @@ class XyStage(Node):
         return None
 
     def busy(self) -> list[str]:
-        """The actions with a goal in progress (the tip may be in contact)."""
-        return [a for a, on in self.active_goals.items() if on]
+        """The actions with a goal in progress (the tip may be in contact).
+
+        A server that died with a goal in progress leaves its last, latched status behind
+        ("executing", forever): an action whose status topic has no publisher any more is
+        not busy (else a dead learner would keep the tip from being withdrawn).
+        """
+        return [
+            a
+            for a, on in self.active_goals.items()
+            if on and self.count_publishers(f"{a}/_action/status") > 0
+        ]
 
     # -- callbacks -------------------------------------------------------------------------
     def on_status(self, action: str, msg: GoalStatusArray) -> None:

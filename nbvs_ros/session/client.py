@@ -415,12 +415,15 @@ class SessionClient(GraphClient):
                 res = wait_future(gh.get_result_async(), WITHDRAW_WAIT_S, "withdraw")
                 self.withdrawn = bool(res.result.success)
                 self.say(f"after the failure: {res.result.message}")
+            else:
+                self.say("after the failure: probe_controller refused the withdraw goal")
         except Exception as why:  # noqa: BLE001 - the failure stands; the stage parks at exit
             self.say(f"after the failure: withdraw did not complete ({why})")
 
 
-#: After a failure: how long the session waits for probe_controller's withdraw (s).
-WITHDRAW_WAIT_S = 8.0
+#: After a failure: how long the session waits for probe_controller's withdraw (s): a run
+#: whose learner died plays to its end first (the stage refuses moves during a run).
+WITHDRAW_WAIT_S = 30.0
 #: How long a session waits for the rig node's latched /nbvs/rig/info (s): it is published
 #: at the rig node's start-up, so it is normally there at once.
 RIG_INFO_WAIT_S = 3.0

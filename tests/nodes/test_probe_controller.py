@@ -106,10 +106,13 @@ def test_a_killed_learner_leaves_the_tip_lifted(ros_context, executor, domain_id
             assert box["reports"], f"learning never reported an iteration: {box.get('error')}"
             z_contact = seen[-1].point.z
             graph.kill("miic_learner")
-            th.join(timeout=30)
+            th.join(timeout=60)
             assert not th.is_alive() and "error" in box
             assert "miic_learner" in box["error"]
-        assert graph.client.withdrawn, graph.lines[-20:]
+        assert graph.client.withdrawn, (
+            [ln for ln in graph.lines if "withdraw" in ln or "after the failure" in ln],
+            graph.log("probe_controller")[-1500:],
+        )
         time.sleep(0.5)
         # lifted by the withdraw distance (2 um) from where the learning had the tip
         assert seen[-1].point.z == pytest.approx(z_contact - 2e-6, abs=1e-9)
