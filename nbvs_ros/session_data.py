@@ -47,6 +47,59 @@ class IterationData:
 
 
 @dataclass
+class ForceCurveRecord:
+    """A recorded force-distance ramp (``/nbvs/calibration/force_curve``) and its line fit.
+
+    On the fitted points V = V_free + slope (z - contact_z) (:mod:`nbvs_ros.core.sensitivity`);
+    C_t = 1 / slope.
+    """
+
+    curve_id: str
+    surface: str
+    z_m: NDArray[np.float64]
+    photodiode_V: NDArray[np.float64]
+    photodiode_sem_V: NDArray[np.float64] | None  # None when not recorded (or unusable)
+    fitted: NDArray[np.bool_]  # all False when the fit failed
+    contact_z_m: float
+    slope_V_per_m: float  # 0 (or NaN) when the fit failed
+    samples_per_point: int = 0
+    sample_rate_Hz: float = 0.0
+
+
+@dataclass
+class ThermalRecord:
+    """The free lever's thermal-noise photodiode record (``/nbvs/calibration/thermal``)."""
+
+    run_id: str
+    sample_rate_Hz: float
+    photodiode_V: NDArray[np.float64]
+
+
+@dataclass
+class CalibrationRecord:
+    """The cantilever calibration recorded in a bag: force curve, thermal record, result.
+
+    ``result`` has the SI keys of the session JSON's ``calibration`` block
+    (``spring_constant_N_per_m``, ``spring_constant_N_per_m_stderr``, ``sensitivity_m_per_V``,
+    ``sensitivity_m_per_V_stderr``, ``f0_Hz``, ``f0_Hz_stderr``, ``Q``, ``Q_stderr``,
+    ``temperature_K``, ``optical_lever_factor``, ``thermal_fit_reduced_chi2``, ``method``,
+    ``nominal``, ``thermal_fit``, ``applied``, ...); a value the bag does not give validly is
+    None.  ``result`` is None when the bag has no usable result message (e.g. the thermal
+    fit failed after the force curve).
+    """
+
+    result: dict | None = None
+    force_curve: ForceCurveRecord | None = None
+    thermal: ThermalRecord | None = None
+
+    @property
+    def details(self) -> dict:
+        """The thermal fit's details (band_Hz, floor_V2_per_Hz, ...) or {}."""
+        d = (self.result or {}).get("thermal_fit")
+        return d if isinstance(d, dict) else {}
+
+
+@dataclass
 class SessionData:
     session_id: str
     sample_rate_Hz: float
@@ -64,6 +117,8 @@ class SessionData:
     #: False for a bare force/indentation record (a CSV): no drive, no MIIC iterations, so
     #: the tracking and z-axis figures are left out of its report.
     has_runs: bool = True
+    #: the cantilever calibration recorded with the session (``--calibrate``), else None
+    calibration_record: CalibrationRecord | None = None
 
     @property
     def indentation_m(self) -> NDArray[np.float64]:

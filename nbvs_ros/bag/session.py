@@ -6,7 +6,9 @@ iteration's drive/deflection/force records, the soft and hard runs of the learne
 calibration, indenter), the estimator's settings and the live estimation result as recorded.
 :func:`reanalyze` reruns the estimation (Eq. 6-12) on the recorded runs; with the recorded
 settings (the indenter included, :func:`recorded_indenter`) it reproduces the live result
-exactly (same code, same samples).
+exactly (same code, same samples).  A cantilever calibration recorded with the session
+(``--calibrate``) is in ``SessionData.calibration_record``; :func:`load_calibration` reads it
+from any bag, a calibration-only one (``nbvs calibrate``, no MIIC runs) included.
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ from ..core.rig import Calibration
 from ..core.uncertainty import CalibrationUncertainty
 from ..graph import Topics
 from ..ids import InvalidIdError, check_id, check_session_id, sanitize_id
-from ..session_data import IterationData, RunData, SessionData
+from ..session_data import CalibrationRecord, IterationData, RunData, SessionData
 from ..stream import RunAssembler, StreamError
+from .calibration import calibration_record
 from .cdr import deserialize
 from .errors import BagError
 from .reader import BagReader
@@ -51,6 +54,24 @@ UNCERTAINTY_PARAMS = (
     ("compliance_estimator", "tip_radius_stderr_m", "size_stderr"),
     ("compliance_estimator", "poisson_ratio_stderr", "poisson_ratio_stderr"),
 )
+
+
+class CalibrationOnlyBagError(BagError):
+    """The bag holds a cantilever calibration and no MIIC session (``nbvs calibrate``)."""
+
+
+@dataclass
+class LoadedCalibration:
+    """A bag's cantilever calibration alone (:func:`load_calibration`)."""
+
+    session_id: str
+    record: CalibrationRecord
+    bag_path: str = ""
+    rig_parameters: dict = field(default_factory=dict)
+    software_versions: dict = field(default_factory=dict)
+    #: True for an ``nbvs calibrate`` bag (its 'start' event says so, or it has no runs)
+    calibrate_only: bool = False
+    warnings: list[str] = field(default_factory=list)
 
 
 def recorded_uncertainty(params: dict) -> tuple[CalibrationUncertainty, list[str]]:
@@ -153,17 +174,87 @@ def load_session(bag_dir: str | Path) -> LoadedSession:
     try:
         return _load(reader, bag_dir, list(reader.warnings))
     except BagError as exc:
-        if not reader.warnings:
+        if not reader.warnings or isinstance(exc, CalibrationOnlyBagError):
             raise
         raise BagError(
             bag_dir, f"{exc.problem} (the bag is damaged: {reader.warnings[0]})", exc.fix
         ) from None
 
 
+def _calibrate_only(start: dict | None, runs: dict, other: dict) -> bool:
+    """An ``nbvs calibrate`` bag: its 'start' event says so, or calibration topics and
+    neither runs nor a trajectory."""
+    if _mapping((start or {}).get("options")).get("calibrate_only") is True:
+        return True
+    has_cal = any(other.get(t) for t in (Topics.CAL_RESULT, Topics.CAL_FORCE_CURVE))
+    return has_cal and not runs and not other.get(Topics.TRAJECTORY)
+
+
+def load_calibration(bag_dir: str | Path) -> LoadedCalibration:
+    """A bag's cantilever calibration, e.g. of an ``nbvs calibrate`` bag (no MIIC runs).
+
+    BagError (one line, with the fix) when the bag is unreadable or holds no usable
+    calibration; malformed calibration contents are dropped with a warning in
+    ``LoadedCalibration.warnings`` (never an exception).
+    """
+    bag_dir = Path(bag_dir)
+    reader = BagReader(bag_dir, warn=False)
+    warnings = list(reader.warnings)
+    runs, other = _assemble(reader, bag_dir, warnings)
+    events = _events(other)
+    start, end = events.get("start"), events.get("end")
+    sid = (start or end or {}).get("session_id")
+    try:
+        check_session_id(sid, "session id")
+    except InvalidIdError as exc:
+        if sid:
+            warnings.append(f"its /nbvs/session events are not usable ({exc}): named by the bag")
+        sid = sanitize_id(bag_dir.resolve().name)
+    summary = _mapping((end or {}).get("summary")) or None
+    rig = other.get(Topics.RIG, [])
+    record = calibration_record(other, warnings, summary, rig)
+    if record is None:
+        raise BagError(
+            bag_dir,
+            "no usable cantilever calibration (/nbvs/calibration/* messages) in the bag"
+            + (f" ({warnings[-1]})" if warnings else ""),
+            "record one with `nbvs calibrate` or `nbvs demo --calibrate`",
+        )
+    params: dict = {}
+    if rig:
+        try:
+            p = json.loads(rig[-1].parameters_json or "{}")
+        except json.JSONDecodeError:
+            p = None
+        if isinstance(p, dict):
+            params = p
+        else:
+            warnings.append("its /nbvs/rig_parameters parameters_json is not a JSON object")
+    try:
+        versions = json.loads(reader.custom_data.get("software_versions", "{}") or "{}")
+    except json.JSONDecodeError:
+        versions = {}
+    return LoadedCalibration(
+        session_id=str(sid),
+        record=record,
+        bag_path=str(bag_dir),
+        rig_parameters=params,
+        software_versions=_mapping(versions),
+        calibrate_only=_calibrate_only(start, runs, other),
+        warnings=warnings,
+    )
+
+
 def _load(reader: BagReader, bag_dir: Path, warnings: list[str]) -> LoadedSession:
     runs, other = _assemble(reader, bag_dir, warnings)
     events = _events(other)
     start, end = events.get("start"), events.get("end")
+    if _calibrate_only(start, runs, other):
+        raise CalibrationOnlyBagError(
+            bag_dir,
+            "it is a calibration-only bag (`nbvs calibrate`): no MIIC runs to analyse",
+            "`nbvs report` shows its calibration, `nbvs bag info` lists it",
+        )
     sid = (start or end or {}).get("session_id") or sanitize_id(bag_dir.resolve().name)
     summary = (end or {}).get("summary")
     if not isinstance(summary, dict):
@@ -285,6 +376,7 @@ def _load(reader: BagReader, bag_dir: Path, warnings: list[str]) -> LoadedSessio
         software_versions=json.loads(reader.custom_data.get("software_versions", "{}") or "{}"),
         bag_path=str(bag_dir),
     )
+    session.calibration_record = calibration_record(other, warnings, summary, rig)
     pr = other.get(Topics.PRONY, [])
     unc, unc_warnings = recorded_uncertainty(params)
     return LoadedSession(

@@ -208,6 +208,48 @@ def _rig_lines(reader: BagReader) -> list[str]:
     return out
 
 
+def _calibration_lines(reader: BagReader) -> list[str]:
+    """``calibration: K_t ... +- ... N/m, C_t ... +- ... nm/V, f0 ... kHz, Q ...`` of the last
+    recorded /nbvs/calibration/result (the latched result of a calibrating session)."""
+    from ..bag.calibration import calibration_result
+    from ..graph import Topics
+
+    t = reader.topics.get(Topics.CAL_RESULT)
+    if t is None or not t.in_file or not t.count:
+        return []
+    try:
+        msgs = [m for _topic, _t, m in reader.deserialized(Topics.CAL_RESULT)]
+    except BagError:
+        return []  # reported with the topic's other problems
+    if not msgs:
+        return []
+    problems: list[str] = []
+    c = calibration_result(msgs[-1], problems)
+    if c is None:
+        return [f"calibration: UNUSABLE - {problems[0] if problems else 'invalid result'}"]
+
+    def pm(x, se, scale: float, unit: str, digits: int = 5) -> str:
+        if x is None:
+            return "NA"
+        out = f"{x * scale:.{digits}g}"
+        if se is not None:
+            out += f" +- {se * scale:.2g}"
+        return f"{out} {unit}"
+
+    k_t = pm(c["spring_constant_N_per_m"], c["spring_constant_N_per_m_stderr"], 1.0, "N/m")
+    line = (
+        f"calibration: K_t {k_t}, "
+        f"C_t {pm(c['sensitivity_m_per_V'], c['sensitivity_m_per_V_stderr'], 1e9, 'nm/V')}, "
+        f"f0 {pm(c['f0_Hz'], c['f0_Hz_stderr'], 1e-3, 'kHz')}, "
+        f"Q {pm(c['Q'], c['Q_stderr'], 1.0, '', 4).strip()}"
+    )
+    if c.get("method"):
+        line += f"  ({c['method']})"
+    out = [line]
+    out.extend(f"note: {p}" for p in problems)
+    return out
+
+
 def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
     """The text of ``bag info``.
 
@@ -255,6 +297,7 @@ def info_lines(reader: BagReader, with_runs: bool = True) -> list[str]:
         )
     out.extend(_trajectory_lines(reader))
     out.extend(_rig_lines(reader))
+    out.extend(_calibration_lines(reader))
     shown = {k: v for k, v in custom.items() if not k.startswith("nbvs.")}
     if shown:
         out.append("custom data:")

@@ -3,8 +3,9 @@
 One bag: the session is rebuilt from the bag, re-analysed with the recorded settings (the live
 result, exactly) and written as ``report.html`` + PNG figures + ``results.json`` (default
 ``reports/<session id>/``).  Several bags: a comparison report overlaying their compliance
-spectra and creep curves (default ``reports/compare-<ids>/``).  Errors: one ``error:`` line,
-exit status 2.
+spectra and creep curves (default ``reports/compare-<ids>/``).  A calibration-only bag
+(``nbvs calibrate``) gets a report of its cantilever calibration alone.  Errors: one
+``error:`` line, exit status 2.
 """
 
 from __future__ import annotations
@@ -32,15 +33,37 @@ def register(sub) -> None:
 
 def session_report(bag: Path, out: Path | None = None, analysis=None) -> Path:
     """Build the report of one bag (``analysis``: a result to show instead of the re-run)."""
-    from ..bag.session import load_session, reanalyze
+    from ..bag.session import CalibrationOnlyBagError, load_session, reanalyze
     from ..report import build_report
 
-    loaded = load_session(bag)
+    try:
+        loaded = load_session(bag)
+    except CalibrationOnlyBagError:
+        if analysis is not None:
+            raise
+        return calibration_report(bag, out)
     if analysis is None:  # with an analysis given, the caller has shown the warnings
         _say_warnings(loaded)
     loaded.session.analysis = analysis if analysis is not None else reanalyze(loaded)
     loaded.session.tip = loaded.session.analysis.indenter  # as analysed (options included)
     return build_report(loaded.session, out or confined(REPORTS, loaded.session.session_id))
+
+
+def calibration_report(bag: Path, out: Path | None = None) -> Path:
+    """The report of a calibration-only bag: its cantilever calibration section only."""
+    from ..bag.session import load_calibration
+    from ..report import build_calibration_report
+
+    cal = load_calibration(bag)
+    _say_warnings(cal)
+    return build_calibration_report(
+        cal.session_id,
+        cal.record,
+        out or confined(REPORTS, cal.session_id),
+        bag_path=cal.bag_path,
+        rig_parameters=cal.rig_parameters,
+        session_versions=cal.software_versions,
+    )
 
 
 def _say_warnings(loaded) -> None:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["InvolsFit", "SensitivityFitError", "fit_force_curve"]
+__all__ = ["InvolsFit", "SensitivityFitError", "contact_line", "fit_force_curve"]
 
 _MIN_FIT_POINTS = 4
 _MIN_FREE_POINTS = 3
@@ -255,3 +255,74 @@ def fit_force_curve(
         fitted=sel.copy(),
         n_points=int(np.count_nonzero(sel)),
     )
+
+
+def contact_line(
+    z_m: ArrayLike,
+    photodiode_V: ArrayLike,
+    fitted: ArrayLike,
+    slope_V_per_m: float,
+    contact_z_m: float,
+    sem_V: ArrayLike | None = None,
+) -> tuple[float, float]:
+    """Intercept and free level of a recorded contact line, from its slope and fitted points.
+
+    A (weighted) least-squares line V = a + b z passes through the weighted centroid of its
+    points, so with the fitted slope b known
+
+        a = sum w_i (V_i - b z_i) / sum w_i,   w_i = 1 / sem_i^2 (or 1),
+
+    and the free level, where the line meets z_c, is V_free = a + b z_c (the line of
+    :func:`fit_force_curve` is V = V_free + b (z - z_c)).
+
+    Parameters
+    ----------
+    z_m, photodiode_V : array_like
+        The ramp's points (m, V).
+    fitted : array_like of bool
+        Which points entered the fit.
+    slope_V_per_m : float
+        Fitted slope b (V/m), finite and > 0.
+    contact_z_m : float
+        Fitted contact point z_c (m), finite.
+    sem_V : array_like, optional
+        Standard errors of the points (V), > 0; the fit's weights.  None: unweighted.
+
+    Returns
+    -------
+    intercept_V : float
+        a (V).
+    free_level_V : float
+        V_free (V).
+
+    Raises
+    ------
+    SensitivityFitError
+        Mismatched lengths, no fitted point, non-finite values, a slope <= 0.
+    """
+    z = np.asarray(z_m, dtype=float)
+    v = np.asarray(photodiode_V, dtype=float)
+    sel = np.asarray(fitted, dtype=bool)
+    if z.ndim != 1 or z.shape != v.shape or sel.shape != z.shape:
+        raise SensitivityFitError(
+            f"z_m ({z.size}), photodiode_V ({v.size}) and fitted ({sel.size}) must be 1-D "
+            "arrays of the same length"
+        )
+    if not np.any(sel):
+        raise SensitivityFitError("no point is marked fitted: the force curve has no fit")
+    if not (math.isfinite(slope_V_per_m) and slope_V_per_m > 0 and math.isfinite(contact_z_m)):
+        raise SensitivityFitError(
+            f"slope {slope_V_per_m!r} V/m must be finite and > 0 and contact z "
+            f"{contact_z_m!r} m finite"
+        )
+    w = np.ones(int(sel.sum()))
+    if sem_V is not None:
+        sem = np.asarray(sem_V, dtype=float)
+        if sem.shape != z.shape or not np.all(np.isfinite(sem[sel]) & (sem[sel] > 0)):
+            raise SensitivityFitError("sem_V must have one finite value > 0 per fitted point")
+        w = 1.0 / sem[sel] ** 2
+    r = v[sel] - slope_V_per_m * z[sel]
+    if not np.all(np.isfinite(r)):
+        raise SensitivityFitError("the fitted points contain NaN or inf")
+    a = float(np.sum(w * r) / np.sum(w))
+    return a, a + slope_V_per_m * float(contact_z_m)

@@ -20,13 +20,13 @@ import numpy as np
 
 from ..core.spectra import FrequencyResponse
 from . import figures as F
-from .data import select_iteration, session_frequency_response
-from .html import FigureEntry, render_comparison, render_report
+from .data import calibration_psd, select_iteration, session_frequency_response
+from .html import FigureEntry, render_calibration_report, render_comparison, render_report
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-    from ..session_data import SessionData
+    from ..session_data import CalibrationRecord, SessionData
 
 #: PNG resolution (the figures are 7-9 in wide: 770-990 px).
 DPI = 110
@@ -239,6 +239,85 @@ SPECS: tuple[_Spec, ...] = (
 )
 
 
+# --------------------------------------------------------------------------- calibration
+
+CAL_FORCE_CURVE_PNG = "calibration_force_curve.png"
+CAL_THERMAL_PNG = "calibration_thermal_psd.png"
+
+
+def _cap_cal_curve(rec: CalibrationRecord) -> str:
+    c = rec.force_curve
+    assert c is not None
+    fit = (
+        f"{int(c.fitted.sum())} of {c.z_m.size} points (filled) entered the straight-line "
+        "fit V = V_free + slope (z − z_c) (weights 1/s.e.²; V_free from the fitted points "
+        "and the recorded slope); C_t = 1/slope. Lower panel: residuals of the fitted points."
+        if c.fitted.any()
+        else "the recorded curve has no fit (the sensitivity fit failed or was not recorded)."
+    )
+    return (
+        f"Sensitivity force curve on the {c.surface or 'unknown'} surface: mean photodiode "
+        f"voltage of each ramp point (± standard error of the mean, {c.samples_per_point} "
+        f"samples at {c.sample_rate_Hz:g} Hz) against the stage z (larger = closer to the "
+        f"tip); {fit}"
+    )
+
+
+def _cap_cal_thermal(rec: CalibrationRecord) -> str:
+    cp = calibration_psd(rec)
+    if cp is None:
+        return "Thermal record too short for a PSD."
+    if cp.source == "recorded":
+        model = (
+            "Red: the SHO + white-floor model S(f) = A/((1 − (f/f0)²)² + (f/(f0 Q))²) + B "
+            "with the parameters recorded by the live fit (drawn, not refitted; the PSD is "
+            "recomputed from the recorded samples with the same Welch settings)"
+        )
+    elif cp.source == "refit":
+        model = (
+            "Red: the SHO + white-floor model refitted here (core.thermal.fit_sho, maximum "
+            "likelihood), because the recorded result has no usable fit parameters"
+        )
+    else:
+        model = f"No model could be fitted ({cp.note})"
+    return (
+        "Thermal tune: one-sided Welch PSD (Hann, 50 % overlap) of the free lever's "
+        f"photodiode record, min/max envelope on the log frequency axis. {model}; shaded: "
+        "the fitted band; dotted: f0. K_t = β k_B T / (C_t² ⟨V²⟩), ⟨V²⟩ = π A f0 Q / 2."
+    )
+
+
+def calibration_figures(rec: CalibrationRecord, out: Path) -> list[FigureEntry]:
+    """Write the calibration PNGs that the record has data for; their figure entries."""
+    entries = []
+    if rec.force_curve is not None:
+        _save(F.fig_calibration_force_curve(rec), out / CAL_FORCE_CURVE_PNG)
+        entries.append(
+            FigureEntry(CAL_FORCE_CURVE_PNG, "Force curve (sensitivity)", _cap_cal_curve(rec))
+        )
+    if rec.thermal is not None:
+        _save(F.fig_calibration_thermal(rec), out / CAL_THERMAL_PNG)
+        entries.append(
+            FigureEntry(CAL_THERMAL_PNG, "Thermal PSD (spring constant)", _cap_cal_thermal(rec))
+        )
+    return entries
+
+
+def calibration_results(rec: CalibrationRecord) -> dict[str, Any]:
+    """``results.json``'s ``cantilever_calibration`` block: the recorded result (SI keys of
+    the session JSON's ``calibration`` block) and which PSD model the report draws."""
+    cp = calibration_psd(rec) if rec.thermal is not None else None
+    return jsonable(
+        {
+            **(rec.result or {}),
+            "has_result": rec.result is not None,
+            "has_force_curve": rec.force_curve is not None,
+            "has_thermal_record": rec.thermal is not None,
+            "thermal_psd_model": cp.source if cp is not None else None,
+        }
+    )
+
+
 # --------------------------------------------------------------------------- JSON
 
 
@@ -338,6 +417,8 @@ def session_results(
             "figures": [{"file": f.file, "title": f.title, "caption": f.caption} for f in figures],
         }
     )
+    if session.calibration_record is not None:
+        out["cantilever_calibration"] = calibration_results(session.calibration_record)
     if fr is not None:
         out["z_axis"] = {
             "dc_gain_m_per_V": fr.dc_gain,
@@ -389,10 +470,52 @@ def build_report(session: SessionData, out_dir: str | Path) -> Path:
             continue
         _save(spec.make(session), out / spec.file)
         entries.append(FigureEntry(spec.file, spec.title, spec.caption(session, partial)))
+    if session.calibration_record is not None:
+        entries += calibration_figures(session.calibration_record, out)
     results = session_results(session, fr, entries)
     _write_json(out / RESULTS_JSON, results)
     page = out / REPORT_HTML
     page.write_text(render_report(session, results, entries), encoding="utf-8")
+    return page
+
+
+def build_calibration_report(
+    session_id: str,
+    record: CalibrationRecord,
+    out_dir: str | Path,
+    *,
+    bag_path: str = "",
+    rig_parameters: Mapping[str, Any] | None = None,
+    session_versions: Mapping[str, Any] | None = None,
+) -> Path:
+    """The report of a calibration-only session: the calibration section, its PNGs and
+    ``results.json`` (``kind: calibration``).  Returns the path of ``report.html``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    entries = calibration_figures(record, out)
+    results = jsonable(
+        {
+            "schema": SCHEMA,
+            "kind": "calibration",
+            "session_id": session_id,
+            "bag_path": bag_path,
+            "generated_utc": _now(),
+            "has_analysis": False,
+            "cantilever_calibration": calibration_results(record),
+            "rig_parameters": dict(rig_parameters or {}),
+            "software_versions": {
+                "session": dict(session_versions or {}),
+                "report": software_versions(),
+            },
+            "figures": [{"file": f.file, "title": f.title, "caption": f.caption} for f in entries],
+        }
+    )
+    _write_json(out / RESULTS_JSON, results)
+    page = out / REPORT_HTML
+    page.write_text(
+        render_calibration_report(session_id, record, results, entries, bag_path, rig_parameters),
+        encoding="utf-8",
+    )
     return page
 
 

@@ -20,7 +20,7 @@ from .figures import si_prefix
 if TYPE_CHECKING:  # pragma: no cover
     from ..core.indenter import Indenter
     from ..core.prony import PronySeries
-    from ..session_data import SessionData
+    from ..session_data import CalibrationRecord, SessionData
 
 _CSS = """
 body { font-family: "DejaVu Sans", Helvetica, Arial, sans-serif; font-size: 14px;
@@ -41,6 +41,8 @@ code { font-size: 0.95em; }
 """
 
 _MINUS = "\u2212"
+#: File names of the cantilever-calibration figures start with this (shown in their section).
+CALIBRATION_FIGURE_PREFIX = "calibration_"
 
 
 @dataclass(frozen=True)
@@ -434,6 +436,99 @@ def _rig_section(session: SessionData, results: Mapping[str, Any]) -> str:
     return out
 
 
+def calibration_table(record: CalibrationRecord) -> str:
+    """The cantilever calibration: K_t, C_t (± stderr), f0, Q, T, optical-lever factor,
+    reduced chi², method, whether it was applied and what the sensor held before."""
+    r = record.result
+    if r is None:
+        return (
+            '<p class="warn">The bag has no usable calibration result (the calibration did '
+            "not finish, or its result message was unusable: see the load warnings); the "
+            "recorded data are shown below.</p>"
+        )
+    d = record.details
+    nom = r.get("nominal") if isinstance(r.get("nominal"), Mapping) else {}
+
+    def row(label: str, key: str, unit: str, se_key: str | None = None, digits: int = 5) -> str:
+        x = r.get(key)
+        se = r.get(se_key) if se_key else None
+        rel = (
+            f" ({100 * se / x:.3g} %)" if _finite(x) and _finite(se) and x else ""  # type: ignore[operator]
+        )
+        human = fmt_quantity(x, unit, digits) if unit else ""
+        return f"<tr><th>{label}</th>{num_cell(x, se, digits)}<td>{human}{rel}</td></tr>"
+
+    t_se = d.get("temperature_stderr_K")
+    rows = [
+        row(
+            "spring constant K<sub>t</sub> (N/m)",
+            "spring_constant_N_per_m",
+            "N/m",
+            "spring_constant_N_per_m_stderr",
+        ),
+        row(
+            "sensitivity (InvOLS) C<sub>t</sub> (m/V)",
+            "sensitivity_m_per_V",
+            "m/V",
+            "sensitivity_m_per_V_stderr",
+        ),
+        row("first resonance f<sub>0</sub> (Hz)", "f0_Hz", "Hz", "f0_Hz_stderr"),
+        row("quality factor Q", "Q", "", "Q_stderr", 4),
+        f"<tr><th>temperature T (K)</th>"
+        f"{num_cell(r.get('temperature_K'), t_se if _finite(t_se) else None)}<td></td></tr>",
+        row(
+            "optical-lever factor β (K = β k<sub>B</sub>T / "
+            "(C<sub>t</sub><sup>2</sup> ⟨V<sup>2</sup>⟩))",
+            "optical_lever_factor",
+            "",
+        ),
+        row("thermal fit reduced χ<sup>2</sup>", "thermal_fit_reduced_chi2", "", digits=4),
+    ]
+    if r.get("sensitivity_points") is not None:
+        n = record.force_curve.z_m.size if record.force_curve is not None else None
+        rows.append(
+            f'<tr><th>force-curve points fitted</th><td class="num">'
+            f"{esc(r['sensitivity_points'])}{f' of {n}' if n else ''}</td><td></td></tr>"
+        )
+    if r.get("sensitivity_r_squared") is not None:
+        rows.append(row("contact line R<sup>2</sup>", "sensitivity_r_squared", "", digits=8))
+    applied = r.get("applied")
+    applied_txt = {True: "yes", False: "no"}.get(applied, "unknown")  # type: ignore[arg-type]
+    before = []
+    if _finite(nom.get("spring_constant_N_per_m")):
+        before.append(f"K<sub>t</sub> = {fmt_quantity(nom['spring_constant_N_per_m'], 'N/m')}")
+    if _finite(nom.get("sensitivity_m_per_V")):
+        before.append(f"C<sub>t</sub> = {fmt_quantity(nom['sensitivity_m_per_V'], 'm/V')}")
+    rows.append(
+        f"<tr><th>applied to the deflection sensor</th><td>{applied_txt}</td>"
+        f"<td>{'the sensor held ' + ', '.join(before) + ' before' if before else ''}</td></tr>"
+    )
+    rows.append(
+        f'<tr><th>method</th><td colspan="2"><code>{esc(r.get("method", ""))}</code>'
+        f" (force curve <code>{esc(r.get('force_curve_id', ''))}</code>, thermal record "
+        f"<code>{esc(r.get('thermal_record_id', ''))}</code>)</td></tr>"
+    )
+    return _table(["Quantity", "Value ± s.e.", ""], rows, "cantilever-calibration")
+
+
+def calibration_section(record: CalibrationRecord, figures: Sequence[FigureEntry]) -> str:
+    """``<h2>Cantilever calibration</h2>``: the table and the force-curve / PSD figures."""
+    figs = "".join(
+        f'<figure id="fig-cal-{k}"><img src="{esc(f.file)}" alt="{esc(f.title)}">'
+        f"<figcaption><b>Calibration figure ({k}). {esc(f.title)}.</b> {esc(f.caption)}"
+        "</figcaption></figure>"
+        for k, f in zip("abcdefgh", figures, strict=False)
+    )
+    return (
+        '<h2 id="cantilever-calibration">Cantilever calibration</h2>'
+        "<p>Sensitivity (InvOLS) C<sub>t</sub> from a force curve on the hard reference, "
+        "spring constant K<sub>t</sub> from a thermal tune of the free lever "
+        "(Hutter &amp; Bechhoefer 1993, Butt &amp; Jaschke factor β).</p>"
+        + calibration_table(record)
+        + figs
+    )
+
+
 def _versions_section(versions: Mapping[str, Any]) -> str:
     parts = []
     for title, key in (
@@ -560,8 +655,11 @@ def render_report(
             "E′ = Re E*, loss E″ = Im E*, loss tangent tan δ = E″/E′ (± first-order standard "
             "errors).</p>" + rheology_table(a)
         )
+    cal_figs = [f for f in figures if f.file.startswith(CALIBRATION_FIGURE_PREFIX)]
+    if session.calibration_record is not None:
+        body.append(calibration_section(session.calibration_record, cal_figs))
     body.append("<h2>Calibration and rig</h2>" + _rig_section(session, results))
-    body.append("<h2>Figures</h2>" + _figures_section(figures))
+    body.append("<h2>Figures</h2>" + _figures_section([f for f in figures if f not in cal_figs]))
     body.append(
         "<h2>Software versions</h2>" + _versions_section(results.get("software_versions") or {})
     )
@@ -569,6 +667,50 @@ def render_report(
         '<p class="muted">All numbers of this page are in <code>results.json</code> next to it.</p>'
     )
     return _page(f"NBVS report {session.session_id}", "".join(body))
+
+
+def render_calibration_report(
+    session_id: str,
+    record: CalibrationRecord,
+    results: Mapping[str, Any],
+    figures: Sequence[FigureEntry],
+    bag_path: str = "",
+    rig_parameters: Mapping[str, Any] | None = None,
+) -> str:
+    """The report page of a calibration-only bag (``nbvs calibrate``): just that section."""
+    head = [
+        ("session id", f"<code>{esc(session_id)}</code>"),
+        (
+            "bag",
+            f"<code>{esc(bag_path)}</code>"
+            if bag_path
+            else '<span class="muted">none (not recorded from a bag)</span>',
+        ),
+        ("generated (UTC)", esc(results.get("generated_utc", ""))),
+    ]
+    body = [
+        f"<h1>NBVS calibration report: {esc(session_id)}</h1>",
+        _table(["", ""], _kv_rows(head), "meta"),
+        '<p class="muted">A calibration-only session (<code>nbvs calibrate</code>): no MIIC '
+        "runs, so no tracking, compliance or moduli.</p>",
+        calibration_section(record, figures),
+    ]
+    rig = _flatten(rig_parameters or {})
+    if rig:
+        body.append(
+            "<h2>Rig parameters (recorded)</h2>"
+            + _table(
+                ["Parameter", "Value"],
+                [f"<tr><th>{esc(k)}</th><td>{_value_text(v)}</td></tr>" for k, v in rig],
+            )
+        )
+    body.append(
+        "<h2>Software versions</h2>" + _versions_section(results.get("software_versions") or {})
+    )
+    body.append(
+        '<p class="muted">All numbers of this page are in <code>results.json</code> next to it.</p>'
+    )
+    return _page(f"NBVS calibration report {session_id}", "".join(body))
 
 
 def render_comparison(

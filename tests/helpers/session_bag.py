@@ -15,11 +15,13 @@ def write_session_bag(
     *,
     tip=None,
     duration_s: float = 0.5,
+    extra=None,
 ) -> None:
     """A complete, analysable session bag (synthetic Lee-Radok runs) for ``session_id``.
 
     ``tip``: the indenter of the synthetic sample (default the paper's sphere); what the bag
     says about the indenter is only what ``parameters_json`` holds (as a recorder writes it).
+    ``extra(writer, put)``: writes more topics before the 'end' event (e.g. a calibration).
     """
     from nbvs_msgs.msg import IterationReport, RigParameters, Waveform
     from std_msgs.msg import String
@@ -83,6 +85,8 @@ def write_session_bag(
                     ),
                 )
         put(Topics.ITERATION, IterationReport(iteration=1, run_id=soft, e2_percent=1.0))
+        if extra is not None:
+            extra(w, put)
         summary = {"hard_run_id": hard, "miic": {"best_run_id": soft}, "requested_order": 2}
         end = {"event": "end", "session_id": session_id, "summary": summary}
         put(Topics.SESSION, String(data=json.dumps(end)))
