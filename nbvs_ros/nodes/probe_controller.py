@@ -395,6 +395,12 @@ class ProbeController(Node):
         if goal.surface and goal.surface not in ("soft", "hard"):
             raise ProbeError(f"approach surface {goal.surface!r} must be 'soft', 'hard' or ''")
         surface = self.on_surface(goal.surface, handle)
+        if self.in_contact:
+            # the force is measured from the first reading: started in contact, the approach
+            # would press on by another setpoint
+            raise ProbeError(
+                "the tip is in contact (a previous approach): withdraw before approaching again"
+            )
         K, C, _, _ = self.calibration()
         z0 = z = self.stage_z()
         free_V, sem_V = self.reading(f"{session}-approach-0", handle)
@@ -497,7 +503,7 @@ class ProbeController(Node):
         zs_plan = np.linspace(start, end, points)
         speed = self.p["approach_speed_m_per_s"]
         self.move_z(start, speed, handle)
-        self.in_contact = False
+        self.in_contact = True  # the ramp presses on the surface until it is back at start
         n = self.p["record_samples"]
         rate = self.p["sample_rate_hz"]
         zs: list[float] = []
@@ -520,6 +526,7 @@ class ProbeController(Node):
             if K * C * (mean_V - free_V) >= max_force:
                 break
         self.move_z(start, speed, handle)
+        self.in_contact = False
         curve = ForceCurve(
             session_id=session,
             curve_id=f"{session}-sensitivity",
