@@ -290,10 +290,12 @@ class SessionClient(GraphClient):
                 self.select("soft")
                 approach = self.probe.approach(opts.session_id, traj_preload(traj), "soft")
                 # The approach proved the surface and the preload in reach; the loading is
-                # the piezo's: the stage goes back to the contact point, so 0 V is first
-                # contact as the learner's static hold assumes (a soft sample held at the
-                # preload at 0 V leaves the piezo too little range below it: seen, -10.3 V).
-                approach["hold_z_m"] = self.probe.move_z(approach["contact_z_m"])
+                # the piezo's: the stage goes back to just off the contact point, so the
+                # learner's static hold (0 V upwards) finds contact itself, as on a rig in
+                # contact at 0 V (a soft sample held at the preload at 0 V leaves the piezo
+                # too little range below it: seen, -10.3 V; and the contact point of a
+                # Hertz loading is estimated a few nm late: seen, 10.7 nm and -10.9 V).
+                approach["hold_z_m"] = self.probe.move_z(approach["contact_z_m"] - HOLD_CLEARANCE_M)
             else:
                 self.select("soft")
             learned = self.learn(opts, traj.waveform_id, on_report)
@@ -421,6 +423,9 @@ class SessionClient(GraphClient):
             self.say(f"after the failure: withdraw did not complete ({why})")
 
 
+#: How far off the approach's contact point the stage hands the loading to the piezo (m):
+#: contact then comes ~2 V up the paper's 10 nm/V piezo, well inside the hold's staircase.
+HOLD_CLEARANCE_M = 20e-9
 #: After a failure: how long the session waits for probe_controller's withdraw (s): a run
 #: whose learner died plays to its end first (the stage refuses moves during a run).
 WITHDRAW_WAIT_S = 30.0
