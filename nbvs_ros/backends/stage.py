@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..core.plant import SURFACES
-from ..core.rig import STAGE_GAIN_M_PER_V
+from ..core.rig import STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
 from .base import BackendError
 
 __all__ = [
@@ -108,7 +108,7 @@ class DaqStageConfig:
     grpc_address: str = ""
     timeout_s: float = 10.0
     z_channel: str = ""
-    z_gain_m_per_V: float = 10e-6
+    z_gain_m_per_V: float = STAGE_Z_GAIN_M_PER_V
 
     @property
     def channels(self) -> tuple[str, ...]:

@@ -3,9 +3,10 @@
 Any nidaqmx program reaches it with
 ``nidaqmx.Task("ao", grpc_options=nidaqmx.GrpcSessionOptions(grpc.insecure_channel(ADDR), "ao"))``.
 Dev1: ao0 -> amplifier -> piezo -> simulated plant -> photodiode on ai0; ai1 = ao0 looped
-back; ao1 = stage x (soft sample below --hard-x-m, hard reference at/above); the inputs see
-the outputs --latency-samples late.  Prints ``sim-daq: listening on 127.0.0.1:PORT`` once
-ready; SIGINT/SIGTERM stop it (exit 0).
+back; ao1 = stage x (soft sample below --hard-x-m, hard reference at/above); ao2 = stage z
+(raises the sample: the surface nears the tip); the inputs see the outputs --latency-samples
+late.  A finite AI task on its own clock records the plant at rest (noise, thermal motion).
+Prints ``sim-daq: listening on 127.0.0.1:PORT`` once ready; SIGINT/SIGTERM stop it (exit 0).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..core.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V
+from ..core.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
 from . import argtypes
 
 FAULT_HELP = (
@@ -60,6 +61,13 @@ def register(sub) -> None:
         type=argtypes.float_in(1e-12, 1.0, "m/V"),
         default=STAGE_GAIN_M_PER_V,
         help=f"stage x per ao1 volt (default {STAGE_GAIN_M_PER_V:g} m/V, like xy_stage)",
+    )
+    p.add_argument(
+        "--stage-z-gain",
+        type=argtypes.float_in(1e-12, 1.0, "m/V"),
+        default=STAGE_Z_GAIN_M_PER_V,
+        help=f"stage z per ao2 volt (default {STAGE_Z_GAIN_M_PER_V:g} m/V, like "
+        "xy_stage's z_gain_m_per_v)",
     )
     p.add_argument(
         "--hard-x-m",
@@ -107,10 +115,20 @@ def _options(args: argparse.Namespace):
     from ..core.plant import PlantConfig
 
     plant = PlantConfig()
+    lever: dict[str, float] = {}
     if args.rig_file is not None:
         from ..io.rig_file import load_rig_file
 
-        plant = load_rig_file(args.rig_file).plant
+        rig = load_rig_file(args.rig_file)
+        plant = rig.plant
+        sim = rig.overrides.get("sim_plant", {})
+        for ros, name in (
+            ("cantilever_resonance_hz", "cantilever_resonance_Hz"),
+            ("cantilever_quality_factor", "cantilever_quality_factor"),
+            ("temperature_k", "temperature_K"),
+        ):
+            if ros in sim:
+                lever[name] = float(sim[ros])
     if args.noise_v_rms is not None:
         plant = replace(plant, noise_V_rms=args.noise_v_rms)
     if args.seed is not None:
@@ -123,6 +141,8 @@ def _options(args: argparse.Namespace):
         stage_gain_m_per_V=DEFAULT_STAGE_GAIN_M_PER_V if stage_gain is None else stage_gain,
         hard_x_m=DEFAULT_HARD_X_M if args.hard_x_m is None else args.hard_x_m,
         reset_on_start=args.reset_on_start,
+        stage_z_gain_m_per_V=args.stage_z_gain,
+        **lever,
     )
     faults = FaultPlan.from_specs(args.fault, args.exit_after_samples)
     return ServerOptions(

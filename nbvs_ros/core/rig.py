@@ -126,3 +126,6 @@ STAGE_GAIN_M_PER_V = 1e-3
 SOFT_X_M = 0.0
 HARD_X_M = 5e-3
 HARD_REFERENCE_FROM_X_M = 2.5e-3
+#: The stage z (sample height) per AO volt of its z positioner (xy_stage's daq backend writes
+#: it on ao2 of nbvs sim-daq): 10 um/V, +-100 um over +-10 V.
+STAGE_Z_GAIN_M_PER_V = 10e-6

@@ -19,6 +19,14 @@ them into the inputs at those ticks, kept until every AI clocked by that generat
 them.  An AI whose sample clock is ``/Dev1/ao/SampleClock`` and/or whose start trigger is
 ``/Dev1/ao/StartTrigger`` takes its sample k at generation tick k (it is armed until the AO
 starts; started while the AO runs, its sample 0 is the next tick).
+
+A finite AI on its own onboard clock, started while no generation runs, is a record of the
+plant at rest (:meth:`~.chain.SignalChain.record`), simulated whole at its start (at most
+``MAX_RECORD_SAMPLES`` per channel; longer is refused with -200077) and delivered at the
+task's pace.  A continuous one, or one started during a generation, reads the pins holding
+still (the last photodiode value and the held ao0).  An on-demand write to ``ao2`` (stage
+z) moves the plant's surface at once; a timed AO task holding ao2 applies its last value
+after each chunk of ticks.
 """
 
 from __future__ import annotations
@@ -34,9 +42,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import constants as C
-from .chain import SignalChain, Wiring
+from .chain import STAGE_Z_AO, SignalChain, Wiring
 from .errors import DaqmxError
 from .faults import FaultPlan
+
+#: Longest record (samples per channel) of a finite AI task on its own onboard clock.
+MAX_RECORD_SAMPLES = 20_000_000
 
 # -- the board --------------------------------------------------------------------------------
 
@@ -186,6 +197,8 @@ class Task:
     acquired: int = 0
     read_pos: int = 0
     stalled: bool = False
+    #: (ai0, ai1) of a finite AI on its own clock, simulated at its start (SignalChain.record)
+    record: NDArray[np.float64] | None = None
 
     @property
     def kind(self) -> str | None:
@@ -534,7 +547,30 @@ class Device:
             else:
                 t.state = "armed"
                 return
+        elif t.timing is not None and t.timing.mode == C.FINITE and not self._generating():
+            self._record(t)
         t.state = "running"
+
+    def _generating(self) -> bool:
+        m = self.master
+        return m is not None and m.generation is not None and m.generation.running
+
+    def _record(self, t: Task) -> None:
+        """Simulate the whole record of a finite AI on its own clock (the plant at rest)."""
+        assert t.timing is not None
+        n = t.timing.samps_per_chan
+        if n > MAX_RECORD_SAMPLES:
+            raise DaqmxError(
+                "INVALID_ATTRIBUTE_VALUE",
+                "Property: DAQmx_SampQuant_SampPerChan",
+                f"Requested Value: {n}",
+                f"The simulated device records at most {MAX_RECORD_SAMPLES} samples per "
+                "channel in a finite AI task on its own clock; read in several tasks",
+                f"Task Name: {t.name}",
+            )
+        held = (float(self.held_V[0]), float(self.held_V[1]))
+        ai0, ai1, _ = self.chain.record(t.timing.rate_Hz, n, held)
+        t.record = np.vstack([ai0, ai1])
 
     def _bind(self, ai: Task, gen: Generation, offset: int) -> None:
         ai.source_gen, ai.tick_offset, ai.state = gen, offset, "running"
@@ -561,6 +597,7 @@ class Device:
         t.state = "idle"
         t.error = None
         t.source_gen = None
+        t.record = None
 
     # ---------------------------------------------------------------- the clock
     def advance(self, now: float | None = None) -> None:
@@ -613,6 +650,8 @@ class Device:
             ai0, ai1 = self.chain.feed(ao[0], ao[1])
             gen.append(np.vstack([ai0, ai1]))
             self.held_V = ao[:, -1].copy()
+            if any(c.index == STAGE_Z_AO for c in m.channels):
+                self.chain.set_stage_z(float(self.held_V[STAGE_Z_AO]))
             m.generated = target
             self.total_ao_ticks += n
         if underflow:
@@ -741,6 +780,8 @@ class Device:
             if t.timing is None:  # on demand: the pins take the last sample now
                 for ci, c in enumerate(t.channels):
                     self.held_V[c.index] = data[ci, -1]
+                    if c.index == STAGE_Z_AO:
+                        self.chain.set_stage_z(float(data[ci, -1]))
                 # DAQmx starts an on-demand task for an auto-start write and stops it again.
                 self.cond.notify_all()
                 return n
@@ -848,6 +889,8 @@ class Device:
         out = np.zeros((len(t.channels), n))
         if t.source_gen is not None:
             vals = t.source_gen.inputs(t.tick_offset + pos, t.tick_offset + pos + n)
+        elif t.record is not None:  # a finite record on the AI's own clock
+            vals = t.record[:, pos : pos + n]
         else:  # not clocked by the AO: the pins hold still
             vals = np.array([[self.chain.last_photodiode_V], [self.held_V[0]]]) * np.ones(n)
         for ci, c in enumerate(t.channels):
