@@ -21,3 +21,5 @@ daq_rig:
     watchdog_s: 3.0  # ramp to 0 V when a run's commands stop this long; [0.05, 600] s
     latency_probe_amplitude_v: 0.05  # AO amplitude of the start-up latency probe; 0 = skip; [0, 1] V
     latency_probe_samples: 2000  # length of the latency probe; [256, 1e+06] samples
+    max_acquire_rate_hz: 2000000.0  # highest sample rate of /nbvs/rig/acquire (the AI's single-channel rate); [1, 1e+08] Hz
+    max_acquire_samples: 2000000  # largest n_samples of /nbvs/rig/acquire; [1, 1e+08]

@@ -13,8 +13,9 @@ the AI task is started first (armed: it waits for the AO clock) and the AO start
 both, so AI sample ``k`` is acquired at the clock edge of AO sample ``k``.  Data moves through
 ``AnalogSingleChannelWriter`` / ``AnalogSingleChannelReader`` (one attribute RPC plus the
 data RPC each, where ``task.write``/``task.read`` query channel names and types every time).
-Every ``nidaqmx`` error becomes a :class:`DaqFault`: the DAQmx code, the channel, NI's first
-message line and a one-line fix.
+Between runs, :meth:`DaqTransport.acquire` records the photodiode alone (a finite AI task on
+the board's own clock).  Every ``nidaqmx`` error becomes a :class:`DaqFault`: the DAQmx
+code, the channel, NI's first message line and a one-line fix.
 """
 
 from __future__ import annotations
@@ -47,6 +48,9 @@ NO_MORE_SPACE = -200293  # AO buffer full
 INVALID_DEVICE_ID = -200220
 PHYSICAL_CHAN_DOES_NOT_EXIST = -200170
 INVALID_TASK = -200088
+
+#: Samples per read of an acquire (8 bytes each: a gRPC message well below 4 MiB).
+ACQUIRE_CHUNK_SAMPLES = 1 << 17
 
 
 class DaqFault(BackendError):
@@ -303,6 +307,41 @@ class DaqTransport:
                     out = np.zeros(n)
                     AnalogSingleChannelReader(ai.in_stream).read_many_sample(out, n, timeout=wait_s)
                 ao.wait_until_done(timeout=wait_s)
+            return out
+        finally:
+            _close_all(tasks)
+
+    def acquire(
+        self, rate_Hz: float, n: int, chunk: int = ACQUIRE_CHUNK_SAMPLES
+    ) -> NDArray[np.float64]:
+        """``n`` samples of ``ai_channel`` at ``rate_Hz`` (V): a finite AI task on the board's
+        own sample clock, nothing generated (AO holds its value); read in chunks of at most
+        ``chunk`` samples (a gRPC message stays below the client's 4 MiB default).  The task
+        is cleared after; every nidaqmx error is a :class:`DaqFault`."""
+        from nidaqmx.constants import AcquisitionType
+        from nidaqmx.stream_readers import AnalogSingleChannelReader
+
+        cfg, n = self.cfg, int(n)
+        tasks: list[Any] = []
+        out = np.zeros(n)
+        try:
+            with self.faults(cfg.ai_channel):
+                ai = self.task("ai_acquire")
+                tasks.append(ai)
+                self._ai(ai, cfg.ai_channel)
+                ai.timing.cfg_samp_clk_timing(
+                    float(rate_Hz), sample_mode=AcquisitionType.FINITE, samps_per_chan=n
+                )
+                reader = AnalogSingleChannelReader(ai.in_stream)
+                ai.start()
+                got = 0
+                while got < n:
+                    k = min(int(chunk), n - got)
+                    part = np.zeros(k)
+                    reader.read_many_sample(part, k, timeout=k / rate_Hz + cfg.timeout_s)
+                    out[got : got + k] = part
+                    got += k
+                ai.stop()
             return out
         finally:
             _close_all(tasks)

@@ -20,15 +20,25 @@ probe of ``latency_probe_samples`` on ``ao_channel`` read back on ``latency_ai_c
 (meaningful only when that AI is wired to the AO output: a loopback; amplitude 0 = skip),
 and the rig description is latched on ``/nbvs/rig/info`` (JSON).  Bad parameters, or a DAQ
 that cannot be reached at start-up, end the node with one line (exit status 2).
+
+``/nbvs/rig/acquire`` (nbvs_msgs/AcquireSignal, as sim_plant serves it) records
+``ai_channel`` alone between runs: a finite AI task on the board's own sample clock at the
+asked rate, AO holding its value (0 V after a run).  Refused in one line while a run
+streams, for a non-finite or too high rate (``max_acquire_rate_hz``) or too many samples
+(``max_acquire_samples``); a DAQmx error is answered with its code in one line and the node
+stays up.  The record is a SignalBlock in V; ``in_contact`` is always false (the DAQ cannot
+tell contact from a deflection: the probe controller judges by the force).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import replace
 
 from nbvs_msgs.msg import SignalBlock
+from nbvs_msgs.srv import AcquireSignal
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -43,7 +53,7 @@ from ..backends.nidaqmx_io import (
 )
 from ..core.rig import Sampling
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
-from ..msgconv import derived_block
+from ..msgconv import derived_block, make_block
 from ..stream import block_data
 from .params import Param, ParameterError, core_kwargs, declare, field_param
 from .runner import run_node
@@ -145,7 +155,24 @@ _PARAMS = (
         1.0,
     ),
     Param("latency_probe_samples", 2000, "length of the latency probe", "samples", 256, 1_000_000),
+    Param(
+        "max_acquire_rate_hz",
+        2e6,
+        "highest sample rate of /nbvs/rig/acquire (the AI's single-channel rate)",
+        "Hz",
+        1.0,
+        1e8,
+    ),
+    Param(
+        "max_acquire_samples",
+        2_000_000,
+        "largest n_samples of /nbvs/rig/acquire",
+        min=1,
+        max=100_000_000,
+    ),
 )
+#: Acquires of at least this many samples are logged at info level (others at debug).
+LOGGED_ACQUIRE_SAMPLES = 10_000
 #: Read when used; every other parameter configures the DAQ once at start-up.
 LIVE_PARAMS = ("watchdog_s",)
 PARAMS = tuple(p if p.name in LIVE_PARAMS else replace(p, read_only=True) for p in _PARAMS)
@@ -184,6 +211,7 @@ class DaqRig(Node):
             SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS.profile()
         )
         self.create_timer(0.1, self.watchdog)
+        self.create_service(AcquireSignal, Topics.RIG_ACQUIRE, self.on_acquire)
         self.get_logger().info(
             f"ready: {self.cfg.ao_channel} -> amplifier x{self.gain:g}, {self.cfg.ai_channel} "
             f"at {self.cfg.sample_rate_Hz:g} Hz via {self.cfg.transport}; latency "
@@ -220,6 +248,9 @@ class DaqRig(Node):
             "ao_range_v": [self.cfg.ao_min_V, self.cfg.ao_max_V],
             "ai_range_v": [self.cfg.ai_min_V, self.cfg.ai_max_V],
             "ai_terminal_config": self.cfg.ai_terminal_config,
+            "acquire": True,
+            "max_acquire_rate_hz": self.p["max_acquire_rate_hz"],
+            "max_acquire_samples": self.p["max_acquire_samples"],
         }
 
     def on_command(self, msg: SignalBlock) -> None:
@@ -289,6 +320,58 @@ class DaqRig(Node):
                 "lower the amplitude or the driver's v_min/v_max, or raise ao_max_v / lower "
                 "ao_min_v within the amplifier's input range (config/daq_rig.yaml)",
             ) from fault
+
+    # -- /nbvs/rig/acquire ------------------------------------------------------------------
+    def acquire_problem(self, req) -> str | None:
+        """Why ``req`` is refused (one line), or None."""
+        rate, n = float(req.sample_rate_hz), int(req.n_samples)
+        max_rate, max_n = self.p["max_acquire_rate_hz"], self.p["max_acquire_samples"]
+        if self.streamer.active:
+            return f"run {self.run_id} is streaming; acquire the photodiode between runs"
+        if not math.isfinite(rate) or not 0 < rate <= max_rate:
+            return (
+                f"sample_rate_hz = {rate:g} Hz is outside (0, {max_rate:g}] Hz "
+                "(max_acquire_rate_hz); give a rate in that range"
+            )
+        if not 1 <= n <= max_n:
+            return (
+                f"n_samples = {n} is outside [1, {max_n}] (max_acquire_samples); "
+                "give a sample count in that range"
+            )
+        return None
+
+    def on_acquire(self, req, resp):
+        """The photodiode alone, recorded by the DAQ on its own clock (AO holds its value)."""
+        try:
+            why = self.acquire_problem(req)
+            if why is not None:
+                resp.success, resp.message = False, why
+                self.get_logger().warning(f"acquire refused: {why}")
+                return resp
+            rate, n = float(req.sample_rate_hz), int(req.n_samples)
+            volts = self.daq.acquire(rate, n)
+        except DaqFault as fault:
+            resp.success, resp.message = False, f"acquire failed: {fault}"
+            self.get_logger().error(resp.message)
+            return resp
+        except Exception as exc:  # noqa: BLE001 - answer, never die
+            resp.success = False
+            resp.message = f"acquire failed: internal error in daq_rig: {type(exc).__name__}: {exc}"
+            self.get_logger().error(resp.message)
+            return resp
+        resp.record = make_block(
+            req.run_id, "photodiode", "V", volts, first_sample_index=0, sample_rate_hz=rate,
+            block_index=0, last=True, record_start_index=0, record_length=n,
+            stamp=self.get_clock().now().to_msg(),
+        )  # fmt: skip
+        resp.in_contact = False  # the DAQ cannot know: the probe controller judges by force
+        resp.success = True
+        resp.message = (
+            f"acquired {n} samples of {self.cfg.ai_channel} at {rate:g} Hz ({n / rate:g} s)"
+        )
+        log = self.get_logger()
+        (log.info if n >= LOGGED_ACQUIRE_SAMPLES else log.debug)(f"{req.run_id}: {resp.message}")
+        return resp
 
     def watchdog(self) -> None:
         if not self.streamer.active:

@@ -123,3 +123,17 @@ def test_bad_channel_is_the_daqmx_code_and_the_config_to_fix(daq):
         transport(daq, ai_channel="Dev1/ai99").open_run()
     assert err.value.code == -200170 and err.value.channel == "Dev1/ai99"
     assert "config/daq_rig.yaml" in str(err.value)
+
+
+def test_acquire_records_ai_alone_on_the_boards_clock_in_chunks(daq):
+    """More samples than one read chunk; ai1 (the loopback) reads the held ao0 = 0 V, ai0
+    the free lever of the default rig: 0.8174 k_B T / (K C_t^2) plus the runs' noise."""
+    from nbvs_ros.backends.nidaqmx_io import ACQUIRE_CHUNK_SAMPLES
+
+    rate, n = 250e3, 2 * ACQUIRE_CHUNK_SAMPLES + 1000
+    loop = transport(daq, ai_channel="Dev1/ai1").acquire(rate, n)
+    assert loop.shape == (n,) and not loop.any()
+    v = transport(daq).acquire(rate, n)
+    K, C, T, noise = 0.065, 85e-9, 298.15, 0.5e-3  # core.rig / PlantConfig defaults
+    expect = 0.8174 * 1.380649e-23 * T / (K * C**2) + noise**2 * rate / 50e3
+    assert abs(v.var() / expect - 1) < 0.06  # ~4 stderr of an SHO variance over n samples

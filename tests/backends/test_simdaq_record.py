@@ -145,3 +145,23 @@ def test_ai1_of_a_record_is_the_held_ao0():
             )
             data = np.asarray(ai.read(500, timeout=10.0))
     np.testing.assert_array_equal(data[1], np.full(500, 0.25))
+
+
+def test_rig_file_gives_the_board_its_lever(tmp_path):
+    import argparse
+
+    from nbvs_ros.commands import simdaq
+
+    rig = tmp_path / "rig.yaml"
+    rig.write_text(
+        "cantilever: {spring_constant_N_per_m: 0.08, resonance_Hz: 45.0e3, "
+        "quality_factor: 7.0}\nenvironment: {temperature_K: 310.0}\n"
+        "approach: {start_gap_m: 2.0e-6}\n"
+    )
+    parser = argparse.ArgumentParser()
+    simdaq.register(parser.add_subparsers())
+    w = simdaq._options(parser.parse_args(["sim-daq", "--rig-file", str(rig)])).wiring
+    lever = w.lever()
+    assert (lever.spring_constant_N_per_m, lever.resonance_Hz) == (0.08, 45e3)
+    assert (lever.quality_factor, lever.temperature_K) == (7.0, 310.0)
+    assert w.plant.surface_position_m == 2e-6 and w.stage_z_gain_m_per_V == 10e-6

@@ -129,7 +129,9 @@ def rig(ros_context, executor, processes, domain_id):
 
     daq = start_sim_daq("--latency-samples", str(LATENCY), env=ros_env(domain_id))
     # the photodiode input is the loopback: the blocks must be the commanded AO, delayed
-    argv = daq_rig_argv(daq.address, "watchdog_s:=1.0", "ai_channel:=Dev1/ai1")
+    argv = daq_rig_argv(
+        daq.address, "watchdog_s:=1.0", "ai_channel:=Dev1/ai1", "max_acquire_rate_hz:=5e6"
+    )
     child = processes.start("daq_rig", argv)
     node = Node("fake_driver", context=ros_context)
     executor.add_node(node)
@@ -223,6 +225,60 @@ def test_watchdog_ramps_to_zero_when_commands_stop(rig):
     time.sleep(0.5)
     assert daq.rpcs("WaitUntilTaskDone") == finite + 1  # the finite ramp to 0 V played
     assert "AO ramped to 0 V" in "\n".join(child.lines) and child.returncode is None
+
+
+def _acquire(driver, rate_Hz: float, n: int, run_id: str = "acq"):
+    from nbvs_msgs.srv import AcquireSignal
+
+    from nbvs_ros.graph import Topics
+
+    if not hasattr(driver, "acq_cli"):
+        driver.acq_cli = driver.node.create_client(AcquireSignal, Topics.RIG_ACQUIRE)
+        assert driver.acq_cli.wait_for_service(timeout_sec=20.0)
+    req = AcquireSignal.Request(run_id=run_id, sample_rate_hz=float(rate_Hz), n_samples=n)
+    done = threading.Event()
+    fut = driver.acq_cli.call_async(req)
+    fut.add_done_callback(lambda _f: done.set())
+    assert done.wait(60.0), "no answer from /nbvs/rig/acquire"
+    return fut.result()
+
+
+@pytest.mark.ros
+def test_acquire_records_the_ai_alone_and_refuses_in_one_line(rig):
+    driver, daq, child = rig
+    assert driver.info["acquire"] is True
+    assert driver.info["max_acquire_rate_hz"] == 5e6
+    starts = daq.rpcs("StartTask")
+    # the photodiode input is the loopback here: it reads the held ao0, 0 V after start-up
+    r = _acquire(driver, 250e3, 300_000, "thermal-1")
+    assert r.success, r.message
+    v = np.frombuffer(r.record.data)
+    assert v.size == 300_000 and not v.any()
+    rec = r.record
+    assert (rec.run_id, rec.unit, rec.signal, rec.sample_rate_hz) == (
+        "thermal-1", "V", "photodiode", 250e3,
+    )  # fmt: skip
+    assert rec.last and rec.record_length == 300_000 and r.in_contact is False
+    assert daq.rpcs_equal("ClearTask", "CreateTask")
+    assert daq.rpcs("StartTask") == starts + 1  # one AI-only task, nothing generated
+    for rate, n, needle in (
+        (6e6, 100, "max_acquire_rate_hz"),
+        (float("nan"), 100, "sample_rate_hz = nan"),
+        (50e3, 2_000_001, "max_acquire_samples"),
+        (50e3, 0, "max_acquire_samples"),
+    ):
+        r = _acquire(driver, rate, n)
+        assert not r.success and needle in r.message and "\n" not in r.message, r.message
+    # beyond the board's 2 MHz: DAQmx refuses, the answer carries the code, the node lives
+    r = _acquire(driver, 3e6, 1000)
+    assert not r.success and "DAQmx error -200077" in r.message and "\n" not in r.message
+    assert _acquire(driver, 50e3, 100).success
+    # while a run streams: refused (the watchdog ends the stalled run after 1 s)
+    driver.play("busy", piezo_run(20, 2000), 2000, stop_after=6)
+    r = _acquire(driver, 50e3, 100)
+    assert not r.success and "busy is streaming" in r.message, r.message
+    driver.wait(lambda: driver.fault_of("busy") is not None, 20, "the watchdog fault")
+    assert _acquire(driver, 50e3, 100).success and child.returncode is None
 
 
 @pytest.mark.ros
