@@ -22,6 +22,9 @@ LAUNCH_RIGS = ("sim", "nidaqmx")
 DEMO_RIGS = ("sim", "nidaqmx-sim")
 #: The rig side of the graph on an NI-DAQmx rig (real or simulated).
 DAQ_RIG_NODES = ("daq_rig", "xy_stage")
+#: The stage z input of the simulated board (``nbvs sim-daq``: ao2, 10 um/V): where a stage
+#: that the params files leave to the simulation (backend ``sim``) is wired on the DAQ.
+SIM_DAQ_Z_CHANNEL = "Dev1/ao2"
 #: How long the demo waits for ``nbvs sim-daq`` to print its port (s): it compiles (or loads
 #: from cache) the plant kernel first.
 SIM_DAQ_START_S = 60.0
@@ -66,7 +69,9 @@ def daq_overrides(grpc_address: str | None, stage_backend: str) -> dict[str, dic
     """Parameter overrides of the NI-DAQmx rig nodes.
 
     ``grpc_address`` (None = keep the params files') goes to daq_rig and xy_stage; the stage
-    backend ``sim`` (it moves sim_plant, which does not run here) becomes ``daq``.
+    backend ``sim`` (it moves sim_plant, which does not run here) becomes ``daq``, with the
+    z axis on ``SIM_DAQ_Z_CHANNEL`` (the sim-daq's wiring; a params file that already says
+    ``daq`` or ``manual`` keeps its own channels).
     """
     out: dict[str, dict] = {"daq_rig": {}, "xy_stage": {}}
     if grpc_address is not None:
@@ -74,6 +79,7 @@ def daq_overrides(grpc_address: str | None, stage_backend: str) -> dict[str, dic
         out["xy_stage"]["grpc_address"] = grpc_address
     if stage_backend == "sim":
         out["xy_stage"]["backend"] = "daq"
+        out["xy_stage"]["z_channel"] = SIM_DAQ_Z_CHANNEL
     return {node: values for node, values in out.items() if values}
 
 

@@ -67,7 +67,10 @@ def test_sim_is_the_alias_of_rig_sim() -> None:
 def test_daq_overrides_set_both_nodes_and_replace_the_sim_stage() -> None:
     both = {"daq_rig": {"grpc_address": "h:1"}, "xy_stage": {"grpc_address": "h:1"}}
     assert rigs.daq_overrides("h:1", "manual") == both
-    assert rigs.daq_overrides(None, "sim") == {"xy_stage": {"backend": "daq"}}
+    # the simulated stage moves onto the DAQ with its z axis on the sim-daq's ao2
+    assert rigs.daq_overrides(None, "sim") == {
+        "xy_stage": {"backend": "daq", "z_channel": "Dev1/ao2"}
+    }
     assert rigs.daq_overrides(None, "daq") == {}
     # the demo's sample rate goes to the node that clocks the board; the plant's parameters
     # (a rig file's) stay with the simulated board
