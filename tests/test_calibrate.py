@@ -61,7 +61,7 @@ def test_nbvs_calibrate_finds_the_rigs_true_spring_constant_and_sensitivity(tmp_
     assert abs(C - C_true) < 0.02 * C_true, cal
     assert abs(K - K_true) < 3 * sK and abs(C - C_true) < 3 * sC, cal
     assert 0 < sK < 0.05 * K and 0 < sC < 0.02 * C
-    assert cal["f0_Hz"] == pytest.approx(truth["cantilever"]["resonance_Hz"], rel=0.02)
+    assert cal["f0_Hz"] == pytest.approx(float(truth["cantilever"]["resonance_Hz"]), rel=0.02)
     assert cal["method"] == "force_curve+thermal_sho"
     assert "spring constant K_t" in out.stdout and "sensitivity C_t" in out.stdout
 
@@ -95,7 +95,7 @@ def test_nbvs_calibrate_finds_the_rigs_true_spring_constant_and_sensitivity(tmp_
     assert n == blocks[0].record_length and blocks[0].sample_rate_hz >= 100e3
     # the free lever's variance vs equipartition: <V^2> ~ 0.817 kT / (K C^2) + white floor
     x = np.concatenate([np.asarray(b.data) for b in sorted(blocks, key=lambda b: b.block_index)])
-    kT = 1.380649e-23 * truth["cantilever"]["temperature_K"]
+    kT = 1.380649e-23 * float(truth["environment"]["temperature_K"])
     thermal = 0.8174 * kT / (K_true * C_true**2)
     assert thermal < x.var() < 1.5 * thermal
 
@@ -157,3 +157,40 @@ def test_without_calibrate_the_moduli_are_off_by_the_calibration_error(tmp_path)
     assert ratio == pytest.approx(0.737, abs=1e-3)
     assert res["instantaneous_modulus_Pa"] / e0_true == pytest.approx(ratio, rel=0.02)
     assert res["relaxed_modulus_Pa"] / einf_true == pytest.approx(ratio, rel=0.02)
+
+
+def test_nbvs_calibrate_on_the_nidaqmx_sim_board(tmp_path):
+    """The same calibration through daq_rig and the daq stage, the real nidaqmx library over
+    gRPC against ``nbvs sim-daq --rig-file``: approach and force curve move the stage z on
+    Dev1/ao2, the thermal tune records Dev1/ai0 alone on the board's own clock."""
+    out = _nbvs(
+        tmp_path,
+        "calibrate",
+        "--rig",
+        "nidaqmx-sim",
+        "--rig-file",
+        str(RIG),
+        "--json",
+        "cal.json",
+        timeout=110.0,
+    )
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    truth = _truth()
+    K_true = truth["cantilever"]["spring_constant_N_per_m"]
+    C_true = truth["cantilever"]["sensitivity_m_per_V"]
+    res = json.loads((tmp_path / "cal.json").read_text())
+    assert res["rig"]["backend"] == "nidaqmx" and res["rig"]["transport"] == "grpc"
+    assert res["rig"]["acquire"] is True
+    cal = res["calibration"]
+    assert abs(cal["spring_constant_N_per_m"] - K_true) < 0.05 * K_true, cal
+    assert abs(cal["sensitivity_m_per_V"] - C_true) < 0.02 * C_true, cal
+    assert cal["f0_Hz"] == pytest.approx(float(truth["cantilever"]["resonance_Hz"]), rel=0.02)
+    # the approach closed the rig file's start gap with the stage z
+    assert cal["approach"]["contact_z_m"] == pytest.approx(
+        float(truth["approach"]["start_gap_m"]), rel=0.02
+    )
+    # the thermal record's white floor is the runs' photodiode noise density:
+    # one-sided 2 sigma^2 / f_plant (0.5 mV rms per sample at 50 kHz, the default rig)
+    floor = cal["thermal_fit"]["floor_V2_per_Hz"]
+    assert floor == pytest.approx(2 * 0.5e-3**2 / 50e3, rel=0.05)
+    assert not res["bag_incomplete"], res["bag_incomplete"]
