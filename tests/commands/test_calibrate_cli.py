@@ -42,9 +42,7 @@ def _launch(tmp_path: Path, domain_id: int) -> tuple[Cli, dict]:
 def test_calibrate_running_applies_and_measure_uses_it(tmp_path: Path, domain_id: int) -> None:
     launch, env = _launch(tmp_path, domain_id)
     try:
-        cal = Cli(
-            ["calibrate", "--running", "--apply", "--json", "cal.json"], tmp_path, env, "cal"
-        )
+        cal = Cli(["calibrate", "--running", "--apply", "--json", "cal.json"], tmp_path, env, "cal")
         assert cal.wait(300) == 0, cal.output()
         block = json.loads((tmp_path / "cal.json").read_text())["calibration"]
         assert block["applied"] is True
