@@ -137,7 +137,7 @@ class Completeness:
                     what.append(f"no last block (after block {t.next_block - 1})")
                 if what:
                     out.append(f"{topic} run {run}: " + "; ".join(what))
-            if not topics:
+            if not topics and not solo:  # a solo run (checked above) needs no run topic
                 out.append(f"run {run}: no blocks recorded")
         if latched:
             out.extend(f"{t}: no message" for t in self.latched_topics if not self.counts.get(t))
