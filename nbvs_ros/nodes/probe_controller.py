@@ -125,6 +125,8 @@ PARAMS = (
     Param("rig_timeout_s", 20.0, "longest wait for one stage move or record", "s", 0.1, 600.0),
 )
 
+#: The sensitivities a thermal tune accepts (m/V): the deflection_sensor's range.
+SENSITIVITY_RANGE_M_PER_V = (1e-12, 1e-3)
 #: How long a goal waits for the stage's latched position (s).
 POSITION_WAIT_S = 3.0
 #: Goal states in which another node is using the rig for a session step.
@@ -178,6 +180,11 @@ class ProbeController(Node):
             CantileverCalibration, Topics.CAL_RESULT, CALIBRATION_QOS.profile()
         )
         self.lock = threading.Lock()  # one goal at a time: they share the stage and the rig
+        # An accepted goal holds the rig from its acceptance on: its execute takes ``lock``
+        # only later, and a second goal accepted in between would run right after it (a
+        # second approach pressing on from the first's setpoint as if that were free).
+        self.gate = threading.Lock()
+        self.reserved = False
         self.stopping = threading.Event()
         # What the last approach found, per surface (the ramp starts from it).
         self.contact: dict[str, float] = {}
@@ -196,7 +203,10 @@ class ProbeController(Node):
 
     def _server(self, action_type, name: str, execute, exclusive: bool = True) -> ActionServer:
         def on_goal(goal) -> GoalResponse:
-            why = self.refusal(exclusive)
+            with self.gate:
+                why = self.refusal(exclusive)
+                if not why and exclusive:
+                    self.reserved = True
             if why:
                 self.get_logger().warning(f"refusing {name} goal: {why}")
                 return GoalResponse.REJECT
@@ -239,7 +249,7 @@ class ProbeController(Node):
                 f"a session step is using the rig ({', '.join(busy)} in progress); wait for "
                 "it to finish or cancel it"
             )
-        if self.lock.locked():
+        if self.lock.locked() or self.reserved:
             return "another probe goal is in progress; wait for it or cancel it"
         return ""
 
@@ -351,8 +361,15 @@ class ProbeController(Node):
     # -- approach ------------------------------------------------------------------------
     @guarded_action("approach", Approach.Result)
     def execute_approach(self, handle):
-        with self.lock:
-            return self._finish(handle, Approach.Result(), self._approach)
+        return self._exclusive(handle, Approach.Result(), self._approach)
+
+    def _exclusive(self, handle, result, body):
+        """:meth:`_finish` under the lock; the goal's reservation ends with it."""
+        try:
+            with self.lock:
+                return self._finish(handle, result, body)
+        finally:
+            self.reserved = False
 
     def _finish(self, handle, result, body):
         """Run ``body(handle, result)``; a ProbeError/cancel becomes the goal's outcome."""
@@ -390,6 +407,11 @@ class ProbeController(Node):
         for name, v in (("setpoint_n", setpoint), ("max_speed_m_per_s", speed)):
             if not (math.isfinite(v) and v > 0):
                 raise ProbeError(f"approach {name} = {v!r} must be finite and > 0")
+        if setpoint > self.p["force_limit_n"]:  # it would press the tip that hard
+            raise ProbeError(
+                f"approach setpoint_n = {setpoint:.3g} N exceeds the force limit "
+                f"force_limit_n = {self.p['force_limit_n']:.3g} N; ask for at most that"
+            )
         if not (math.isfinite(travel) and 0 < travel <= 1e-3):
             raise ProbeError(f"approach max_travel_m = {travel!r} must lie in (0, 1e-3] m")
         if goal.surface and goal.surface not in ("soft", "hard"):
@@ -431,6 +453,9 @@ class ProbeController(Node):
             if contact and forces[-2] > threshold:
                 k_c = (forces[-1] - forces[-2]) / (zs[-1] - zs[-2])
             contact = contact or force > threshold
+            # the tip touches from here on, even if the goal ends (cancelled) before the
+            # setpoint: a thermal tune must then be refused until a withdraw
+            self.in_contact = self.in_contact or contact
             handle.publish_feedback(
                 Approach.Feedback(
                     z_m=z, force_n=force, fraction_of_travel=(z - z0) / travel, in_contact=contact
@@ -457,8 +482,7 @@ class ProbeController(Node):
     # -- sensitivity ---------------------------------------------------------------------
     @guarded_action("calibrate_sensitivity", CalibrateSensitivity.Result)
     def execute_sensitivity(self, handle):
-        with self.lock:
-            return self._finish(handle, CalibrateSensitivity.Result(), self._sensitivity)
+        return self._exclusive(handle, CalibrateSensitivity.Result(), self._sensitivity)
 
     def _sensitivity(self, handle, result) -> None:
         goal = handle.request
@@ -555,8 +579,7 @@ class ProbeController(Node):
     # -- thermal tune --------------------------------------------------------------------
     @guarded_action("thermal_tune", ThermalTune.Result)
     def execute_thermal(self, handle):
-        with self.lock:
-            return self._finish(handle, ThermalTune.Result(), self._thermal)
+        return self._exclusive(handle, ThermalTune.Result(), self._thermal)
 
     def _thermal(self, handle, result) -> None:
         goal = handle.request
@@ -574,6 +597,12 @@ class ProbeController(Node):
         if not (math.isfinite(C) and C > 0 and math.isfinite(sC) and sC >= 0):
             raise ProbeError(
                 f"thermal_tune sensitivity {C!r} m/V (stderr {sC!r}) must be > 0 (stderr >= 0)"
+            )
+        if not SENSITIVITY_RANGE_M_PER_V[0] <= C <= SENSITIVITY_RANGE_M_PER_V[1]:
+            lo, hi = SENSITIVITY_RANGE_M_PER_V
+            raise ProbeError(
+                f"thermal_tune sensitivity {C!r} m/V is outside [{lo:g}, {hi:g}] m/V (the "
+                "deflection_sensor's range); give the C_t of a force curve in m/V"
             )
         rate = self.p["thermal_sample_rate_hz"]
         n = int(round(self.p["thermal_duration_s"] * rate))

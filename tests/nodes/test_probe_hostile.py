@@ -1,0 +1,509 @@
+"""Hostile goals and parameter changes against probe_controller and deflection_sensor over DDS.
+
+Only the nodes a step needs run: sim_plant, xy_stage, deflection_sensor, probe_controller.
+Every hostile request must be answered with one line naming the problem (goal refused or
+aborted with a message), and the node must still serve a good request afterwards.
+
+Truths: the simulated rig's geometry (``surface_position_m``: the tip starts that far above
+the surface at stage z 0), the stage's latched position, and the deflection sensor's
+F = K_t C_t V (Eq. 6) with the values the test set.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import uuid
+
+import numpy as np
+import pytest
+from action_msgs.msg import GoalInfo, GoalStatus, GoalStatusArray
+from rclpy.action import ActionClient
+from rclpy.node import Node
+
+from nbvs_ros.graph import ACTION_STATUS_QOS, BLOCK_QOS, Topics
+from nbvs_ros.launch import default_config_dir, node_argv, write_overrides
+
+pytestmark = [pytest.mark.ros]
+
+GAP = 100e-9  # the tip starts 100 nm above the surface: a short approach
+K_T, C_T = 0.08, 70e-9
+PLANT = {
+    "surface_position_m": GAP,
+    "spring_constant_n_per_m": K_T,
+    "sensitivity_m_per_v": C_T,
+    "noise_v_rms": 0.2e-3,
+    "hard_reference_x_m": 2.5e-3,
+}
+SENSOR = {"spring_constant_n_per_m": K_T, "sensitivity_m_per_v": C_T}
+PROBE = {
+    "rig_timeout_s": 5.0,
+    "thermal_duration_s": 0.2,
+    "thermal_sample_rate_hz": 100e3,
+    "withdraw_distance_m": 300e-9,
+}
+
+
+def _wait(fut, timeout: float = 60.0):
+    done = threading.Event()
+    fut.add_done_callback(lambda _f: done.set())
+    assert done.wait(timeout), "no answer"
+    return fut.result()
+
+
+def _until(pred, timeout: float = 30.0, poll: float = 0.05):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = pred()
+        if value:
+            return value
+        time.sleep(poll)
+    return pred()
+
+
+def _start(processes, tmp_path, nodes=("sim_plant", "xy_stage", "deflection_sensor"), **over):
+    params = {
+        "sim_plant": PLANT,
+        "xy_stage": {"settle_s": 0.0},
+        "deflection_sensor": SENSOR,
+        "probe_controller": PROBE,
+    }
+    for name, values in over.items():
+        params[name] = {**params.get(name, {}), **values}
+    started = (*nodes, "probe_controller")
+    files = write_overrides({n: params[n] for n in started if n in params}, tmp_path)
+    for name in started:
+        processes.start(name, node_argv(name, default_config_dir(), files.get(name)))
+
+
+class Rig:
+    """The test's node: the four probe actions, select_surface, the stage position."""
+
+    def __init__(self, ros_context, executor) -> None:
+        from geometry_msgs.msg import PointStamped
+        from nbvs_msgs.action import Approach, CalibrateSensitivity, ThermalTune, Withdraw
+        from nbvs_msgs.srv import MoveStage, SelectSurface
+
+        from nbvs_ros.graph import LATCHED_QOS
+
+        self.node = Node(f"hostile_{uuid.uuid4().hex[:6]}", context=ros_context)
+        executor.add_node(self.node)
+        self.Approach, self.Sens, self.Thermal, self.Withdraw = (
+            Approach,
+            CalibrateSensitivity,
+            ThermalTune,
+            Withdraw,
+        )
+        self.clients = {
+            "approach": ActionClient(self.node, Approach, Topics.APPROACH),
+            "sens": ActionClient(self.node, CalibrateSensitivity, Topics.CALIBRATE_SENSITIVITY),
+            "thermal": ActionClient(self.node, ThermalTune, Topics.THERMAL_TUNE),
+            "withdraw": ActionClient(self.node, Withdraw, Topics.WITHDRAW),
+        }
+        self.select_cli = self.node.create_client(SelectSurface, Topics.SELECT_SURFACE)
+        self.move_cli = self.node.create_client(MoveStage, Topics.STAGE_MOVE)
+        self.MoveStage, self.SelectSurface = MoveStage, SelectSurface
+        self.positions: list = []
+        self.node.create_subscription(
+            PointStamped, Topics.STAGE_POSITION, self.positions.append, LATCHED_QOS.profile()
+        )
+        for c in self.clients.values():
+            assert c.wait_for_server(timeout_sec=60.0), "probe_controller not up"
+
+    def select(self, surface: str) -> None:
+        assert self.select_cli.wait_for_service(timeout_sec=60.0)
+        r = _wait(self.select_cli.call_async(self.SelectSurface.Request(surface=surface)))
+        assert r.success, r.message
+        assert _until(
+            lambda: self.positions and self.positions[-1].header.frame_id == surface, 10.0
+        )
+
+    def move_z(self, z: float):
+        assert self.move_cli.wait_for_service(timeout_sec=60.0)
+        req = self.MoveStage.Request(axes="z", z_m=z, max_speed_m_per_s=1e-3)
+        return _wait(self.move_cli.call_async(req))
+
+    def z(self) -> float:
+        return self.positions[-1].point.z
+
+    def send(self, which: str, feedback=None, **fields):
+        client = self.clients[which]
+        goal_type = {
+            "approach": self.Approach,
+            "sens": self.Sens,
+            "thermal": self.Thermal,
+            "withdraw": self.Withdraw,
+        }[which].Goal
+        return client.send_goal_async(goal_type(**fields), feedback_callback=feedback)
+
+    def goal(self, which: str, timeout: float = 60.0, **fields):
+        """(accepted, result or None, final status)."""
+        gh = _wait(self.send(which, **fields), timeout)
+        if not gh.accepted:
+            return False, None, None
+        res = _wait(gh.get_result_async(), timeout)
+        return True, res.result, res.status
+
+
+def _refused(rig: Rig, which: str, expect: str, **fields) -> str:
+    """The goal is accepted and aborted with one line containing ``expect``; that line."""
+    accepted, result, status = rig.goal(which, **fields)
+    assert accepted, (which, fields)
+    assert status == GoalStatus.STATUS_ABORTED and not result.success, (fields, result)
+    assert expect in result.message, (fields, result.message)
+    assert "\n" not in result.message and "Traceback" not in result.message
+    return result.message
+
+
+def _approach_ok(rig: Rig, surface: str = "soft", **fields):
+    accepted, res, status = rig.goal("approach", surface=surface, setpoint_n=3e-9, **fields)
+    assert accepted and status == GoalStatus.STATUS_SUCCEEDED and res.success, res
+    assert res.contact_z_m == pytest.approx(GAP, abs=20e-9), res.message
+    return res
+
+
+def _withdraw_ok(rig: Rig, **fields) -> float:
+    accepted, res, status = rig.goal("withdraw", **fields)
+    assert accepted and status == GoalStatus.STATUS_SUCCEEDED and res.success, res
+    return res.z_m
+
+
+def test_hostile_approach_goals_are_refused_and_a_good_one_still_works(
+    ros_context, executor, processes, tmp_path
+) -> None:
+    _start(processes, tmp_path)
+    rig = Rig(ros_context, executor)
+    rig.select("soft")
+    long_id = "a" * 300
+    cases = [
+        (dict(setpoint_n=math.nan), "setpoint_n = nan"),
+        (dict(setpoint_n=math.inf), "setpoint_n = inf"),
+        (dict(setpoint_n=-1e-9), "setpoint_n = -1e-09"),
+        (dict(max_speed_m_per_s=math.nan), "max_speed_m_per_s = nan"),
+        (dict(max_speed_m_per_s=-1e-6), "max_speed_m_per_s = -1e-06"),
+        (dict(max_travel_m=math.nan), "max_travel_m = nan"),
+        (dict(max_travel_m=-1e-6), "max_travel_m = -1e-06"),
+        (dict(max_travel_m=math.inf), "max_travel_m = inf"),
+        (dict(max_travel_m=1.0), "max_travel_m = 1.0 must lie in (0, 1e-3]"),
+        (dict(surface="../etc"), "surface '../etc' must be 'soft', 'hard'"),
+        (dict(session_id="../escape"), "contains '..'"),
+        (dict(session_id="a/b"), "contains characters other than"),
+        (dict(session_id=long_id), "is 300 characters long"),
+    ]
+    for fields, expect in cases:
+        _refused(rig, "approach", expect, **fields)
+        assert rig.z() == pytest.approx(0.0, abs=1e-12), fields  # nothing moved
+    # a huge setpoint would press the tip far beyond the force limit: refused, limit named
+    _refused(rig, "approach", "force_limit_n = 5e-08 N", setpoint_n=1e-3)
+    assert rig.z() == pytest.approx(0.0, abs=1e-12)
+    _approach_ok(rig)
+    assert processes.first_dead() is None
+
+
+def test_hostile_sensitivity_goals_and_the_order_of_steps(
+    ros_context, executor, processes, tmp_path
+) -> None:
+    _start(processes, tmp_path)
+    rig = Rig(ros_context, executor)
+    # without any approach: refused, the fix named
+    rig.select("hard")
+    _refused(rig, "sens", "run /nbvs/approach on it first", session_id="cal")
+    # on the soft surface (after an approach there): the hard reference is named
+    rig.select("soft")
+    _approach_ok(rig)
+    _refused(rig, "sens", "needs the hard reference", session_id="cal")
+    _withdraw_ok(rig)
+    rig.select("hard")
+    _approach_ok(rig, surface="hard")
+    cases = [
+        (dict(max_force_n=math.nan), "max_force_n = nan"),
+        (dict(max_force_n=math.inf), "max_force_n = inf"),
+        (dict(max_force_n=-1e-9), "max_force_n = -1e-09"),
+        (dict(max_force_n=1e-6), "force_limit_n = 5e-08 N; ask for at most 5e-08 N"),
+        (dict(points=7), "points = 7 must lie in [8, 10000]"),
+        (dict(points=10_001), "points = 10001 must lie in [8, 10000]"),
+        (dict(points=2**32 - 1), "must lie in [8, 10000]"),
+        (dict(session_id="x/../../y"), "session_id"),
+        (dict(session_id="b" * 300), "is 300 characters long"),
+    ]
+    z = rig.z()
+    for fields, expect in cases:
+        _refused(rig, "sens", expect, **fields)
+        assert rig.z() == pytest.approx(z, abs=1e-12), fields
+    accepted, res, status = rig.goal("sens", session_id="cal")
+    assert accepted and res.success, res.message
+    # the rigid reference: the photodiode follows the stage with slope 1 / C_t
+    assert res.sensitivity_m_per_v == pytest.approx(C_T, rel=0.02), res.message
+    assert processes.first_dead() is None
+
+
+def test_hostile_thermal_goals_and_thermal_in_contact(
+    ros_context, executor, processes, tmp_path
+) -> None:
+    _start(processes, tmp_path)
+    rig = Rig(ros_context, executor)
+    rig.select("soft")
+    cases = [
+        (dict(temperature_k=math.nan), "temperature_k = nan"),
+        (dict(temperature_k=-300.0), "temperature_k = -300.0"),
+        (dict(temperature_k=1e6), "must lie in [1, 1000] K"),
+        (dict(sensitivity_m_per_v=math.nan), "sensitivity nan m/V"),
+        (dict(sensitivity_m_per_v=-70e-9), "sensitivity -7e-08 m/V"),
+        (dict(sensitivity_m_per_v=math.inf), "sensitivity inf m/V"),
+        (dict(sensitivity_m_per_v=70e-9, sensitivity_stderr_m_per_v=-1e-9), "stderr -1e-09"),
+        (dict(sensitivity_m_per_v=70e-9, sensitivity_stderr_m_per_v=math.nan), "stderr nan"),
+        # a sensitivity no deflection sensor accepts (its range is [1e-12, 1e-3] m/V)
+        (dict(sensitivity_m_per_v=1.0), "sensitivity 1.0 m/V"),
+        (dict(session_id="../../tmp/x"), "contains '..'"),
+        (dict(session_id="c" * 300), "is 300 characters long"),
+    ]
+    for fields, expect in cases:
+        _refused(rig, "thermal", expect, **fields)
+    _approach_ok(rig)
+    _refused(rig, "thermal", "withdraw before a thermal tune", session_id="th")
+    _withdraw_ok(rig)
+    accepted, res, status = rig.goal("thermal", session_id="th")
+    assert accepted and res.success, res.message
+    assert res.calibration.thermal_record_id == "th-thermal"
+    assert processes.first_dead() is None
+
+
+def test_thermal_after_a_cancel_in_contact_is_refused(
+    ros_context, executor, processes, tmp_path
+) -> None:
+    """An approach cancelled once the tip touched leaves it pressing on the surface: a
+    thermal tune then must be refused like after a finished approach."""
+    _start(processes, tmp_path, probe_controller={"approach_max_step_m": 2e-9})
+    rig = Rig(ros_context, executor)
+    rig.select("soft")
+    box: dict = {}
+
+    def on_feedback(fb) -> None:
+        if fb.feedback.in_contact and "gh" in box and "cancel" not in box:
+            box["cancel"] = box["gh"].cancel_goal_async()
+
+    fut = rig.send("approach", feedback=on_feedback, surface="soft", setpoint_n=20e-9)
+    box["gh"] = gh = _wait(fut)
+    assert gh.accepted
+    res = _wait(gh.get_result_async())
+    assert res.status == GoalStatus.STATUS_CANCELED, res.result.message
+    assert rig.z() > GAP  # the tip is past the surface
+    _refused(rig, "thermal", "withdraw before a thermal tune", session_id="th")
+    _withdraw_ok(rig)
+    assert processes.first_dead() is None
+
+
+def test_cancel_mid_approach_then_concurrent_goals(
+    ros_context, executor, processes, tmp_path
+) -> None:
+    # the surface far away: the approach runs long enough to be cancelled and raced
+    _start(
+        processes,
+        tmp_path,
+        sim_plant={"surface_position_m": 2e-6},
+        probe_controller={"approach_max_step_m": 5e-9},
+    )
+    rig = Rig(ros_context, executor)
+    rig.select("soft")
+    feedback: list = []
+    gh = _wait(rig.send("approach", feedback=feedback.append, setpoint_n=3e-9))
+    assert gh.accepted
+    assert _until(lambda: len(feedback) >= 3, 30.0)
+    # a second goal while one is in progress: refused (any of the exclusive ones)
+    for which in ("approach", "sens", "thermal"):
+        assert not _wait(rig.send(which, session_id="second")).accepted, which
+    _wait(gh.cancel_goal_async())
+    res = _wait(gh.get_result_async())
+    assert res.status == GoalStatus.STATUS_CANCELED and not res.result.success
+    assert "cancelled" in res.result.message
+    # the node keeps serving: a withdraw, then a full approach
+    z_cancel = rig.z()
+    assert 0 < z_cancel < 2e-6
+    assert _withdraw_ok(rig) == pytest.approx(z_cancel - 300e-9, abs=1e-12)
+    accepted, res2, status = rig.goal("approach", setpoint_n=3e-9, max_travel_m=5e-6)
+    assert accepted and res2.success, res2.message
+    assert res2.contact_z_m == pytest.approx(2e-6, abs=20e-9)
+    assert processes.first_dead() is None
+
+
+def test_two_goals_sent_at_once_run_one(ros_context, executor, processes, tmp_path) -> None:
+    """Two approaches sent back to back (no wait between): one is accepted, the other
+    refused - two accepted would run one after the other, the second pressing the tip in
+    from the first's setpoint as if that were free."""
+    _start(processes, tmp_path)
+    rig = Rig(ros_context, executor)
+    rig.select("soft")
+    futs = [rig.send("approach", setpoint_n=3e-9, session_id=f"twin{i}") for i in range(2)]
+    handles = [_wait(f) for f in futs]
+    accepted = [h for h in handles if h.accepted]
+    assert len(accepted) == 1, [h.accepted for h in handles]
+    res = _wait(accepted[0].get_result_async())
+    assert res.result.success, res.result.message
+    assert processes.first_dead() is None
+
+
+def test_busy_learner_refuses_probe_goals_but_not_withdraw(
+    ros_context, executor, processes, tmp_path
+) -> None:
+    _start(processes, tmp_path)
+    rig = Rig(ros_context, executor)
+    rig.select("soft")
+    # a learner goal in progress, as its status topic says (a live publisher of it)
+    pub = rig.node.create_publisher(
+        GoalStatusArray, f"{Topics.LEARN}/_action/status", ACTION_STATUS_QOS.profile()
+    )
+    status = GoalStatus(status=GoalStatus.STATUS_EXECUTING, goal_info=GoalInfo())
+    status.goal_info.goal_id.uuid = np.frombuffer(uuid.uuid4().bytes, dtype=np.uint8)
+    pub.publish(GoalStatusArray(status_list=[status]))
+    time.sleep(1.0)
+    for which, fields in (
+        ("approach", dict(setpoint_n=3e-9)),
+        ("sens", {}),
+        ("thermal", {}),
+    ):
+        assert not _wait(rig.send(which, **fields)).accepted, which
+    # withdraw is never refused: accepted, it waits for the run to end (the stage moves
+    # only between runs), then lifts the tip
+    gh = _wait(rig.send("withdraw"))
+    assert gh.accepted
+    time.sleep(1.0)
+    pub.publish(GoalStatusArray(status_list=[]))  # the learner done
+    res = _wait(gh.get_result_async())
+    assert res.status == GoalStatus.STATUS_SUCCEEDED, res.result.message
+    assert res.result.z_m == pytest.approx(-300e-9, abs=1e-12)
+    time.sleep(0.5)
+    accepted, res, _ = rig.goal("approach", setpoint_n=3e-9, max_travel_m=1e-6)
+    assert accepted and res.success, res and res.message
+    assert processes.first_dead() is None
+
+
+def test_hostile_withdraw_goals(ros_context, executor, processes, tmp_path) -> None:
+    _start(processes, tmp_path)
+    rig = Rig(ros_context, executor)
+    rig.select("soft")
+    for fields, expect in (
+        (dict(distance_m=math.nan), "distance_m = nan"),
+        (dict(distance_m=-1e-6), "distance_m = -1e-06"),
+        (dict(distance_m=math.inf), "distance_m = inf"),
+        (dict(distance_m=1.0), "must lie in (0, 1e-3] m"),
+        (dict(session_id="../x"), "contains '..'"),
+    ):
+        _refused(rig, "withdraw", expect, **fields)
+        assert rig.z() == pytest.approx(0.0, abs=1e-12)
+    assert _withdraw_ok(rig, distance_m=1e-6) == pytest.approx(-1e-6, abs=1e-12)
+    assert processes.first_dead() is None
+
+
+# -- deflection_sensor: calibration settable between runs only ------------------------------
+def _set(node, name: str, value: float, target: str = "deflection_sensor"):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    cli = node.create_client(SetParameters, f"/{target}/set_parameters")
+    assert cli.wait_for_service(timeout_sec=60.0)
+    p = Parameter(
+        name=name,
+        value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)),
+    )
+    r = _wait(cli.call_async(SetParameters.Request(parameters=[p]))).results[0]
+    node.destroy_client(cli)
+    return r
+
+
+def _lifecycle(node, target: str, *transitions: int) -> None:
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    cli = node.create_client(ChangeState, f"/{target}/change_state")
+    assert cli.wait_for_service(timeout_sec=60.0)
+    for t in transitions:
+        r = _wait(cli.call_async(ChangeState.Request(transition=Transition(id=t))))
+        assert r.success, t
+    node.destroy_client(cli)
+
+
+def _block(run_id: str, first: int, data, last: bool, index: int):
+    from nbvs_msgs.msg import SignalBlock
+
+    return SignalBlock(
+        run_id=run_id,
+        signal="photodiode",
+        unit="V",
+        surface="soft",
+        first_sample_index=first,
+        record_start_index=0,
+        record_length=8,
+        sample_rate_hz=50e3,
+        block_index=index,
+        last=last,
+        data=list(map(float, data)),
+    )
+
+
+@pytest.mark.parametrize(
+    ("targets",), [(("deflection_sensor",),), (("compliance_estimator",),)], ids=["sensor", "est"]
+)
+def test_calibration_parameter_sets_refuse_nonsense(
+    targets, ros_context, executor, processes, tmp_path
+) -> None:
+    target = targets[0]
+    processes.start(target, node_argv(target, default_config_dir()))
+    node = Node("hostile_params", context=ros_context)
+    executor.add_node(node)
+    for name, value in (
+        ("spring_constant_n_per_m", math.nan),
+        ("spring_constant_n_per_m", 0.0),
+        ("spring_constant_n_per_m", -0.08),
+        ("spring_constant_n_per_m", math.inf),
+        ("sensitivity_m_per_v", math.nan),
+        ("sensitivity_m_per_v", 0.0),
+        ("sensitivity_m_per_v", -70e-9),
+        ("spring_constant_stderr_n_per_m", -1e-3),
+        ("spring_constant_stderr_n_per_m", math.nan),
+        ("sensitivity_stderr_m_per_v", -1e-9),
+        ("sensitivity_stderr_m_per_v", math.inf),
+    ):
+        r = _set(node, name, value, target)
+        assert not r.successful, (name, value)
+        # one line naming the parameter (rclpy's range check or the node's own)
+        assert name in r.reason and "\n" not in r.reason, r.reason
+    r = _set(node, "spring_constant_n_per_m", 0.08, target)
+    assert r.successful, r.reason
+    assert processes.first_dead() is None
+
+
+def test_sensor_calibration_change_is_refused_while_a_run_streams(
+    ros_context, executor, processes
+) -> None:
+    processes.start(
+        "deflection_sensor",
+        node_argv("deflection_sensor", default_config_dir())
+        + ["-p", "spring_constant_n_per_m:=0.1", "-p", "sensitivity_m_per_v:=5e-8"],
+    )
+    from nbvs_msgs.msg import SignalBlock
+
+    node = Node("hostile_stream", context=ros_context)
+    executor.add_node(node)
+    forces: list = []
+    node.create_subscription(SignalBlock, Topics.FORCE, forces.append, BLOCK_QOS.profile())
+    pub = node.create_publisher(SignalBlock, Topics.PHOTODIODE, BLOCK_QOS.profile())
+    _lifecycle(node, "deflection_sensor", 1, 3)  # configure, activate
+    assert _until(lambda: pub.get_subscription_count() > 0 and node.count_publishers(Topics.FORCE))
+    v = np.arange(1.0, 9.0)
+    pub.publish(_block("run-a", 0, v[:4], False, 0))
+    assert _until(lambda: len(forces) == 1, 10.0)
+    r = _set(node, "sensitivity_m_per_v", 7e-8)
+    assert not r.successful and "run run-a streams" in r.reason, r.reason
+    pub.publish(_block("run-a", 4, v[4:], True, 1))
+    assert _until(lambda: len(forces) == 2, 10.0)
+    # run-a in one calibration throughout: F = K C V with K = 0.1 N/m, C = 50 nm/V
+    got = np.concatenate([np.asarray(f.data, dtype=float) for f in forces])
+    assert got == pytest.approx(0.1 * 5e-8 * v, rel=1e-12)
+    # between runs: accepted, and the next run uses it
+    r = _set(node, "sensitivity_m_per_v", 7e-8)
+    assert r.successful, r.reason
+    pub.publish(_block("run-b", 0, v, True, 0))
+    assert _until(lambda: len(forces) == 3, 10.0)
+    assert np.asarray(forces[-1].data) == pytest.approx(0.1 * 7e-8 * v, rel=1e-12)
+    assert processes.first_dead() is None
