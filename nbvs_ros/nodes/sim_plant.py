@@ -63,6 +63,7 @@ from ..core.rig import HARD_REFERENCE_FROM_X_M, TABLE_II_AVERAGE, Calibration
 from ..core.waveform import ramp_down
 from ..core.zdynamics import ZDynamics, ZMode
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
+from ..ids import InvalidIdError, check_id
 from ..msgconv import derived_block, make_block
 from ..stream import block_data
 from .params import Param, core_kwargs, declare, field_param, indenter_params
@@ -485,6 +486,10 @@ class SimPlant(Node):
         """Why ``req`` is refused (one line), or None."""
         rate, n = float(req.sample_rate_hz), int(req.n_samples)
         max_rate, max_n = self.p["max_acquire_rate_hz"], self.p["max_acquire_samples"]
+        try:  # the id names the record and goes into log lines
+            check_id(req.run_id, "run_id")
+        except InvalidIdError as exc:
+            return str(exc)
         if self.in_run:
             return f"run {self.run_id} is playing; acquire the photodiode between runs"
         if not math.isfinite(rate) or not 0 < rate <= max_rate:

@@ -507,3 +507,32 @@ def test_sensor_calibration_change_is_refused_while_a_run_streams(
     assert _until(lambda: len(forces) == 3, 10.0)
     assert np.asarray(forces[-1].data) == pytest.approx(0.1 * 7e-8 * v, rel=1e-12)
     assert processes.first_dead() is None
+
+
+def test_acquire_refuses_unsafe_run_ids(ros_context, executor, processes, tmp_path) -> None:
+    """The record's run id travels on (published thermal blocks, log lines): checked like
+    every id that enters the graph."""
+    from nbvs_msgs.srv import AcquireSignal
+
+    files = write_overrides({"sim_plant": PLANT}, tmp_path)
+    processes.start("sim_plant", node_argv("sim_plant", default_config_dir(), files["sim_plant"]))
+    node = Node("hostile_acquire", context=ros_context)
+    executor.add_node(node)
+    cli = node.create_client(AcquireSignal, Topics.RIG_ACQUIRE)
+    assert cli.wait_for_service(timeout_sec=60.0)
+    for run_id, expect in (
+        ("../../etc/x", "contains '..'"),
+        ("a/b", "contains characters other than"),
+        ("x" * 300, "is 300 characters long"),
+        ("line\nbreak", "contains characters other than"),
+        ("", "is empty"),
+    ):
+        req = AcquireSignal.Request(run_id=run_id, sample_rate_hz=50e3, n_samples=100)
+        r = _wait(cli.call_async(req))
+        assert not r.success and expect in r.message and "run_id" in r.message, r.message
+        assert "\n" not in r.message
+    r = _wait(
+        cli.call_async(AcquireSignal.Request(run_id="ok-1", sample_rate_hz=50e3, n_samples=100))
+    )
+    assert r.success and r.record.run_id == "ok-1", r.message
+    assert processes.first_dead() is None
