@@ -61,9 +61,12 @@ def test_nbvs_calibrate_finds_the_rigs_true_spring_constant_and_sensitivity(tmp_
     assert abs(C - C_true) < 0.02 * C_true, cal
     assert abs(K - K_true) < 3 * sK and abs(C - C_true) < 3 * sC, cal
     assert 0 < sK < 0.05 * K and 0 < sC < 0.02 * C
-    assert cal["f0_Hz"] == pytest.approx(truth["cantilever"]["resonance_Hz"], rel=0.02)
+    # "30.0e3" is a string to YAML 1.1 (no exponent sign); the rig loader reads it as a float
+    assert cal["f0_Hz"] == pytest.approx(float(truth["cantilever"]["resonance_Hz"]), rel=0.02)
     assert cal["method"] == "force_curve+thermal_sho"
     assert "spring constant K_t" in out.stdout and "sensitivity C_t" in out.stdout
+    # the calibration-only bag is complete: its thermal run lives on its own topic
+    assert json.loads((tmp_path / "cal.json").read_text())["bag_incomplete"] == []
 
     # the bag holds the raw records and the result on their own topics (rosbags reads them)
     from rosbags.highlevel import AnyReader
@@ -95,7 +98,7 @@ def test_nbvs_calibrate_finds_the_rigs_true_spring_constant_and_sensitivity(tmp_
     assert n == blocks[0].record_length and blocks[0].sample_rate_hz >= 100e3
     # the free lever's variance vs equipartition: <V^2> ~ 0.817 kT / (K C^2) + white floor
     x = np.concatenate([np.asarray(b.data) for b in sorted(blocks, key=lambda b: b.block_index)])
-    kT = 1.380649e-23 * truth["cantilever"]["temperature_K"]
+    kT = 1.380649e-23 * truth["environment"]["temperature_K"]
     thermal = 0.8174 * kT / (K_true * C_true**2)
     assert thermal < x.var() < 1.5 * thermal
 
