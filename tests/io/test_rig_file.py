@@ -179,6 +179,10 @@ def test_miscalibrated_rig_gives_the_true_lever_to_the_plant_and_the_belief_to_t
         "cantilever_quality_factor": 20.0,
         "temperature_k": 298.15,
         "surface_position_m": 1e-6,
+        # the sample written out (the paper's Table II average)
+        "prony_j0_per_pa": 9.11e-6,
+        "prony_j_per_pa": [-2.37e-6, -1.51e-6, -1.53e-6, -2.08e-6],
+        "prony_tau_s": [5.08e-5, 4.65e-4, 2.90e-3, 2.53e-2],
     }
     assert rig.overrides["deflection_sensor"] == {
         "spring_constant_n_per_m": 0.065,
