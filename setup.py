@@ -39,7 +39,11 @@ setup(
     # Runtime deps come from requirements.lock (pip) or package.xml (rosdep); not repeated here.
     install_requires=[],
     # The NI-DAQmx rig path (backends/nidaqmx, daq_rig, nbvs sim-daq); core and sim never import it.
-    extras_require={"daq": ["nidaqmx[grpc]==1.7.0"]},
+    # `nbvs batch` (Dask re-analysis of many bags, Parquet table); nothing else imports them.
+    extras_require={
+        "daq": ["nidaqmx[grpc]==1.7.0"],
+        "batch": ["dask==2026.8.0", "distributed==2026.8.0", "pyarrow==26.0.1"],
+    },
     zip_safe=True,
     entry_points={
         "console_scripts": ["nbvs = nbvs_ros.cli:main"]
