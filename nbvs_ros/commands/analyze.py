@@ -50,6 +50,42 @@ _FLAGS = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``analyze`` (shared by ``register`` and ``main``)."""
     parser.add_argument("input", metavar="INPUT", help="CSV record or session bag directory")
+    add_analysis_options(parser)
+    for flag, help_ in (
+        ("--spring-constant", "cantilever spring constant K_t (required for deflection CSVs)"),
+        ("--sensitivity", "deflection sensitivity C_t (required for deflection CSVs)"),
+    ):
+        parser.add_argument(
+            flag,
+            type=float,
+            default=None,
+            metavar="N_PER_M" if flag == "--spring-constant" else "M_PER_V",
+            help=help_,
+        )
+    add_output_options(parser)
+
+
+#: The ``dest`` names of :func:`add_analysis_options` (what a bag's re-analysis depends on).
+ANALYSIS_OPTIONS = (
+    "order",
+    "method",
+    "indenter",
+    "tip_radius",
+    "half_angle_deg",
+    "punch_radius",
+    "poisson",
+    "cutoff",
+    "self_consistent_static",
+    "spring_constant_stderr",
+    "sensitivity_stderr",
+    "tip_radius_stderr",
+    "poisson_stderr",
+    "dc_constraint",
+)
+
+
+def add_analysis_options(parser: argparse.ArgumentParser) -> None:
+    """The options a bag's re-analysis takes (``analyze`` and ``batch``): ANALYSIS_OPTIONS."""
     parser.add_argument(
         "--order",
         type=argtypes.prony_order,
@@ -100,20 +136,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"sample Poisson ratio (default {_TIP.poisson_ratio:g}; bags: as recorded)",
     )
     parser.add_argument(
-        "--spring-constant",
-        type=float,
-        default=None,
-        metavar="N_PER_M",
-        help="cantilever spring constant K_t (required for deflection CSVs)",
-    )
-    parser.add_argument(
-        "--sensitivity",
-        type=float,
-        default=None,
-        metavar="M_PER_V",
-        help="deflection sensitivity C_t (required for deflection CSVs)",
-    )
-    parser.add_argument(
         "--cutoff",
         type=float,
         default=None,
@@ -144,6 +166,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="condition the fit on J0 from the DC identity (absolute indentation only)",
     )
+
+
+def add_output_options(parser: argparse.ArgumentParser) -> None:
+    """``analyze``'s outputs: --json, --export-csv, --force, --report, --no-report."""
     parser.add_argument("--json", metavar="OUT", default=None, help="write the result as JSON")
     parser.add_argument(
         "--export-csv",
@@ -183,8 +209,12 @@ def register(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _analyze_bag(path: Path, args: argparse.Namespace):
-    """(AnalysisResult, LoadedSession) of a session bag; recorded settings unless overridden."""
+def analyze_bag(path: Path, args: argparse.Namespace):
+    """(AnalysisResult, LoadedSession) of a session bag; recorded settings unless overridden.
+
+    ``args`` holds the ANALYSIS_OPTIONS (None / False = as recorded).  AnalysisInputError
+    (one line) when the bag cannot be analysed.  ``nbvs batch`` runs this in its Dask tasks.
+    """
     from ..bag import BagError
     from ..bag.session import load_session, reanalyze
 
@@ -231,7 +261,7 @@ def _uncertainty(
 def _analyze(args: argparse.Namespace) -> AnalysisResult:
     path = Path(args.input)
     if path.is_dir():
-        result, loaded = _analyze_bag(path, args)
+        result, loaded = analyze_bag(path, args)
         args._loaded = loaded
         return result
     rec = read_csv_record(path)
