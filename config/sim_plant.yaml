@@ -24,6 +24,7 @@ sim_plant:
     hysteresis_weights: [0.67, 0.055, 0.055, 0.055, 0.055, 0.055, 0.055]  # Prandtl-Ishlinskii weights w_j, one per threshold (sum = branch slope); a list of values in [0, 1000]
     hard_reference_stiffness_n_per_m: 0.0  # contact stiffness k_h of the hard reference, in series with the lever; 0 = rigid; [0, 1e+12] N/m
     hard_reference_x_m: 0.0025  # stage x from which the hard reference is under the tip (below it: the soft sample); [-1, 1] m
+    sample_map_file: ""  # heterogeneous sample: YAML file of materials by stage position (config/samples/); empty = a uniform sample of the prony_* parameters; a string
     initial_surface: soft  # surface under the tip until the stage's position arrives; one of 'soft', 'hard'
     cantilever_resonance_hz: 30000.0  # first flexural resonance f0 of the simulated lever (thermal motion of an acquire); [1, 1e+08] Hz
     cantilever_quality_factor: 20.0  # quality factor Q of the lever's first mode (in the medium); [0.01, 1e+06]

@@ -14,7 +14,11 @@ its private latched ``/nbvs/sim_plant/surface`` (JSON: surface, x_m, y_m,
 position_stamp_ns), which xy_stage's ``sim`` backend waits for.  ``initial_surface`` holds
 until a stage position arrives.  The soft sample's contact is the
 Lee-Radok law of the simulated indenter (``indenter``: paraboloid, cone or flat punch, with
-``tip_radius_m`` / ``half_angle_deg`` / ``punch_radius_m`` and ``poisson_ratio``).  The rig
+``tip_radius_m`` / ``half_angle_deg`` / ``punch_radius_m`` and ``poisson_ratio``), its
+material the ``prony_*`` series - or, with ``sample_map_file`` (a YAML file of
+:mod:`nbvs_ros.io.sample_map`, e.g. ``config/samples/two_materials.yaml``), the material at
+the stage's (x, y): every lateral move on the soft side rebuilds the simulated rig with it
+(same noise generator and surface position; ``material`` in ``/nbvs/sim_plant/surface``).  The rig
 itself is set by ``z_dc_gain_m_per_v`` and the per-mode lists ``z_mode_frequency_hz``,
 ``z_mode_damping_ratio``, ``z_mode_weight`` (one entry per mode), the Prandtl-Ishlinskii
 lists ``hysteresis_thresholds_v`` / ``hysteresis_weights`` and the hard reference's contact
@@ -63,6 +67,7 @@ from ..core.rig import HARD_REFERENCE_FROM_X_M, TABLE_II_AVERAGE, Calibration
 from ..core.waveform import ramp_down
 from ..core.zdynamics import ZDynamics, ZMode
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
+from ..io.sample_map import SampleMap, SampleMapError, load_sample_map
 from ..msgconv import derived_block, make_block
 from ..stream import block_data
 from .params import Param, core_kwargs, declare, field_param, indenter_params
@@ -168,6 +173,12 @@ _PARAMS = (
         "m",
         -1.0,
         1.0,
+    ),
+    Param(
+        "sample_map_file",
+        "",
+        "heterogeneous sample: YAML file of materials by stage position (config/samples/); "
+        "empty = a uniform sample of the prony_* parameters",
     ),
     Param(
         "initial_surface",
@@ -286,6 +297,15 @@ class SimPlant(Node):
             from .params import ParameterError
 
             raise ParameterError(f"sim_plant parameters are inconsistent: {exc}") from None
+        self.sample_map: SampleMap | None = None
+        if self.p["sample_map_file"]:
+            try:
+                self.sample_map = load_sample_map(self.p["sample_map_file"])
+            except SampleMapError as exc:
+                from .params import ParameterError
+
+                raise ParameterError(f"sim_plant.sample_map_file: {exc}") from None
+        self.material = ""  # name of the sample map's material under the tip
         self.plant = PlantSimulator(self.config, self.p["initial_surface"])
         self.run_id = ""
         self.broken_run = ""  # a run the watchdog ended: its late blocks are refused
@@ -460,8 +480,11 @@ class SimPlant(Node):
                 )
             if lateral:
                 self.stage_xy = (x, y)
+                where = self.follow_material(x, y) if surface == "soft" else ""
                 self.plant.select_surface(surface)  # retract, move, re-approach
-                self.get_logger().info(f"stage at x={x:g}, y={y:g} m: tip on the {surface} surface")
+                self.get_logger().info(
+                    f"stage at x={x:g}, y={y:g} m: tip on the {surface} surface{where}"
+                )
             if z != self.stage_z_m:  # approach steps come by the hundred: debug level
                 self.get_logger().debug(
                     f"stage z from {self.stage_z_m:g} to {z:g} m: surface at "
@@ -473,12 +496,27 @@ class SimPlant(Node):
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         state = {
             "surface": surface,
+            "material": self.material,
             "x_m": x,
             "y_m": y,
             "z_m": z,
             "position_stamp_ns": stamp_ns,
         }
         self.pub_surface.publish(String(data=json.dumps(state)))
+
+    def follow_material(self, x: float, y: float) -> str:
+        """With a sample map: rebuild the plant with the material at (x, y) (same noise
+        generator, surface position and surface); the log text naming it, or ''."""
+        if self.sample_map is None:
+            return ""
+        material = self.sample_map.material_at(x, y)
+        if material.name != self.material:
+            self.material = material.name
+            position_m = self.plant.surface_position_m
+            self.config = replace(self.config, prony=material.prony)
+            self.plant = PlantSimulator(self.config, self.plant.surface, rng=self.plant.rng)
+            self.plant.surface_position_m = position_m
+        return f" ({material.name}: 1/J(0) = {material.instantaneous_modulus_Pa:.4g} Pa)"
 
     # -- /nbvs/rig/acquire ------------------------------------------------------------------
     def acquire_problem(self, req) -> str | None:
