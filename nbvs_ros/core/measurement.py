@@ -147,8 +147,14 @@ def learn_input(
     plan: HoldPlan | None = None,
     on_report: Callable[[IterationReport], None] | None = None,
     cancelled: Callable[[], bool] | None = None,
+    initial_input_V: NDArray[np.float64] | None = None,
 ) -> LearnResult:
     """Hold, then iterate MIIC until the learner stops; return the best input and its force.
+
+    ``initial_input_V`` (V, the length of ``desired_force_N``): a warm start, e.g. the input
+    learned at a neighbouring map point; iteration 1 plays it instead of u_0 = z_d / g + u_c
+    (Eq. 1, k = 0).  The static hold still runs first: it proves contact before a full-range
+    input is played and gives the static gain the DC secant step starts from.
 
     Iteration k (1-based, as in Table I) is the k-th played input; the report of iteration k
     scores its measured force.  The input returned is the one with the lowest AC-part E2
@@ -173,7 +179,16 @@ def learn_input(
     learner = MIICLearner(
         zd, config, static_gain=hold.static_gain_N_per_V, contact_offset_V=hold.contact_offset_V
     )
-    u = learner.initial_input()
+    if initial_input_V is None:
+        u = learner.initial_input()
+    else:
+        u = np.array(initial_input_V, dtype=np.float64).ravel()
+        if u.shape != zd.shape or not np.isfinite(u).all():
+            raise ValueError(
+                f"initial input has {u.size} samples (finite: {bool(np.isfinite(u).all())}) "
+                f"but the trajectory has {zd.size}; give a finite input of the trajectory's "
+                "length (or none for a cold start)"
+            )
     played: list[tuple[float, NDArray[np.float64], NDArray[np.float64]]] = []
     labels: list[str] = []
     history: list[IterationReport] = []

@@ -6,7 +6,9 @@ played through the driver's ``/nbvs/execute_waveform`` action and its force is a
 ``/nbvs/force`` blocks (gaps fail the run).  Feedback and ``/nbvs/miic/iteration`` carry one
 IterationReport per iteration; a cancel stops between or inside runs (the driver ramps down).
 The result carries the learned input (also latched on ``/nbvs/miic/learned_input``), the
-history and the run ids.
+history and the run ids.  A goal's ``initial_input`` (non-empty samples, the trajectory's
+length and rate) is a warm start: MIIC's first iteration plays it instead of u_0 (the hold
+still runs first: the contact check and the static gain).
 """
 
 from __future__ import annotations
@@ -258,6 +260,16 @@ class MIICLearner(Node):
                 self.p["hold_step_s"],
                 traj.sample_rate_hz,
             )
+            warm = None
+            if len(goal.initial_input.samples):
+                warm = waveform_samples(goal.initial_input)
+                rate = goal.initial_input.sample_rate_hz
+                if abs(rate - traj.sample_rate_hz) > 1e-9 * traj.sample_rate_hz:
+                    raise ValueError(
+                        f"initial_input is sampled at {rate:g} Hz but trajectory "
+                        f"{traj.waveform_id} at {traj.sample_rate_hz:g} Hz; give an input "
+                        "learned on the same trajectory"
+                    )
             learned = learn_input(
                 play,
                 zd,
@@ -266,6 +278,7 @@ class MIICLearner(Node):
                 plan=plan,
                 on_report=on_report,
                 cancelled=lambda: handle.is_cancel_requested or self.stopping.is_set(),
+                initial_input_V=warm,
             )
         except MeasurementCancelled as exc:
             result.success, result.message = False, str(exc)
@@ -295,7 +308,9 @@ class MIICLearner(Node):
         result.best_run_id = run_ids[best_label]
         h = learned.history[best]
         result.message = (
-            f"learned in {len(learned.history)} iterations ({learned.stop_reason}); "
+            f"learned in {len(learned.history)} iterations ({learned.stop_reason}"
+            + (", warm start" if warm is not None else "")
+            + "); "
             f"best iteration {best + 1}: AC part E2 {h.e2_ac_percent:.3f} %, Einf "
             f"{h.einf_ac_percent:.3f} % (whole signal: {h.e2_percent:.3f} / "
             f"{h.einf_percent:.3f} %)"
