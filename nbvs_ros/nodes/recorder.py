@@ -4,7 +4,9 @@ Subscribes with ``raw=True`` (no deserialization in the hot path) to the graph's
 topics at start-up and to any other ``/nbvs/...`` topic it discovers later, each with the
 durability its publishers offer.  A session opens with a ``start`` event on ``/nbvs/session``
 (std_msgs/String, JSON) and closes with ``end``: the bag is ``<bag_root>/<session_id>/``
-(:class:`nbvs_ros.bag.BagWriter`; metadata.yaml from the first chunk on, crash-safe to the
+(:class:`nbvs_ros.bag.BagWriter`; a start whose ``options.bag_group`` is G and whose
+session id is ``G.<name>`` goes to ``<bag_root>/G/<name>/``, see :func:`bag_parts`;
+metadata.yaml from the first chunk on, crash-safe to the
 last chunk).  ``/nbvs/recorder/status`` (latched JSON) says which bag is open and, after
 ``end``, how many messages it holds and what it misses (``incomplete``: gaps per block topic
 and run, latched outputs without a message; also in the bag's ``custom_data``
@@ -107,6 +109,25 @@ EXPECTED_LATCHED = (
 )
 #: Block topics whose runs are on that topic only (a calibration's thermal noise record).
 SOLO_BLOCK_TOPICS = (Topics.CAL_THERMAL,)
+
+
+def bag_parts(session_id: str, group: object) -> tuple[str, ...]:
+    """The bag's directory below ``bag_root``: ``(session_id,)``, or, for a session of a
+    group (a start event's ``options.bag_group``, e.g. a map id), ``(group, member)`` where
+    the session id is ``<group>.<member>``: a map's point ``m1.p004`` is recorded in
+    ``<bag_root>/m1/p004/``.  Both parts are safe ids (InvalidIdError, one line, otherwise):
+    never a path."""
+    if group in ("", None):
+        return (session_id,)
+    check_session_id(group, "options.bag_group")
+    assert isinstance(group, str)
+    prefix = group + "."
+    if not session_id.startswith(prefix):
+        raise InvalidIdError(
+            f"session id {session_id!r} of bag group {group!r} must be '{group}.<name>'; "
+            "name the session after its group"
+        )
+    return (group, check_session_id(session_id[len(prefix) :], "session id's member name"))
 
 
 def expected_latched(options: object) -> tuple[str, ...]:
@@ -342,7 +363,9 @@ class Recorder(Node):
                 self.refuse(sid, nonce)
             return
         if kind == "start" and sid:
-            if not self.open(sid, nonce, expected_latched(event.get("options"))):
+            opts = event.get("options")
+            group = opts.get("bag_group", "") if isinstance(opts, dict) else ""
+            if not self.open(sid, nonce, expected_latched(opts), group):
                 return  # refused (unsafe id, unwritable root): nothing written anywhere
             self.client = _short_text(event.get("client"))
             self.client_missing_since = None
@@ -374,7 +397,11 @@ class Recorder(Node):
         self.publish_status("error", session_id=session_id, error=text, bag="", nonce=nonce)
 
     def open(
-        self, session_id: str, nonce: str = "", expected: tuple[str, ...] = EXPECTED_LATCHED
+        self,
+        session_id: str,
+        nonce: str = "",
+        expected: tuple[str, ...] = EXPECTED_LATCHED,
+        group: object = "",
     ) -> bool:
         """Open the session's bag; False (status ``error`` published) when it cannot.
 
@@ -383,16 +410,19 @@ class Recorder(Node):
         the answer to its own start."""
         try:  # the id becomes a directory name: it must stay one path component
             check_session_id(session_id)
+            parts = bag_parts(session_id, group)
         except InvalidIdError as exc:
             self.get_logger().error(f"refusing to open a bag: {exc}")
             self.publish_status("error", error=str(exc), session_id=session_id, bag="", nonce=nonce)
             return False
         self.closing = None
-        bag_dir = self.root / session_id
+        bag_dir = self.root.joinpath(*parts)
         writer = None
         try:
             writer = BagWriter(bag_dir, chunk_size_bytes=self.p["chunk_size_bytes"])
             writer.set_custom_data("session_id", session_id)
+            if len(parts) == 2:
+                writer.set_custom_data("bag_group", parts[0])
             writer.set_custom_data("software_versions", json.dumps(software_versions()))
             for topic, type_name in self.types.items():
                 writer.add_topic(topic, type_name, [self.qos[topic]])
