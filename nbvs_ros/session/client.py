@@ -71,8 +71,9 @@ class SessionClient(GraphClient):
         self.probe = ProbeClient(self)
         self.calibration: dict | None = None
         self.withdrawn = False  # a failed session lifted the tip
+        self.learned_input = None  # the Waveform the last learning returned (a warm start)
 
-    def wait_ready(self, timeout_s: float = 60.0, probe: bool = False) -> None:
+    def wait_ready(self, timeout_s: float = 60.0, probe: bool = False, move: bool = False) -> None:
         """Wait until every service and action server of the graph is discoverable
         (``probe``: probe_controller's and the stage's z move too)."""
         pending = {
@@ -84,6 +85,8 @@ class SessionClient(GraphClient):
         }
         if probe:
             pending.update(self.probe.pending())
+        if move:
+            pending["xy_stage (/nbvs/stage/move)"] = self.probe.move_srv.service_is_ready
         self._wait_all(pending, timeout_s)
 
     def _on_rig_info(self, msg) -> None:
@@ -162,6 +165,19 @@ class SessionClient(GraphClient):
         except TimeoutError:
             self.stage.pop(surface, None)  # a stage that does not publish its position
 
+    def move_xy(self, x_m: float, y_m: float) -> None:
+        """Move the stage laterally to (x_m, y_m) (a map point); ``self.stage['soft']``."""
+        from nbvs_msgs.srv import MoveStage
+
+        req = MoveStage.Request(axes="xy", x_m=float(x_m), y_m=float(y_m), max_speed_m_per_s=1e-3)
+        resp = self.wait(
+            self.probe.move_srv.call_async(req), SELECT_TIMEOUT_S, "xy_stage stage/move"
+        )
+        if not resp.success:
+            raise self.failure(f"xy_stage move to x={x_m:g}, y={y_m:g} m: {resp.message}")
+        self.say(f"stage: {resp.message}")
+        self.stage["soft"] = {"x_m": float(resp.x_m), "y_m": float(resp.y_m)}
+
     def learn(self, opts: SessionOptions, trajectory_id: str, on_report):
         """LearnTrajectory; progress comes from /nbvs/miic/iteration (reliable, depth 100).
 
@@ -175,6 +191,8 @@ class SessionClient(GraphClient):
             max_iterations=opts.max_iterations,
             target_e2_percent=opts.target_e2_percent,
         )
+        if opts.initial_input is not None:
+            goal.initial_input = opts.initial_input
         shown: set[int] = set()
         lock = threading.Lock()
 
@@ -255,7 +273,7 @@ class SessionClient(GraphClient):
         t0 = time.monotonic()
         bag = self.bag = ""
         try:
-            self.wait_ready(probe=opts.calibrate)
+            self.wait_ready(probe=opts.calibrate, move=opts.position_m is not None)
             if opts.trajectory_request is not None:
                 check_against_graph(self, opts.trajectory_request, opts.force_preload)
             for name in LIFECYCLE_NODES:
@@ -275,6 +293,7 @@ class SessionClient(GraphClient):
                     "trajectory_request": opts.trajectory_request,
                     "force_preload": opts.force_preload,
                     "calibrate": opts.calibrate,
+                    **_map_options(opts),
                 },
                 required=opts.record,
             )
@@ -296,9 +315,12 @@ class SessionClient(GraphClient):
                 # too little range below it: seen, -10.3 V; and the contact point of a
                 # Hertz loading is estimated a few nm late: seen, 10.7 nm and -10.9 V).
                 approach["hold_z_m"] = self.probe.move_z(approach["contact_z_m"] - HOLD_CLEARANCE_M)
+            elif opts.position_m is not None:
+                self.move_xy(*opts.position_m)
             else:
                 self.select("soft")
             learned = self.learn(opts, traj.waveform_id, on_report)
+            self.learned_input = learned.learned_input
             self.probe.change_surface(opts.session_id, "hard")
             hard_id = f"{opts.session_id}-replay-hard"
             self.execute(hard_id, "hard", learned.learned_input, opts)
@@ -444,6 +466,17 @@ CLOSE_WAIT_S = 1.0
 #: After a node answered a step with failure: how long the liveness check may take to name
 #: a dead node as the cause (the graph check needs ~2 s to call a node gone).
 CAUSE_WAIT_S = 3.0
+
+
+def _map_options(opts: SessionOptions) -> dict:
+    """The start event's options of a map point: bag group, position, warm start."""
+    out: dict = {}
+    if opts.bag_group:
+        out["bag_group"] = opts.bag_group
+    if opts.position_m is not None:
+        out["position_m"] = [float(v) for v in opts.position_m]
+        out["warm_start"] = opts.initial_input is not None
+    return out
 
 
 def session_error_text(exc: BaseException) -> str:

@@ -53,3 +53,12 @@ class SessionOptions:
     #: then also sets it on the running deflection sensor.
     calibrate_only: bool = False
     apply_calibration: bool = False
+    #: A map point (``nbvs map``): move the stage laterally to (x, y) (m, stage frame)
+    #: instead of selecting the soft surface's position.
+    position_m: tuple[float, float] | None = None
+    #: Warm start: the input (nbvs_msgs/Waveform, V) MIIC's first iteration plays instead of
+    #: u_0, e.g. the one learned at the previous map point; None = cold start.
+    initial_input: Any = None
+    #: The recorder's bag group (a safe id, e.g. the map id): the session id must then be
+    #: ``<bag_group>.<name>`` and the bag is ``<bag_root>/<bag_group>/<name>/``.
+    bag_group: str = ""
