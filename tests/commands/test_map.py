@@ -26,8 +26,11 @@ TRUTH = {
     "matrix": (1 / (9.11e-6 - 2.37e-6 - 1.51e-6 - 1.53e-6 - 2.08e-6), 1 / 9.11e-6),
     "inclusion": (1 / (2.6e-6 - 0.68e-6 - 0.43e-6 - 0.44e-6 - 0.49e-6), 1 / 2.6e-6),
 }
-#: A short session: 2 s at a 3 kHz band (the default 4.5 kHz band needs a longer record)
-FAST = ["--duration", "2", "--cutoff", "3000", "--iterations", "4"]
+#: A short session: 2 s at a 3 kHz band (the default 4.5 kHz band needs a longer record);
+#: learning stops at 2.5 % AC-part E2 (a cold start needs 3 iterations for it, seen 2.0 %
+#: at the third; the neighbour's input reaches it at once, seen 1.4 %), so the iteration
+#: counts compare the starts rather than the stall rule's reading of noise
+FAST = ["--duration", "2", "--cutoff", "3000", "--iterations", "4", "--target-e2", "2.5"]
 
 
 def _index(root: Path, map_id: str) -> dict:
