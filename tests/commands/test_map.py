@@ -123,6 +123,32 @@ def test_two_material_3x3_map_classifies_and_recovers_moduli_with_warm_start(tmp
     a = json.loads((tmp_path / "a.json").read_text())
     assert a["instantaneous_modulus_Pa"] == pytest.approx(TRUTH["matrix"][0], rel=0.01)
 
+    # nbvs batch over the map (2 local Dask workers) gives each point's `nbvs analyze BAG`
+    out = subprocess.run(
+        [NBVS, "batch", str(tmp_path / "bags" / "m3"), "--workers", "2", "--no-progress",
+         "--out", str(tmp_path / "batch")],
+        cwd=tmp_path, env=cli_env(), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    from nbvs_ros.io.results_table import read_csv_results
+
+    rows = {r["point"]: r for r in read_csv_results(tmp_path / "batch" / "results.csv")}
+    assert sorted(rows) == sorted(p["point"] for p in index["points"])
+    for p in index["points"]:
+        got = subprocess.run(
+            [NBVS, "analyze", str(p["bag"]), "--json", str(tmp_path / f"{p['point']}.json")],
+            cwd=tmp_path, env=cli_env(), capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert got.returncode == 0, got.stderr[-2000:]
+        a = json.loads((tmp_path / f"{p['point']}.json").read_text())
+        row = rows[p["point"]]
+        assert row["status"] == "done", row
+        for key in ("instantaneous_modulus_Pa", "relaxed_modulus_Pa"):
+            assert float(row[key]) == a[key], (p["point"], key)
+        assert (float(row["x_m"]), float(row["y_m"])) == (p["x_m"], p["y_m"])
+    maps = tmp_path / "batch" / "maps" / "m3"
+    assert (maps / "map_E0.png").is_file() and (maps / "report.html").is_file()
+
 
 @pytest.mark.ros
 @pytest.mark.slow
