@@ -124,7 +124,7 @@ class MapInfo:
     nx: int
     ny: int
     step_m: float
-    origin_m: tuple[float, float]
+    origin_m: tuple[float, float]  # where point (0, 0) is (m)
 
 
 def _num(v: object) -> float:
@@ -189,6 +189,11 @@ def read_map(folder: Path) -> tuple[MapInfo, list[BatchItem]]:
             item.acquisition = "failed"
             item.error = f"{index}: point {point} names no bag"
         items.append(item)
+    # The map grid's origin_m is its centre (`nbvs map --origin`); the images need the
+    # first point's place: point (0, 0) itself when the index has it.
+    first = next((i for i in items if (i.ix, i.iy) == (0, 0) and math.isfinite(i.x_m)), None)
+    if first is not None and math.isfinite(first.y_m):
+        info.origin_m = (first.x_m, first.y_m)
     return info, items
 
 

@@ -282,3 +282,26 @@ def test_existing_results_are_refused_unless_force(inputs, tmp_path, capsys):
     argv = ["batch", str(inputs["plain"]), "--out", str(out), "--force", "--workers", "1"]
     assert main([*argv, "--no-progress"]) == 0
     assert _rows(out)[("", "plain")]["status"] == "done"
+
+
+def test_a_centred_map_is_drawn_where_its_points_are(tmp_path) -> None:
+    """`nbvs map --origin` is the grid's centre: the images must span the points' own x, y
+    (a 3x3 map at 1 um around (0, 0) was drawn over [-0.5, 2.5] um)."""
+    import json as _json
+
+    from nbvs_ros.commands.batch import read_map
+    from nbvs_ros.report.maps import MapGrid
+
+    pts = [
+        {"point": f"p{iy * 3 + ix:03d}", "ix": ix, "iy": iy, "x_m": (ix - 1) * 1e-6,
+         "y_m": (iy - 1) * 1e-6, "bag": f"p{iy * 3 + ix:03d}", "status": "done"}
+        for iy in range(3) for ix in range(3)
+    ]  # fmt: skip
+    index = {"map_id": "c", "grid": [3, 3], "step_m": 1e-6, "origin_m": [0.0, 0.0], "points": pts}
+    (tmp_path / "map_index.json").write_text(_json.dumps(index))
+    info, items = read_map(tmp_path)
+    assert info.origin_m == (-1e-6, -1e-6)
+    grid = MapGrid(info.map_id, info.nx, info.ny, info.step_m, info.origin_m, info.folder)
+    left, right, bottom, top = grid.extent_m
+    assert (left, right) == pytest.approx((-1.5e-6, 1.5e-6))
+    assert (bottom, top) == pytest.approx((-1.5e-6, 1.5e-6))
