@@ -55,6 +55,7 @@ from ..core.rig import Sampling
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
 from ..msgconv import derived_block, make_block
 from ..stream import block_data
+from .guard import guarded_service
 from .params import Param, ParameterError, core_kwargs, declare, field_param
 from .runner import run_node
 
@@ -340,6 +341,7 @@ class DaqRig(Node):
             )
         return None
 
+    @guarded_service("acquire")
     def on_acquire(self, req, resp):
         """The photodiode alone, recorded by the DAQ on its own clock (AO holds its value)."""
         try:

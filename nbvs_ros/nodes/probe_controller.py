@@ -189,40 +189,50 @@ class ProbeController(Node):
         # What the last approach found, per surface (the ramp starts from it).
         self.contact: dict[str, float] = {}
         self.in_contact = False
+        # each server's execute callback is a guarded method (tests/nodes/test_guard.py)
         self.servers = [
-            self._server(Approach, Topics.APPROACH, self.execute_approach),
-            self._server(
-                CalibrateSensitivity, Topics.CALIBRATE_SENSITIVITY, self.execute_sensitivity
+            ActionServer(
+                self, Approach, Topics.APPROACH, self.execute_approach, **self._options(True)
             ),
-            self._server(ThermalTune, Topics.THERMAL_TUNE, self.execute_thermal),
-            self._server(Withdraw, Topics.WITHDRAW, self.execute_withdraw, exclusive=False),
+            ActionServer(
+                self,
+                CalibrateSensitivity,
+                Topics.CALIBRATE_SENSITIVITY,
+                self.execute_sensitivity,
+                **self._options(True),
+            ),
+            ActionServer(
+                self, ThermalTune, Topics.THERMAL_TUNE, self.execute_thermal, **self._options(True)
+            ),
+            ActionServer(
+                self, Withdraw, Topics.WITHDRAW, self.execute_withdraw, **self._options(False)
+            ),
         ]
         self.get_logger().info(
             "ready: /nbvs/approach, /nbvs/calibrate_sensitivity, /nbvs/thermal_tune, /nbvs/withdraw"
         )
 
-    def _server(self, action_type, name: str, execute, exclusive: bool = True) -> ActionServer:
+    def _options(self, exclusive: bool) -> dict:
+        """ActionServer keywords: the goal gate (an exclusive goal reserves the rig when it
+        is accepted), cancel always accepted, our feedback QoS."""
+
         def on_goal(goal) -> GoalResponse:
             with self.gate:
                 why = self.refusal(exclusive)
                 if not why and exclusive:
                     self.reserved = True
             if why:
-                self.get_logger().warning(f"refusing {name} goal: {why}")
+                self.get_logger().warning(f"refusing a {type(goal).__name__}: {why}")
                 return GoalResponse.REJECT
             return GoalResponse.ACCEPT
 
-        return ActionServer(
-            self,
-            action_type,
-            name,
-            execute,
-            goal_callback=on_goal,
-            cancel_callback=lambda _g: CancelResponse.ACCEPT,
-            callback_group=self.group,
-            result_timeout=RESULT_TIMEOUT_S,
-            feedback_pub_qos_profile=FEEDBACK_QOS.profile(),
-        )
+        return {
+            "goal_callback": on_goal,
+            "cancel_callback": lambda _g: CancelResponse.ACCEPT,
+            "callback_group": self.group,
+            "result_timeout": RESULT_TIMEOUT_S,
+            "feedback_pub_qos_profile": FEEDBACK_QOS.profile(),
+        }
 
     # -- state -------------------------------------------------------------------------
     def on_status(self, action: str, msg: GoalStatusArray) -> None:

@@ -71,6 +71,7 @@ from ..ids import InvalidIdError, check_id
 from ..io.sample_map import SampleMap, SampleMapError, load_sample_map
 from ..msgconv import derived_block, make_block
 from ..stream import block_data
+from .guard import guarded_service
 from .params import Param, core_kwargs, declare, field_param, indenter_params
 from .runner import run_node
 
@@ -549,6 +550,7 @@ class SimPlant(Node):
             )
         return None
 
+    @guarded_service("acquire")
     def on_acquire(self, req, resp):
         """The photodiode alone, the drive held at its last value (0 V between runs)."""
         try:
