@@ -279,6 +279,12 @@ def register(sub) -> None:
     p.add_argument("--method", choices=("joint", "paper"), default="joint")
     p.add_argument("--seed", type=argtypes.seed, default=0)
     p.add_argument("--no-warm-start", action="store_true", help="every point starts cold")
+    p.add_argument(
+        "--approach",
+        action="store_true",
+        help="withdraw between points and approach each one to the preload (the stage's z "
+        "axis and probe_controller; needed when the tip starts above the surface)",
+    )
     _add_trajectory_flags(p)
     _add_rig_flag(p)
     p.set_defaults(func=run_map)
@@ -287,7 +293,7 @@ def register(sub) -> None:
 #: The flags stored in the index's settings and restored by --resume.
 SETTINGS = (
     "iterations", "target_e2", "order", "method", "seed", "no_warm_start", "kind", "rms",
-    "preload", "duration", "cutoff", "sample_rate", "f_min", "force_preload",
+    "preload", "duration", "cutoff", "sample_rate", "f_min", "force_preload", "approach",
 )  # fmt: skip
 
 
@@ -469,6 +475,7 @@ def _measure_points(args, index, path, todo, materials, domain_id, group) -> int
             opts = _options(args)
             opts.position_m = (p["x_m"], p["y_m"])
             opts.bag_group = map_id
+            opts.approach = bool(getattr(args, "approach", False))
             opts.initial_input = None if args.no_warm_start else warm
             print(
                 f"\npoint {p['point']} at x={p['x_m']:g}, y={p['y_m']:g} m"

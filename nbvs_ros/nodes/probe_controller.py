@@ -489,8 +489,9 @@ class ProbeController(Node):
         result.contact_z_m, result.final_z_m, result.final_force_n = zc, z, force
         result.overshoot_fraction = (force - setpoint) / setpoint
         result.steps = steps
+        where = f"on the {surface} surface" if surface else "at the stage position"
         result.message = (
-            f"on the {surface or 'unknown'} surface: contact at z = {zc:.5g} m, "
+            f"{where}: contact at z = {zc:.5g} m, "
             f"stopped at z = {z:.5g} m with {force:.3g} N (setpoint {setpoint:.3g} N, "
             f"overshoot {100 * result.overshoot_fraction:+.1f} %) after {steps} steps"
         )

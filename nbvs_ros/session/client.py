@@ -273,7 +273,7 @@ class SessionClient(GraphClient):
         t0 = time.monotonic()
         bag = self.bag = ""
         try:
-            self.wait_ready(probe=opts.calibrate, move=opts.position_m is not None)
+            self.wait_ready(probe=opts.calibrate or opts.approach, move=opts.position_m is not None)
             if opts.trajectory_request is not None:
                 check_against_graph(self, opts.trajectory_request, opts.force_preload)
             for name in LIFECYCLE_NODES:
@@ -293,6 +293,7 @@ class SessionClient(GraphClient):
                     "trajectory_request": opts.trajectory_request,
                     "force_preload": opts.force_preload,
                     "calibrate": opts.calibrate,
+                    "approach": opts.approach,
                     **_map_options(opts),
                 },
                 required=opts.record,
@@ -301,13 +302,19 @@ class SessionClient(GraphClient):
             self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
             traj = self.generate(opts.spec)
             approach = None
+            probe = opts.calibrate or opts.approach
             if opts.calibrate:
                 self.calibration = self.probe.calibrate(opts.session_id)
                 self.probe.apply(self.calibration)
                 # the bag's last /nbvs/rig_parameters is the calibration the runs used
                 self.recorder.publish_rig_parameters(opts.session_id, opts.spec.cutoff_hz)
+            if opts.position_m is not None:
+                self.move_xy(*opts.position_m)
+            else:
                 self.select("soft")
-                approach = self.probe.approach(opts.session_id, traj_preload(traj), "soft")
+            if probe:
+                where = "soft" if opts.position_m is None else ""
+                approach = self.probe.approach(opts.session_id, traj_preload(traj), where)
                 # The approach proved the surface and the preload in reach; the loading is
                 # the piezo's: the stage goes back to just off the contact point, so the
                 # learner's static hold (0 V upwards) finds contact itself, as on a rig in
@@ -315,20 +322,16 @@ class SessionClient(GraphClient):
                 # too little range below it: seen, -10.3 V; and the contact point of a
                 # Hertz loading is estimated a few nm late: seen, 10.7 nm and -10.9 V).
                 approach["hold_z_m"] = self.probe.move_z(approach["contact_z_m"] - HOLD_CLEARANCE_M)
-            elif opts.position_m is not None:
-                self.move_xy(*opts.position_m)
-            else:
-                self.select("soft")
             learned = self.learn(opts, traj.waveform_id, on_report)
             self.learned_input = learned.learned_input
             self.probe.change_surface(opts.session_id, "hard")
             hard_id = f"{opts.session_id}-replay-hard"
             self.execute(hard_id, "hard", learned.learned_input, opts)
             est = self.estimate(opts, learned.best_run_id, hard_id)
-            if opts.calibrate:
+            if probe:
                 self.probe.withdraw(opts.session_id)
         except BaseException as exc:
-            self._abandon(opts.session_id, bag, exc, withdraw=opts.calibrate)
+            self._abandon(opts.session_id, bag, exc, withdraw=opts.calibrate or opts.approach)
             raise
         result = {"ok": True, **summary(opts, learned, est, hard_id, time.monotonic() - t0)}
         result["trajectory"] = trajectory_record(traj)
@@ -336,6 +339,7 @@ class SessionClient(GraphClient):
         result["rig"] = rig
         if self.calibration is not None:
             result["calibration"] = {**self.calibration, "applied": True}
+        if approach is not None:
             result["approach"] = approach
         result["bag"] = bag
         if bag:

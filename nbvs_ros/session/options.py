@@ -52,6 +52,10 @@ class SessionOptions:
     #: ``nbvs calibrate``: only the calibration sequence (no learning); ``apply_calibration``
     #: then also sets it on the running deflection sensor.
     calibrate_only: bool = False
+    #: Approach the sample to the preload before learning (then hand the loading to the
+    #: piezo just off the contact point) and withdraw at the end: ``nbvs map --approach``
+    #: between points; ``calibrate`` implies it.
+    approach: bool = False
     apply_calibration: bool = False
     #: A map point (``nbvs map``): move the stage laterally to (x, y) (m, stage frame)
     #: instead of selecting the soft surface's position.

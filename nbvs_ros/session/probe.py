@@ -117,11 +117,11 @@ class ProbeClient:
         )
         return self._goal(self.thermal_client, goal, "thermal tune")
 
-    def withdraw(self, session_id: str, distance_m: float = 0.0) -> float:
+    def withdraw(self, session_id: str, distance_m: float = 0.0, step: str = "withdraw") -> float:
         res = self._goal(
             self.withdraw_client,
             Withdraw.Goal(session_id=session_id, distance_m=float(distance_m)),
-            "withdraw",
+            step,
         )
         self.in_contact = False
         return float(res.z_m)
@@ -152,7 +152,7 @@ class ProbeClient:
         if not self.in_contact:
             self.graph.select(surface)
             return
-        z = self.withdraw(session_id, LIFT_M)
+        z = self.withdraw(session_id, LIFT_M, f"lift for the {surface} surface")
         self.graph.select(surface)
         self.move_z(z + LIFT_M)
         self.in_contact = True

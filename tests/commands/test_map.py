@@ -9,6 +9,7 @@ the file's numbers, not from the code.
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 from pathlib import Path
@@ -182,3 +183,31 @@ def test_a_killed_map_resumes_without_redoing_finished_points(tmp_path) -> None:
         }
         assert (Path(p["bag"]) / "metadata.yaml").stat().st_mtime_ns == mtimes[k]
     assert f"{3 - len(done)} of 3 points to measure" in r.stdout
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_map_approaches_and_withdraws_between_points(tmp_path) -> None:
+    """A rig whose tip starts 1 um above the surface: `--approach` withdraws between points
+    and approaches each one (without it the learner's hold finds no contact)."""
+    rig = tmp_path / "gap.yaml"
+    rig.write_text("name: tip 1 um above\napproach:\n  start_gap_m: 1.0e-6\n")
+    r = _run(
+        ["--grid", "2x1", "--step", "2e-6", "--sample", str(SAMPLE), "--map-id", "ap",
+         "--rig-file", str(rig), "--approach", *FAST],
+        tmp_path, timeout_s=400,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    approaches = re.findall(r"approach: at the stage position: contact at z = (\S+) m", r.stdout)
+    withdraws = re.findall(r"\nwithdraw: withdrawn: stage z from (\S+) to (\S+) m", r.stdout)
+    assert len(approaches) == 2 and len(withdraws) == 2, r.stdout[-3000:]
+    for z in approaches:  # the surface 1 um up the stage z, found at each point
+        assert float(z) == pytest.approx(1e-6, abs=20e-9)
+    for z_from, z_to in withdraws:
+        assert float(z_to) == pytest.approx(float(z_from) - 2e-6, abs=1e-10)  # printed .5g
+    index = _index(tmp_path, "ap")
+    for p in index["points"]:  # x = -1 um and +1 um: both in the matrix
+        assert p["status"] == "done" and p["material"] == p["true_material"] == "matrix", p
+        e0, einf = TRUTH["matrix"]
+        assert p["instantaneous_modulus_Pa"] == pytest.approx(e0, rel=0.01), p
+        assert p["relaxed_modulus_Pa"] == pytest.approx(einf, rel=0.01), p
