@@ -33,7 +33,6 @@ tell contact from a deflection: the probe controller judges by the force).
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import replace
 
@@ -55,6 +54,7 @@ from ..core.rig import Sampling
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
 from ..msgconv import derived_block, make_block
 from ..stream import block_data
+from .acquire import acquire_request_problem
 from .guard import guarded_service
 from .params import Param, ParameterError, core_kwargs, declare, field_param
 from .runner import run_node
@@ -325,21 +325,11 @@ class DaqRig(Node):
     # -- /nbvs/rig/acquire ------------------------------------------------------------------
     def acquire_problem(self, req) -> str | None:
         """Why ``req`` is refused (one line), or None."""
-        rate, n = float(req.sample_rate_hz), int(req.n_samples)
-        max_rate, max_n = self.p["max_acquire_rate_hz"], self.p["max_acquire_samples"]
         if self.streamer.active:
             return f"run {self.run_id} is streaming; acquire the photodiode between runs"
-        if not math.isfinite(rate) or not 0 < rate <= max_rate:
-            return (
-                f"sample_rate_hz = {rate:g} Hz is outside (0, {max_rate:g}] Hz "
-                "(max_acquire_rate_hz); give a rate in that range"
-            )
-        if not 1 <= n <= max_n:
-            return (
-                f"n_samples = {n} is outside [1, {max_n}] (max_acquire_samples); "
-                "give a sample count in that range"
-            )
-        return None
+        return acquire_request_problem(
+            req, self.p["max_acquire_rate_hz"], self.p["max_acquire_samples"]
+        )
 
     @guarded_service("acquire")
     def on_acquire(self, req, resp):

@@ -67,10 +67,10 @@ from ..core.rig import HARD_REFERENCE_FROM_X_M, TABLE_II_AVERAGE, Calibration
 from ..core.waveform import ramp_down
 from ..core.zdynamics import ZDynamics, ZMode
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
-from ..ids import InvalidIdError, check_id
 from ..io.sample_map import SampleMap, SampleMapError, load_sample_map
 from ..msgconv import derived_block, make_block
 from ..stream import block_data
+from .acquire import acquire_request_problem
 from .guard import guarded_service
 from .params import Param, core_kwargs, declare, field_param, indenter_params
 from .runner import run_node
@@ -523,24 +523,13 @@ class SimPlant(Node):
     # -- /nbvs/rig/acquire ------------------------------------------------------------------
     def acquire_problem(self, req) -> str | None:
         """Why ``req`` is refused (one line), or None."""
-        rate, n = float(req.sample_rate_hz), int(req.n_samples)
-        max_rate, max_n = self.p["max_acquire_rate_hz"], self.p["max_acquire_samples"]
-        try:  # the id names the record and goes into log lines
-            check_id(req.run_id, "run_id")
-        except InvalidIdError as exc:
-            return str(exc)
         if self.in_run:
             return f"run {self.run_id} is playing; acquire the photodiode between runs"
-        if not math.isfinite(rate) or not 0 < rate <= max_rate:
-            return (
-                f"sample_rate_hz = {rate:g} Hz is outside (0, {max_rate:g}] Hz "
-                "(max_acquire_rate_hz); give a rate in that range"
-            )
-        if not 1 <= n <= max_n:
-            return (
-                f"n_samples = {n} is outside [1, {max_n}] (max_acquire_samples); "
-                "give a sample count in that range"
-            )
+        max_n = self.p["max_acquire_samples"]
+        why = acquire_request_problem(req, self.p["max_acquire_rate_hz"], max_n)
+        if why is not None:
+            return why
+        rate, n = float(req.sample_rate_hz), int(req.n_samples)
         plant_n = math.ceil(n / rate * self.config.sample_rate_Hz)
         if plant_n > max_n:
             return (

@@ -269,6 +269,9 @@ def test_acquire_records_the_ai_alone_and_refuses_in_one_line(rig):
     ):
         r = _acquire(driver, rate, n)
         assert not r.success and needle in r.message and "\n" not in r.message, r.message
+    for bad in ("../x", "/tmp/evil", "a" * 300, ""):  # ids that name the record and the log
+        r = _acquire(driver, 50e3, 100, bad)
+        assert not r.success and "run_id" in r.message and "\n" not in r.message, r.message
     # beyond the board's 2 MHz: DAQmx refuses, the answer carries the code, the node lives
     r = _acquire(driver, 3e6, 1000)
     assert not r.success and "DAQmx error -200077" in r.message and "\n" not in r.message
