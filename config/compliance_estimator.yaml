@@ -6,8 +6,8 @@ compliance_estimator:
     half_angle_deg: 70.0  # cone half-angle (axis to flank), indenter cone; [0.1, 89.9] deg
     punch_radius_m: 1e-07  # flat punch radius a, indenter flat; [1e-10, 0.001] m
     poisson_ratio: 0.5  # sample Poisson ratio nu (Eq. 9); [-0.99, 0.5]
-    spring_constant_n_per_m: 0.065  # K_t the deflection sensor uses (for the uncertainty budget); [0.0001, 1000] N/m
-    sensitivity_m_per_v: 8.5e-08  # C_t the deflection sensor uses (for the uncertainty budget); [1e-12, 0.001] m/V
+    spring_constant_n_per_m: 0.065  # cantilever stiffness K_t (thermal-noise calibration) the deflection sensor uses (for the uncertainty budget); [0.0001, 1000] N/m
+    sensitivity_m_per_v: 8.5e-08  # deflection sensitivity C_t (from a force curve on the hard reference) the deflection sensor uses (for the uncertainty budget); [1e-12, 0.001] m/V
     spring_constant_stderr_n_per_m: 0.0  # standard error of K_t for the uncertainty budget (0 = unknown); [0, 1000] N/m
     sensitivity_stderr_m_per_v: 0.0  # standard error of C_t for the uncertainty budget (0 = unknown); [0, 0.001] m/V
     tip_radius_stderr_m: 0.0  # standard error of the tip radius for the uncertainty budget (0 = unknown); [0, 0.001] m

@@ -35,46 +35,14 @@ from ..stream import StreamError
 from ..waiting import wait_until
 from .collector import RunCollector
 from .guard import guarded_service
-from .params import Param, core_kwargs, declare, field_param, indenter_params
+from .params import Param, calibration_params, core_kwargs, declare, field_param, indenter_params
 from .runner import run_node
 
 _T = Indenter()
 _S = Sampling()
-_C = Calibration()
 PARAMS = (
     *indenter_params(_T),
-    field_param(
-        _C,
-        "spring_constant_N_per_m",
-        "K_t the deflection sensor uses (for the uncertainty budget)",
-        "N/m",
-        1e-4,
-        1e3,
-    ),
-    field_param(
-        _C,
-        "sensitivity_m_per_V",
-        "C_t the deflection sensor uses (for the uncertainty budget)",
-        "m/V",
-        1e-12,
-        1e-3,
-    ),
-    Param(
-        "spring_constant_stderr_n_per_m",
-        0.0,
-        "standard error of K_t for the uncertainty budget (0 = unknown)",
-        "N/m",
-        0.0,
-        1e3,
-    ),
-    Param(
-        "sensitivity_stderr_m_per_v",
-        0.0,
-        "standard error of C_t for the uncertainty budget (0 = unknown)",
-        "m/V",
-        0.0,
-        1e-3,
-    ),
+    *calibration_params("the deflection sensor uses (for the uncertainty budget)"),
     Param(
         "tip_radius_stderr_m",
         0.0,

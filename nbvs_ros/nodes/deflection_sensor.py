@@ -27,45 +27,11 @@ from ..graph import BLOCK_QOS, Topics
 from ..msgconv import derived_block
 from ..stream import block_data
 from .lifecycle import guard_transitions
-from .params import Param, core_kwargs, declare, field_param
+from .params import calibration_params, core_kwargs, declare
 from .runner import run_node
 
-_C = Calibration()
 #: Settable between runs (a change during a run is refused: it would mix two scales in it).
-PARAMS = (
-    field_param(
-        _C,
-        "spring_constant_N_per_m",
-        "cantilever stiffness K_t (thermal-noise calibration)",
-        "N/m",
-        1e-4,
-        1e3,
-    ),
-    field_param(
-        _C,
-        "sensitivity_m_per_V",
-        "deflection sensitivity C_t (from a force curve on the hard reference)",
-        "m/V",
-        1e-12,
-        1e-3,
-    ),
-    Param(
-        "spring_constant_stderr_n_per_m",
-        0.0,
-        "standard error of K_t for the uncertainty budget (0 = unknown)",
-        "N/m",
-        0.0,
-        1e3,
-    ),
-    Param(
-        "sensitivity_stderr_m_per_v",
-        0.0,
-        "standard error of C_t for the uncertainty budget (0 = unknown)",
-        "m/V",
-        0.0,
-        1e-3,
-    ),
-)
+PARAMS = calibration_params()
 CALIBRATION_PARAMS = frozenset(p.name for p in PARAMS)
 #: A run without a block for this long (s) is no longer streaming (it was cut short).
 STALE_RUN_S = 5.0

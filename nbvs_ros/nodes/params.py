@@ -140,6 +140,50 @@ def field_param(
     )
 
 
+def calibration_params(purpose: str = "") -> tuple[Param, ...]:
+    """K_t, C_t and their standard errors (0 = unknown) as parameters: the deflection
+    sensor's calibration, and the same four on the compliance estimator for the uncertainty
+    budget (``purpose`` is appended to the K_t / C_t descriptions there)."""
+    from ..core.rig import Calibration
+
+    c = Calibration()
+    tail = f" {purpose}" if purpose else ""
+    return (
+        field_param(
+            c,
+            "spring_constant_N_per_m",
+            f"cantilever stiffness K_t (thermal-noise calibration){tail}",
+            "N/m",
+            1e-4,
+            1e3,
+        ),
+        field_param(
+            c,
+            "sensitivity_m_per_V",
+            f"deflection sensitivity C_t (from a force curve on the hard reference){tail}",
+            "m/V",
+            1e-12,
+            1e-3,
+        ),
+        Param(
+            "spring_constant_stderr_n_per_m",
+            0.0,
+            "standard error of K_t for the uncertainty budget (0 = unknown)",
+            "N/m",
+            0.0,
+            1e3,
+        ),
+        Param(
+            "sensitivity_stderr_m_per_v",
+            0.0,
+            "standard error of C_t for the uncertainty budget (0 = unknown)",
+            "m/V",
+            0.0,
+            1e-3,
+        ),
+    )
+
+
 def indenter_params(default: Indenter, *, read_only: bool = False) -> tuple[Param, ...]:
     """The parameters of :class:`~nbvs_ros.core.indenter.Indenter` ``default`` (its fields).
 
