@@ -22,10 +22,15 @@ from nbvs_msgs.msg import (
 )
 from numpy.typing import NDArray
 
-from .core.compliance import ComplianceSpectrum as CoreSpectrum
-from .core.miic import IterationReport as CoreReport
-from .core.prony import PronySeries as CorePronySeries
-from .core.trajectory import Trajectory, TrajectorySettings, canonical_kind, resolve_settings
+from .core.control.miic import IterationReport as CoreReport
+from .core.control.trajectory import (
+    Trajectory,
+    TrajectorySettings,
+    canonical_kind,
+    resolve_settings,
+)
+from .core.identification.compliance import ComplianceSpectrum as CoreSpectrum
+from .core.model.prony import PronySeries as CorePronySeries
 
 
 def to_float_array(x: NDArray[np.float64]) -> array.array:
@@ -142,7 +147,7 @@ def spec_settings(spec: Any, defaults: TrajectorySettings) -> TrajectorySettings
     parameters) for every field left unset: 0 (numbers) or '' (kind) mean "the server's
     default".  ``seed`` is always the spec's (0 is a seed).  ``f_start_hz`` is the multisine /
     chirp lower frequency; non-zero with white noise is refused.  Raises ValueError (one line)
-    for invalid settings (:func:`~nbvs_ros.core.trajectory.resolve_settings`).
+    for invalid settings (:func:`~nbvs_ros.core.control.trajectory.resolve_settings`).
 
     Note: a default-constructed ``TrajectorySpec()`` is *not* unset: the message's own
     defaults are the paper's values (4.5 kHz, 6 s, ...).  Build requests with

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .core.indenter import Indenter
-from .core.rig import Calibration, Sampling, Tip, as_indenter
+from .core.model.indenter import Indenter
+from .core.model.rig import Calibration, Sampling, Tip, as_indenter
 
 _SAMPLING = Sampling()
 
@@ -50,7 +50,8 @@ class IterationData:
 class ForceCurveRecord:
     """A recorded force-distance ramp (``/nbvs/calibration/force_curve``) and its line fit.
 
-    On the fitted points V = V_free + slope (z - contact_z) (:mod:`nbvs_ros.core.sensitivity`);
+    On the fitted points V = V_free + slope (z - contact_z)
+    (:mod:`nbvs_ros.core.calibration.sensitivity`);
     C_t = 1 / slope.
     """
 
@@ -110,7 +111,7 @@ class SessionData:
     hard_run: RunData  # the same input replayed on the hard reference
     calibration: Calibration
     tip: Indenter  # the indenter the analysis assumes (Tip: the paper's spherical tip)
-    analysis: object | None = None  # nbvs_ros.core.analysis.AnalysisResult
+    analysis: object | None = None  # nbvs_ros.core.identification.analysis.AnalysisResult
     rig_parameters: dict = field(default_factory=dict)
     software_versions: dict = field(default_factory=dict)
     bag_path: str = ""
@@ -123,14 +124,14 @@ class SessionData:
     @property
     def indentation_m(self) -> NDArray[np.float64]:
         """Z_I = d_H - d_S (Eq. 7, deflections already in metres)."""
-        from .core.compliance import indentation_m
+        from .core.identification.compliance import indentation_m
 
         return indentation_m(self.soft_run.deflection_m, self.hard_run.deflection_m)
 
 
 def from_simulated(m, session_id: str = "simulated") -> SessionData:
-    """SessionData of a :class:`nbvs_ros.core.measurement.SimulatedMeasurement`."""
-    from .core.plant import PlantConfig
+    """SessionData of a :class:`nbvs_ros.core.control.measurement.SimulatedMeasurement`."""
+    from .core.physics.plant import PlantConfig
 
     cfg = m.config if hasattr(m, "config") else PlantConfig()
     cal, tip, fs = cfg.calibration, cfg.tip, cfg.sample_rate_Hz

@@ -12,10 +12,10 @@ import argparse
 import statistics
 import time
 
-from nbvs_ros.core.analysis import analyze_deflections
-from nbvs_ros.core.miic import MIICConfig, MIICLearner
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator, simulate_run
-from nbvs_ros.core.trajectory import band_limited_white_noise
+from nbvs_ros.core.control.miic import MIICConfig, MIICLearner
+from nbvs_ros.core.control.trajectory import band_limited_white_noise
+from nbvs_ros.core.identification.analysis import analyze_deflections
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator, simulate_run
 
 
 def median_time(fn, repeat: int) -> float:

@@ -18,13 +18,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from nbvs_ros.core.miic import MIICConfig, MIICLearner  # noqa: E402
-from nbvs_ros.core.rig import Sampling  # noqa: E402
-from nbvs_ros.core.trajectory import (  # noqa: E402
+from nbvs_ros.core.control.miic import MIICConfig, MIICLearner  # noqa: E402
+from nbvs_ros.core.control.trajectory import (  # noqa: E402
     band_limited_white_noise,
     log_chirp,
     multisine,
 )
+from nbvs_ros.core.model.rig import Sampling  # noqa: E402
 
 
 def _median_s(fn, repeats: int) -> float:

@@ -17,7 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator  # noqa: E402
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator  # noqa: E402
 
 
 def drive_V(n: int, fs: float, seed: int = 0) -> np.ndarray:

@@ -19,15 +19,15 @@ import time
 
 import numpy as np
 
-from nbvs_ros.core.compliance import (
+from nbvs_ros.core.identification.compliance import (
     compliance_spectrum,
     force_from_deflection,
     indentation_from_deflections,
     three_halves_power,
 )
-from nbvs_ros.core.prony_fit import _averaged_basis, _inputs_from, fit_prony
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration, Tip
-from nbvs_ros.core.synthetic import synthetic_record
+from nbvs_ros.core.identification.prony_fit import _averaged_basis, _inputs_from, fit_prony
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Calibration, Tip
+from nbvs_ros.core.physics.synthetic import synthetic_record
 
 NAMES = ["J0", "J1", "J2", "J3", "J4", "tau1", "tau2", "tau3", "tau4"]
 

@@ -15,13 +15,13 @@ import argparse
 
 import numpy as np
 
-from nbvs_ros.core.analysis import analyze_deflections
-from nbvs_ros.core.measurement import simulate_measurement
-from nbvs_ros.core.plant import PlantConfig
-from nbvs_ros.core.prony import PronySeries
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration, Tip
-from nbvs_ros.core.trajectory import band_limited_white_noise
-from nbvs_ros.core.uncertainty import CalibrationUncertainty
+from nbvs_ros.core.control.measurement import simulate_measurement
+from nbvs_ros.core.control.trajectory import band_limited_white_noise
+from nbvs_ros.core.identification.analysis import analyze_deflections
+from nbvs_ros.core.identification.uncertainty import CalibrationUncertainty
+from nbvs_ros.core.model.prony import PronySeries
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Calibration, Tip
+from nbvs_ros.core.physics.plant import PlantConfig
 
 CASES = {
     # The paper's PDMS (Table II, average column) on the paper's rig.

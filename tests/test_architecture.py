@@ -114,7 +114,9 @@ def test_the_resolver_sees_relative_and_nested_imports(tmp_path):
     """The checker itself: a relative import inside a function is found and resolved."""
     files = sorted(PKG.rglob("*.py"))
     found = {t for f in files for _, t in _imports(f)}
-    assert "nbvs_ros.core.analysis" in found  # e.g. lazy `from ..core.analysis import` in bag
+    assert (
+        "nbvs_ros.core.identification.analysis" in found
+    )  # e.g. lazy `from ..core.identification.analysis import` in bag
     assert "nbvs_ros.nodes.actions" in found  # session -> nodes is a real, allowed edge
 
 
@@ -132,6 +134,40 @@ def test_imports_only_point_down():
                 continue
             bad.append(f"{path.relative_to(PKG.parent)}:{line}: {src} imports {target}")
     assert not bad, "imports pointing up or sideways:\n" + "\n".join(bad)
+
+
+#: core's sub-packages in layer order: each may import itself and those before it only.
+CORE_ORDER = ("model", "physics", "calibration", "identification", "control")
+
+
+def _core_sub(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[2] if len(parts) > 2 and parts[1] == "core" else None
+
+
+def test_core_is_in_sub_packages_by_concern():
+    """Every core module lives in one of the concern sub-packages (no flat modules left)."""
+    core = PKG / "core"
+    flat = [p.name for p in core.glob("*.py") if p.name != "__init__.py"]
+    assert not flat, f"flat core modules (move them into a sub-package): {flat}"
+    subs = {p.name for p in core.iterdir() if p.is_dir() and p.name != "__pycache__"}
+    assert subs == set(CORE_ORDER), subs
+
+
+def test_core_sub_packages_import_only_downwards():
+    bad = []
+    for path in sorted((PKG / "core").rglob("*.py")):
+        src = _core_sub(_module_name(path))
+        if src is None:
+            continue
+        allowed = set(CORE_ORDER[: CORE_ORDER.index(src) + 1])
+        for line, target in _imports(path):
+            dst = _core_sub(target)
+            if target.startswith("nbvs_ros.core") and dst not in allowed:
+                bad.append(f"{path.relative_to(PKG.parent)}:{line}: core.{src} imports {target}")
+    assert not bad, (
+        "core imports pointing up (order: " + " < ".join(CORE_ORDER) + "):\n" + ("\n".join(bad))
+    )
 
 
 def test_nothing_below_nodes_imports_nodes():

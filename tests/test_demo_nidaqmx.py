@@ -20,7 +20,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parent.parent
 
-#: Table II of the paper (the simulated sample: config/sim_plant.yaml, core.rig), 1/Pa and s.
+#: Table II of the paper (the simulated sample: config/sim_plant.yaml, core.model.rig), 1/Pa and s.
 J0 = 9.11e-6
 J = (-2.37e-6, -1.51e-6, -1.53e-6, -2.08e-6)
 TAU = (5.08e-5, 4.65e-4, 2.9e-3, 2.53e-2)
@@ -93,7 +93,7 @@ def test_demo_through_nidaqmx_and_sim_daq_recovers_table_ii(tmp_path: Path) -> N
     recorded = _bag_rig_info(Path(result["bag"]))
     assert recorded, "the bag has no /nbvs/rig/info"
     assert all(r == rig for r in recorded), (recorded, rig)
-    # The stage was driven through the board (ao1), soft at x = 0 and hard at 5 mm (core.rig).
+    # The stage was driven through the board (ao1), soft at x = 0 and hard at 5 mm (core.model.rig).
     assert result["stage"]["soft"]["x_m"] == 0.0 and result["stage"]["hard"]["x_m"] == 0.005
 
     # Nothing of the demo (graph nodes, the sim-daq server) is left running.

@@ -7,10 +7,10 @@ import math
 
 from nbvs_msgs.msg import ComplianceSpectrum, PronySeries
 
-from nbvs_ros.core.analysis import analyze_records
-from nbvs_ros.core.rig import Tip
-from nbvs_ros.core.synthetic import synthetic_record
-from nbvs_ros.core.uncertainty import CalibrationUncertainty
+from nbvs_ros.core.identification.analysis import analyze_records
+from nbvs_ros.core.identification.uncertainty import CalibrationUncertainty
+from nbvs_ros.core.model.rig import Tip
+from nbvs_ros.core.physics.synthetic import synthetic_record
 from nbvs_ros.msgconv import prony_message, set_prony_result, warnings_of
 from nbvs_ros.session.results import uncertainty_keys
 
@@ -48,7 +48,7 @@ def test_session_rheology_blocks_from_the_messages():
     a 10 % radius error is 5 % on every J, hence on E', E'' and E(t))."""
     import numpy as np
 
-    from nbvs_ros.core.rig import TABLE_II_AVERAGE as S
+    from nbvs_ros.core.model.rig import TABLE_II_AVERAGE as S
     from nbvs_ros.msgconv import prony_series, spectrum_message
     from nbvs_ros.session.results import session_rheology
     from tests.helpers import rheology_truth as truth

@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..core.latency import Latency, estimate_latency, probe_signal
-from ..core.waveform import ramp_down
+from ..core.control.latency import Latency, estimate_latency, probe_signal
+from ..core.model.waveform import ramp_down
 from .base import BackendError
 
 TERMINAL_CONFIGS = ("DEFAULT", "DIFF", "RSE", "NRSE", "PSEUDO_DIFF")

@@ -19,8 +19,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ..core.plant import SURFACES
-from ..core.rig import STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
+from ..core.model.rig import STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
+from ..core.physics.plant import SURFACES
 from .base import BackendError
 
 __all__ = [

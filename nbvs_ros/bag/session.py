@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.indenter import Indenter
-from ..core.rig import Calibration
-from ..core.uncertainty import CalibrationUncertainty
+from ..core.identification.uncertainty import CalibrationUncertainty
+from ..core.model.indenter import Indenter
+from ..core.model.rig import Calibration
 from ..graph import Topics
 from ..ids import InvalidIdError, check_id, check_session_id, sanitize_id
 from ..session_data import CalibrationRecord, IterationData, RunData, SessionData
@@ -459,7 +459,7 @@ def reanalyze(
     ``uncertainty``: calibration stderrs (default: as recorded in the nodes' parameters),
     propagated with the recorded calibration as the nominal K_t, C_t.
     """
-    from ..core.analysis import analyze_records
+    from ..core.identification.analysis import analyze_records
 
     s, st, live = loaded.session, loaded.settings, loaded.live or {}
     if order == -1:  # the order the session asked for (0 = BIC); from 'end', else 'start'

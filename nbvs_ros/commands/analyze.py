@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.analysis import (
+from ..core.identification.analysis import (
     AnalysisInputError,
     AnalysisResult,
     analyze_deflections,
@@ -29,9 +29,9 @@ from ..core.analysis import (
     make_calibration,
     make_indenter,
 )
-from ..core.indenter import INDENTERS, Indenter
-from ..core.rig import Calibration, Sampling
-from ..core.uncertainty import CalibrationUncertainty
+from ..core.identification.uncertainty import CalibrationUncertainty
+from ..core.model.indenter import INDENTERS, Indenter
+from ..core.model.rig import Calibration, Sampling
 from ..io.csv_input import read_csv_record
 from . import argtypes
 

@@ -87,20 +87,20 @@ def session_id(text: str) -> str:
 
 
 iterations = int_in(1, 100)
-prony_order = int_in(0, 12)  # 0 = choose by BIC; core.prony_fit.MAX_ORDER
+prony_order = int_in(0, 12)  # 0 = choose by BIC; core.identification.prony_fit.MAX_ORDER
 seed = int_in(0, 2**32 - 1)
 domain_id = int_in(0, MAX_DOMAIN_ID)
 target_e2_percent = float_in(0.0, 100.0, "%")
 
 
 #: The ``--kind`` names of the CLI (each maps to a core kind through
-#: :func:`nbvs_ros.core.trajectory.canonical_kind`, the one alias table).
+#: :func:`nbvs_ros.core.control.trajectory.canonical_kind`, the one alias table).
 TRAJECTORY_KIND_NAMES = ("white_noise", "multisine", "chirp")
 
 
 def trajectory_kind(text: str) -> str:
     """A trajectory kind: its canonical core name ('chirp' -> 'log_chirp')."""
-    from ..core.trajectory import TRAJECTORY_KINDS, canonical_kind
+    from ..core.control.trajectory import TRAJECTORY_KINDS, canonical_kind
 
     kind = canonical_kind(text)
     if kind not in TRAJECTORY_KINDS:

@@ -375,7 +375,7 @@ def _options(args: argparse.Namespace) -> dict:
 
 def _check_options(args: argparse.Namespace) -> None:
     """The indenter options are valid (else every task would fail the same way)."""
-    from ..core.indenter import Indenter
+    from ..core.model.indenter import Indenter
     from .analyze import _indenter
 
     _indenter(args, Indenter())

@@ -25,7 +25,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..core.trajectory import MIN_PRELOAD_TO_RMS
+from ..core.control.trajectory import MIN_PRELOAD_TO_RMS
 from ..launch import default_config_dir, start_graph, supervise
 from ..procs import ProcessGroup, allocate_domain_id, default_discovery, interrupt_on_termination
 from . import argtypes, rigs
@@ -410,7 +410,7 @@ def _config_trajectory_defaults(config_dir: Path | None):
     defaults the demo's trajectory_server will run with.  ValueError for a bad file."""
     import yaml
 
-    from ..core.trajectory import TrajectorySettings
+    from ..core.control.trajectory import TrajectorySettings
     from ..graph import ros_name
 
     path = (config_dir or default_config_dir()) / "trajectory_server.yaml"
@@ -436,13 +436,14 @@ def _config_trajectory_defaults(config_dir: Path | None):
 def _demo_trajectory(args: argparse.Namespace):
     """Check the demo's trajectory flags against its config; (settings, node overrides).
 
-    The same rule as the trajectory_server (:func:`~nbvs_ros.core.trajectory.check_settings`)
+    The same rule as the trajectory_server
+    (:func:`~nbvs_ros.core.control.trajectory.check_settings`)
     runs here, before anything is launched.  ``--sample-rate`` is set on every node that has
     a rate (the rig refuses blocks at another rate); ``--cutoff`` also ends the estimator's
     fitted band (above it nothing is excited); ``--force-preload`` sets the server's
     ``allow_low_preload``.  ValueError (one line) for bad settings.
     """
-    from ..core.trajectory import check_settings, resolve_settings
+    from ..core.control.trajectory import check_settings, resolve_settings
 
     defaults, max_samples = _config_trajectory_defaults(args.config_dir)
     request = dict(_trajectory_request(args), allow_low_preload=args.force_preload)

@@ -73,7 +73,7 @@ def _say_warnings(loaded) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..bag import BagError
-    from ..core.analysis import AnalysisInputError
+    from ..core.identification.analysis import AnalysisInputError
     from ..stream import StreamError
 
     t0 = time.monotonic()

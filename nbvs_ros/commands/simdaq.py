@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..core.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
+from ..core.model.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
 from . import argtypes
 
 FAULT_HELP = (
@@ -112,7 +112,7 @@ def _options(args: argparse.Namespace):
 
     from ..backends.simdaq import FaultPlan, ServerOptions, Wiring
     from ..backends.simdaq.chain import DEFAULT_HARD_X_M, DEFAULT_STAGE_GAIN_M_PER_V
-    from ..core.plant import PlantConfig
+    from ..core.physics.plant import PlantConfig
 
     plant = PlantConfig()
     lever: dict[str, float] = {}

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..core.analysis import AnalysisInputError
+from ..core.identification.analysis import AnalysisInputError
 
 FORCE_COLUMNS = ("time_s", "force_N", "indentation_m")
 DEFLECTION_COLUMNS = ("time_s", "deflection_soft_V", "deflection_hard_V")

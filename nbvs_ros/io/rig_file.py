@@ -34,12 +34,12 @@ from typing import Any
 
 import yaml
 
-from ..core.hysteresis import HysteresisParams
-from ..core.indenter import INDENTERS, Indenter
-from ..core.plant import PlantConfig
-from ..core.prony import PronySeries
-from ..core.rig import Calibration
-from ..core.zdynamics import ZDynamics, ZMode
+from ..core.model.indenter import INDENTERS, Indenter
+from ..core.model.prony import PronySeries
+from ..core.model.rig import Calibration
+from ..core.physics.hysteresis import HysteresisParams
+from ..core.physics.plant import PlantConfig
+from ..core.physics.zdynamics import ZDynamics, ZMode
 
 __all__ = ["FIELDS", "RigDescription", "RigFileError", "load_rig_file", "parse_rig"]
 
@@ -156,7 +156,7 @@ class RigDescription:
 
     description: the normalised file (canonical keys, SI floats; sections not given absent).
     overrides: ``{node: {ros_parameter: value}}`` for :func:`nbvs_ros.launch.start_graph`.
-    plant: the :class:`~nbvs_ros.core.plant.PlantConfig` it describes (the paper's rig for
+    plant: the :class:`~nbvs_ros.core.physics.plant.PlantConfig` it describes (the paper's rig for
     the sections not given).
     """
 

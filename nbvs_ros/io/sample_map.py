@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..core.prony import PronySeries
+from ..core.model.prony import PronySeries
 
 
 class SampleMapError(ValueError):

@@ -11,12 +11,14 @@ when done unless ``keep_alive`` (so late subscribers get the latched result).
 
 from __future__ import annotations
 
+from typing import Any
+
 from nbvs_msgs.msg import ComplianceSpectrum, PronySeries
 from rclpy.node import Node
 
 from ..bag import BagError
-from ..core.analysis import AnalysisInputError, make_indenter
-from ..core.indenter import INDENTERS, Indenter
+from ..core.identification.analysis import AnalysisInputError, make_indenter
+from ..core.model.indenter import INDENTERS, Indenter
 from ..graph import LATCHED_QOS
 from ..msgconv import prony_message, set_prony_result, spectrum_message
 from .guard import one_line
@@ -79,8 +81,8 @@ def override_indenter(p: dict, recorded: Indenter) -> Indenter:
 
 
 class BagAnalysis(Node):
-    def __init__(self) -> None:
-        super().__init__("bag_analysis")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("bag_analysis", **node_kwargs)
         self.p = declare(self, PARAMS)
         if not self.p["bag_path"]:
             raise ParameterError(

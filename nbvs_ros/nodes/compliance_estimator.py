@@ -3,7 +3,8 @@
 Assembles the runs it hears on ``/nbvs/force`` and ``/nbvs/deflection`` (the last
 ``keep_runs``), and serves ``/nbvs/estimate_compliance`` (EstimateCompliance): force
 P = F_soft (Eq. 6), indentation Z_I = d_H - d_S (Eq. 7), then
-:func:`nbvs_ros.core.analysis.analyze_records` (Eq. 8-12) with the indenter of the parameters
+:func:`nbvs_ros.core.identification.analysis.analyze_records` (Eq. 8-12) with the indenter of the
+parameters
 ``indenter`` (paraboloid, cone or flat punch), ``tip_radius_m``, ``half_angle_deg``,
 ``punch_radius_m`` and ``poisson_ratio`` (read at every request).  The spectrum and the Prony
 series are latched on ``/nbvs/compliance/spectrum`` and ``/nbvs/compliance/prony``.
@@ -16,18 +17,20 @@ it: a session that calibrates sets both nodes), and the indenter's from
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from nbvs_msgs.msg import ComplianceSpectrum, PronySeries
 from nbvs_msgs.srv import EstimateCompliance
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
-from ..core.analysis import AnalysisInputError, analyze_records
-from ..core.compliance import indentation_m
-from ..core.indenter import Indenter
-from ..core.prony_fit import METHODS
-from ..core.rig import Calibration, Sampling
-from ..core.uncertainty import CalibrationUncertainty
+from ..core.identification.analysis import AnalysisInputError, analyze_records
+from ..core.identification.compliance import indentation_m
+from ..core.identification.prony_fit import METHODS
+from ..core.identification.uncertainty import CalibrationUncertainty
+from ..core.model.indenter import Indenter
+from ..core.model.rig import Calibration, Sampling
 from ..graph import LATCHED_QOS, Topics
 from ..ids import check_id
 from ..msgconv import prony_message, set_prony_result, spectrum_message
@@ -73,8 +76,8 @@ PARAMS = (
 
 
 class ComplianceEstimator(Node):
-    def __init__(self) -> None:
-        super().__init__("compliance_estimator")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("compliance_estimator", **node_kwargs)
         self.p = declare(self, PARAMS)
         group = ReentrantCallbackGroup()
         self.force = RunCollector(self, Topics.FORCE, keep=self.p["keep_runs"])

@@ -35,6 +35,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import replace
+from typing import Any
 
 from nbvs_msgs.msg import SignalBlock
 from nbvs_msgs.srv import AcquireSignal
@@ -50,7 +51,7 @@ from ..backends.nidaqmx_io import (
     DaqTransport,
     nidaqmx_version,
 )
-from ..core.rig import Sampling
+from ..core.model.rig import Sampling
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
 from ..msgconv import derived_block, make_block
 from ..stream import block_data
@@ -184,8 +185,8 @@ def daq_config(p: dict) -> DaqConfig:
 
 
 class DaqRig(Node):
-    def __init__(self) -> None:
-        super().__init__("daq_rig")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("daq_rig", **node_kwargs)
         self.p = declare(self, PARAMS)
         try:
             self.cfg = daq_config(self.p)

@@ -15,14 +15,15 @@ the calibration in force when its run began.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from nbvs_msgs.msg import SignalBlock
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecyclePublisher, TransitionCallbackReturn
 from rclpy.lifecycle import Node as LifecycleNode
 
-from ..core.compliance import deflection_from_volts, force_from_deflection
-from ..core.rig import Calibration
+from ..core.identification.compliance import deflection_from_volts, force_from_deflection
+from ..core.model.rig import Calibration
 from ..graph import BLOCK_QOS, Topics
 from ..msgconv import derived_block
 from ..stream import block_data
@@ -38,8 +39,8 @@ STALE_RUN_S = 5.0
 
 
 class DeflectionSensor(LifecycleNode):
-    def __init__(self) -> None:
-        super().__init__("deflection_sensor")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("deflection_sensor", **node_kwargs)
         guard_transitions(self)
         self.p = declare(self, PARAMS)
         self.calibration = Calibration(**core_kwargs(Calibration, PARAMS, self.p))

@@ -1,7 +1,8 @@
 """miic_learner: learns the piezo input that makes the measured force track a trajectory (Eq. 1).
 
 Action ``/nbvs/learn_trajectory`` (LearnTrajectory).  The sequence is
-:func:`nbvs_ros.core.measurement.learn_input` (static hold, then MIIC iterations); each run is
+:func:`nbvs_ros.core.control.measurement.learn_input` (static hold, then MIIC iterations); each run
+is
 played through the driver's ``/nbvs/execute_waveform`` action and its force is assembled from
 ``/nbvs/force`` blocks (gaps fail the run).  Feedback and ``/nbvs/miic/iteration`` carry one
 IterationReport per iteration; a cancel stops between or inside runs (the driver ramps down).
@@ -14,6 +15,7 @@ still runs first: the contact check and the static gain).
 from __future__ import annotations
 
 import threading
+from typing import Any
 
 import numpy as np
 from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
@@ -23,10 +25,10 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 
-from ..core.hold import hold_plan
-from ..core.measurement import MeasurementCancelled, learn_input
-from ..core.miic import IterationReport as CoreReport
-from ..core.miic import MIICConfig, MIICDivergedError
+from ..core.control.hold import hold_plan
+from ..core.control.measurement import MeasurementCancelled, learn_input
+from ..core.control.miic import IterationReport as CoreReport
+from ..core.control.miic import MIICConfig, MIICDivergedError
 from ..graph import FEEDBACK_QOS, ITERATION_QOS, LATCHED_QOS, Topics
 from ..ids import check_id, check_session_id
 from ..msgconv import input_waveform, report_message, waveform_samples
@@ -80,8 +82,8 @@ class RunFailed(RuntimeError):
 
 
 class MIICLearner(Node):
-    def __init__(self) -> None:
-        super().__init__("miic_learner")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("miic_learner", **node_kwargs)
         self.p = declare(self, PARAMS)
         self.group = ReentrantCallbackGroup()
         # Blocks must be handled one at a time, in order: their own exclusive group.

@@ -24,7 +24,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
-from ..core.indenter import INDENTERS, Indenter
+from ..core.model.indenter import INDENTERS, Indenter
 from ..graph import ros_name
 
 BIG = 1.0e300  # "unbounded" side of a FloatingPointRange (inf is not portable over DDS)
@@ -144,7 +144,7 @@ def calibration_params(purpose: str = "") -> tuple[Param, ...]:
     """K_t, C_t and their standard errors (0 = unknown) as parameters: the deflection
     sensor's calibration, and the same four on the compliance estimator for the uncertainty
     budget (``purpose`` is appended to the K_t / C_t descriptions there)."""
-    from ..core.rig import Calibration
+    from ..core.model.rig import Calibration
 
     c = Calibration()
     tail = f" {purpose}" if purpose else ""
@@ -185,7 +185,7 @@ def calibration_params(purpose: str = "") -> tuple[Param, ...]:
 
 
 def indenter_params(default: Indenter, *, read_only: bool = False) -> tuple[Param, ...]:
-    """The parameters of :class:`~nbvs_ros.core.indenter.Indenter` ``default`` (its fields).
+    """The parameters of :class:`~nbvs_ros.core.model.indenter.Indenter` ``default`` (its fields).
 
     ``indenter`` (kind: paraboloid, cone, flat), ``tip_radius_m`` (paraboloid R),
     ``half_angle_deg`` (cone), ``punch_radius_m`` (flat punch) and ``poisson_ratio``; each

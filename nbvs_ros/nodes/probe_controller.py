@@ -7,20 +7,22 @@ learns or the driver plays a run, since the rig is then in use by a session step
   ``approach_speed_m_per_s`` fast, reads the deflection after each step with a short
   photodiode record (``/nbvs/rig/acquire``) and stops when the force reaches the setpoint
   (default ``approach_setpoint_n``, the trajectory's default preload).  The step rule
-  (:func:`nbvs_ros.core.probe.next_approach_step_m`) keeps the overshoot within
+  (:func:`nbvs_ros.core.control.probe.next_approach_step_m`) keeps the overshoot within
   ``approach_overshoot_fraction`` of the setpoint; the contact point is where the force
   line crosses zero.  No contact within ``approach_max_travel_m`` fails the goal and
   returns the stage to where it started.
 * ``/nbvs/calibrate_sensitivity`` (CalibrateSensitivity): a quasi-static force-distance
   ramp on the hard reference from ``ramp_start_above_m`` off the contact point up to
   ``ramp_max_force_n`` (refused above ``force_limit_n``); InvOLS C_t from a line fit of its
-  contact part (:func:`nbvs_ros.core.sensitivity.fit_force_curve`).  The ramp is published
+  contact part (:func:`nbvs_ros.core.calibration.sensitivity.fit_force_curve`).  The ramp is
+  published
   on ``/nbvs/calibration/force_curve``; the stage returns to the ramp's start.
 * ``/nbvs/thermal_tune`` (ThermalTune): the tip must be withdrawn; a free-cantilever noise
   record at ``thermal_sample_rate_hz`` for ``thermal_duration_s`` (published as
   SignalBlocks on ``/nbvs/calibration/thermal``), its Welch PSD, an SHO + white-floor fit
   and K_t = chi k_B T / (C_t^2 <V^2>) with the first mode's optical-lever factor
-  (:mod:`nbvs_ros.core.thermal`).  The result is latched on ``/nbvs/calibration/result``.
+  (:mod:`nbvs_ros.core.calibration.thermal`).  The result is latched on
+  ``/nbvs/calibration/result``.
 * ``/nbvs/withdraw`` (Withdraw): lowers the stage z by ``withdraw_distance_m``.  Never
   refused for a session in progress (it is what a failing session calls); it waits for a
   goal in progress to end (cancel that first).
@@ -36,6 +38,7 @@ import json
 import math
 import threading
 import time
+from typing import Any
 
 import numpy as np
 from action_msgs.msg import GoalStatus, GoalStatusArray
@@ -49,11 +52,11 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 
-from ..core.probe import contact_point_z_m, contact_threshold_N, next_approach_step_m
-from ..core.rig import Sampling
-from ..core.sensitivity import SensitivityFitError, fit_force_curve
-from ..core.thermal import ThermalFitError, fit_sho, spring_constant, thermal_psd
-from ..core.trajectory import DEFAULT_PRELOAD_N
+from ..core.calibration.sensitivity import SensitivityFitError, fit_force_curve
+from ..core.calibration.thermal import ThermalFitError, fit_sho, spring_constant, thermal_psd
+from ..core.control.probe import contact_point_z_m, contact_threshold_N, next_approach_step_m
+from ..core.control.trajectory import DEFAULT_PRELOAD_N
+from ..core.model.rig import Sampling
 from ..graph import ACTION_STATUS_QOS, CALIBRATION_QOS, FEEDBACK_QOS, LATCHED_QOS, Topics
 from ..ids import check_session_id
 from ..waiting import wait_future, wait_until
@@ -142,8 +145,8 @@ class ProbeCancelled(RuntimeError):
 
 
 class ProbeController(Node):
-    def __init__(self) -> None:
-        super().__init__("probe_controller")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("probe_controller", **node_kwargs)
         self.p = declare(self, PARAMS)
         self.group = ReentrantCallbackGroup()
         self.move_srv = self.create_client(MoveStage, Topics.STAGE_MOVE, callback_group=self.group)

@@ -26,6 +26,7 @@ import re
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
@@ -153,8 +154,8 @@ MIN_READER_DEPTH = 100
 
 
 class Recorder(Node):
-    def __init__(self) -> None:
-        super().__init__("recorder")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("recorder", **node_kwargs)
         self.p = declare(self, PARAMS)
         try:
             self.topic_re = re.compile(self.p["topic_regex"])

@@ -1,7 +1,7 @@
 """sim_plant: the simulated rig (piezo hysteresis, z dynamics, cantilever, contact, photodiode).
 
 Subscribes command blocks (V) on ``/nbvs/piezo/command``, runs
-:class:`nbvs_ros.core.plant.PlantSimulator` block by block and publishes the photodiode
+:class:`nbvs_ros.core.physics.plant.PlantSimulator` block by block and publishes the photodiode
 blocks (V) on ``/nbvs/raw/photodiode``, sample for sample with the same run id and indices.
 Block 0 of a run starts from rest (retract and re-approach).  The plant follows the sample
 stage: it subscribes the latched ``/nbvs/stage/position`` (published by the ``xy_stage``
@@ -50,6 +50,7 @@ import json
 import math
 import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
@@ -58,14 +59,18 @@ from nbvs_msgs.srv import AcquireSignal
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from ..core.cantilever import Cantilever, thermal_photodiode_record, van_der_waals_deflection_m
-from ..core.hysteresis import HysteresisParams
-from ..core.indenter import Indenter
-from ..core.plant import SURFACES, PlantConfig, PlantSimulator
-from ..core.prony import PronySeries
-from ..core.rig import HARD_REFERENCE_FROM_X_M, TABLE_II_AVERAGE, Calibration
-from ..core.waveform import ramp_down
-from ..core.zdynamics import ZDynamics, ZMode
+from ..core.model.indenter import Indenter
+from ..core.model.prony import PronySeries
+from ..core.model.rig import HARD_REFERENCE_FROM_X_M, TABLE_II_AVERAGE, Calibration
+from ..core.model.waveform import ramp_down
+from ..core.physics.cantilever import (
+    Cantilever,
+    thermal_photodiode_record,
+    van_der_waals_deflection_m,
+)
+from ..core.physics.hysteresis import HysteresisParams
+from ..core.physics.plant import SURFACES, PlantConfig, PlantSimulator
+from ..core.physics.zdynamics import ZDynamics, ZMode
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
 from ..io.sample_map import SampleMap, SampleMapError, load_sample_map
 from ..msgconv import derived_block, make_block
@@ -290,8 +295,8 @@ def plant_config(p: dict) -> PlantConfig:
 
 
 class SimPlant(Node):
-    def __init__(self) -> None:
-        super().__init__("sim_plant")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("sim_plant", **node_kwargs)
         self.p = declare(self, PARAMS)
         try:
             self.config = plant_config(self.p)

@@ -2,13 +2,13 @@
 
 Services ``/nbvs/generate_trajectory`` (GenerateTrajectory) and ``/nbvs/get_trajectory``
 (GetTrajectory); the current trajectory is latched on ``/nbvs/trajectory`` (Waveform, N).
-Numerics: :func:`nbvs_ros.core.trajectory.make_trajectory`.
+Numerics: :func:`nbvs_ros.core.control.trajectory.make_trajectory`.
 
 Request and defaults: the parameters ``kind``, ``rms_n``, ``preload_n``, ``duration_s``,
 ``cutoff_hz``, ``sample_rate_hz`` and ``f_min_hz`` are the defaults of a request.  A
 TrajectorySpec field that is 0 (numbers) or '' (kind) takes the parameter; any other value
 wins (:func:`nbvs_ros.msgconv.spec_settings`); ``seed`` is always the request's.  The merged
-settings are checked with :func:`nbvs_ros.core.trajectory.check_settings` (the rule the CLI
+settings are checked with :func:`nbvs_ros.core.control.trajectory.check_settings` (the rule the CLI
 applies before launching) and the reply's message states them all.  ``allow_low_preload``
 (parameter only) accepts preload < 5 x rms (the record must still stay > 0).
 """
@@ -16,12 +16,13 @@ applies before launching) and the reply's message states them all.  ``allow_low_
 from __future__ import annotations
 
 from collections import OrderedDict
+from typing import Any
 
 from nbvs_msgs.msg import Waveform
 from nbvs_msgs.srv import GenerateTrajectory, GetTrajectory
 from rclpy.node import Node
 
-from ..core.trajectory import (
+from ..core.control.trajectory import (
     MIN_PRELOAD_TO_RMS,
     TRAJECTORY_KINDS,
     TrajectorySettings,
@@ -105,8 +106,8 @@ def _nbytes(msg: Waveform) -> int:
 
 
 class TrajectoryServer(Node):
-    def __init__(self) -> None:
-        super().__init__("trajectory_server")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("trajectory_server", **node_kwargs)
         self.p = declare(self, PARAMS)
         self.store: OrderedDict[str, Waveform] = OrderedDict()
         self.current_id = ""

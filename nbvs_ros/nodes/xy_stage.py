@@ -41,6 +41,7 @@ import math
 import threading
 import time
 from dataclasses import replace
+from typing import Any
 
 from action_msgs.msg import GoalStatus, GoalStatusArray
 from geometry_msgs.msg import PointStamped
@@ -62,7 +63,7 @@ from ..backends.stage import (
     stage_volts,
     z_volts,
 )
-from ..core.rig import HARD_X_M, SOFT_X_M
+from ..core.model.rig import HARD_X_M, SOFT_X_M
 from ..graph import ACTION_STATUS_QOS, LATCHED_QOS, Topics
 from ..waiting import wait_until
 from .guard import guarded_service
@@ -208,8 +209,8 @@ def move_problem(req, p: dict) -> str | None:
 
 
 class XyStage(Node):
-    def __init__(self) -> None:
-        super().__init__("xy_stage")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("xy_stage", **node_kwargs)
         self.p = declare(self, PARAMS)
         self.backend = self.p["backend"]
         try:

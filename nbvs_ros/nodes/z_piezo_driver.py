@@ -4,8 +4,8 @@ configure: builds the backend (``backend`` parameter; ``sim`` = the sim_plant ov
 whose outputs are the node's managed entities; cleanup destroys it.  activate: output
 enabled, goals accepted.  deactivate / shutdown / cancel: the output is ramped to 0 V first,
 then disabled.  Action ``/nbvs/execute_waveform`` (ExecuteWaveform): composes ramp + cyclic
-pre-roll + waveform + ramp-down (:mod:`nbvs_ros.core.waveform`), checks voltage and slew
-limits *before* anything is played (:func:`nbvs_ros.core.limits.check_limits` and
+pre-roll + waveform + ramp-down (:mod:`nbvs_ros.core.model.waveform`), checks voltage and slew
+limits *before* anything is played (:func:`nbvs_ros.core.control.limits.check_limits` and
 :meth:`ZPiezoDriver.check_run`: the step from the present output to the first sample, the
 ramps in and out and the ramp a cancel would play) and streams it in blocks, with feedback.
 """
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import threading
+from typing import Any
 
 import numpy as np
 from nbvs_msgs.action import ExecuteWaveform
@@ -24,9 +25,9 @@ from rclpy.lifecycle import TransitionCallbackReturn
 
 from ..backends import BACKENDS, Backend, BackendError, make_backend
 from ..backends.base import BackendCancelled, RunInfo
-from ..core.limits import LimitViolation, check_limits
-from ..core.rig import Sampling
-from ..core.waveform import compose_run, ramp_down
+from ..core.control.limits import LimitViolation, check_limits
+from ..core.model.rig import Sampling
+from ..core.model.waveform import compose_run, ramp_down
 from ..graph import FEEDBACK_QOS, Topics
 from ..ids import check_id
 from ..msgconv import waveform_samples
@@ -70,8 +71,8 @@ PARAMS = (
 
 
 class ZPiezoDriver(LifecycleNode):
-    def __init__(self) -> None:
-        super().__init__("z_piezo_driver")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("z_piezo_driver", **node_kwargs)
         guard_transitions(self)
         self.p = declare(self, PARAMS)
         self.backend: Backend | None = None

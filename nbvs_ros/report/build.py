@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..core.spectra import FrequencyResponse
+from ..core.identification.spectra import FrequencyResponse
 from . import figures as F
 from .data import calibration_psd, select_iteration, session_frequency_response
 from .html import FigureEntry, render_calibration_report, render_comparison, render_report
@@ -275,7 +275,8 @@ def _cap_cal_thermal(rec: CalibrationRecord) -> str:
         )
     elif cp.source == "refit":
         model = (
-            "Red: the SHO + white-floor model refitted here (core.thermal.fit_sho, maximum "
+            "Red: the SHO + white-floor model refitted here "
+            "(core.calibration.thermal.fit_sho, maximum "
             "likelihood), because the recorded result has no usable fit parameters"
         )
     else:

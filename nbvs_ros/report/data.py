@@ -1,7 +1,8 @@
 """Session-level numbers of a report: which iteration to show and the z-axis response.
 
 Thin adapters from :class:`~nbvs_ros.session_data.SessionData` to the array numerics of
-:mod:`nbvs_ros.core.spectra`; both the figures and ``results.json`` take their numbers here.
+:mod:`nbvs_ros.core.identification.spectra`; both the figures and ``results.json`` take their
+numbers here.
 """
 
 from __future__ import annotations
@@ -13,9 +14,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from ..core.sensitivity import SensitivityFitError, contact_line
-from ..core.spectra import FrequencyResponse, frequency_response
-from ..core.thermal import ThermalFitError, fit_sho, sho_psd, thermal_psd
+from ..core.calibration.sensitivity import SensitivityFitError, contact_line
+from ..core.calibration.thermal import ThermalFitError, fit_sho, sho_psd, thermal_psd
+from ..core.identification.spectra import FrequencyResponse, frequency_response
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..session_data import CalibrationRecord, ForceCurveRecord, IterationData, SessionData
@@ -61,8 +62,9 @@ class CalibrationPSD:
 
     ``source`` says where the model's (A, f0, Q, B) come from: "recorded" (the live fit's
     parameters in the calibration result: the PSD here is recomputed with the same
-    :func:`~nbvs_ros.core.thermal.thermal_psd` call, so it is the PSD that was fitted),
-    "refit" (:func:`~nbvs_ros.core.thermal.fit_sho` on this PSD, when the result lacks them)
+    :func:`~nbvs_ros.core.calibration.thermal.thermal_psd` call, so it is the PSD that was fitted),
+    "refit" (:func:`~nbvs_ros.core.calibration.thermal.fit_sho` on this PSD, when the result lacks
+    them)
     or "" (no model: ``note`` says why).
     """
 

@@ -6,13 +6,14 @@ pyplot, so no global figure state.  Inputs are :class:`~nbvs_ros.session_data.Se
 
 Figures only draw: the numbers they show (Welch PSDs, the H1 frequency response and its -3 dB
 crossing, amplitude spectra, the creep standard-error band) come from the ROS-free
-:mod:`nbvs_ros.core.spectra` and :mod:`nbvs_ros.core.prony`, session-level selections from
+:mod:`nbvs_ros.core.identification.spectra` and :mod:`nbvs_ros.core.model.prony`, session-level
+selections from
 :mod:`nbvs_ros.report.data` -- the same functions that fill ``results.json``.
 
 Long time series are drawn with min/max decimation (:func:`envelope_indices`): every plotted
 bin keeps its extreme samples, so the drawn envelope is exactly that of the data; zoom windows
 are drawn at the full sample rate.  Nothing is smoothed.  Spectra use the compliance
-convention of :mod:`nbvs_ros.core.compliance` (numpy e^{-jwt}): storage compliance
+convention of :mod:`nbvs_ros.core.identification.compliance` (numpy e^{-jwt}): storage compliance
 J'(w) = Re[jw J(jw)], loss compliance J''(w) = -Im[jw J(jw)].
 """
 
@@ -30,8 +31,13 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 from numpy.typing import ArrayLike, NDArray
 
-from ..core.prony import creep_band
-from ..core.spectra import amplitude_spectrum, in_band_power_ratio, power_spectrum, welch_nperseg
+from ..core.identification.spectra import (
+    amplitude_spectrum,
+    in_band_power_ratio,
+    power_spectrum,
+    welch_nperseg,
+)
+from ..core.model.prony import creep_band
 from .data import (
     calibration_psd,
     force_curve_line,
@@ -40,8 +46,8 @@ from .data import (
 )
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..core.analysis import AnalysisResult
-    from ..core.prony import PronySeries
+    from ..core.identification.analysis import AnalysisResult
+    from ..core.model.prony import PronySeries
     from ..session_data import CalibrationRecord, RunData, SessionData
 
 #: Zoom window of Fig. 4 and 7 (s): t in [2, 2.01] s.
@@ -1008,7 +1014,7 @@ def fig_creep(session: SessionData) -> Figure:
 def fig_rheology(session: SessionData) -> Figure:
     """E'(f), E''(f) and tan(delta) on log axes, and E(t) beside J(t), of the fitted series.
 
-    Everything comes from :mod:`nbvs_ros.core.rheology` through the analysis result
+    Everything comes from :mod:`nbvs_ros.core.model.rheology` through the analysis result
     (``dynamic_moduli``, ``relaxation``, ``creep_stderr_per_Pa``); bands are +-2 standard
     errors (first-order propagation of the fit covariance) where it is available.
     """

@@ -18,8 +18,8 @@ import numpy as np
 from .figures import si_prefix
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..core.indenter import Indenter
-    from ..core.prony import PronySeries
+    from ..core.model.indenter import Indenter
+    from ..core.model.prony import PronySeries
     from ..session_data import CalibrationRecord, SessionData
 
 _CSS = """
@@ -566,7 +566,7 @@ def warnings_box(warnings: Sequence[Any]) -> str:
     Parameters
     ----------
     warnings : sequence of AnalysisWarning
-        Objects with ``code`` and ``message`` (see :mod:`nbvs_ros.core.validity`).
+        Objects with ``code`` and ``message`` (see :mod:`nbvs_ros.core.identification.validity`).
 
     Returns
     -------

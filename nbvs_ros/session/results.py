@@ -6,8 +6,8 @@ import re
 
 import numpy as np
 
-from ..core.prony import creep_time_grid
-from ..core.rheology import rheology_blocks, rheology_frequencies_Hz
+from ..core.model.prony import creep_time_grid
+from ..core.model.rheology import rheology_blocks, rheology_frequencies_Hz
 from ..msgconv import prony_dict, prony_series, warnings_of
 from .options import SessionOptions
 
@@ -57,7 +57,7 @@ def uncertainty_keys(prony) -> dict:
 def session_rheology(prony, spectrum) -> dict:
     """The ``rheology`` and ``relaxation`` blocks of the estimator's result messages.
 
-    The same builder as ``nbvs analyze --json`` (:func:`core.rheology.rheology_blocks`), on
+    The same builder as ``nbvs analyze --json`` (:func:`core.model.rheology.rheology_blocks`), on
     the same frequencies (40 log-spaced over the spectrum's band) and times (the creep grid),
     so for a recorded session the values equal those of ``nbvs analyze BAG``.  The message
     carries no parameter covariance: the stderr arrays are None (``stderr_basis``

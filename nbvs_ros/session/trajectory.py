@@ -3,7 +3,7 @@
 ``nbvs measure`` runs on a graph it did not start: the settings a user asked for are merged
 with the running trajectory_server's parameters (the same rule the server applies,
 :func:`nbvs_ros.msgconv.spec_settings`) and checked with the same core rule
-(:func:`nbvs_ros.core.trajectory.check_settings`), and the rig's sample rate and the
+(:func:`nbvs_ros.core.control.trajectory.check_settings`), and the rig's sample rate and the
 estimator's fitted band must fit the trajectory.  A mismatch is one line
 (:class:`SettingsRefused`) before anything is activated or recorded.
 """
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..core.trajectory import MIN_PRELOAD_TO_RMS, TrajectorySettings, check_settings
-from ..core.trajectory import resolve_settings as _resolve
+from ..core.control.trajectory import MIN_PRELOAD_TO_RMS, TrajectorySettings, check_settings
+from ..core.control.trajectory import resolve_settings as _resolve
 from ..graph import ros_name
 from .graph_client import GraphClient
 from .options import SettingsRefused

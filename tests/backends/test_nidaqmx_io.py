@@ -19,7 +19,7 @@ from nbvs_ros.backends.nidaqmx_io import (
     DaqFault,
     DaqTransport,
 )
-from nbvs_ros.core.latency import estimate_latency, probe_signal
+from nbvs_ros.core.control.latency import estimate_latency, probe_signal
 from tests.backends.simdaq_proc import start_sim_daq
 
 pytest.importorskip("nidaqmx")
@@ -134,6 +134,6 @@ def test_acquire_records_ai_alone_on_the_boards_clock_in_chunks(daq):
     loop = transport(daq, ai_channel="Dev1/ai1").acquire(rate, n)
     assert loop.shape == (n,) and not loop.any()
     v = transport(daq).acquire(rate, n)
-    K, C, T, noise = 0.065, 85e-9, 298.15, 0.5e-3  # core.rig / PlantConfig defaults
+    K, C, T, noise = 0.065, 85e-9, 298.15, 0.5e-3  # core.model.rig / PlantConfig defaults
     expect = 0.8174 * 1.380649e-23 * T / (K * C**2) + noise**2 * rate / 50e3
     assert abs(v.var() / expect - 1) < 0.06  # ~4 stderr of an SHO variance over n samples

@@ -1,7 +1,7 @@
 """``nbvs sim-daq`` driven by the real nidaqmx library: a plain script, faults, the CLI.
 
 Truths: the loopback is the AO delayed by the latency (exact); ai0 is a second run of
-``core.plant.PlantSimulator`` on the same piezo volts in this process; the error codes are
+``core.physics.plant.PlantSimulator`` on the same piezo volts in this process; the error codes are
 the library's ``DAQmxErrors`` values.
 """
 
@@ -21,7 +21,7 @@ import pytest
 
 pytest.importorskip("nidaqmx")
 
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator  # noqa: E402
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 CLIENT = Path(__file__).with_name("nidaqmx_plain_client.py")

@@ -26,8 +26,8 @@ from nidaqmx.errors import DaqError  # noqa: E402
 from nbvs_ros.backends.simdaq import ServerOptions, Wiring, serve  # noqa: E402
 from nbvs_ros.backends.simdaq.device import MAX_RECORD_SAMPLES  # noqa: E402
 from nbvs_ros.backends.stage import DaqStage, DaqStageConfig  # noqa: E402
-from nbvs_ros.core.plant import PlantConfig  # noqa: E402
-from nbvs_ros.core.rig import Calibration  # noqa: E402
+from nbvs_ros.core.model.rig import Calibration  # noqa: E402
+from nbvs_ros.core.physics.plant import PlantConfig  # noqa: E402
 
 K_B = 1.380649e-23  # J/K (SI, exact)
 BUTT_JASCHKE = 0.8174  # mode-1 optical-lever factor of a clamped-free beam

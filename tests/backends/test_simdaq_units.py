@@ -28,7 +28,7 @@ from nbvs_ros.backends.simdaq import (  # noqa: E402
     serve,
 )
 from nbvs_ros.backends.simdaq.servicer import ALL_RPCS, IMPLEMENTED  # noqa: E402
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator  # noqa: E402
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator  # noqa: E402
 
 RATE = 50_000.0
 

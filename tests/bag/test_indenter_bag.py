@@ -15,9 +15,9 @@ import pytest
 from nbvs_ros.bag import BagError
 from nbvs_ros.bag.session import load_session, reanalyze
 from nbvs_ros.commands import analyze
-from nbvs_ros.core.analysis import analyze_records
-from nbvs_ros.core.indenter import Indenter
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Tip
+from nbvs_ros.core.identification.analysis import analyze_records
+from nbvs_ros.core.model.indenter import Indenter
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Tip
 from tests.helpers.session_bag import write_session_bag
 
 T2 = TABLE_II_AVERAGE

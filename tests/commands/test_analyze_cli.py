@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from nbvs_ros.commands import analyze
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Calibration
 from tests.core.test_compliance import FS, make_deflections, make_record
 from tests.helpers.records import write_record_csv
 

@@ -16,9 +16,9 @@ from pathlib import Path
 import pytest
 
 from nbvs_ros.commands import analyze
-from nbvs_ros.core.indenter import Indenter
-from nbvs_ros.core.rig import TABLE_II_AVERAGE
-from nbvs_ros.core.synthetic import synthetic_record
+from nbvs_ros.core.model.indenter import Indenter
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE
+from nbvs_ros.core.physics.synthetic import synthetic_record
 from tests.helpers.records import write_record_csv
 
 REPO = Path(__file__).resolve().parents[2]

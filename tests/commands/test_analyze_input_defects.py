@@ -1,7 +1,7 @@
 """``nbvs analyze FILE`` as a real process: every observed input defect is one error line (rc 2)
 or a coded warning line, never a traceback.
 
-Truths: exact periodic Lee-Radok records (core/synthetic.py) and their known h/R, units and
+Truths: exact periodic Lee-Radok records (core/physics/synthetic.py) and their known h/R, units and
 lengths; the byte layouts of the encodings.
 """
 
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nbvs_ros.core.synthetic import synthetic_record
+from nbvs_ros.core.physics.synthetic import synthetic_record
 
 REPO = Path(__file__).resolve().parents[2]
 NBVS = str(Path(sys.executable).parent / "nbvs")

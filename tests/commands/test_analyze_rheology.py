@@ -1,7 +1,7 @@
 """``nbvs analyze --json`` rheology blocks and ``--export-csv`` (CSV records and session bags)
 against the closed forms of the true Table II series (tests/helpers/rheology_truth.py: the
 complex-compliance inversion and a fixed-Talbot inversion of Ebar(s) = 1/(s J*(s)), written
-independently of core/rheology.py)."""
+independently of core/model/rheology.py)."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Sampling
-from nbvs_ros.core.synthetic import synthetic_record
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Sampling
+from nbvs_ros.core.physics.synthetic import synthetic_record
 from tests.helpers import rheology_truth as truth
 from tests.helpers.records import write_record_csv
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from nbvs_ros.commands import analyze
-from nbvs_ros.core.rig import Calibration
+from nbvs_ros.core.model.rig import Calibration
 from tests.core.test_compliance import FS, make_deflections, make_record
 from tests.helpers.records import write_record_csv
 

@@ -68,7 +68,7 @@ def test_analyze_order_is_checked_before_reading_the_input(tmp_path, value):
 
 def test_argument_ranges_match_the_core_limits():
     from nbvs_ros.commands import argtypes
-    from nbvs_ros.core.prony_fit import MAX_ORDER
+    from nbvs_ros.core.identification.prony_fit import MAX_ORDER
 
     assert argtypes.prony_order(str(MAX_ORDER)) == MAX_ORDER
     with pytest.raises(Exception, match=f"0..{MAX_ORDER}"):

@@ -67,7 +67,7 @@ def test_the_same_bag_with_a_safe_id_gives_a_report_under_reports(tmp_path):
 
 
 def test_a_csv_named_dotdot_cannot_put_its_report_outside_reports(tmp_path):
-    from nbvs_ros.core.synthetic import synthetic_record
+    from nbvs_ros.core.physics.synthetic import synthetic_record
 
     cwd = tmp_path / "a" / "b"
     cwd.mkdir(parents=True)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from nbvs_ros.core.trajectory import TrajectorySettings, check_settings, resolve_settings
+from nbvs_ros.core.control.trajectory import TrajectorySettings, check_settings, resolve_settings
 
 BAD = [
     (["--rms", "0"], "--rms"),

@@ -7,14 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from nbvs_ros.core.analysis import (
+from nbvs_ros.core.identification.analysis import (
     AnalysisInputError,
     analyze_deflections,
     analyze_records,
     make_calibration,
     make_tip,
 )
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Calibration
 from tests.core.test_compliance import FS, make_deflections, make_record
 
 T2 = TABLE_II_AVERAGE
@@ -49,7 +49,8 @@ def test_analyze_deflections_recovers_table_ii(deflections):
     assert res.creep_time_s[0] == 0.0
     assert res.creep_J_per_Pa[0] == pytest.approx(res.series.J_instantaneous_per_Pa)
     assert res.creep_J_per_Pa[-1] == pytest.approx(res.series.J0_per_Pa, rel=1e-3)
-    # the paper's case: h/R = 2.8 is far outside the paraboloid law (core/validity.py)
+    # the paper's case: h/R = 2.8 is far outside the paraboloid law
+    # (core/identification/validity.py)
     assert [w.code for w in res.warnings] == ["hertz_large_indentation"]
     d = json.loads(json.dumps(res.to_dict()))
     assert d["order"] == 4 and len(d["prony"]["tau"]) == 4

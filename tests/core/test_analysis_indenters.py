@@ -12,11 +12,11 @@ import json
 import numpy as np
 import pytest
 
-from nbvs_ros.core.analysis import AnalysisInputError, analyze_records, make_indenter
-from nbvs_ros.core.compliance import compliance_spectrum, three_halves_power
-from nbvs_ros.core.indenter import Indenter
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Tip
-from nbvs_ros.core.synthetic import periodic_indentation_m, synthetic_record
+from nbvs_ros.core.identification.analysis import AnalysisInputError, analyze_records, make_indenter
+from nbvs_ros.core.identification.compliance import compliance_spectrum, three_halves_power
+from nbvs_ros.core.model.indenter import Indenter
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Tip
+from nbvs_ros.core.physics.synthetic import periodic_indentation_m, synthetic_record
 
 FS = 50_000.0
 T2 = TABLE_II_AVERAGE
@@ -100,9 +100,9 @@ def test_bad_indenter_is_one_line() -> None:
 def test_simulated_measurement_with_the_indenter(ind: Indenter) -> None:
     """End to end on the simulated rig (MIIC, noise, hard replay): the plant indents with
     ``ind`` and the analysis assumes it; Table II comes back within 1 %."""
-    from nbvs_ros.core.measurement import simulate_measurement
-    from nbvs_ros.core.plant import PlantConfig
-    from nbvs_ros.core.trajectory import band_limited_white_noise
+    from nbvs_ros.core.control.measurement import simulate_measurement
+    from nbvs_ros.core.control.trajectory import band_limited_white_noise
+    from nbvs_ros.core.physics.plant import PlantConfig
 
     m = simulate_measurement(PlantConfig(seed=0, tip=ind), band_limited_white_noise(duration_s=2.0))
     res = m.analysis

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nbvs_ros.core.cantilever import (
+from nbvs_ros.core.physics.cantilever import (
     BOLTZMANN_J_PER_K,
     Cantilever,
     modal_energy_fraction,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.compliance import (
+from nbvs_ros.core.identification.compliance import (
     NegativeIndentationError,
     compliance_spectrum,
     force_from_deflection,
@@ -19,10 +19,10 @@ from nbvs_ros.core.compliance import (
     static_offset_from_dc,
     three_halves_power,
 )
-from nbvs_ros.core.prony import PronySeries
-from nbvs_ros.core.prony_fit import fit_prony
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration, Tip
-from nbvs_ros.core.synthetic import synthetic_record
+from nbvs_ros.core.identification.prony_fit import fit_prony
+from nbvs_ros.core.model.prony import PronySeries
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Calibration, Tip
+from nbvs_ros.core.physics.synthetic import synthetic_record
 
 FS = 50_000.0
 NOISE_V = 0.5e-3  # photodiode noise per run (V rms)

@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from nbvs_ros.core.contact import (
+from nbvs_ros.core.model.prony import PronySeries
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Tip
+from nbvs_ros.core.physics.contact import (
     hertz_force_N,
     lee_radok_h32_from_force,
     prony_step_coefficients,
     static_indentation_m,
 )
-from nbvs_ros.core.hysteresis import HysteresisParams
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator, simulate_run
-from nbvs_ros.core.prony import PronySeries
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Tip
+from nbvs_ros.core.physics.hysteresis import HysteresisParams
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator, simulate_run
 
 FS = 50_000.0
 PRONY = TABLE_II_AVERAGE

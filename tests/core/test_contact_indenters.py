@@ -12,19 +12,19 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from nbvs_ros.core._kernels import contact_root
-from nbvs_ros.core.contact import (
+from nbvs_ros.core.model.indenter import Indenter
+from nbvs_ros.core.model.prony import PronySeries
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Tip
+from nbvs_ros.core.physics._kernels import contact_root
+from nbvs_ros.core.physics.contact import (
     elastic_force_N,
     lee_radok_h32_from_force,
     lee_radok_hm_from_force,
     lee_radok_indentation_m,
     static_indentation_m,
 )
-from nbvs_ros.core.hysteresis import HysteresisParams
-from nbvs_ros.core.indenter import Indenter
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator, simulate_run
-from nbvs_ros.core.prony import PronySeries
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Tip
+from nbvs_ros.core.physics.hysteresis import HysteresisParams
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator, simulate_run
 
 FS = 50_000.0
 K = 0.065

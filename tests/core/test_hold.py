@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nbvs_ros.core.hold import (
+from nbvs_ros.core.control.hold import (
     HoldError,
     HoldPlan,
     evaluate_hold,
@@ -32,7 +32,7 @@ def test_hold_fit_validation() -> None:
 
 
 def _hold_force(cfg, plan):
-    from nbvs_ros.core.plant import simulate_run
+    from nbvs_ros.core.physics.plant import simulate_run
 
     rec = simulate_run(cfg, "soft", plan.waveform_V, preroll_s=0.0)
     kc = cfg.calibration.spring_constant_N_per_m * cfg.calibration.sensitivity_m_per_V
@@ -46,8 +46,8 @@ def _step_means(plan: HoldPlan, f: np.ndarray) -> np.ndarray:
 
 def test_hold_on_a_sample_softer_than_the_hold_range() -> None:
     """Table II compliance x 5 (5^(2/3) ~ 2.9x the indentation): 40 V cannot reach 3 nN."""
-    from nbvs_ros.core.plant import PlantConfig
-    from nbvs_ros.core.rig import TABLE_II_AVERAGE as T
+    from nbvs_ros.core.model.rig import TABLE_II_AVERAGE as T
+    from nbvs_ros.core.physics.plant import PlantConfig
 
     soft = dataclasses.replace(
         T, J0_per_Pa=5 * T.J0_per_Pa, J_per_Pa=tuple(5 * j for j in T.J_per_Pa)
@@ -74,7 +74,7 @@ def test_hold_on_a_sample_softer_than_the_hold_range() -> None:
 
 def test_hold_without_contact() -> None:
     """The surface 1 um beyond the piezo's 40 V x 10 nm/V travel: no force rise at all."""
-    from nbvs_ros.core.plant import PlantConfig
+    from nbvs_ros.core.physics.plant import PlantConfig
 
     plan = hold_plan(40.0)
     f = _hold_force(PlantConfig(seed=0, surface_position_m=1e-6), plan)

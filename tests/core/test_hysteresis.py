@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.hysteresis import HysteresisParams, PrandtlIshlinskii
+from nbvs_ros.core.physics.hysteresis import HysteresisParams, PrandtlIshlinskii
 
 
 def segments(points: list[float], n_per: int) -> np.ndarray:

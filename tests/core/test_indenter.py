@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from nbvs_ros.core.contact import elastic_force_N, hertz_force_N
-from nbvs_ros.core.indenter import INDENTERS, Indenter
-from nbvs_ros.core.rig import Tip, as_indenter
+from nbvs_ros.core.model.indenter import INDENTERS, Indenter
+from nbvs_ros.core.model.rig import Tip, as_indenter
+from nbvs_ros.core.physics.contact import elastic_force_N, hertz_force_N
 
 E = 1.5e6  # Pa
 NU = 0.3

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from nbvs_ros.core.limits import LimitViolation, check_force_limits, check_limits
+from nbvs_ros.core.control.limits import LimitViolation, check_force_limits, check_limits
 
 
 def test_check_limits() -> None:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.hold import evaluate_hold, hold_plan
-from nbvs_ros.core.measurement import simulate_measurement
-from nbvs_ros.core.plant import PlantConfig
-from nbvs_ros.core.rig import TABLE_II_AVERAGE as TRUTH
+from nbvs_ros.core.control.hold import evaluate_hold, hold_plan
+from nbvs_ros.core.control.measurement import simulate_measurement
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE as TRUTH
+from nbvs_ros.core.physics.plant import PlantConfig
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +54,7 @@ def test_paper_method_reported_beside(session):
 
 def test_hold_finds_the_soft_operating_point():
     """The static gain of the hold matches the Hertz slope dP/du at the preload."""
-    from nbvs_ros.core.plant import simulate_run
+    from nbvs_ros.core.physics.plant import simulate_run
 
     cfg = PlantConfig(seed=3, noise_V_rms=0.0)
     plan = hold_plan()
@@ -74,7 +74,7 @@ def test_hold_finds_the_soft_operating_point():
 
 def _sim_play(cfg: PlantConfig, forces: dict, internal: dict | None = None):
     """The ``play`` of simulate_measurement: measured force K_t C_t V (N) of each run."""
-    from nbvs_ros.core.plant import simulate_run
+    from nbvs_ros.core.physics.plant import simulate_run
 
     kc = cfg.calibration.spring_constant_N_per_m * cfg.calibration.sensitivity_m_per_V
 
@@ -99,9 +99,9 @@ def _e2_ac(z: np.ndarray, zd: np.ndarray) -> float:
 def test_target_e2_stops_on_the_ac_part():
     """`--target-e2 5`: stop at the first iteration whose AC-part E2 (not the whole-signal E2,
     ~6x smaller with the 3 nN preload) is <= 5 %."""
-    from nbvs_ros.core.measurement import learn_input
-    from nbvs_ros.core.miic import MIICConfig
-    from nbvs_ros.core.trajectory import band_limited_white_noise
+    from nbvs_ros.core.control.measurement import learn_input
+    from nbvs_ros.core.control.miic import MIICConfig
+    from nbvs_ros.core.control.trajectory import band_limited_white_noise
 
     cfg = PlantConfig(seed=0)
     zd = band_limited_white_noise()
@@ -122,7 +122,7 @@ def test_target_e2_stops_on_the_ac_part():
 def test_default_run_is_the_same_with_either_metric():
     """Same numerator: stall, divergence and the best input do not depend on the metric, so the
     default run (target 0) learns the same input bit for bit as with the whole-signal E2."""
-    from nbvs_ros.core.miic import MIICConfig
+    from nbvs_ros.core.control.miic import MIICConfig
 
     a = simulate_measurement()
     cfg = PlantConfig(seed=0)
@@ -140,9 +140,9 @@ def test_default_run_is_the_same_with_either_metric():
 
 def test_loss_of_contact_is_named_not_divergence():
     """1 nN preload with 0.5 nN rms (2x, the rule is >= 5x) on the default soft sample."""
-    from nbvs_ros.core.measurement import LossOfContactError, learn_input
-    from nbvs_ros.core.miic import MIICConfig, MIICDivergedError
-    from nbvs_ros.core.trajectory import band_limited_white_noise
+    from nbvs_ros.core.control.measurement import LossOfContactError, learn_input
+    from nbvs_ros.core.control.miic import MIICConfig, MIICDivergedError
+    from nbvs_ros.core.control.trajectory import band_limited_white_noise
 
     cfg = PlantConfig(seed=0)
     zd = band_limited_white_noise() - 2e-9  # 3 nN - 2 nN: preload 1 nN, rms 0.5 nN
@@ -171,7 +171,7 @@ def test_loss_of_contact_is_named_not_divergence():
 
 
 def test_check_contact_counts_samples_at_or_below_zero():
-    from nbvs_ros.core.measurement import LossOfContactError, check_contact
+    from nbvs_ros.core.control.measurement import LossOfContactError, check_contact
 
     zd = np.full(100, 3e-9) + 0.5e-9 * np.sin(np.arange(100))
     check_contact(zd, zd, 1)  # in contact: nothing
@@ -180,7 +180,7 @@ def test_check_contact_counts_samples_at_or_below_zero():
     with pytest.raises(LossOfContactError, match=r"iteration 4: 3 samples .*min F = -2e-12 N"):
         check_contact(f, zd, 4)
     # preload 3 nN = 8.5x rms (the rule holds) and the error grew: divergence is suspected
-    from nbvs_ros.core.miic import MIICConfig, MIICLearner
+    from nbvs_ros.core.control.miic import MIICConfig, MIICLearner
 
     learner = MIICLearner(zd, MIICConfig(sample_rate_Hz=1000.0, cutoff_Hz=400.0))
     _, rep = learner.update(zd / 0.65e-9, zd * 1.001)  # AC-part E2 ~ 0.85 %

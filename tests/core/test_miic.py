@@ -7,17 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from nbvs_ros.core.hold import hold_fit
-from nbvs_ros.core.limits import Limits, LimitViolation
-from nbvs_ros.core.miic import (
+from nbvs_ros.core.control.hold import hold_fit
+from nbvs_ros.core.control.limits import Limits, LimitViolation
+from nbvs_ros.core.control.miic import (
     IterationReport,
     MIICConfig,
     MIICDivergedError,
     MIICLearner,
     initial_input,
 )
-from nbvs_ros.core.tracking import tracking_errors
-from nbvs_ros.core.trajectory import band_limited_white_noise
+from nbvs_ros.core.control.tracking import tracking_errors
+from nbvs_ros.core.control.trajectory import band_limited_white_noise
 
 FS = 50_000.0
 CUT = 4_500.0

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator, simulate_run
-from nbvs_ros.core.prony import PronySeries
+from nbvs_ros.core.model.prony import PronySeries
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator, simulate_run
 
 FS = 50_000.0
 

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from nbvs_ros.core.hysteresis import HysteresisParams
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator
-from nbvs_ros.core.rig import Calibration
-from nbvs_ros.core.zdynamics import ZDynamics, ZMode
+from nbvs_ros.core.model.rig import Calibration
+from nbvs_ros.core.physics.hysteresis import HysteresisParams
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator
+from nbvs_ros.core.physics.zdynamics import ZDynamics, ZMode
 
 
 def _static(cfg: PlantConfig, volts: float, n: int = 20_000):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.probe import contact_point_z_m, contact_threshold_N, next_approach_step_m
+from nbvs_ros.core.control.probe import contact_point_z_m, contact_threshold_N, next_approach_step_m
 
 
 def test_step_out_of_contact_is_the_force_budget() -> None:

@@ -6,15 +6,15 @@ from functools import lru_cache
 
 import numpy as np
 
-from nbvs_ros.core.analysis import AnalysisResult
-from nbvs_ros.core.prony import creep_band, creep_compliance
+from nbvs_ros.core.identification.analysis import AnalysisResult
+from nbvs_ros.core.model.prony import creep_band, creep_compliance
 
 
 @lru_cache(maxsize=1)
 def _analysis() -> AnalysisResult:
     """Analysis of the 1 s simulated session that tests/report uses (seed 0, deterministic)."""
-    from nbvs_ros.core.measurement import simulate_measurement
-    from nbvs_ros.core.trajectory import band_limited_white_noise
+    from nbvs_ros.core.control.measurement import simulate_measurement
+    from nbvs_ros.core.control.trajectory import band_limited_white_noise
 
     m = simulate_measurement(trajectory=band_limited_white_noise(duration_s=1.0))
     assert isinstance(m.analysis, AnalysisResult)

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from nbvs_ros.core.compliance import (
+from nbvs_ros.core.identification.compliance import (
     compliance_spectrum,
     force_from_deflection,
     indentation_from_deflections,
     three_halves_power,
 )
-from nbvs_ros.core.prony_fit import fit_prony
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration, Tip
+from nbvs_ros.core.identification.prony_fit import fit_prony
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Calibration, Tip
 from tests.core.test_compliance import FS, make_deflections, make_record
 
 T2 = TABLE_II_AVERAGE

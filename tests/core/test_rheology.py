@@ -1,17 +1,17 @@
-"""Rheology outputs (core/rheology.py) against independent closed forms."""
+"""Rheology outputs (core/model/rheology.py) against independent closed forms."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from nbvs_ros.core.prony import PronySeries
-from nbvs_ros.core.rheology import (
+from nbvs_ros.core.model.prony import PronySeries
+from nbvs_ros.core.model.rheology import (
     dynamic_moduli,
     relaxation_modulus_stderr,
     relaxation_series,
 )
-from nbvs_ros.core.rig import TABLE_II_AVERAGE
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE
 
 
 def _jstar_s(series: PronySeries, s: np.ndarray) -> np.ndarray:

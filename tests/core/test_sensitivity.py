@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.sensitivity import InvolsFit, SensitivityFitError, fit_force_curve
+from nbvs_ros.core.calibration.sensitivity import InvolsFit, SensitivityFitError, fit_force_curve
 
 C_T = 70e-9  # m/V
 Z_C = 12e-9  # contact point (m)

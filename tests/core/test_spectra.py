@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nbvs_ros.core.spectra import (
+from nbvs_ros.core.identification.spectra import (
     amplitude_spectrum,
     frequency_response,
     in_band_power_ratio,

@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nbvs_ros.core.cantilever import BOLTZMANN_J_PER_K, Cantilever, thermal_photodiode_record
-from nbvs_ros.core.thermal import (
+from nbvs_ros.core.calibration.thermal import (
     ThermalFit,
     ThermalFitError,
     fit_sho,
@@ -19,6 +18,11 @@ from nbvs_ros.core.thermal import (
     spring_constant,
     thermal_psd,
     welch_statistics,
+)
+from nbvs_ros.core.physics.cantilever import (
+    BOLTZMANN_J_PER_K,
+    Cantilever,
+    thermal_photodiode_record,
 )
 
 LEVER = Cantilever(spring_constant_N_per_m=0.08, resonance_Hz=30e3, quality_factor=20.0)

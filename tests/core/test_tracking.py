@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.tracking import tracking_errors
+from nbvs_ros.core.control.tracking import tracking_errors
 
 
 def test_tracking_error_definitions() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.trajectory import (
+from nbvs_ros.core.control.trajectory import (
     Trajectory,
     band_limited_white_noise,
     log_chirp,

@@ -1,4 +1,4 @@
-"""Calibration uncertainty budget (core/uncertainty.py) against independent truths.
+"""Calibration uncertainty budget (core/identification/uncertainty.py) against independent truths.
 
 Truths: Monte-Carlo through the real pipeline (K_t, C_t, R, nu drawn from their
 distributions, force and indentation rebuilt from fixed photodiode records by
@@ -13,10 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from nbvs_ros.core.analysis import analyze_deflections
-from nbvs_ros.core.compliance import compliance_spectrum, three_halves_power
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Calibration, Tip
-from nbvs_ros.core.uncertainty import (
+from nbvs_ros.core.identification.analysis import analyze_deflections
+from nbvs_ros.core.identification.compliance import compliance_spectrum, three_halves_power
+from nbvs_ros.core.identification.uncertainty import (
     CalibrationUncertainty,
     compliance_scale,
     cone_sources,
@@ -24,6 +23,7 @@ from nbvs_ros.core.uncertainty import (
     flat_punch_sources,
     paraboloid_sources,
 )
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Calibration, Tip
 from tests.core.test_compliance import FS, make_deflections, make_record
 
 T2 = TABLE_II_AVERAGE

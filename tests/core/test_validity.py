@@ -1,6 +1,6 @@
-"""Validity checks (core/validity.py) and their wiring into the analysis.
+"""Validity checks (core/identification/validity.py) and their wiring into the analysis.
 
-Truths: exact periodic Lee-Radok records (core/synthetic.py), closed-form ratios of sine
+Truths: exact periodic Lee-Radok records (core/physics/synthetic.py), closed-form ratios of sine
 records, Table II's series evaluated in closed form, and the elastic Hertz scaling
 h ~ R^(-1/3) of the indentation under a given force.
 """
@@ -12,11 +12,8 @@ import json
 import numpy as np
 import pytest
 
-from nbvs_ros.core.analysis import AnalysisInputError, analyze_records, make_tip
-from nbvs_ros.core.prony import PronySeries
-from nbvs_ros.core.rig import TABLE_II_AVERAGE, Tip
-from nbvs_ros.core.synthetic import synthetic_record
-from nbvs_ros.core.validity import (
+from nbvs_ros.core.identification.analysis import AnalysisInputError, analyze_records, make_tip
+from nbvs_ros.core.identification.validity import (
     AnalysisWarning,
     check_hertz_large_indentation,
     check_loss_of_contact,
@@ -28,6 +25,9 @@ from nbvs_ros.core.validity import (
     constant_input_problem,
     supported_order,
 )
+from nbvs_ros.core.model.prony import PronySeries
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Tip
+from nbvs_ros.core.physics.synthetic import synthetic_record
 
 FS = 50_000.0
 T2 = TABLE_II_AVERAGE

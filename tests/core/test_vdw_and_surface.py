@@ -1,4 +1,4 @@
-"""core.cantilever's sphere-plane vdW equilibrium and snap-in gap against the closed forms
+"""core.physics.cantilever's sphere-plane vdW equilibrium and snap-in gap against the closed forms
 (written against the agreed interface, before the module existed), and PlantSimulator's
 settable surface position (no reset)."""
 
@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from nbvs_ros.core.cantilever import van_der_waals_deflection_m
-from nbvs_ros.core.hysteresis import HysteresisParams
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator
+from nbvs_ros.core.physics.cantilever import van_der_waals_deflection_m
+from nbvs_ros.core.physics.hysteresis import HysteresisParams
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator
 
 KB = 1.380649e-23  # J/K (exact, SI 2019)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.waveform import compose_run, ramp_down
+from nbvs_ros.core.model.waveform import compose_run, ramp_down
 
 FS = 50_000.0
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nbvs_ros.core.hysteresis import HysteresisParams
-from nbvs_ros.core.plant import PlantConfig, PlantSimulator
-from nbvs_ros.core.zdynamics import ZDynamics, ZMode
+from nbvs_ros.core.physics.hysteresis import HysteresisParams
+from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator
+from nbvs_ros.core.physics.zdynamics import ZDynamics, ZMode
 
 FS = 50_000.0
 

@@ -1,7 +1,8 @@
 """Synthetic cantilever-calibration topics (closed forms) written with the project's BagWriter.
 
 The truths: a rigid-contact ramp V = V_FREE + max(0, z - Z_C) / C_T (InvOLS C_T), and a
-thermal record of a lever of stiffness K_T (core.cantilever.thermal_photodiode_record), whose
+thermal record of a lever of stiffness K_T (core.physics.cantilever.thermal_photodiode_record),
+whose
 mean square is beta k_B T / (K_T C_T^2) (Butt & Jaschke).
 """
 
@@ -32,7 +33,7 @@ BLOCK = 50_000
 
 
 def thermal_record(seed: int = 7) -> np.ndarray:
-    from nbvs_ros.core.cantilever import Cantilever, thermal_photodiode_record
+    from nbvs_ros.core.physics.cantilever import Cantilever, thermal_photodiode_record
 
     lever = Cantilever(K_T, F0_HZ, Q, T_K)
     return thermal_photodiode_record(
@@ -42,7 +43,7 @@ def thermal_record(seed: int = 7) -> np.ndarray:
 
 def true_amplitude_V2_per_Hz() -> float:
     """A of the SHO PSD whose area pi A f0 Q / 2 is beta k_B T / (K C^2)."""
-    from nbvs_ros.core.cantilever import BOLTZMANN_J_PER_K, optical_lever_factor
+    from nbvs_ros.core.physics.cantilever import BOLTZMANN_J_PER_K, optical_lever_factor
 
     ms = optical_lever_factor(1) * BOLTZMANN_J_PER_K * T_K / (K_T * C_T**2)
     return 2 * ms / (math.pi * F0_HZ * Q)

@@ -27,7 +27,7 @@ def write_session_bag(
     from std_msgs.msg import String
 
     from nbvs_ros.bag import BagWriter, serialize
-    from nbvs_ros.core.synthetic import synthetic_record
+    from nbvs_ros.core.physics.synthetic import synthetic_record
     from nbvs_ros.graph import BLOCK_QOS, EVENT_QOS, LATCHED_QOS, Topics
     from nbvs_ros.msgconv import make_block, to_float_array
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nbvs_ros.core.analysis import AnalysisInputError
+from nbvs_ros.core.identification.analysis import AnalysisInputError
 from nbvs_ros.io.csv_input import CsvInputError, read_csv_record
 
 FS = 50_000.0

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from nbvs_ros.core.plant import PlantConfig
+from nbvs_ros.core.physics.plant import PlantConfig
 from nbvs_ros.io.rig_file import RigFileError, load_rig_file, parse_rig
 
 REPO = Path(__file__).resolve().parents[2]

@@ -43,7 +43,7 @@ def test_estimate_waits_for_a_run_not_yet_seen(ros_context, executor, processes)
     from nbvs_msgs.msg import SignalBlock
     from nbvs_msgs.srv import EstimateCompliance
 
-    from nbvs_ros.core.rig import Calibration
+    from nbvs_ros.core.model.rig import Calibration
     from nbvs_ros.graph import BLOCK_QOS, Topics
     from tests.core.test_compliance import make_record
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from nbvs_ros.core.analysis import AnalysisInputError
-from nbvs_ros.core.indenter import INDENTERS, Indenter
+from nbvs_ros.core.identification.analysis import AnalysisInputError
+from nbvs_ros.core.model.indenter import INDENTERS, Indenter
 from nbvs_ros.nodes import bag_analysis, compliance_estimator, sim_plant
 from nbvs_ros.nodes.params import core_kwargs
 

@@ -151,8 +151,8 @@ def test_runtime_tip_radius_applies_to_the_next_estimate(processes, probe):
     import numpy as np
     from nbvs_msgs.srv import EstimateCompliance
 
-    from nbvs_ros.core.rig import TABLE_II_AVERAGE, Tip
-    from nbvs_ros.core.synthetic import synthetic_record
+    from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Tip
+    from nbvs_ros.core.physics.synthetic import synthetic_record
     from nbvs_ros.graph import Topics
     from nbvs_ros.launch import node_argv
 

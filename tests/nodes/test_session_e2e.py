@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 
-from nbvs_ros.core.rig import TABLE_II_AVERAGE as TRUTH
+from nbvs_ros.core.model.rig import TABLE_II_AVERAGE as TRUTH
 from nbvs_ros.session import SessionOptions
 from tests.nodes.graph_helpers import Graph, pid_alive
 

@@ -248,7 +248,7 @@ def _play_on_the_piezo(address: str, u: np.ndarray) -> np.ndarray:
 def test_daq_stage_moves_the_plant_of_the_simulated_board_through_nidaqmx(
     ros_context, executor, processes, sim_daq
 ) -> None:
-    from nbvs_ros.core.plant import PlantConfig, PlantSimulator
+    from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator
 
     _stage(
         processes, "backend:=daq", f"grpc_address:={sim_daq.address}",

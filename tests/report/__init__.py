@@ -13,8 +13,8 @@ from nbvs_ros.session_data import SessionData
 
 @lru_cache(maxsize=1)
 def example_session() -> SessionData:
-    from nbvs_ros.core.measurement import simulate_measurement
-    from nbvs_ros.core.trajectory import band_limited_white_noise
+    from nbvs_ros.core.control.measurement import simulate_measurement
+    from nbvs_ros.core.control.trajectory import band_limited_white_noise
     from nbvs_ros.session_data import from_simulated
 
     m = simulate_measurement(trajectory=band_limited_white_noise(duration_s=1.0))

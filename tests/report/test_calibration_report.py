@@ -11,8 +11,8 @@ import pytest
 
 from nbvs_ros.bag.session import load_calibration, load_session
 from nbvs_ros.commands import report as report_cmd
-from nbvs_ros.core.cantilever import BOLTZMANN_J_PER_K, optical_lever_factor
-from nbvs_ros.core.sensitivity import contact_line
+from nbvs_ros.core.calibration.sensitivity import contact_line
+from nbvs_ros.core.physics.cantilever import BOLTZMANN_J_PER_K, optical_lever_factor
 from nbvs_ros.report import build_report
 from nbvs_ros.report.data import calibration_psd, force_curve_line
 from tests.helpers import calibration_bag as cb

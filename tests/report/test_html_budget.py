@@ -8,12 +8,12 @@ import re
 
 import pytest
 
-from nbvs_ros.core.rig import Calibration
-from nbvs_ros.core.uncertainty import (
+from nbvs_ros.core.identification.uncertainty import (
     CalibrationUncertainty,
     paraboloid_sources,
     propagate_calibration,
 )
+from nbvs_ros.core.model.rig import Calibration
 from nbvs_ros.report.html import moduli_table, table_ii
 
 from . import example_session

@@ -5,7 +5,7 @@ analog inputs after the board latency L (``latency_samples``): every input at ti
 the output of tick j - L; before the generation began the outputs held their previous
 values, so the chain is primed with L samples of those.  With u_i[j] = x_i[j - L]:
 
-* ``ai0`` = photodiode volts of :class:`~nbvs_ros.core.plant.PlantSimulator` driven by the
+* ``ai0`` = photodiode volts of :class:`~nbvs_ros.core.physics.plant.PlantSimulator` driven by the
   piezo voltage g u_0 (g = ``amplifier_gain_V_per_V``, piezo V per AO V); the plant is
   strictly proper, so ai0[j] is its state before g u_0[j] acts;
 * ``ai1`` = u_0[j] (a loopback of ao0, for the latency probe);
@@ -26,7 +26,7 @@ on its own onboard clock (finite, not clocked by the AO) is a record of the plan
 (:meth:`SignalChain.record`): ao0 held, time passing for the plant at its own rate for the
 record's duration (sample-and-hold to the AI rate), the photodiode's white noise at the
 same density as in a generation (rms ``noise_V_rms`` sqrt(f_AI / f_plant)), and, while the
-tip is free, the free lever's thermal motion (:func:`~nbvs_ros.core.cantilever.
+tip is free, the free lever's thermal motion (:func:`~nbvs_ros.core.physics.cantilever.
 thermal_photodiode_record` of the lever K_t, ``cantilever_resonance_Hz``,
 ``cantilever_quality_factor``, ``temperature_K``); ai1 reads the held ao0.
 """
@@ -39,14 +39,16 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from ...core.cantilever import Cantilever, thermal_photodiode_record
-from ...core.plant import PlantConfig, PlantSimulator, check_surface
-from ...core.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
+from ...core.model.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
+from ...core.physics.cantilever import Cantilever, thermal_photodiode_record
+from ...core.physics.plant import PlantConfig, PlantSimulator, check_surface
 
 #: defaults of the simulated rig's wiring
 DEFAULT_AMPLIFIER_GAIN_V_PER_V = 15.0  # +-10 V AO -> +-150 V at the piezo
 DEFAULT_LATENCY_SAMPLES = 3
-DEFAULT_STAGE_GAIN_M_PER_V = STAGE_GAIN_M_PER_V  # 1 mm per AO volt (core.rig: one stage layout)
+DEFAULT_STAGE_GAIN_M_PER_V = (
+    STAGE_GAIN_M_PER_V  # 1 mm per AO volt (core.model.rig: one stage layout)
+)
 DEFAULT_HARD_X_M = HARD_REFERENCE_FROM_X_M  # x >= 2.5 mm: the hard reference (xy_stage: 5 V)
 DEFAULT_STAGE_Z_GAIN_M_PER_V = STAGE_Z_GAIN_M_PER_V  # 10 um/V: xy_stage's z_gain_m_per_v
 _LEVER = Cantilever()  # the free lever's defaults (sim_plant's too)

@@ -188,7 +188,7 @@ def check_force_limits(
     """Check a force record against ``force_min_N < force_N <= force_max_N`` everywhere.
 
     Use it on the predicted force of a candidate input
-    (:meth:`nbvs_ros.core.miic.MIICLearner.predict_output`) before playing it and on every
+    (:meth:`nbvs_ros.core.control.miic.MIICLearner.predict_output`) before playing it and on every
     measured force record.
 
     Parameters

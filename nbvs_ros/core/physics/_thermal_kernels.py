@@ -1,6 +1,7 @@
 """Compiled recursion of the exactly discretised thermal SHO (numba ``@njit(cache=True)``).
 
-Kept apart from :mod:`nbvs_ros.core._kernels` (the plant's loops) so that the two compile and
+Kept apart from :mod:`nbvs_ros.core.physics._kernels` (the plant's loops) so that the two compile
+and
 cache independently.  The recursion x_{k+1} = Phi x_k + w_k of a 2-state linear system cannot
 be vectorised across time; in numba a 1e6-sample record takes a few milliseconds.
 """

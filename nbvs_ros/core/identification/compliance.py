@@ -31,9 +31,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .rig import Calibration, Sampling
+from ..model.rig import Calibration, Sampling
 
-#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.model.rig`.
 _SAMPLING = Sampling()
 
 #: Number of central frequency moments stored per group (orders 0..N_MOMENTS-1).  The Prony

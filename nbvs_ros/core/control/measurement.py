@@ -165,8 +165,8 @@ def learn_input(
     Raises
     ------
     ValueError
-        From the hold (:func:`~nbvs_ros.core.hold.evaluate_hold`, a
-        :class:`~nbvs_ros.core.hold.HoldError`): not in contact, or a sample softer than
+        From the hold (:func:`~nbvs_ros.core.control.hold.evaluate_hold`, a
+        :class:`~nbvs_ros.core.control.hold.HoldError`): not in contact, or a sample softer than
         the hold range allows.
     LossOfContactError
         A run's measured force has samples <= 0 (checked before MIIC scores the run).
@@ -233,7 +233,7 @@ class SimulatedMeasurement:
     learn: LearnResult
     soft_photodiode_V: NDArray[np.float64]
     hard_photodiode_V: NDArray[np.float64]
-    analysis: object  # nbvs_ros.core.analysis.AnalysisResult
+    analysis: object  # nbvs_ros.core.identification.analysis.AnalysisResult
     config: object = None  # the PlantConfig used
     #: iteration (1-based) -> (drive record V, photodiode record V) of every MIIC run
     runs: dict = field(default_factory=dict)
@@ -251,13 +251,14 @@ def simulate_measurement(
 ) -> SimulatedMeasurement:
     """Run the paper's session on a simulated rig in this process (no ROS).
 
-    ``plant``: a :class:`~nbvs_ros.core.plant.PlantConfig` (default: the paper's rig with seed 0);
+    ``plant``: a :class:`~nbvs_ros.core.physics.plant.PlantConfig` (default: the paper's rig with
+    seed 0);
     ``trajectory``: the desired force (N), default ideal band-limited white noise (4.5 kHz,
     6 s, 50 kHz).  Returns the learned input's soft record, the hard replay and the analysis of
     the pair (Eq. 6-12).
     """
-    from .analysis import analyze_deflections
-    from .plant import PlantConfig, check_surface, simulate_run
+    from ..identification.analysis import analyze_deflections
+    from ..physics.plant import PlantConfig, check_surface, simulate_run
     from .trajectory import band_limited_white_noise
 
     cfg = plant if plant is not None else PlantConfig(seed=0)

@@ -38,10 +38,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from ..model.indenter import Indenter
+from ..model.prony import PronySeries
+from ..model.rig import Tip, as_indenter
 from ._kernels import lee_radok_force_block
-from .indenter import Indenter
-from .prony import PronySeries
-from .rig import Tip, as_indenter
 
 
 def prony_step_coefficients(

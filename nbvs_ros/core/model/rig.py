@@ -57,7 +57,7 @@ class Tip:
     """Spherical tip and sample Poisson ratio for Hertz contact (Eq. 9).
 
     The paper's indenter, kept as the short name of the paraboloid
-    :class:`~nbvs_ros.core.indenter.Indenter` (``Tip(R, nu).indenter``); every computation
+    :class:`~nbvs_ros.core.model.indenter.Indenter` (``Tip(R, nu).indenter``); every computation
     goes through the indenter (:func:`as_indenter`), with the same numbers.
     """
 
@@ -77,12 +77,12 @@ class Tip:
 
     @property
     def indenter(self) -> Indenter:
-        """This tip as the paraboloid :class:`~nbvs_ros.core.indenter.Indenter`."""
+        """This tip as the paraboloid :class:`~nbvs_ros.core.model.indenter.Indenter`."""
         return Indenter.paraboloid(self.radius_m, self.poisson_ratio)
 
 
 def as_indenter(tip: Indenter | Tip | None) -> Indenter:
-    """The :class:`~nbvs_ros.core.indenter.Indenter` of ``tip`` (None: the paper's tip).
+    """The :class:`~nbvs_ros.core.model.indenter.Indenter` of ``tip`` (None: the paper's tip).
 
     Raises ValueError if ``tip`` is neither an Indenter nor a Tip.
     """

@@ -32,13 +32,13 @@ Practical guards (per in-band bin, counted in every :class:`IterationReport`):
   the DC ratio step diverges when |u_c g / z_d| > 1; then DC takes a secant step
   u_dc <- u_dc + (z_d,dc - z_dc) / slope (slope from the last two runs, else the static gain).
 
-Every report scores z_{k-1} with the Table I errors of :mod:`nbvs_ros.core.tracking` (E2,
+Every report scores z_{k-1} with the Table I errors of :mod:`nbvs_ros.core.control.tracking` (E2,
 Einf of the AC part, comparable with the paper's Table I, and of the whole signal beside);
 the stop rules (target, stall, divergence) use the AC-part E2 by default
 (``convergence_metric = 'e2_ac'``): the whole-signal E2 is diluted ~6x by the preload.  A
-released u_k is checked against the safety limits of :mod:`nbvs_ros.core.limits`.  The
+released u_k is checked against the safety limits of :mod:`nbvs_ros.core.control.limits`.  The
 static gain and the contact offset that define u_0 come from the static hold
-(:func:`nbvs_ros.core.hold.hold_fit`).
+(:func:`nbvs_ros.core.control.hold.hold_fit`).
 """
 
 from __future__ import annotations
@@ -50,8 +50,8 @@ from typing import cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..model.rig import Sampling
 from .limits import Limits, check_force_limits, check_limits
-from .rig import Sampling
 from .tracking import desired_norms, tracking_errors
 
 _SAMPLING = Sampling()
@@ -195,7 +195,7 @@ class IterationReport:
     iteration: index k-1 of the measured run whose output z_{k-1} was scored (0 = the run of
         u_0); the update produced u_k.
     e2_percent, einf_percent: whole-signal errors of z_{k-1} (%, relative to z_d with its
-        preload; diluted), see :class:`nbvs_ros.core.tracking.TrackingErrors`.
+        preload; diluted), see :class:`nbvs_ros.core.control.tracking.TrackingErrors`.
     e2_ac_percent, einf_ac_percent: AC-part errors of z_{k-1} (%, relative to z_d - mean(z_d);
         the headline figures, comparable with the paper's Table I).
     in_band_bins: rfft bins in (0, cutoff].
@@ -257,7 +257,7 @@ class MIICLearner:
 
     ``z_d`` is the desired output record (e.g. force, N; one period, length n), ``config`` a
     :class:`MIICConfig`; ``static_gain`` (output per V) and ``contact_offset_V`` (V) come from a
-    hold (:func:`nbvs_ros.core.hold.hold_fit`) and define u_0 and the DC secant.
+    hold (:func:`nbvs_ros.core.control.hold.hold_fit`) and define u_0 and the DC secant.
     Typical loop::
 
         u = learner.initial_input()
@@ -412,7 +412,7 @@ class MIICLearner:
         return u_k (V) and the :class:`IterationReport` of z_{k-1}.
 
         Raises :class:`MIICDivergedError` when the error grew two iterations in a row (if
-        ``config.raise_on_divergence``) and :class:`~nbvs_ros.core.limits.LimitViolation` if
+        ``config.raise_on_divergence``) and :class:`~nbvs_ros.core.control.limits.LimitViolation` if
         ``config.limits`` is set and u_k or its predicted output violates them.
         """
         cfg = self.config

@@ -34,16 +34,16 @@ from typing import Literal, cast, overload
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..model.indenter import Indenter
+from ..model.prony import PronySeries
+from ..model.rig import TABLE_II_AVERAGE, Calibration, Sampling, Tip, as_indenter
+from ..model.waveform import ComposedRun, compose_run, validate_waveform
 from ._kernels import N_ST, plant_block
 from .contact import prony_step_coefficients
 from .hysteresis import HysteresisParams
-from .indenter import Indenter
-from .prony import PronySeries
-from .rig import TABLE_II_AVERAGE, Calibration, Sampling, Tip, as_indenter
-from .waveform import ComposedRun, compose_run, validate_waveform
 from .zdynamics import ZDynamics
 
-#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.model.rig`.
 _SAMPLING = Sampling()
 
 Surface = Literal["soft", "hard"]
@@ -70,8 +70,8 @@ class PlantConfig:
     sample_rate_Hz: DAC/ADC rate (50 kHz).  oversampling: internal substeps M per sample
     (default 8, allowed 1..1024).  hysteresis: PI operator.  z_dynamics: modal G(s).
     calibration: K_t = 0.065 N/m, C_t = 85 nm/V.  tip: the indenter
-    (:class:`~nbvs_ros.core.indenter.Indenter`, default the paraboloid R = 57 nm, nu = 0.5; a
-    :class:`~nbvs_ros.core.rig.Tip` is accepted and stored as its paraboloid indenter).
+    (:class:`~nbvs_ros.core.model.indenter.Indenter`, default the paraboloid R = 57 nm, nu = 0.5; a
+    :class:`~nbvs_ros.core.model.rig.Tip` is accepted and stored as its paraboloid indenter).
     prony: creep compliance of the soft sample (Table II average).  noise_V_rms: photodiode
     noise (0.5 mV).  surface_position_m: z_p at first contact (0).  seed: noise seed
     (None = fresh entropy).  hard_reference_stiffness_N_per_m: contact stiffness k_h of the

@@ -6,7 +6,7 @@ whole signals ("whole signal"); because z_d carries the preload these are dilute
 ``einf_ac_percent`` use the same numerators over the fluctuating part z_d - mean(z_d): they
 measure how well the excitation itself is tracked, are the figures comparable with the
 paper's Table I (4.69 % / 4.31 % at iteration 5), and are the headline of Table I and the
-MIIC learner's default stop metric (:class:`nbvs_ros.core.miic.MIICConfig`).
+MIIC learner's default stop metric (:class:`nbvs_ros.core.control.miic.MIICConfig`).
 """
 
 from __future__ import annotations

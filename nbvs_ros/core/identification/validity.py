@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .prony import PronySeries
+from ..model.prony import PronySeries
 
 #: Largest mean indentation / tip radius for which the paraboloid (Hertz) law is used.
 HERTZ_MAX_H_OVER_R = 0.1
@@ -219,7 +219,8 @@ def check_low_coherence(
     """Bins of the band where h^{3/2} is not explained linearly by P.
 
     Criterion: the Welch magnitude-squared coherence gamma^2(f) of P and h^{3/2}
-    (:func:`nbvs_ros.core.spectra.frequency_response`) is below ``threshold`` (0.5, i.e. a
+    (:func:`nbvs_ros.core.identification.spectra.frequency_response`) is below ``threshold`` (0.5,
+    i.e. a
     signal-to-noise power ratio below 1 in that bin) in more than ``max_fraction`` (5 %) of
     the Welch bins inside ``band_Hz``.  A noise-free linear record has gamma^2 = 1.
 

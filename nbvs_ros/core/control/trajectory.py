@@ -14,7 +14,7 @@ Force semantics (all SI, newtons):
   record is checked to stay strictly positive.
 
 Defaults are the paper's: 50 kHz sample rate, 6 s record, 4.5 kHz cutoff (from
-:class:`nbvs_ros.core.rig.Sampling`), 0.5 nN rms on a 3 nN preload.
+:class:`nbvs_ros.core.model.rig.Sampling`), 0.5 nN rms on a 3 nN preload.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from .rig import Sampling
+from ..model.rig import Sampling
 
 _SAMPLING = Sampling()
 

@@ -7,7 +7,7 @@ substeps; vectorising across time is impossible because every step depends on th
 one.  numba ships binary wheels on PyPI (no compiler needed at install time) and compiles this
 module once per machine (``cache=True`` keeps the machine code in ``__pycache__``), giving
 >20x real time.  Everything here is plain scalar loops over float64 arrays so that the code
-reads like the equations in :mod:`nbvs_ros.core.plant`.
+reads like the equations in :mod:`nbvs_ros.core.physics.plant`.
 
 All state lives in caller-owned arrays that are updated in place, which is what makes block
 streaming bit-identical to a single call.

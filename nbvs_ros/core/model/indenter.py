@@ -20,9 +20,9 @@ E* = E / (1 - nu^2); alpha is the cone's half-angle (between its axis and its fl
 tip (sphere) radius of the paraboloid (Hertz, small-indentation limit h << R), a the radius of
 the flat cylindrical punch (Sneddon).  J P is in m^2, so C is in m^(m-2).
 
-The elastic closed forms are :func:`nbvs_ros.core.contact.elastic_force_N`.  The paraboloid
+The elastic closed forms are :func:`nbvs_ros.core.physics.contact.elastic_force_N`.  The paraboloid
 is the paper's spherical tip; its constant is computed exactly as
-:attr:`nbvs_ros.core.rig.Tip.C1_per_sqrt_m` is, so results are unchanged bit for bit.
+:attr:`nbvs_ros.core.model.rig.Tip.C1_per_sqrt_m` is, so results are unchanged bit for bit.
 """
 
 from __future__ import annotations

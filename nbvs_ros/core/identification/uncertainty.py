@@ -64,8 +64,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .prony import PronySeries
-from .rig import Calibration, Tip
+from ..model.prony import PronySeries
+from ..model.rig import Calibration, Tip
 
 #: Source names, in the order they are reported.
 SOURCE_NAMES = ("spring_constant", "sensitivity", "size", "poisson_ratio")
@@ -619,7 +619,7 @@ def constrain_J0(
 def indenter_calibration_sources(
     indenter: Any, uncertainty: CalibrationUncertainty, calibration: Calibration | None = None
 ) -> tuple[Source, ...]:
-    """The calibration sources of an :class:`~nbvs_ros.core.indenter.Indenter` (or a Tip):
+    """The calibration sources of an :class:`~nbvs_ros.core.model.indenter.Indenter` (or a Tip):
     ``uncertainty.size_stderr`` is the stderr of the chosen kind's size parameter - R (m)
     for the paraboloid, alpha (rad) for the cone, a (m) for the flat punch."""
     kind = getattr(indenter, "kind", "paraboloid")

@@ -2,8 +2,8 @@
 
 ``analyze_records`` takes P(t) (N) and h(t) (m); ``analyze_deflections`` takes the soft and
 hard photodiode deflections (V) and the calibration (Eq. 6-7).  Both take the indenter
-(:class:`~nbvs_ros.core.indenter.Indenter`: the paper's spherical tip, a cone or a flat
-punch; a :class:`~nbvs_ros.core.rig.Tip` means the spherical tip), whose Lee-Radok exponent
+(:class:`~nbvs_ros.core.model.indenter.Indenter`: the paper's spherical tip, a cone or a flat
+punch; a :class:`~nbvs_ros.core.model.rig.Tip` means the spherical tip), whose Lee-Radok exponent
 m and contact constant C turn the records into jw J(jw) = F[h^m] / (C F[P]).  Both validate
 their inputs and raise ``AnalysisInputError`` with one line naming the problem and the fix.
 """
@@ -16,6 +16,16 @@ from typing import TypedDict
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..model.indenter import Indenter
+from ..model.prony import PronySeries, creep_time_grid
+from ..model.rheology import (
+    DynamicModuli,
+    creep_compliance_stderr,
+    dynamic_moduli,
+    rheology_blocks,
+    rheology_frequencies_Hz,
+)
+from ..model.rig import Calibration, Sampling, Tip, as_indenter
 from .compliance import (
     ComplianceSpectrum,
     NegativeIndentationError,
@@ -27,17 +37,7 @@ from .compliance import (
     indentation_power,
     self_consistent_static,
 )
-from .indenter import Indenter
-from .prony import PronySeries, creep_time_grid
 from .prony_fit import METHODS, WEIGHTINGS, PronyFit, fit_prony
-from .rheology import (
-    DynamicModuli,
-    creep_compliance_stderr,
-    dynamic_moduli,
-    rheology_blocks,
-    rheology_frequencies_Hz,
-)
-from .rig import Calibration, Sampling, Tip, as_indenter
 from .uncertainty import (
     CalibrationUncertainty,
     UncertaintyBudget,
@@ -68,7 +68,7 @@ STATIC_MODES = ("given", "self_consistent")
 TIP_RADIUS_RANGE_M = (1e-9, 1e-4)
 #: Larger |sample| values are refused (their squares and h^{3/2} would overflow).
 MAX_ABS_VALUE = 1e30
-#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.model.rig`.
 _SAMPLING = Sampling()
 
 
@@ -86,7 +86,8 @@ class AnalysisResult:
     ``creep_J_per_Pa``: J(t) of ``fit.series`` (Eq. 10).  ``static_offset_m``: h0 added to the
     indentation (0 when the indentation was given as absolute).  ``budget``: statistical,
     calibration and total standard errors of ``fit.series`` and both moduli
-    (:mod:`nbvs_ros.core.uncertainty`).  ``J0_dc_per_Pa`` / ``J0_dc_stderr_per_Pa``: J0 from
+    (:mod:`nbvs_ros.core.identification.uncertainty`).  ``J0_dc_per_Pa`` / ``J0_dc_stderr_per_Pa``:
+    J0 from
     the DC identity mean(h^{3/2}) = C1 J0 mean(P) and its noise stderr (None with the
     self-consistent static indentation, which imposes that identity).  ``dc_constrained``: the
     joint fit was conditioned on that J0 (``dc_constraint=True``).
@@ -152,12 +153,12 @@ class AnalysisResult:
         return rheology_frequencies_Hz(self.spectrum.freq_Hz, n_points)
 
     def dynamic_moduli(self, frequency_Hz: ArrayLike | None = None) -> DynamicModuli:
-        """E', E'' (Pa) and tan(delta) of ``fit.series`` (:mod:`nbvs_ros.core.rheology`)."""
+        """E', E'' (Pa) and tan(delta) of ``fit.series`` (:mod:`nbvs_ros.core.model.rheology`)."""
         f = self.rheology_frequencies_Hz() if frequency_Hz is None else frequency_Hz
         return dynamic_moduli(self.series, f, self.covariance)
 
     def rheology_blocks(self) -> dict:
-        """``{"rheology": ..., "relaxation": ...}`` of :func:`core.rheology.rheology_blocks`:
+        """``{"rheology": ..., "relaxation": ...}`` of :func:`core.model.rheology.rheology_blocks`:
         E', E'', tan(delta) over the band and E(t) on ``creep_time_s``, statistical stderrs
         from the fit's full covariance, the budget's common relative calibration error."""
         b = self.budget
@@ -437,8 +438,8 @@ def analyze_records(
 ) -> AnalysisResult:
     """Creep compliance from one period of force P(t) (N) and indentation h(t) (m).
 
-    ``tip``: the indenter (:class:`~nbvs_ros.core.indenter.Indenter`, or a
-    :class:`~nbvs_ros.core.rig.Tip` for the spherical tip; default the paper's tip): the
+    ``tip``: the indenter (:class:`~nbvs_ros.core.model.indenter.Indenter`, or a
+    :class:`~nbvs_ros.core.model.rig.Tip` for the spherical tip; default the paper's tip): the
     spectrum is jw J(jw) = F[h^m] / (C F[P]) with its exponent m and constant C.
     ``static='given'``: ``indentation_m`` is the absolute indentation (both runs referenced to
     their contact points).  ``static='self_consistent'``: it is known up to a constant, found
@@ -451,9 +452,9 @@ def analyze_records(
     None = unknown) propagated into ``AnalysisResult.budget``; K_t and C_t need their nominal
     values in ``calibration`` (``analyze_deflections`` passes it).  ``dc_constraint=True``
     conditions the joint fit on J0 from the DC identity (absolute indentation only; off by
-    default, see :func:`nbvs_ros.core.uncertainty.constrain_J0`).
+    default, see :func:`nbvs_ros.core.identification.uncertainty.constrain_J0`).
 
-    Validity (:mod:`nbvs_ros.core.validity`): the BIC search stops at
+    Validity (:mod:`nbvs_ros.core.identification.validity`): the BIC search stops at
     ``supported_order(band)`` (one term per band decade plus one); an explicit larger
     ``order`` is fitted and flagged.  The result's ``warnings`` hold the coded findings; a
     constant force or indentation, samples beyond ``MAX_ABS_VALUE`` and the other bad inputs
@@ -663,7 +664,7 @@ def _validity(
     series: PronySeries,
     sample_rate_Hz: float,
 ) -> list[AnalysisWarning]:
-    """The validity checks of :mod:`nbvs_ros.core.validity` on one analysed record."""
+    """The checks of :mod:`nbvs_ros.core.identification.validity` on one analysed record."""
     return [
         *check_hertz_large_indentation(h, indenter.radius_m, indenter.kind),
         *check_loss_of_contact(p),

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .rig import Sampling
+from ..model.rig import Sampling
 
 __all__ = [
     "HoldError",
@@ -35,7 +35,7 @@ __all__ = [
     "static_gain_from_hold",
 ]
 
-#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.model.rig`.
 _SAMPLING = Sampling()
 
 #: A hold force "rises" when max(step means) - first step mean exceeds this many standard

@@ -1,6 +1,6 @@
 """Rheology outputs from a fitted Prony creep-compliance series.
 
-Conventions follow :mod:`nbvs_ros.core.prony` (paper Eq. 10-11): the creep compliance is
+Conventions follow :mod:`nbvs_ros.core.model.prony` (paper Eq. 10-11): the creep compliance is
 ``J(t) = J0 + sum_i J_i exp(-t/tau_i)`` (1/Pa, t in s) and the frequency-scaled complex
 compliance, in numpy's e^{-jwt} transform convention, is
 
@@ -34,7 +34,8 @@ Standard errors are first-order (delta-method) propagations of the fit covarianc
 (J0, J_1..J_n, tau_1..tau_n) (1/Pa, 1/Pa, s; see ``PronyFit.covariance``) through a
 central-difference Jacobian.  They are statistical only.  The calibration part of the
 uncertainty budget is a common relative error k on every J (taus fixed; see
-:mod:`nbvs_ros.core.uncertainty`), so it moves E', E'' and E(t) by the same relative k
+:mod:`nbvs_ros.core.identification.uncertainty`), so it moves E', E'' and E(t) by the same relative
+k
 (E* = 1/J*) and leaves tan(delta) and the rho_k unchanged; the blocks carry k as
 ``calibration_relative_stderr`` instead of repeating it per point.
 
@@ -55,7 +56,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.typing import ArrayLike, NDArray
 
-from nbvs_ros.core.prony import PronySeries, frequency_scaled_compliance
+from nbvs_ros.core.model.prony import PronySeries, frequency_scaled_compliance
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage, signal
 
-from .cantilever import BOLTZMANN_J_PER_K, optical_lever_factor
+from ..physics.cantilever import BOLTZMANN_J_PER_K, optical_lever_factor
 
 __all__ = [
     "SpringConstant",
@@ -567,7 +567,7 @@ def spring_constant(
     """Spring constant from a thermal tune: K = beta k_B T / (C_t^2 <V^2>).
 
     Hutter & Bechhoefer (1993) equipartition with the Butt-Jaschke factor beta (default
-    :func:`~nbvs_ros.core.cantilever.optical_lever_factor` (1) = 0.8174: mode 1 only, read
+    :func:`~nbvs_ros.core.physics.cantilever.optical_lever_factor` (1) = 0.8174: mode 1 only, read
     with the static in-contact InvOLS C_t).  Relative errors add in quadrature:
 
         (s_K / K)^2 = (s_<V^2> / <V^2>)^2 + (2 s_C / C_t)^2 + (s_T / T)^2.

@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .rig import Sampling
 
-#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.model.rig`.
 _SAMPLING = Sampling()
 
 

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from .prony import PronySeries
+from ..model.prony import PronySeries
 
 if TYPE_CHECKING:  # pragma: no cover
     from .compliance import ComplianceSpectrum

@@ -14,11 +14,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .indenter import Indenter
-from .prony import PronySeries
-from .rig import TABLE_II_AVERAGE, Sampling, Tip, as_indenter
+from ..model.indenter import Indenter
+from ..model.prony import PronySeries
+from ..model.rig import TABLE_II_AVERAGE, Sampling, Tip, as_indenter
 
-#: Record timing defaults; the single source is :mod:`nbvs_ros.core.rig`.
+#: Record timing defaults; the single source is :mod:`nbvs_ros.core.model.rig`.
 _SAMPLING = Sampling()
 
 
@@ -54,7 +54,7 @@ def synthetic_record(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(P, h): a Gaussian band-limited periodic force (N) and its exact indentation (m).
 
-    ``tip`` is the indenter (:class:`~nbvs_ros.core.indenter.Indenter`; default the paper's
+    ``tip`` is the indenter (:class:`~nbvs_ros.core.model.indenter.Indenter`; default the paper's
     spherical tip).
     """
     n = int(round(fs * duration_s))
