@@ -35,6 +35,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/rigs", glob("config/rigs/*")),
+        (f"share/{PACKAGE}/config/samples", glob("config/samples/*")),
     ],
     # Runtime deps come from requirements.lock (pip) or package.xml (rosdep); not repeated here.
     install_requires=[],
