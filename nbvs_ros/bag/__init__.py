@@ -4,10 +4,11 @@ ROS-free except for :func:`deserialize` (rclpy.serialization) and the installed 
 packages whose ``.msg``/``.json`` files give the schemas and type hashes.
 """
 
+from .bag_types import FileInfo, RawMessage, TopicInfo
 from .cdr import SignalBlockInfo, deserialize, serialize, signal_block_info
 from .errors import BagError, BagWarning
 from .metadata import qos_to_dict
-from .reader import BagReader, FileInfo, RawMessage, TopicInfo
+from .reader import BagReader
 from .recover import RecoveryReport, recover
 from .schema import message_definition, type_hash
 from .writer import BagWriter

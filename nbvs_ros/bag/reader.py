@@ -14,96 +14,18 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 from mcap.records import Channel, Schema
 
+from .bag_types import FileInfo, RawMessage, TopicInfo, metadata_problem
 from .cdr import deserialize
 from .errors import BagError, BagWarning, recover_hint
+from .inference import infer_channels
 from .mcap_scan import ScanState, has_footer, probe, scan_records
 from .metadata import ACCEPTED_KEY, STATE_KEY, bag_info_of, load_yaml, parse_qos_text
 from .writer import PROGRESS_SUFFIX
-
-
-class RawMessage(NamedTuple):
-    """One serialized message as stored."""
-
-    topic: str
-    type: str
-    log_time_ns: int
-    data: bytes
-    publish_time_ns: int
-    sequence: int
-
-
-@dataclass
-class TopicInfo:
-    """A topic of the bag (from the MCAP channel, completed from metadata.yaml)."""
-
-    name: str
-    type: str
-    count: int = 0
-    serialization_format: str = "cdr"
-    offered_qos_profiles: list[dict[str, Any]] = field(default_factory=list)
-    type_hash: str = ""
-    definition: str = ""
-    channel_metadata: dict[str, str] = field(default_factory=dict)
-    in_file: bool = True  # False: declared in metadata.yaml only
-
-
-@dataclass
-class FileInfo:
-    """One MCAP file of the bag and how it could be read."""
-
-    path: Path
-    size: int
-    complete: bool  # valid footer and summary
-    problem: str = ""  # why not complete
-    message_count: int = 0
-    chunks: int = 0
-    bad_chunks: int = 0
-    readable_bytes: int = 0  # bytes up to the end of the last good record
-    start_ns: int = 0
-    end_ns: int = 0
-    library: str = ""
-    profile: str = ""
-    summary: bool = False  # a valid footer and summary were read
-    verified: bool = False  # every chunk was read and CRC-checked
-    damage: list[str] = field(default_factory=list)  # what a full read skipped
-    expected_counts: dict[str, int] | None = None  # per topic, from the summary
-    _schemas: dict[int, Schema] = field(default_factory=dict, repr=False)
-    _channels: dict[int, Channel] = field(default_factory=dict, repr=False)
-
-
-def _metadata_problem(info: dict[str, Any]) -> str | None:
-    """Why the fields this reader uses have the wrong types (None if they are usable)."""
-
-    def kind(x: Any) -> str:
-        return type(x).__name__
-
-    storage = info.get("storage_identifier")
-    if storage is not None and not isinstance(storage, str):
-        return f"storage_identifier is a {kind(storage)}, not a string"
-    rel = info.get("relative_file_paths")
-    if rel is not None and not (isinstance(rel, list) and all(isinstance(r, str) for r in rel)):
-        return f"relative_file_paths is a {kind(rel)}, not a list of file names"
-    topics = info.get("topics_with_message_count")
-    if topics is None:
-        return None
-    if not isinstance(topics, list):
-        return f"topics_with_message_count is a {kind(topics)}, not a list"
-    for i, entry in enumerate(topics):
-        tm = entry.get("topic_metadata") if isinstance(entry, dict) else entry
-        if not isinstance(tm, dict):
-            return f"topics_with_message_count[{i}] has no topic_metadata mapping"
-        name, qos = tm.get("name"), tm.get("offered_qos_profiles")
-        if name is not None and not isinstance(name, str):
-            return f"topics_with_message_count[{i}].topic_metadata.name is a {kind(name)}"
-        if qos is not None and not isinstance(qos, str | list):
-            return f"topics_with_message_count[{i}] offered_qos_profiles is a {kind(qos)}"
-    return None
 
 
 class BagReader:
@@ -206,7 +128,7 @@ class BagReader:
         if info is None:
             self._warning(f"{meta}: no rosbag2_bagfile_information; ignoring it")
             return None
-        problem = _metadata_problem(info)
+        problem = metadata_problem(info)
         if problem:
             self._warning(f"{meta}: {problem}; ignoring it")
             return None
@@ -230,7 +152,7 @@ class BagReader:
         st = ScanState()
         for _ in scan_records(path, st, None, want_messages=False):
             pass
-        seeds = self._infer_channels(st) if st.orphans else None
+        seeds = infer_channels(st, self.metadata, self.custom_data) if st.orphans else None
         if seeds is not None:  # scan again, now knowing the channels of the damaged chunk
             damage = st.damage
             st = ScanState(schemas=dict(seeds[0]), channels=dict(seeds[1]))
@@ -274,63 +196,6 @@ class BagReader:
         )
         self._add_channels(st.schemas, st.channels, st.counts)
         return fi
-
-    def _infer_channels(self, st: ScanState) -> tuple[dict[int, Schema], dict[int, Channel]] | None:
-        """Schemas and channels for messages whose Channel record was in a damaged chunk.
-
-        Only for bags of this project's writer (``nbvs.state`` in metadata.yaml): it registers
-        channel ``k`` for the ``k``-th topic of metadata.yaml.  Every channel that *was* read
-        must agree with that order, else nothing is inferred.  The schema is a readable one of
-        the same type, or the installed definition; a type with neither stays unreadable.
-        """
-        from .metadata import qos_text
-        from .schema import message_definition
-
-        if STATE_KEY not in self.custom_data or self.metadata is None:
-            return None
-        if st.header is not None and not st.header.library.startswith("nbvs_ros"):
-            return None
-        entries = [
-            (e or {}).get("topic_metadata") or {}
-            for e in self.metadata.get("topics_with_message_count") or []
-        ]
-        for cid, chan in st.channels.items():
-            if not 1 <= cid <= len(entries) or entries[cid - 1].get("name") != chan.topic:
-                return None
-        by_type = {sch.name: sch for sch in st.schemas.values()}
-        next_schema = max(st.schemas, default=0) + 1
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        for cid in sorted(st.orphans):
-            if not 1 <= cid <= len(entries) or not entries[cid - 1].get("name"):
-                return None
-            tm = entries[cid - 1]
-            typ = str(tm.get("type", ""))
-            schema = by_type.get(typ)
-            if schema is None:
-                try:
-                    text = message_definition(typ)
-                except BagError:
-                    continue
-                schema = Schema(
-                    id=next_schema, name=typ, encoding="ros2msg", data=text.encode("utf-8")
-                )
-                next_schema += 1
-                by_type[typ] = schema
-            schemas[schema.id] = schema
-            qos = tm.get("offered_qos_profiles")
-            qos_list = parse_qos_text(qos) if isinstance(qos, str) else qos or []
-            channels[cid] = Channel(
-                id=cid,
-                topic=str(tm["name"]),
-                message_encoding=str(tm.get("serialization_format", "cdr")),
-                schema_id=schema.id,
-                metadata={
-                    "offered_qos_profiles": qos_text(qos_list),
-                    "topic_type_hash": str(tm.get("type_description_hash", "")),
-                },
-            )
-        return (schemas, channels) if channels else None
 
     def _from_summary(self, path: Path, size: int) -> FileInfo | None:
         from mcap.reader import make_reader

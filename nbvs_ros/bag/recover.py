@@ -27,10 +27,11 @@ from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .bag_types import TopicInfo
 from .errors import BagError, BagWarning
 from .lock import exclusive
 from .metadata import PROGRESS_KEYS, STATE_KEY, bag_info, topic_entry, write_metadata
-from .reader import BagReader, TopicInfo
+from .reader import BagReader
 from .schema import message_definition, type_hash
 from .writer import PROGRESS_SUFFIX, BagWriter
 

@@ -15,11 +15,8 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import sys
 from pathlib import Path
-
-import numpy as np
 
 from ..core.identification.analysis import (
     AnalysisInputError,
@@ -32,8 +29,10 @@ from ..core.identification.analysis import (
 from ..core.identification.uncertainty import CalibrationUncertainty
 from ..core.model.indenter import INDENTERS, Indenter
 from ..core.model.rig import Calibration, Sampling
+from ..io.analysis_csv import export_csv, export_problem
 from ..io.csv_input import read_csv_record
 from . import argtypes
+from .analyze_text import format_table
 
 EXIT_INPUT_ERROR = 2
 _TIP = Indenter()
@@ -341,131 +340,6 @@ def _indenter(args: argparse.Namespace, base: Indenter) -> Indenter:
     )
 
 
-def _fmt(v: float | None) -> str:
-    return "NA" if v is None or not np.isfinite(v) else f"{v:.4g}"
-
-
-def format_table(result: AnalysisResult) -> str:
-    """Table II-style text: parameter, value, stderr, then the paper-method columns."""
-    s = result.fit.series
-    j = result.joint_fit
-    pf = result.paper_fit
-    lines = [
-        f"Prony series, order {result.fit.order} "
-        f"({'given' if len(j.criterion_values) == 1 else 'chosen by BIC'}), "
-        f"method {result.fit.method}"
-    ]
-    b = result.budget
-    cal_sd = b.split(b.calibration_stderr) if b is not None else None
-    tot_sd = b.split(b.total_stderr) if b is not None else None
-
-    def extra(key: str, i: int | None) -> str:
-        if cal_sd is None or tot_sd is None:
-            return ""
-        c, t = cal_sd[key], tot_sd[key]
-        if i is not None:
-            c = c[i] if c is not None else None
-            t = t[i] if t is not None else None
-        return f"{_fmt(c):>12}{_fmt(t):>12}"
-
-    head = f"{'param':<14}{'value':>12}{'stderr':>12}"
-    if b is not None:
-        head += f"{'cal. s.e.':>12}{'total s.e.':>12}"
-    if pf is not None:
-        head += f"  |{'Real Part':>12}{'Imag. Part':>12}{'Average':>12}"
-    lines.append(head)
-    lines.append("-" * len(head))
-    rows = [
-        (
-            "J0 (1/Pa)",
-            s.J0_per_Pa,
-            s.J0_stderr,
-            *((pf.real.J0_per_Pa, None, pf.average.J0_per_Pa) if pf else ()),
-        )
-    ]
-    for i in range(s.order):
-        rows.append(
-            (
-                f"J{i + 1} (1/Pa)",
-                s.J_per_Pa[i],
-                (s.J_stderr or [None] * s.order)[i],
-                *((pf.real.J_per_Pa[i], pf.imag.J_per_Pa[i], pf.average.J_per_Pa[i]) if pf else ()),
-            )
-        )
-    for i in range(s.order):
-        rows.append(
-            (
-                f"tau{i + 1} (s)",
-                s.tau_s[i],
-                (s.tau_stderr or [None] * s.order)[i],
-                *((pf.real.tau_s[i], pf.imag.tau_s[i], pf.average.tau_s[i]) if pf else ()),
-            )
-        )
-    keys = (
-        [("J0", None)] + [("J", i) for i in range(s.order)] + [("tau", i) for i in range(s.order)]
-    )
-    for r, (key, idx) in zip(rows, keys, strict=True):
-        line = f"{r[0]:<14}{_fmt(r[1]):>12}{_fmt(r[2]):>12}" + extra(key, idx)
-        if pf is not None:
-            line += f"  |{_fmt(r[3]):>12}{_fmt(r[4]):>12}{_fmt(r[5]):>12}"
-        lines.append(line)
-    e0, e0s = result.instantaneous_modulus_Pa, result.instantaneous_modulus_stderr_Pa
-    ei, eis = result.relaxed_modulus_Pa, result.relaxed_modulus_stderr_Pa
-    lines.append("")
-    lines.append(
-        f"instantaneous modulus 1/J(0):   {e0 / 1e6:.4g} MPa"
-        + (f" +- {e0s / 1e6:.2g}" if e0s is not None else "")
-    )
-    lines.append(
-        f"relaxed modulus 1/J(inf):       {ei / 1e6:.4g} MPa"
-        + (f" +- {eis / 1e6:.2g}" if eis is not None else "")
-    )
-    if b is not None:
-        lines.append(_budget_line(b))
-    if result.J0_dc_per_Pa is not None:
-        lines.append(
-            f"J0 from the DC identity:        {_fmt(result.J0_dc_per_Pa)} +- "
-            f"{_fmt(result.J0_dc_stderr_per_Pa)} 1/Pa"
-            + (" (fit conditioned on it)" if result.dc_constrained else "")
-        )
-    lines.append(f"indenter: {result.indenter.describe()}")
-    sp = result.spectrum
-    lines.append(
-        f"spectrum: {len(sp)} points, {sp.band_Hz[0]:.3g}-{sp.band_Hz[1]:.4g} Hz, "
-        f"{sp.n_spikes} spikes down-weighted; weighted rms residual "
-        f"{result.fit.rms_residual:.3g}"
-    )
-    if result.static is not None:
-        lines.append(
-            f"static indentation (self-consistent): {result.static_offset_m:.4g} m "
-            f"in {result.static.n_iterations} iterations"
-        )
-    for w in result.warnings:
-        lines.append(f"warning: {w}")
-    return "\n".join(lines)
-
-
-def _budget_line(b) -> str:
-    """One line: moduli statistical / calibration / total stderr and the unknown sources."""
-    e0s, eis = b.instantaneous_modulus_stderr_Pa, b.relaxed_modulus_stderr_Pa
-    e0t, eit = b.instantaneous_modulus_total_stderr_Pa, b.relaxed_modulus_total_stderr_Pa
-    text = (
-        f"uncertainty (MPa, stat / calibration / total): E(0) {_fmt(_mpa(e0s))} / "
-        f"{_fmt(_mpa(b.instantaneous_modulus_calibration_stderr_Pa))} / {_fmt(_mpa(e0t))}, "
-        f"E(inf) {_fmt(_mpa(eis))} / {_fmt(_mpa(b.relaxed_modulus_calibration_stderr_Pa))} / "
-        f"{_fmt(_mpa(eit))}; calibration {100 * b.relative_calibration_stderr:.3g} % on every J"
-    )
-    if b.unknown:
-        text += f" (not included, stderr unknown: {', '.join(b.unknown)})"
-    for w in b.warnings:
-        text += f"\nwarning: {w}"
-    return text
-
-
-def _mpa(v: float | None) -> float | None:
-    return None if v is None else v / 1e6
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``analyze``; returns the exit status (0 ok, 2 bad input)."""
     from ..bag import BagError
@@ -538,138 +412,6 @@ def _output(args: argparse.Namespace, result: AnalysisResult) -> int:
             return EXIT_INPUT_ERROR
         print(f"csv: {', '.join(str(w) for w in written)}")
     return 0
-
-
-#: The files ``--export-csv`` writes, in this order.
-CSV_FILES = ("spectrum.csv", "rheology.csv", "creep.csv", "relaxation.csv")
-
-
-def export_problem(folder: Path, force: bool = False) -> str | None:
-    """Why ``--export-csv folder`` cannot be written (one line naming the fix), else None.
-
-    A lab user's folder may hold another sample's export under the same four fixed names, so
-    existing CSV files are refused unless ``force``; other files in the folder are left alone.
-    """
-    folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
-        return f"--export-csv {folder} is a file, not a folder: pass a folder path (it is created)"
-    if folder.is_dir():
-        there = [n for n in CSV_FILES if (folder / n).exists()]
-        if there and not force:
-            return (
-                f"--export-csv {folder} already holds {', '.join(there)}: pass --force to "
-                "overwrite them, or another folder"
-            )
-    anc = folder
-    while not anc.exists() and anc != anc.parent:
-        anc = anc.parent
-    where = f"cannot write CSV files to {folder}"
-    if not anc.is_dir():
-        return f"{where}: {anc} is a file, not a folder: pass a folder path that can be created"
-    if not os.access(anc, os.W_OK | os.X_OK):
-        return f"{where}: {anc} is not writable: pass a folder you can write"
-    return None
-
-
-def _write_csv(path: Path, columns: dict[str, object]) -> Path:
-    """Plain comma-separated table: one header line of names, then rows (nan for missing).
-
-    Written to a hidden temporary next to ``path`` (the caller renames it into place).
-    """
-    n = max(np.size(v) for v in columns.values() if v is not None)
-    cols = [
-        np.full(n, np.nan) if v is None else np.asarray(v, dtype=float).ravel()
-        for v in columns.values()
-    ]
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", newline="") as fh:
-        fh.write(",".join(columns) + "\n")
-        for row in zip(*cols, strict=True):
-            fh.write(",".join(repr(float(x)) for x in row) + "\n")
-    return tmp
-
-
-def export_csv(result: AnalysisResult, folder: Path) -> list[Path]:
-    """Write the spectrum, E'/E''/tan(delta), J(t) and E(t) tables to ``folder`` (SI units).
-
-    One header line of column names with their SI units (``frequency_Hz``, ``time_s``,
-    ``storage_modulus_Pa``, ...), then comma-separated rows; ``nan`` where a value is
-    unknown (e.g. stderrs of a 'paper' fit).  The four files are written to temporaries and
-    renamed into place only when all are complete, so a failure leaves no half-written set.
-    Existing files of the same names are replaced (check :func:`export_problem` first).
-    Raises OSError when ``folder`` cannot be created or written.
-    """
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    tmps: list[Path] = []
-    try:
-        _write_tables(result, folder, tmps)
-        done = []
-        for tmp in tmps:
-            final = tmp.with_name(tmp.name[1 : -len(".tmp")])
-            os.replace(tmp, final)
-            done.append(final)
-        return done
-    finally:  # temporaries of a failed write (none left after the renames)
-        for name in CSV_FILES:
-            (folder / f".{name}.tmp").unlink(missing_ok=True)
-
-
-def _write_tables(result: AnalysisResult, folder: Path, files: list[Path]) -> None:
-    """The four tables as temporaries in ``folder``, appended to ``files`` as written."""
-    sp = result.spectrum
-    sd = np.sqrt(np.clip(sp.variance, 0.0, None) / 2.0)
-    files.append(
-        _write_csv(
-            folder / "spectrum.csv",
-            {
-                "frequency_Hz": sp.freq_Hz,
-                "storage_compliance_per_Pa": sp.value.real,
-                "loss_compliance_per_Pa": -sp.value.imag,
-                "storage_compliance_stderr_per_Pa": sd,
-                "loss_compliance_stderr_per_Pa": sd,
-                "coherence": sp.coherence,
-                "n_bins": sp.n_bins,
-                "spike": sp.spike.astype(float),
-            },
-        )
-    )
-    dm = result.dynamic_moduli()
-    files.append(
-        _write_csv(
-            folder / "rheology.csv",
-            {
-                "frequency_Hz": dm.frequency_Hz,
-                "storage_modulus_Pa": dm.storage_Pa,
-                "loss_modulus_Pa": dm.loss_Pa,
-                "tan_delta": dm.tan_delta,
-                "storage_modulus_stderr_Pa": dm.storage_stderr_Pa,
-                "loss_modulus_stderr_Pa": dm.loss_stderr_Pa,
-                "tan_delta_stderr": dm.tan_delta_stderr,
-            },
-        )
-    )
-    files.append(
-        _write_csv(
-            folder / "creep.csv",
-            {
-                "time_s": result.creep_time_s,
-                "creep_compliance_per_Pa": result.creep_J_per_Pa,
-                "creep_compliance_stderr_per_Pa": result.creep_stderr_per_Pa(),
-            },
-        )
-    )
-    rel = result.relaxation()
-    files.append(
-        _write_csv(
-            folder / "relaxation.csv",
-            {
-                "time_s": result.creep_time_s,
-                "relaxation_modulus_Pa": None if rel is None else rel["modulus_Pa"],
-                "relaxation_modulus_stderr_Pa": None if rel is None else rel["modulus_stderr_Pa"],
-            },
-        )
-    )
 
 
 def _writing_report(args: argparse.Namespace, build) -> Path | None:

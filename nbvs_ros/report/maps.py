@@ -23,8 +23,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from .figures import _styled, new_figure, si_prefix
-from .html import FigureEntry, _figures_section, _page, _table, esc, fmt_pm, fmt_sci
+from .figures import new_figure, si_prefix, styled
+from .html import figures_section, page
+from .html_format import FigureEntry, esc, fmt_pm, fmt_sci, html_table
 
 DPI = 110
 
@@ -61,7 +62,7 @@ def grid_values(rows: Sequence[Mapping[str, Any]], key: str, grid: MapGrid) -> N
     return out
 
 
-@_styled
+@styled
 def map_figure(
     values: NDArray[np.float64], grid: MapGrid, title: str, unit: str, cmap: str = "viridis"
 ) -> Figure:
@@ -163,7 +164,7 @@ def render_map_report(
         )
         body.append(f'<div class="warn"><b>Failed points ({len(failed)})</b><ul>{items}</ul></div>')
     body.append("<h2>Maps</h2>")
-    body.append(_figures_section(figures))
+    body.append(figures_section(figures))
     body.append("<h2>Points</h2>")
     header = [
         "point",
@@ -194,8 +195,8 @@ def render_map_report(
             f"<td>{esc(r.get('warning_codes') or r.get('error') or '')}</td>"
             "</tr>"
         )
-    body.append(_table(header, trs))
-    return _page(f"nbvs map {grid.map_id}", "".join(body))
+    body.append(html_table(header, trs))
+    return page(f"nbvs map {grid.map_id}", "".join(body))
 
 
 def _finite(x: Any) -> bool:

@@ -289,7 +289,7 @@ def test_a_centred_map_is_drawn_where_its_points_are(tmp_path) -> None:
     (a 3x3 map at 1 um around (0, 0) was drawn over [-0.5, 2.5] um)."""
     import json as _json
 
-    from nbvs_ros.commands.batch import read_map
+    from nbvs_ros.io.map_folder import read_map
     from nbvs_ros.report.maps import MapGrid
 
     pts = [

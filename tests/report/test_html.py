@@ -13,7 +13,7 @@ import pytest
 
 from nbvs_ros.report import build_comparison, build_report
 from nbvs_ros.report.build import REPORT_HTML, RESULTS_JSON, SPECS
-from nbvs_ros.report.html import fmt_pm, fmt_sci
+from nbvs_ros.report.html_format import fmt_pm, fmt_sci
 
 from . import example_session
 

@@ -14,7 +14,7 @@ from nbvs_ros.core.identification.uncertainty import (
     propagate_calibration,
 )
 from nbvs_ros.core.model.rig import Calibration
-from nbvs_ros.report.html import moduli_table, table_ii
+from nbvs_ros.report.tables import moduli_table, table_ii
 
 from . import example_session
 
