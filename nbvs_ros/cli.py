@@ -14,7 +14,7 @@ import sys
 from . import __version__
 
 #: Subcommand modules under nbvs_ros.commands, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("graph", "analyze", "batch", "bag", "report", "simdaq", "map")
+COMMANDS: tuple[str, ...] = ("demo", "analyze", "batch", "bag", "report", "simdaq", "map")
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 from . import argtypes
-from .graph import (
+from .demo import (
     _add_rig_flag,
     _add_trajectory_flags,
     _demo_trajectory,
