@@ -14,7 +14,9 @@ import sys
 from . import __version__
 
 #: Subcommand modules under nbvs_ros.commands, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("demo", "analyze", "batch", "bag", "report", "simdaq", "map")
+COMMANDS: tuple[str, ...] = (
+    "launch", "demo", "measure", "calibrate", "analyze", "batch", "bag", "report", "simdaq", "map",
+)  # fmt: skip
 
 
 class OneLineParser(argparse.ArgumentParser):

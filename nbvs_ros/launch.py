@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -147,8 +148,6 @@ def start_graph(
     ``overrides``: ``{node: {parameter: value}}`` applied over the config dir's files, written
     to ``overrides_dir`` (default: a new temporary directory); a node not started is refused.
     """
-    import tempfile
-
     cdir = Path(config_dir) if config_dir is not None else default_config_dir()
     if not cdir.is_dir():
         raise FileNotFoundError(f"config directory {cdir} does not exist; pass --config-dir")
@@ -194,3 +193,12 @@ def supervise(
             time.sleep(poll_s)
     except KeyboardInterrupt:
         return "interrupted"
+
+
+def stop_graph(group: ProcessGroup) -> dict[str, int]:
+    """Stop and reap ``group`` even if a first Ctrl-C lands in the middle (later ones are
+    ignored: :func:`~nbvs_ros.procs.interrupt_on_termination`); the exit status of each."""
+    try:
+        return group.stop()
+    except KeyboardInterrupt:  # the first Ctrl-C came during the stop: finish it
+        return group.stop()

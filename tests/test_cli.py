@@ -25,7 +25,7 @@ def test_unknown_subcommand_fails() -> None:
 
 def test_measure_no_record_flag_turns_recording_off() -> None:
     from nbvs_ros.cli import build_parser
-    from nbvs_ros.commands.demo import _options
+    from nbvs_ros.commands.flags import session_options as _options
 
     parser = build_parser()
     assert _options(parser.parse_args(["measure"])).record is True

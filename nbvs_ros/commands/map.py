@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import functools
 import json
 import math
 import os
@@ -34,21 +35,15 @@ import shutil
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from . import argtypes
-from .demo import (
-    _add_rig_flag,
-    _add_trajectory_flags,
-    _demo_trajectory,
-    _flag_names,
-    _load_rig,
-    _options,
-    _print_report,
-    _process_watch,
-    _spin,
-    _stop,
-)
+from ..ids import InvalidIdError, check_id
+from ..launch import start_graph, stop_graph
+from ..procs import ProcessGroup, allocate_domain_id, default_discovery, interrupt_on_termination
+from . import flags, rigs
+from .output import print_iteration
 
 #: Every map point lies within this distance (m) of the stage origin in x and y: the soft
 #: sample's neighbourhood (the simulated hard reference starts at x = 2.5 mm).
@@ -104,8 +99,6 @@ def parse_origin(text: str) -> tuple[float, float]:
 
 
 def check_map_id(text: str) -> str:
-    from ..ids import InvalidIdError, check_id
-
     try:
         return check_id(text, "map id", MAX_MAP_ID_LEN)
     except InvalidIdError as exc:
@@ -194,7 +187,7 @@ def load_index(path: Path) -> dict:
         origin = parse_origin(",".join(str(v) for v in data["origin_m"]))
         if not isinstance(data["settings"], dict) or not isinstance(data["sample"], str):
             raise ValueError("settings / sample")
-        want = grid_points(grid, step, origin)  # type: ignore[arg-type]
+        want = grid_points(grid, step, origin)
         points = data["points"]
         if not isinstance(points, list) or len(points) != len(want):
             raise ValueError(f"{len(want)} points expected")
@@ -273,11 +266,7 @@ def register(sub) -> None:
     p.add_argument("--config-dir", type=Path, default=None, help="params YAML directory")
     p.add_argument("--json", type=Path, default=None, help="write the map summary")
     p.add_argument("--log", type=Path, default=None, help="node log file")
-    p.add_argument("--iterations", type=argtypes.iterations, default=6)
-    p.add_argument("--target-e2", type=argtypes.target_e2_percent, default=0.0)
-    p.add_argument("--order", type=argtypes.prony_order, default=4)
-    p.add_argument("--method", choices=("joint", "paper"), default="joint")
-    p.add_argument("--seed", type=argtypes.seed, default=0)
+    flags.add_learning_flags(p)
     p.add_argument("--no-warm-start", action="store_true", help="every point starts cold")
     p.add_argument(
         "--approach",
@@ -285,8 +274,8 @@ def register(sub) -> None:
         help="withdraw between points and approach each one to the preload (the stage's z "
         "axis and probe_controller; needed when the tip starts above the surface)",
     )
-    _add_trajectory_flags(p)
-    _add_rig_flag(p)
+    flags.add_trajectory_flags(p)
+    flags.add_rig_file_flag(p)
     p.set_defaults(func=run_map)
 
 
@@ -323,6 +312,8 @@ def _prepare(args: argparse.Namespace) -> tuple[dict, Path]:
     map_id = check_map_id(args.map_id) if args.map_id else _map_id()
     sample = ""
     if args.sample is not None:
+        # Lazy (as in _materials): the sample map's materials load numba, which `nbvs --help`
+        # must not pay for.
         from ..io.sample_map import load_sample_map
 
         load_sample_map(args.sample)  # SampleMapError (a ValueError): one line
@@ -355,17 +346,14 @@ def _materials(index: dict):
 
 
 def run_map(args: argparse.Namespace) -> int:
-    from ..launch import start_graph
-    from ..procs import allocate_domain_id, default_discovery, interrupt_on_termination
-    from . import rigs
-
     try:
         index, path = _prepare(args)
-        _settings, overrides = _demo_trajectory(args)
-        rig = _load_rig(args)
+        request = flags.trajectory_request(args)
+        overrides = flags.trajectory_overrides(request, args.config_dir, args.force_preload)
+        rig = rigs.load_rig(args.rig_file)
         sample_map, materials = _materials(index)
     except ValueError as exc:  # MapError, SampleMapError, RigFileError, trajectory settings
-        print(f"error: {_flag_names(str(exc))}", file=sys.stderr)
+        print(f"error: {flags.flag_names(str(exc))}", file=sys.stderr)
         return 2
     map_dir = path.parent.resolve()
     map_id = index["map_id"]
@@ -388,10 +376,12 @@ def run_map(args: argparse.Namespace) -> int:
     if sample_map is not None:
         for p in index["points"]:
             p["true_material"] = sample_map.material_at(p["x_m"], p["y_m"]).name
-    overrides = rigs.merge(rig.overrides if rig is not None else {}, overrides)
-    overrides = rigs.merge(overrides, {"recorder": {"bag_root": str(map_dir.parent)}})
-    if index["sample"]:
-        overrides = rigs.merge(overrides, {"sim_plant": {"sample_map_file": index["sample"]}})
+    overrides = rigs.merge(
+        rig.overrides if rig is not None else {},
+        overrides,
+        {"recorder": {"bag_root": str(map_dir.parent)}},
+        {"sim_plant": {"sample_map_file": index["sample"]}} if index["sample"] else {},
+    )
     log_path = args.log or map_dir / "nbvs-map-nodes.log"
     log = log_path.open("a")
     lock = threading.Lock()
@@ -433,7 +423,7 @@ def run_map(args: argparse.Namespace) -> int:
             code = _measure_points(args, index, path, todo, materials, lease.domain_id, group)
         finally:
             try:
-                _stop(group)
+                stop_graph(group)
             finally:
                 log.close()
     print(ascii_summary(index), flush=True)
@@ -447,87 +437,91 @@ def run_map(args: argparse.Namespace) -> int:
     return code
 
 
-def _measure_points(args, index, path, todo, materials, domain_id, group) -> int:
+def _measure_points(
+    args: argparse.Namespace,
+    index: dict,
+    path: Path,
+    todo: list[dict],
+    materials: dict,
+    domain_id: int,
+    group: ProcessGroup,
+) -> int:
     """Every point of ``todo`` in order, the index rewritten after each; the exit status."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import MultiThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
+    # Heavy lazy imports (rclpy): `nbvs --help` does not load them.
+    from ..session import SessionClient
+    from ..session.host import spun_node
+    from ..session.liveness import process_watch
 
-    from ..session import SessionClient, SessionError
-
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node("nbvs_map", context=ctx)
-    ex = MultiThreadedExecutor(num_threads=4, context=ctx)
-    ex.add_node(node)
-    stopping = threading.Event()
-    spin = threading.Thread(target=_spin, args=(ex, stopping), daemon=True, name="nbvs-map-spin")
-    spin.start()
     map_id = index["map_id"]
     code = 0
     warm = None  # the input learned at the previous point
-    try:
-        client = SessionClient(node, _process_watch(group), say=lambda s: print(s, flush=True))
-        for p in todo:
-            args.session_id = f"{map_id}.{p['point']}"
-            opts = _options(args)
-            opts.position_m = (p["x_m"], p["y_m"])
-            opts.bag_group = map_id
-            opts.approach = bool(getattr(args, "approach", False))
-            opts.initial_input = None if args.no_warm_start else warm
+    with spun_node(domain_id, "nbvs_map") as node:
+        try:
+            client = SessionClient(node, process_watch(group), say=lambda s: print(s, flush=True))
+            save = functools.partial(write_index, path, index)
+            for p in todo:
+                warm = _measure_point(client, args, map_id, p, warm, materials, save)
+                code = code or (1 if p["status"] == "failed" else 0)
+        except KeyboardInterrupt:
             print(
-                f"\npoint {p['point']} at x={p['x_m']:g}, y={p['y_m']:g} m"
-                + (" (warm start)" if opts.initial_input is not None else " (cold start)"),
+                f"error: interrupted; resume with `nbvs map --resume {map_id} --bag-root "
+                f"{path.parent.parent}`",
+                file=sys.stderr,
                 flush=True,
             )
-            t0 = time.monotonic()
-            client.stage, client.bag, client.learned_input = {}, "", None
-            try:
-                result = client.run(opts, _print_report)
-            except SessionError as exc:
-                warm = None
-                p.update(status="failed", error=str(exc), bag=client.bag or "")
-                p["wall_time_s"] = time.monotonic() - t0
-                write_index(path, index)
-                print(f"point {p['point']} failed: {exc}", file=sys.stderr, flush=True)
-                code = 1
-                continue
-            warm = client.learned_input
-            e0, einf = result["instantaneous_modulus_Pa"], result["relaxed_modulus_Pa"]
-            p.update(
-                status="done",
-                error="",
-                bag=result.get("bag", ""),
-                iterations=len(result["miic"]["iterations"]),
-                warm_start=opts.initial_input is not None,
-                instantaneous_modulus_Pa=e0,
-                relaxed_modulus_Pa=einf,
-                material=classify((e0, einf), materials) if materials else "",
-                wall_time_s=time.monotonic() - t0,
-            )
-            write_index(path, index)
-            print(
-                f"point {p['point']} done: 1/J(0) {e0:.4g} Pa, 1/J0 {einf:.4g} Pa in "
-                f"{p['iterations']} iterations" + (f" -> {p['material']}" if p["material"] else ""),
-                flush=True,
-            )
-    except KeyboardInterrupt:
-        print(
-            f"error: interrupted; resume with `nbvs map --resume {map_id} --bag-root "
-            f"{path.parent.parent}`",
-            file=sys.stderr,
-            flush=True,
-        )
-        code = 130
-    finally:
-        stopping.set()
-        ex.shutdown(timeout_sec=2.0)
-        spin.join(timeout=5.0)
-        if spin.is_alive():
-            rclpy.try_shutdown(context=ctx)
-            spin.join(timeout=5.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+            code = 130
     return code
+
+
+def _measure_point(
+    client: Any,
+    args: argparse.Namespace,
+    map_id: str,
+    p: dict,
+    warm: Any,
+    materials: dict,
+    save: Callable[[], None],
+) -> Any:
+    """Measure point ``p``, update its index entry and ``save`` the index; the input it
+    learned (the next point's warm start), None after a failure."""
+    from ..session import SessionError  # heavy lazy import (rclpy), as in _measure_points
+
+    opts = flags.session_options(args, session_id=f"{map_id}.{p['point']}")
+    opts.position_m = (p["x_m"], p["y_m"])
+    opts.bag_group = map_id
+    opts.approach = bool(getattr(args, "approach", False))
+    opts.initial_input = None if args.no_warm_start else warm
+    print(
+        f"\npoint {p['point']} at x={p['x_m']:g}, y={p['y_m']:g} m"
+        + (" (warm start)" if opts.initial_input is not None else " (cold start)"),
+        flush=True,
+    )
+    t0 = time.monotonic()
+    client.stage, client.bag, client.learned_input = {}, "", None
+    try:
+        result = client.run(opts, print_iteration)
+    except SessionError as exc:
+        p.update(status="failed", error=str(exc), bag=client.bag or "")
+        p["wall_time_s"] = time.monotonic() - t0
+        save()
+        print(f"point {p['point']} failed: {exc}", file=sys.stderr, flush=True)
+        return None
+    e0, einf = result["instantaneous_modulus_Pa"], result["relaxed_modulus_Pa"]
+    p.update(
+        status="done",
+        error="",
+        bag=result.get("bag", ""),
+        iterations=len(result["miic"]["iterations"]),
+        warm_start=opts.initial_input is not None,
+        instantaneous_modulus_Pa=e0,
+        relaxed_modulus_Pa=einf,
+        material=classify((e0, einf), materials) if materials else "",
+        wall_time_s=time.monotonic() - t0,
+    )
+    save()
+    print(
+        f"point {p['point']} done: 1/J(0) {e0:.4g} Pa, 1/J0 {einf:.4g} Pa in "
+        f"{p['iterations']} iterations" + (f" -> {p['material']}" if p["material"] else ""),
+        flush=True,
+    )
+    return client.learned_input

@@ -7,6 +7,9 @@
 * ``nidaqmx-sim`` (demo): the same nodes against ``nbvs sim-daq``, a simulated NI-DAQmx board
   the demo starts privately (its own process group, stopped on every exit path): the whole
   session runs through the real nidaqmx library over gRPC, the code a real rig runs.
+
+Also the rig's parameter overrides: ``--rig-file`` (:func:`load_rig`), merged with a
+command's own (:func:`merge`, the one merge; :func:`graph_overrides` for ``start_graph``).
 """
 
 from __future__ import annotations
@@ -15,8 +18,14 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import yaml
 
 from ..procs import ProcessGroup
+
+if TYPE_CHECKING:
+    from ..io.rig_file import RigDescription
 
 LAUNCH_RIGS = ("sim", "nidaqmx")
 DEMO_RIGS = ("sim", "nidaqmx-sim")
@@ -85,8 +94,6 @@ def daq_overrides(grpc_address: str | None, stage_backend: str) -> dict[str, dic
 
 def config_stage_backend(config_dir: Path) -> str:
     """The ``backend`` of ``<config_dir>/xy_stage.yaml`` ('' if unreadable: the node says)."""
-    import yaml
-
     try:
         doc = yaml.safe_load((config_dir / "xy_stage.yaml").read_text(encoding="utf-8")) or {}
         return str(doc["xy_stage"]["ros__parameters"].get("backend", "sim"))
@@ -95,12 +102,37 @@ def config_stage_backend(config_dir: Path) -> str:
 
 
 def merge(*sources: dict[str, dict]) -> dict[str, dict]:
-    """``{node: {param: value}}`` merged in order (later sources win per parameter)."""
+    """``{node: {param: value}}`` merged in order (later sources win per parameter).
+
+    The one merge of parameter overrides (rig file, flags, a command's own settings).
+    """
     merged: dict[str, dict] = {}
     for source in sources:
         for node, values in source.items():
             merged.setdefault(node, {}).update(values)
     return merged
+
+
+def load_rig(rig_file: Path | None) -> RigDescription | None:
+    """The loaded ``--rig-file`` description, or None; RigFileError (a ValueError) if bad."""
+    if rig_file is None:
+        return None
+    # Lazy: the rig file's plant check loads numba, which `nbvs --help` must not pay for.
+    from ..io.rig_file import load_rig_file
+
+    return load_rig_file(rig_file)
+
+
+def graph_overrides(
+    rig: RigDescription | None, flags: dict[str, dict], overrides_dir: Path | None
+) -> dict[str, Any]:
+    """``start_graph`` keywords: the rig description's parameters, then ``flags``' (e.g.
+    the trajectory flags' ``sample_rate_hz``), which win for the same parameter; none of
+    either: no keywords.  ``overrides_dir``: where the override params files are written."""
+    merged = merge(rig.overrides if rig is not None else {}, flags or {})
+    if not merged:
+        return {}
+    return {"overrides": merged, "overrides_dir": overrides_dir}
 
 
 def for_rig_nodes(overrides: dict[str, dict], rig: str) -> dict[str, dict]:

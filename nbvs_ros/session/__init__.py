@@ -1,7 +1,8 @@
 """The session: one NBVS measurement driven through a running graph.
 
 ``client`` (the steps), ``graph_client`` (waiting on the graph), ``recording`` (the bag's
-events and the rig parameters), ``results`` (summary and tables), ``options``.
+events and the rig parameters), ``results`` (summary and tables), ``options``; ``host``
+(the in-process rclpy node a session runs on), ``liveness`` (which node died).
 """
 
 from .client import SessionClient

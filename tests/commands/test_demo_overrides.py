@@ -6,7 +6,7 @@ from pathlib import Path
 
 import yaml
 
-from nbvs_ros.commands.demo import _graph_overrides
+from nbvs_ros.commands.rigs import graph_overrides as _graph_overrides
 from nbvs_ros.io.rig_file import load_rig_file
 from nbvs_ros.launch import write_overrides
 
