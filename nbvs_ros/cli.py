@@ -26,7 +26,7 @@ class OneLineParser(argparse.ArgumentParser):
     exit status 2 before anything is started.
     """
 
-    def error(self, message: str):  # type: ignore[override]  # NoReturn in typeshed
+    def error(self, message: str):  # NoReturn in typeshed
         self.exit(2, f"{self.prog}: error: {message}; see `{self.prog} --help`\n")
 
 

@@ -8,12 +8,16 @@ pre-roll), sampled at ``sample_rate_Hz``; SI units.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .core.model.indenter import Indenter
 from .core.model.rig import Calibration, Sampling, Tip, as_indenter
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .core.identification.analysis import AnalysisResult
 
 _SAMPLING = Sampling()
 
@@ -111,7 +115,7 @@ class SessionData:
     hard_run: RunData  # the same input replayed on the hard reference
     calibration: Calibration
     tip: Indenter  # the indenter the analysis assumes (Tip: the paper's spherical tip)
-    analysis: object | None = None  # nbvs_ros.core.identification.analysis.AnalysisResult
+    analysis: AnalysisResult | None = None
     rig_parameters: dict = field(default_factory=dict)
     software_versions: dict = field(default_factory=dict)
     bag_path: str = ""

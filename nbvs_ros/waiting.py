@@ -23,7 +23,7 @@ class WaitTimeout(TimeoutError):
 
 
 def wait_until(
-    ready: Callable[[], T],
+    ready: Callable[[], T | None],
     timeout_s: float,
     message: str | Callable[[], str],
     *,

@@ -289,11 +289,11 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
                 f"{path} holds deflections: pass {' and '.join(missing)} "
                 "(e.g. --spring-constant 0.065 --sensitivity 85e-9)"
             )
+        soft, hard = rec.deflection_soft_V, rec.deflection_hard_V
+        assert soft is not None and hard is not None  # read_input checked the columns
         cal = make_calibration(args.spring_constant, args.sensitivity)
         try:
-            return analyze_deflections(
-                rec.deflection_soft_V, rec.deflection_hard_V, rec.sample_rate_Hz, cal, tip, **kw
-            )
+            return analyze_deflections(soft, hard, rec.sample_rate_Hz, cal, tip, **kw)
         except AnalysisInputError as exc:  # name the file the bad data came from
             raise AnalysisInputError(f"{path}: {exc}") from None
     need = [
@@ -309,7 +309,9 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
             f"{' and '.join(f + '-stderr' for f, _ in need)} needs the nominal value: pass "
             f"{' and '.join(f for f, _ in need)} too (the budget propagates relative errors)"
         )
-    cal = (
+    force, indentation = rec.force_N, rec.indentation_m
+    assert force is not None and indentation is not None  # read_input checked the columns
+    given = (
         make_calibration(
             args.spring_constant
             if args.spring_constant is not None
@@ -320,9 +322,7 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         else None
     )
     try:
-        return analyze_records(
-            rec.force_N, rec.indentation_m, rec.sample_rate_Hz, tip, calibration=cal, **kw
-        )
+        return analyze_records(force, indentation, rec.sample_rate_Hz, tip, calibration=given, **kw)
     except AnalysisInputError as exc:  # name the file the bad data came from
         raise AnalysisInputError(f"{path}: {exc}") from None
 

@@ -19,7 +19,13 @@ def format_table(result: AnalysisResult) -> str:
     """Table II-style text: parameter, value, stderr, then the paper-method columns."""
     s = result.fit.series
     j = result.joint_fit
-    pf = result.paper_fit
+    paper = result.paper_fit
+    # The paper method's three columns (real part, imaginary part, average), when fitted.
+    cols = (
+        (paper.real, paper.imag, paper.average)
+        if paper is not None and paper.real and paper.imag and paper.average
+        else None
+    )
     lines = [
         f"Prony series, order {result.fit.order} "
         f"({'given' if len(j.criterion_values) == 1 else 'chosen by BIC'}), "
@@ -41,7 +47,7 @@ def format_table(result: AnalysisResult) -> str:
     head = f"{'param':<14}{'value':>12}{'stderr':>12}"
     if b is not None:
         head += f"{'cal. s.e.':>12}{'total s.e.':>12}"
-    if pf is not None:
+    if cols is not None:
         head += f"  |{'Real Part':>12}{'Imag. Part':>12}{'Average':>12}"
     lines.append(head)
     lines.append("-" * len(head))
@@ -50,7 +56,7 @@ def format_table(result: AnalysisResult) -> str:
             "J0 (1/Pa)",
             s.J0_per_Pa,
             s.J0_stderr,
-            *((pf.real.J0_per_Pa, None, pf.average.J0_per_Pa) if pf else ()),
+            *((cols[0].J0_per_Pa, None, cols[2].J0_per_Pa) if cols else ()),
         )
     ]
     for i in range(s.order):
@@ -59,7 +65,7 @@ def format_table(result: AnalysisResult) -> str:
                 f"J{i + 1} (1/Pa)",
                 s.J_per_Pa[i],
                 (s.J_stderr or [None] * s.order)[i],
-                *((pf.real.J_per_Pa[i], pf.imag.J_per_Pa[i], pf.average.J_per_Pa[i]) if pf else ()),
+                *(tuple(c.J_per_Pa[i] for c in cols) if cols else ()),
             )
         )
     for i in range(s.order):
@@ -68,7 +74,7 @@ def format_table(result: AnalysisResult) -> str:
                 f"tau{i + 1} (s)",
                 s.tau_s[i],
                 (s.tau_stderr or [None] * s.order)[i],
-                *((pf.real.tau_s[i], pf.imag.tau_s[i], pf.average.tau_s[i]) if pf else ()),
+                *(tuple(c.tau_s[i] for c in cols) if cols else ()),
             )
         )
     keys = (
@@ -76,7 +82,7 @@ def format_table(result: AnalysisResult) -> str:
     )
     for r, (key, idx) in zip(rows, keys, strict=True):
         line = f"{r[0]:<14}{_fmt(r[1]):>12}{_fmt(r[2]):>12}" + extra(key, idx)
-        if pf is not None:
+        if cols is not None:
             line += f"  |{_fmt(r[3]):>12}{_fmt(r[4]):>12}{_fmt(r[5]):>12}"
         lines.append(line)
     e0, e0s = result.instantaneous_modulus_Pa, result.instantaneous_modulus_stderr_Pa

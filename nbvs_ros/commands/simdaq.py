@@ -194,6 +194,6 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         return 0
     finally:
-        if server is not None:
+        if server is not None and device is not None:
             device.shutdown()  # ends every blocked read/write/wait: no thread holds the exit
             server.stop(grace=0.5).wait(2.0)

@@ -132,7 +132,7 @@ def session_results(
     a = session.analysis
     out: dict[str, Any] = {"schema": SCHEMA}
     if a is not None:
-        out.update(a.to_dict())  # type: ignore[attr-defined]
+        out.update(a.to_dict())
     best = select_iteration(session)
     n = int(session.soft_run.force_N.size)
     out.update(
@@ -314,7 +314,7 @@ def build_comparison(sessions: Sequence[SessionData], out_dir: str | Path) -> Pa
                     "session_id": s.session_id,
                     "bag_path": s.bag_path,
                     **(s.analysis.to_dict() if s.analysis is not None else {}),
-                }  # type: ignore[attr-defined]
+                }
                 for s in sessions
             ],
             "software_versions": {"report": software_versions()},

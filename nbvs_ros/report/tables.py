@@ -322,7 +322,8 @@ def calibration_table(record: CalibrationRecord) -> str:
             "recorded data are shown below.</p>"
         )
     d = record.details
-    nom = r.get("nominal") if isinstance(r.get("nominal"), Mapping) else {}
+    nominal = r.get("nominal")
+    nom: Mapping[str, Any] = nominal if isinstance(nominal, Mapping) else {}
 
     def row(label: str, key: str, unit: str, se_key: str | None = None, digits: int = 5) -> str:
         x = r.get(key)

@@ -58,10 +58,7 @@ class SessionClient(GraphClient):
         self.stage: dict[str, dict[str, float]] = {}
         self._positions: dict[str, PointStamped] = {}
         node.create_subscription(
-            PointStamped,
-            Topics.STAGE_POSITION,
-            lambda m: self._positions.__setitem__(m.header.frame_id, m),
-            LATCHED_QOS.profile(),
+            PointStamped, Topics.STAGE_POSITION, self._on_stage_position, LATCHED_QOS.profile()
         )
         # The rig's description (latched /nbvs/rig/info from sim_plant or daq_rig).
         self._rig_info: dict | None = None
@@ -96,6 +93,9 @@ class SessionClient(GraphClient):
             return  # not a rig description: never let it stop our executor
         if isinstance(info, dict):
             self._rig_info = info
+
+    def _on_stage_position(self, msg: PointStamped) -> None:
+        self._positions[msg.header.frame_id] = msg
 
     def rig_info(self, timeout_s: float | None = None) -> dict:
         """The latched rig description (backend, transport, latency_samples, ...).

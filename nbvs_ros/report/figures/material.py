@@ -44,7 +44,7 @@ PART_LABEL = ("storage J′(ω) = Re[jωJ(jω)]", "loss J″(ω) = −Im[jωJ(j�
 def session_analysis(session: SessionData) -> AnalysisResult:
     if session.analysis is None:
         raise ValueError(f"session {session.session_id!r} has no analysis result")
-    return session.analysis  # type: ignore[return-value]
+    return session.analysis
 
 
 def _robust_limits(

@@ -36,7 +36,7 @@ C_SPIKE = "tab:red"
 C_JOINT = "tab:red"
 C_PAPER = "tab:green"
 
-_STYLE = {
+_STYLE: Any = {  # matplotlib types rc keys as Literals
     "font.size": 9.0,
     "axes.titlesize": 9.5,
     "axes.labelsize": 9.0,
