@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import fcntl
 import os
+import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 import threading
 from collections.abc import Callable, MutableMapping, Sequence
@@ -50,12 +52,22 @@ class DomainLease:
 
 
 def allocate_domain_id(start: int | None = None) -> DomainLease:
-    """Claim a free domain id in ``DOMAIN_RANGE`` (starting near a pid-derived offset)."""
+    """Claim a free domain id in ``DOMAIN_RANGE`` (starting near a pid-derived offset).
+
+    The claim is an exclusive ``flock``, so concurrent processes (parallel test workers,
+    two ``nbvs demo``) never get the same id.  The id in this process's own
+    ``ROS_DOMAIN_ID``, if any, is never handed out either: every process started from this
+    environment carries it (a rig's graph, the other test workers), and a test's orphan
+    check would count, and kill, them as processes of its domain.
+    """
     _LOCK_DIR.mkdir(parents=True, exist_ok=True)
     n = len(DOMAIN_RANGE)
     first = (os.getpid() * 7 if start is None else start) % n
+    inherited = os.environ.get("ROS_DOMAIN_ID", "").strip()
     for k in range(n):
         dom = DOMAIN_RANGE[(first + k) % n]
+        if inherited == str(dom):
+            continue
         handle = open(_LOCK_DIR / f"{dom}.lock", "w")  # noqa: SIM115 - held by the lease
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -100,6 +112,54 @@ def ros_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str
     return env
 
 
+#: Run by :func:`with_default_sigint` as ``python -I -S -c _RESET_SIGINT EXE ARGV0 ARGS...``:
+#: SIGINT back to SIG_DFL, then ``execv`` in place (same pid, no site, builtins only).
+_RESET_SIGINT = (
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+    "os.execv(sys.argv[1], sys.argv[2:])"
+)
+
+
+def sigint_ignored() -> bool:
+    """Whether this process ignores SIGINT at the kernel level (``SigIgn`` in /proc).
+
+    True when it was started with SIGINT ignored (a shell's background job, ``nohup``) and
+    nothing installed a handler since; Python's view (``signal.getsignal``) where /proc is
+    not there.  A handler installed by C code (rclpy's) counts as not ignored, as the kernel
+    sees it: such a disposition is reset to the default across ``exec`` anyway.
+    """
+    try:
+        status = Path("/proc/self/status").read_text()
+    except OSError:
+        return signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    for line in status.splitlines():
+        if line.startswith("SigIgn:"):
+            return bool(int(line.split()[1], 16) >> (signal.SIGINT - 1) & 1)
+    return signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+
+
+def with_default_sigint(argv: Sequence[str], env: dict[str, str] | None = None) -> list[str]:
+    """``argv`` made to start with SIGINT at its default disposition (for ``Popen``).
+
+    An ignored signal stays ignored across ``fork`` and ``exec``, so a child of a process
+    that ignores SIGINT would ignore the SIGINT it is told to stop with.  When this process
+    ignores SIGINT, the command is prefixed by a tiny exec wrapper (this Python in isolated
+    mode, no site: a few ms) that resets SIGINT to SIG_DFL and ``execv``-s the program in
+    place, so the pid, the command line seen in /proc and the environment are the child's
+    own; otherwise ``argv`` is returned unchanged (a handled or default SIGINT is SIG_DFL in
+    the child already).  No ``preexec_fn``: Python code between fork and exec can deadlock
+    in a process with threads (pump threads, executors).  A program not found on ``PATH``
+    (``env``'s when given) is left unwrapped, so ``Popen`` reports it as usual.
+    """
+    args = list(argv)
+    if not args or not sigint_ignored():
+        return args
+    exe = shutil.which(args[0], path=(env or os.environ).get("PATH"))
+    if exe is None:
+        return args
+    return [sys.executable, "-I", "-S", "-c", _RESET_SIGINT, os.path.abspath(exe), *args]
+
+
 @dataclass
 class Child:
     """One started process and the thread that copies its output with a prefix."""
@@ -120,6 +180,14 @@ class ProcessGroup:
     Each child runs in its own session (process group), so ``stop`` can signal a node and
     everything it spawned.  ``stop`` sends SIGINT (rclpy shuts down cleanly), then SIGTERM,
     then SIGKILL after ``grace_s``; it is idempotent and also runs from ``__exit__``.
+
+    Every child starts with SIGINT at its default disposition (:func:`with_default_sigint`),
+    even when this process ignores it (``nbvs launch`` or ``nbvs demo`` run as a background
+    job or under ``nohup``): SIGINT is how ``stop`` asks a child to stop cleanly, and a child
+    in its own session gets no terminal's Ctrl-C, only that request.  Nodes install their own
+    SIGINT handler anyway (``nodes.runner.run_node``); a private ``nbvs sim-daq`` keeps an
+    inherited SIG_IGN (``interrupt_on_termination``) and, without this, would cost every
+    ``stop`` its SIGINT grace period before the SIGTERM.
     """
 
     def __init__(
@@ -148,7 +216,7 @@ class ProcessGroup:
         child_env = dict(env or self.env or os.environ)
         child_env[PARENT_PID_VAR] = str(os.getpid())
         popen = subprocess.Popen(
-            list(argv),
+            with_default_sigint(argv, child_env),
             env=child_env,
             cwd=cwd,
             stdin=subprocess.DEVNULL,
@@ -250,6 +318,12 @@ def interrupt_on_termination() -> None:
     The handler never blocks (it takes no lock): the first signal raises KeyboardInterrupt in
     the main thread; later ones are ignored, so a second Ctrl-C cannot cut the clean-up
     (stopping the graph, closing the bag) short.  Children die with the process anyway.
+
+    A SIGINT (or SIGHUP) that the process was started with ignored stays ignored: whoever
+    started it (``nohup``, a shell's background job) asked for that, and SIGTERM still
+    stops it.  Its own children do not inherit that: :class:`ProcessGroup` starts them with
+    SIGINT at the default (:func:`with_default_sigint`), since SIGINT is how it stops them.
+    A test that plays a user pressing Ctrl-C starts the command the same way.
     """
     fired: list[int] = []
 

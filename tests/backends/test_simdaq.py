@@ -22,6 +22,7 @@ import pytest
 pytest.importorskip("nidaqmx")
 
 from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator  # noqa: E402
+from nbvs_ros.procs import with_default_sigint  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 CLIENT = Path(__file__).with_name("nidaqmx_plain_client.py")
@@ -38,8 +39,8 @@ def _env() -> dict:
 @contextlib.contextmanager
 def sim_daq(*flags: str):
     """Start ``nbvs sim-daq --port 0 FLAGS`` (this worktree's code); yield (address, proc)."""
-    proc = subprocess.Popen(
-        [PY, "-m", "nbvs_ros.cli", "sim-daq", "--port", "0", *flags],
+    proc = subprocess.Popen(  # SIGINT at its default, as in a foreground terminal
+        with_default_sigint([PY, "-m", "nbvs_ros.cli", "sim-daq", "--port", "0", *flags]),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

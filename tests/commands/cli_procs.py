@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+from nbvs_ros.procs import with_default_sigint
+
 NBVS = str(Path(sys.executable).parent / "nbvs")
 
 
@@ -37,10 +39,11 @@ class Cli:
         self.err_path = cwd / f"{tag}.err"
         self._out = self.out_path.open("wb")
         self._err = self.err_path.open("wb")
-        self.popen = subprocess.Popen(
-            [NBVS, *args],
+        env = env if env is not None else cli_env()
+        self.popen = subprocess.Popen(  # SIGINT at its default, as in a foreground terminal
+            with_default_sigint([NBVS, *args], env),
             cwd=cwd,
-            env=env if env is not None else cli_env(),
+            env=env,
             stdin=subprocess.DEVNULL,
             stdout=self._out,
             stderr=self._err,

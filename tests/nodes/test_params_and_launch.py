@@ -17,7 +17,7 @@ import pytest
 from nbvs_ros.graph import LAUNCHED_NODES
 from nbvs_ros.launch import default_config_dir, node_argv
 from nbvs_ros.nodes.params import params_yaml
-from nbvs_ros.procs import ros_env
+from nbvs_ros.procs import ros_env, with_default_sigint
 from tests.nodes.graph_helpers import pid_alive
 
 pytestmark = pytest.mark.ros
@@ -89,14 +89,16 @@ def children_of(pid: int) -> list[int]:
 
 
 def launch(domain_id: int) -> subprocess.Popen:
-    return subprocess.Popen(
-        [
-            str(Path(sys.executable).parent / "nbvs"),
-            "launch",
-            "--sim",
-            "--domain-id",
-            str(domain_id),
-        ],
+    return subprocess.Popen(  # SIGINT at its default, as in a foreground terminal
+        with_default_sigint(
+            [
+                str(Path(sys.executable).parent / "nbvs"),
+                "launch",
+                "--sim",
+                "--domain-id",
+                str(domain_id),
+            ]
+        ),
         env=ros_env(domain_id),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
