@@ -186,6 +186,21 @@ def check_installed_versions() -> None:
         )
 
 
+#: Packages once pinned in requirements.lock and dropped since: ``pip install -r`` never
+#: removes anything, so an existing .venv would keep them.  pytest-rerunfailures: the suite
+#: reruns no failed test (a flaky test is a bug to fix at its cause).
+RETIRED = ("pytest-rerunfailures",)
+
+
+def remove_retired() -> None:
+    """Uninstall the ``RETIRED`` packages still in .venv (a no-op in a fresh one)."""
+    run(
+        [str(VPY), "-m", "pip", "uninstall", "--disable-pip-version-check", "-q", "-y", *RETIRED],
+        "removing packages no longer in requirements.lock",
+        "`rm -rf .venv` and rerun scripts/bootstrap.py.",
+    )
+
+
 def ensure_wheels(force: bool) -> None:
     key = digest(LOCK)
     if not force and stamp_ok("wheels", key):
@@ -198,6 +213,7 @@ def ensure_wheels(force: bool) -> None:
         "check that PyPI is reachable (pip config, proxy), that the pinned versions exist "
         "for Python 3.11 on this platform, then rerun scripts/bootstrap.py.",
     )
+    remove_retired()
     check_installed_versions()
     write_stamp("wheels", key)
 
