@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import inspect
 import os
 import sys
 import threading
@@ -131,6 +132,15 @@ class FaultLedger:
             raise
         self.record(kind, clean=True, bytes_lost=box["bytes_lost"])
 
+    def merge(self, other: dict) -> None:
+        """Add the ``summary()`` of another process's ledger (an xdist worker's) to this one."""
+        for kind, n in other["by_kind"].items():
+            self.faults[kind] = self.faults.get(kind, 0) + int(n)
+        self.failed_cleanly += int(other["failed_cleanly"])
+        self.not_clean.extend(other["not_clean"])
+        self.bytes_lost += int(other["bytes_lost"])
+        self.orphans += int(other["orphans_left"])
+
     def summary(self) -> dict:
         return {
             "faults_injected": sum(self.faults.values()),
@@ -183,7 +193,29 @@ def _no_orphans_after_faults(request):
     assert not left, f"{len(left)} orphan process(es) on domain {domain}: {left}"
 
 
-def pytest_terminal_summary(terminalreporter):
+#: Key of a worker's ledger in ``config.workeroutput`` (pytest-xdist hands it to the controller).
+LEDGER_KEY = "nbvs_fault_ledger"
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    """In an xdist worker: hand this worker's ledger to the controller, which sums them."""
+    out = getattr(session.config, "workeroutput", None)
+    if out is not None:
+        out[LEDGER_KEY] = LEDGER.summary()
+
+
+@pytest.hookimpl(optionalhook=True)  # a pytest-xdist hook: absent without the plugin
+def pytest_testnodedown(node, error) -> None:
+    """In the xdist controller: add the ledger of a worker that finished."""
+    summary = getattr(node, "workeroutput", {}).get(LEDGER_KEY)
+    if summary is not None:
+        LEDGER.merge(summary)
+
+
+def pytest_terminal_summary(terminalreporter, config: pytest.Config) -> None:
+    """The fault-injection totals of the run (all workers'): one line, and the JSON file."""
+    if hasattr(config, "workerinput"):  # a worker: its ledger goes to the controller
+        return
     s = LEDGER.summary()
     if not s["faults_injected"]:
         return
@@ -217,12 +249,55 @@ def pytest_runtest_makereport(item, call):
     LEDGER.record(kind, clean=report.passed, what=item.name)
 
 
-def pytest_collection_modifyitems(config, items):
-    """Graph tests (marker ``ros``: node processes over DDS on a shared 2-core machine) are
-    rerun up to twice when they fail: discovery and scheduling under load made single runs
-    of different ones fail in ~1 of 3 fresh-clone runs, each for a timing reason fixed when
-    found (see the closing notes).  A real defect fails all three attempts; each failed
-    attempt is still recorded in the fault ledger as not clean."""
+#: Markers of the graph tests: node processes over DDS, CPU-heavy simulators.
+GRAPH_MARKERS = ("ros", "daq")
+#: The xdist group every graph test is put in (one worker runs them all, in order).
+GRAPH_GROUP = "graph"
+
+
+def _uses_a_session_fixture_of_ours(item: pytest.Item) -> bool:
+    """Whether ``item`` asks for a session-scoped fixture of this suite (e.g. ``demo_run``:
+    a whole ``nbvs demo``), i.e. one defined in a file of the checkout, not of an installed
+    plugin: built once per worker under xdist, so its users share one worker."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    root, venv = item.config.rootpath.resolve(), Path(sys.prefix).resolve()
+    for name in item.fixturenames:
+        for fdef in info.name2fixturedefs.get(name, ()):
+            if fdef.scope != "session":
+                continue
+            try:
+                where = Path(inspect.getfile(fdef.func)).resolve()
+            except TypeError:  # a builtin
+                continue
+            if where.is_relative_to(root) and not where.is_relative_to(venv):
+                return True
+    return False
+
+
+def lane_of(item: pytest.Item) -> str:
+    """The xdist group of ``item``: ``GRAPH_GROUP`` for a graph test (marker ``ros`` or
+    ``daq``, or a user of a session fixture of ours), else its module's file, so a module's
+    fixtures are built once."""
+    if any(item.get_closest_marker(m) is not None for m in GRAPH_MARKERS):
+        return GRAPH_GROUP
+    if _uses_a_session_fixture_of_ours(item):
+        return GRAPH_GROUP
+    return item.nodeid.split("::", 1)[0]
+
+
+# tryfirst: xdist's worker hook (registered after this conftest, so called before it) turns
+# the ``xdist_group`` markers into node ids; the markers must be on the items by then.
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Two lanes on two cores (``scripts/test``: ``-n 2 --dist loadgroup``): the graph tests
+    form one xdist group, which one worker runs serially in collection order (the largest
+    group, so it is handed out first), while the other worker runs the rest module by
+    module.  Without ``--dist loadgroup`` (e.g. ``scripts/test tests/core``) nothing is
+    added.  No test is rerun: a flaky test is a bug to fix at its cause."""
+    if not getattr(config.option, "loadgroup", False):  # set in xdist workers only
+        return
     for item in items:
-        if item.get_closest_marker("ros") is not None and not item.get_closest_marker("flaky"):
-            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=1))
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(lane_of(item)))
