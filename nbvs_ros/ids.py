@@ -14,6 +14,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from .errors import NbvsError
+
 #: Longest id accepted (a run id is its session id plus a short suffix such as ``-it12-soft``).
 MAX_ID_LEN = 128
 #: Longest session id: room for the run-id suffixes the learner appends.
@@ -22,7 +24,7 @@ ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")  # used with fullmatch
 ALLOWED = "letters, digits, '.', '_' and '-', starting with a letter or digit, no '..'"
 
 
-class InvalidIdError(ValueError):
+class InvalidIdError(NbvsError, ValueError):
     """An id that is not safe as a file name; the message names it and what is allowed."""
 
 

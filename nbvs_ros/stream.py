@@ -15,8 +15,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import NbvsError
 
-class StreamError(RuntimeError):
+
+class StreamError(NbvsError, RuntimeError):
     """A run's blocks are inconsistent: a gap, an overlap, a change of rate or unit."""
 
 

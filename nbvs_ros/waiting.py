@@ -15,10 +15,12 @@ import time
 from collections.abc import Callable
 from typing import Any, TypeVar
 
+from .errors import NbvsError
+
 T = TypeVar("T")
 
 
-class WaitTimeout(TimeoutError):
+class WaitTimeout(NbvsError, TimeoutError):
     """Nothing happened in time; the message names what was awaited."""
 
 

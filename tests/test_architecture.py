@@ -21,6 +21,7 @@ PKG = Path(__file__).resolve().parent.parent / "nbvs_ros"
 #: ``cli/commands -> session -> nodes, report -> bag, backends, io -> contract -> core``.
 ALLOWED: dict[str, set[str]] = {
     "": set(),  # the package root: only the version
+    "errors": set(),  # the error base NbvsError: imports nothing, importable from every layer
     "core": set(),
     "graph": set(),
     "stream": set(),
@@ -54,7 +55,10 @@ ALLOWED: dict[str, set[str]] = {
     "commands": {"*"},
     "cli": {"*"},
 }
+#: Layers every layer may import (the error base).
+EVERYWHERE = {"errors"}
 ROS_FREE = (
+    "nbvs_ros.errors",
     "nbvs_ros.core",
     "nbvs_ros.bag",
     "nbvs_ros.io",
@@ -130,7 +134,7 @@ def test_imports_only_point_down():
         allowed = ALLOWED[src]
         for line, target in _imports(path):
             dst = _layer(target)
-            if dst in ("", "__version__", src) or "*" in allowed or dst in allowed:
+            if dst in ("", "__version__", src) or "*" in allowed or dst in allowed | EVERYWHERE:
                 continue
             bad.append(f"{path.relative_to(PKG.parent)}:{line}: {src} imports {target}")
     assert not bad, "imports pointing up or sideways:\n" + "\n".join(bad)

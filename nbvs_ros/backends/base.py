@@ -15,8 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import NbvsError
 
-class BackendError(RuntimeError):
+
+class BackendError(NbvsError, RuntimeError):
     """The hardware (or its stand-in) did not do what was asked; the message says what."""
 
 

@@ -57,9 +57,9 @@ class DaqFault(BackendError):
     """A DAQmx error: ``code`` (None for a transport error), ``channel``, one-line message."""
 
     def __init__(self, code: int | None, channel: str, message: str, fix: str) -> None:
-        self.code, self.channel, self.reason, self.fix = code, channel, message, fix
         what = f"DAQmx error {code}" if code is not None else "NI-DAQmx transport error"
         super().__init__(f"{what} on {channel}: {message}; fix: {fix}")
+        self.code, self.channel, self.reason, self.fix = code, channel, message, fix
 
 
 @dataclass(frozen=True)

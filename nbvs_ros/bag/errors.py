@@ -4,21 +4,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..errors import NbvsError
 
-class BagError(Exception):
+
+class BagError(NbvsError):
     """A bag cannot be written, read or recovered.
 
-    ``str(exc)`` is a single line ``<path>: <problem>[; <fix>]`` fit for ``error: ...`` output.
+    ``str(exc)`` is a single line ``<path>: <problem>[; <fix>]`` fit for ``error: ...`` output;
+    ``problem`` and ``fix`` are the two parts (whitespace collapsed), ``path`` the bag.
     """
 
     def __init__(self, path: str | Path | None, problem: str, fix: str = "") -> None:
+        problem = " ".join(problem.split())
+        super().__init__(problem if path is None else f"{path}: {problem}", " ".join(fix.split()))
         self.path = None if path is None else Path(path)
-        self.problem = " ".join(problem.split())
-        self.fix = " ".join(fix.split())
-        text = self.problem if path is None else f"{path}: {self.problem}"
-        if self.fix:
-            text += f"; {self.fix}"
-        super().__init__(text)
+        self.problem = problem  # without the path (callers re-raise it for another path)
 
 
 class BagWarning(UserWarning):

@@ -24,6 +24,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ..errors import NbvsError
 from . import argtypes
 from .analyze import ANALYSIS_OPTIONS, add_analysis_options
 
@@ -38,7 +39,7 @@ MAP_INDEX = "map_index.json"
 _ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
 
 
-class BatchInputError(ValueError):
+class BatchInputError(NbvsError, ValueError):
     """An input of ``nbvs batch`` is unusable; one line naming it and the fix."""
 
 

@@ -36,6 +36,7 @@ import threading
 import time
 from pathlib import Path
 
+from ..errors import NbvsError
 from . import argtypes
 from .graph import (
     _add_rig_flag,
@@ -63,7 +64,7 @@ STATUSES = ("pending", "done", "failed")
 _GRID_RE = re.compile(r"([0-9]{1,3})[xX]([0-9]{1,3})")
 
 
-class MapError(ValueError):
+class MapError(NbvsError, ValueError):
     """Bad map settings or a corrupt index: one line naming the problem and the fix."""
 
 

@@ -40,11 +40,12 @@ from ..core.model.rig import Calibration
 from ..core.physics.hysteresis import HysteresisParams
 from ..core.physics.plant import PlantConfig
 from ..core.physics.zdynamics import ZDynamics, ZMode
+from ..errors import NbvsError
 
 __all__ = ["FIELDS", "RigDescription", "RigFileError", "load_rig_file", "parse_rig"]
 
 
-class RigFileError(ValueError):
+class RigFileError(NbvsError, ValueError):
     """A bad rig description file (one-line message naming file, key path and fix)."""
 
 

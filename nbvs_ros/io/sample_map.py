@@ -28,9 +28,10 @@ from pathlib import Path
 from typing import Any
 
 from ..core.model.prony import PronySeries
+from ..errors import NbvsError
 
 
-class SampleMapError(ValueError):
+class SampleMapError(NbvsError, ValueError):
     """A sample map that cannot be used; the message names the key and the fix."""
 
 

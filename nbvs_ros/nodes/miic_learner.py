@@ -29,6 +29,7 @@ from ..core.control.hold import hold_plan
 from ..core.control.measurement import MeasurementCancelled, learn_input
 from ..core.control.miic import IterationReport as CoreReport
 from ..core.control.miic import MIICConfig, MIICDivergedError
+from ..errors import NbvsError
 from ..graph import FEEDBACK_QOS, ITERATION_QOS, LATCHED_QOS, Topics
 from ..ids import check_id, check_session_id
 from ..msgconv import input_waveform, report_message, waveform_samples
@@ -77,7 +78,7 @@ PARAMS = (
 )
 
 
-class RunFailed(RuntimeError):
+class RunFailed(NbvsError, RuntimeError):
     """A run could not be played or measured; the message says which and why."""
 
 

@@ -25,12 +25,13 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
 from ..core.model.indenter import INDENTERS, Indenter
+from ..errors import NbvsError
 from ..graph import ros_name
 
 BIG = 1.0e300  # "unbounded" side of a FloatingPointRange (inf is not portable over DDS)
 
 
-class ParameterError(ValueError):
+class ParameterError(NbvsError, ValueError):
     """An invalid parameter value; the message names node, parameter, value and range."""
 
 

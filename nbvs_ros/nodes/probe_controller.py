@@ -57,6 +57,7 @@ from ..core.calibration.thermal import ThermalFitError, fit_sho, spring_constant
 from ..core.control.probe import contact_point_z_m, contact_threshold_N, next_approach_step_m
 from ..core.control.trajectory import DEFAULT_PRELOAD_N
 from ..core.model.rig import Sampling
+from ..errors import NbvsError
 from ..graph import ACTION_STATUS_QOS, CALIBRATION_QOS, FEEDBACK_QOS, LATCHED_QOS, Topics
 from ..ids import check_session_id
 from ..waiting import wait_future, wait_until
@@ -136,11 +137,11 @@ POSITION_WAIT_S = 3.0
 _ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING, GoalStatus.STATUS_CANCELING)
 
 
-class ProbeError(RuntimeError):
+class ProbeError(NbvsError, RuntimeError):
     """A probe step failed; the message says which step and why (and what to do)."""
 
 
-class ProbeCancelled(RuntimeError):
+class ProbeCancelled(NbvsError, RuntimeError):
     """The goal was cancelled, or the node is shutting down."""
 
 

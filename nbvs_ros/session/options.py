@@ -7,8 +7,10 @@ from typing import Any
 
 from nbvs_msgs.msg import TrajectorySpec
 
+from ..errors import NbvsError
 
-class SessionError(RuntimeError):
+
+class SessionError(NbvsError, RuntimeError):
     """The session cannot go on; the message names the step and the node."""
 
 

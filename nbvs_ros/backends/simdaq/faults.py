@@ -17,12 +17,14 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
+from ...errors import NbvsError
+
 log = logging.getLogger(__name__)
 
 KINDS = ("underflow", "read-timeout", "overflow", "exit")
 
 
-class FaultSpecError(ValueError):
+class FaultSpecError(NbvsError, ValueError):
     """A bad ``--fault`` value (one line naming it and the form expected)."""
 
 

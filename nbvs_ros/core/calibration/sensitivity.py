@@ -29,6 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...errors import NbvsError
+
 __all__ = ["InvolsFit", "SensitivityFitError", "contact_line", "fit_force_curve"]
 
 _MIN_FIT_POINTS = 4
@@ -37,7 +39,7 @@ _MIN_FREE_POINTS = 3
 _CONTACT_SNR = 10.0
 
 
-class SensitivityFitError(ValueError):
+class SensitivityFitError(NbvsError, ValueError):
     """A force curve cannot give an InvOLS (no contact, too few points, bad input)."""
 
 

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage, signal
 
+from ...errors import NbvsError
 from ..physics.cantilever import BOLTZMANN_J_PER_K, optical_lever_factor
 
 __all__ = [
@@ -53,7 +54,7 @@ _DEFAULT_SEGMENT = 2**14
 _MIN_SEGMENT = 256
 
 
-class ThermalFitError(ValueError):
+class ThermalFitError(NbvsError, ValueError):
     """A thermal tune cannot be analysed (no resonance, bad input); the message says why."""
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...errors import NbvsError
 from ..model.rig import Sampling
 
 __all__ = [
@@ -45,7 +46,7 @@ RISE_NOISE_FACTOR = 10.0
 RISE_MIN_FRACTION = 0.01
 
 
-class HoldError(ValueError):
+class HoldError(NbvsError, ValueError):
     """The static hold cannot give a gain at the preload; ``kind`` says why.
 
     kind: ``"no_contact"`` (the force did not rise: the tip is not in contact) or

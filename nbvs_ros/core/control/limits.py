@@ -16,10 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...errors import NbvsError
+
 __all__ = ["LimitViolation", "Limits", "check_force_limits", "check_limits"]
 
 
-class LimitViolation(ValueError):
+class LimitViolation(NbvsError, ValueError):
     """A waveform (or a force) violates a safety limit.
 
     Parameters

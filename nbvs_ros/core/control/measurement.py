@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ...errors import NbvsError
 from .hold import HoldPlan, HoldResult, evaluate_hold, hold_plan
 from .miic import IterationReport, MIICConfig, MIICLearner
 from .tracking import tracking_errors
@@ -30,11 +31,11 @@ from .trajectory import MIN_PRELOAD_TO_RMS
 PlayFn = Callable[[NDArray[np.float64], str, str], NDArray[np.float64]]
 
 
-class MeasurementCancelled(RuntimeError):
+class MeasurementCancelled(NbvsError, RuntimeError):
     """The caller asked the sequence to stop (e.g. an action goal was cancelled)."""
 
 
-class LossOfContactError(ValueError):
+class LossOfContactError(NbvsError, ValueError):
     """A learning run's measured force touched 0: the tip lost contact with the sample.
 
     A ValueError like the other "bad settings" errors (the preload is too small for the rms),

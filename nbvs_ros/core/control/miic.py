@@ -50,6 +50,7 @@ from typing import cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...errors import NbvsError
 from ..model.rig import Sampling
 from .limits import Limits, check_force_limits, check_limits
 from .tracking import desired_norms, tracking_errors
@@ -77,7 +78,7 @@ _HOLD_EPS_REL = 1e-12
 # --------------------------------------------------------------------------------------------
 
 
-class MIICDivergedError(RuntimeError):
+class MIICDivergedError(NbvsError, RuntimeError):
     """MIIC error grew two iterations in a row; ``report`` and ``history`` tell the story."""
 
     def __init__(self, message: str, report: IterationReport, history: list[IterationReport]):

@@ -16,6 +16,7 @@ from typing import TypedDict
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...errors import NbvsError
 from ..model.indenter import Indenter
 from ..model.prony import PronySeries, creep_time_grid
 from ..model.rheology import (
@@ -72,7 +73,7 @@ MAX_ABS_VALUE = 1e30
 _SAMPLING = Sampling()
 
 
-class AnalysisInputError(ValueError):
+class AnalysisInputError(NbvsError, ValueError):
     """Bad analysis input; the message is one line naming the problem and the fix."""
 
 

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...errors import NbvsError
 from ..model.rig import Calibration, Sampling
 
 #: Record timing defaults; the single source is :mod:`nbvs_ros.core.model.rig`.
@@ -42,7 +43,7 @@ _SAMPLING = Sampling()
 N_MOMENTS = 9
 
 
-class NegativeIndentationError(ValueError):
+class NegativeIndentationError(NbvsError, ValueError):
     """Raised when the indentation record has negative samples (tip not in contact)."""
 
 
