@@ -56,7 +56,7 @@ from ..core.calibration.sensitivity import SensitivityFitError, fit_force_curve
 from ..core.calibration.thermal import ThermalFitError, fit_sho, spring_constant, thermal_psd
 from ..core.control.probe import contact_point_z_m, contact_threshold_N, next_approach_step_m
 from ..core.control.trajectory import DEFAULT_PRELOAD_N
-from ..core.model.rig import Sampling
+from ..core.model.rig import ROOM_TEMPERATURE_K, Sampling
 from ..errors import NbvsError
 from ..graph import ACTION_STATUS_QOS, CALIBRATION_QOS, FEEDBACK_QOS, LATCHED_QOS, Topics
 from ..ids import check_session_id
@@ -123,7 +123,7 @@ PARAMS = (
     Param("thermal_sample_rate_hz", 250e3, "rate of the thermal noise record", "Hz", 1e3, 1e8),
     Param("thermal_duration_s", 2.0, "length of the thermal noise record", "s", 0.01, 600.0),
     Param("thermal_block_samples", 50_000, "samples per published block", min=100, max=10**7),
-    Param("temperature_k", 298.15, "temperature of the cantilever", "K", 1.0, 1000.0),
+    Param("temperature_k", ROOM_TEMPERATURE_K, "temperature of the cantilever", "K", 1.0, 1000.0),
     Param("temperature_stderr_k", 0.5, "standard error of that temperature", "K", 0.0, 100.0),
     Param("withdraw_distance_m", 2e-6, "z distance of a withdraw", "m", 1e-9, 1e-3),
     Param("rig_timeout_s", 20.0, "longest wait for one stage move or record", "s", 0.1, 600.0),

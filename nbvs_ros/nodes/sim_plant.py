@@ -61,7 +61,12 @@ from std_msgs.msg import String
 
 from ..core.model.indenter import Indenter
 from ..core.model.prony import PronySeries
-from ..core.model.rig import HARD_REFERENCE_FROM_X_M, TABLE_II_AVERAGE, Calibration
+from ..core.model.rig import (
+    HARD_REFERENCE_FROM_X_M,
+    ROOM_TEMPERATURE_K,
+    TABLE_II_AVERAGE,
+    Calibration,
+)
 from ..core.model.waveform import ramp_down
 from ..core.physics.cantilever import (
     Cantilever,
@@ -209,7 +214,14 @@ _PARAMS = (
         0.01,
         1e6,
     ),
-    Param("temperature_k", 298.15, "temperature of the lever (thermal motion)", "K", 1e-3, 1e4),
+    Param(
+        "temperature_k",
+        ROOM_TEMPERATURE_K,
+        "temperature of the lever (thermal motion)",
+        "K",
+        1e-3,
+        1e4,
+    ),
     Param(
         "hamaker_constant_j",
         0.0,

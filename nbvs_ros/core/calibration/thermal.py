@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage, signal
 
 from ...errors import NbvsError
+from ..model.rig import ROOM_TEMPERATURE_K
 from ..physics.cantilever import BOLTZMANN_J_PER_K, optical_lever_factor
 
 __all__ = [
@@ -561,7 +562,7 @@ def spring_constant(
     fit: ThermalFit,
     sensitivity_m_per_V: float,
     sensitivity_stderr_m_per_V: float = 0.0,
-    temperature_K: float = 298.15,
+    temperature_K: float = ROOM_TEMPERATURE_K,
     temperature_stderr_K: float = 0.0,
     factor: float | None = None,
 ) -> SpringConstant:

@@ -119,6 +119,10 @@ class Sampling:
         return int(round(self.duration_s * self.sample_rate_Hz))
 
 
+#: Room temperature (K): the default temperature of the cantilever's bath, in the simulated
+#: lever's thermal motion and in the thermal tune's spring constant K = beta k_B T / (C_t^2 <V^2>).
+ROOM_TEMPERATURE_K = 298.15
+
 #: The simulated rig's sample stage (one layout for xy_stage, sim_plant and nbvs sim-daq):
 #: the soft sample at x = 0, the hard reference at x = 5 mm, the plant switching surfaces at
 #: x = 2.5 mm, and a stage driven by an AO voltage at 1 mm/V (5 V on ao1 for the hard one).

@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import linalg, optimize
 
+from ..model.rig import ROOM_TEMPERATURE_K
 from ._thermal_kernels import sho_state_recursion
 
 __all__ = [
@@ -88,7 +89,8 @@ class Cantilever:
     quality_factor : float
         Q = w0 m / gamma of mode 1, > 0 (underdamped for Q > 1/2).  Default 20.
     temperature_K : float
-        Bath temperature T (K), > 0.  Default 298.15 K.
+        Bath temperature T (K), > 0.  Default room temperature
+        (:data:`~nbvs_ros.core.model.rig.ROOM_TEMPERATURE_K`).
 
     Raises
     ------
@@ -99,7 +101,7 @@ class Cantilever:
     spring_constant_N_per_m: float = 0.065
     resonance_Hz: float = 30e3
     quality_factor: float = 20.0
-    temperature_K: float = 298.15
+    temperature_K: float = ROOM_TEMPERATURE_K
 
     def __post_init__(self) -> None:
         _positive_finite(
@@ -120,7 +122,7 @@ class Cantilever:
         _positive_finite(
             "Cantilever.temperature_K",
             self.temperature_K,
-            "give the absolute temperature in kelvin (e.g. 298.15)",
+            f"give the absolute temperature in kelvin (e.g. {ROOM_TEMPERATURE_K})",
         )
 
     @property
