@@ -292,7 +292,8 @@ def test_notch_bins_are_held_not_blown_up() -> None:
     n_notch = int(notch.sum())
     U0_notch = None
 
-    # pure hold (max_noise_probes=0, DESIGN section 5): u stays exactly u_0 at the notch
+    # pure hold (max_noise_probes=0: a noise-dominated bin keeps u_{k-1}):
+    # u stays exactly u_0 at the notch
     learner = MIICLearner(zd, MIICConfig(**NO_STOP, max_noise_probes=0), static_gain=G0_N_PER_V)
     u0 = learner.initial_input()
     U0_notch = np.fft.rfft(u0)[notch]

@@ -1,4 +1,4 @@
-"""Safety limits on a drive waveform and on a force record (DESIGN section 5).
+"""Safety limits on a drive waveform and on a force record.
 
 Before a learned piezo input u (V) is released it must be finite, lie in [v_min_V, v_max_V] and
 respect the slew limit |u[i] - u[i-1]| f_s <= max_slew_V_per_s (V/s, f_s the sample rate in Hz);

@@ -1,4 +1,4 @@
-"""Model-less inversion-based iterative control (MIIC, paper Eq. 1-5; DESIGN section 5).
+"""Model-less inversion-based iterative control (MIIC, paper Eq. 1-5).
 
 MIIC learns the feedforward input u (V, piezo drive) that makes the measured output z (here the
 force, N) track a desired periodic record z_d, without a plant model.  It works on the
@@ -120,7 +120,7 @@ class MIICConfig:
     ratio_min, ratio_max: clip of |z_d / z_{k-1}| per bin (phase kept), default [0.2, 5].
     noise_floor_factor: hold a bin where |z_{k-1}| <= factor x out-of-band noise floor.
     max_noise_probes: consecutive clipped steps a noise-dominated bin may take before it is
-        held (0 = always hold, as in DESIGN section 5).
+        held (0 = always hold: a noise-dominated bin keeps u_{k-1}).
     max_iterations: number of updates after which the learner stops (stop_reason
         'max_iterations').
     target_e2_percent: converged when the convergence metric (by default the AC-part E2)

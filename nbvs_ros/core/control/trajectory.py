@@ -1,4 +1,4 @@
-"""Desired force trajectories for the MIIC learner (paper Sec. III-A, DESIGN section 4).
+"""Desired force trajectories for the MIIC learner (paper Sec. III-A).
 
 Every trajectory is a whole, periodic record built in the rfft domain of that record, so it is
 *exactly* band-limited: every rfft bin above ``cutoff_Hz`` is zero to machine precision and the
