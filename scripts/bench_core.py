@@ -14,7 +14,7 @@ import time
 
 from nbvs_ros.core.control.miic import MIICConfig, MIICLearner
 from nbvs_ros.core.control.trajectory import band_limited_white_noise
-from nbvs_ros.core.identification.analysis import analyze_deflections
+from nbvs_ros.core.identification.analysis import FitOptions, analyze_deflections
 from nbvs_ros.core.physics.plant import PlantConfig, PlantSimulator, simulate_run
 
 
@@ -60,7 +60,8 @@ def main() -> None:
 
     hard = simulate_run(cfg, "hard", u, run_index=1).photodiode_V
     t_fit = median_time(
-        lambda: analyze_deflections(soft.photodiode_V, hard, fs, order=4), args.repeat
+        lambda: analyze_deflections(soft.photodiode_V, hard, fs, fit=FitOptions(order=4)),
+        args.repeat,
     )
     t_auto = median_time(lambda: analyze_deflections(soft.photodiode_V, hard, fs), 1)
     print(

@@ -17,7 +17,11 @@ import numpy as np
 
 from nbvs_ros.core.control.measurement import simulate_measurement
 from nbvs_ros.core.control.trajectory import band_limited_white_noise
-from nbvs_ros.core.identification.analysis import analyze_deflections
+from nbvs_ros.core.identification.analysis import (
+    CalibrationInputs,
+    FitOptions,
+    analyze_deflections,
+)
 from nbvs_ros.core.identification.uncertainty import CalibrationUncertainty
 from nbvs_ros.core.model.prony import PronySeries
 from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Calibration, Tip
@@ -57,10 +61,9 @@ def main() -> None:
             m.soft_photodiode_V,
             m.hard_photodiode_V,
             50_000.0,
-            cal,
+            CalibrationInputs(cal, unc),
             tip,
-            order=series.order,
-            uncertainty=unc,
+            fit=FitOptions(order=series.order),
         )
         h = cal.sensitivity_m_per_V * (m.hard_photodiode_V - m.soft_photodiode_V)
         b = r.budget

@@ -7,7 +7,7 @@ import math
 
 from nbvs_msgs.msg import ComplianceSpectrum, PronySeries
 
-from nbvs_ros.core.identification.analysis import analyze_records
+from nbvs_ros.core.identification.analysis import analyze_records, grouped_options
 from nbvs_ros.core.identification.uncertainty import CalibrationUncertainty
 from nbvs_ros.core.model.rig import Tip
 from nbvs_ros.core.physics.synthetic import synthetic_record
@@ -17,7 +17,7 @@ from nbvs_ros.session.results import uncertainty_keys
 
 def _paper_case(**kw):
     force, h = synthetic_record(duration_s=1.0)  # the paper's preload on R = 57 nm: h/R ~ 2.8
-    return analyze_records(force, h, 50_000.0, Tip(), order=4, **kw)
+    return analyze_records(force, h, 50_000.0, Tip(), **grouped_options(order=4, **kw))
 
 
 def test_warnings_and_budget_travel_in_the_message():

@@ -459,7 +459,7 @@ def reanalyze(
     ``uncertainty``: calibration stderrs (default: as recorded in the nodes' parameters),
     propagated with the recorded calibration as the nominal K_t, C_t.
     """
-    from ..core.identification.analysis import analyze_records
+    from ..core.identification.analysis import analyze_records, grouped_options
 
     s, st, live = loaded.session, loaded.settings, loaded.live or {}
     if order == -1:  # the order the session asked for (0 = BIC); from 'end', else 'start'
@@ -479,10 +479,12 @@ def reanalyze(
         s.hard_run.deflection_m - s.soft_run.deflection_m,
         s.sample_rate_Hz,
         tip or s.tip,
-        order=order,
-        method=method,
-        calibration=s.calibration,
-        uncertainty=uncertainty if uncertainty is not None else loaded.uncertainty,
-        dc_constraint=dc_constraint,
-        **kw,
+        **grouped_options(
+            order=order,
+            method=method,
+            calibration=s.calibration,
+            uncertainty=uncertainty if uncertainty is not None else loaded.uncertainty,
+            dc_constraint=dc_constraint,
+            **kw,
+        ),
     )

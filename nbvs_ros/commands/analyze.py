@@ -26,6 +26,7 @@ from ..core.identification.analysis import (
     AnalysisResult,
     analyze_deflections,
     analyze_records,
+    grouped_options,
     make_calibration,
     make_indenter,
 )
@@ -293,7 +294,11 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         cal = make_calibration(args.spring_constant, args.sensitivity)
         try:
             return analyze_deflections(
-                rec.deflection_soft_V, rec.deflection_hard_V, rec.sample_rate_Hz, cal, tip, **kw
+                rec.deflection_soft_V,
+                rec.deflection_hard_V,
+                rec.sample_rate_Hz,
+                tip=tip,
+                **grouped_options(calibration=cal, **kw),
             )
         except AnalysisInputError as exc:  # name the file the bad data came from
             raise AnalysisInputError(f"{path}: {exc}") from None
@@ -322,7 +327,11 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
     )
     try:
         return analyze_records(
-            rec.force_N, rec.indentation_m, rec.sample_rate_Hz, tip, calibration=cal, **kw
+            rec.force_N,
+            rec.indentation_m,
+            rec.sample_rate_Hz,
+            tip,
+            **grouped_options(calibration=cal, **kw),
         )
     except AnalysisInputError as exc:  # name the file the bad data came from
         raise AnalysisInputError(f"{path}: {exc}") from None

@@ -25,7 +25,7 @@ from nbvs_msgs.srv import EstimateCompliance
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
-from ..core.identification.analysis import AnalysisInputError, analyze_records
+from ..core.identification.analysis import AnalysisInputError, analyze_records, grouped_options
 from ..core.identification.compliance import indentation_m
 from ..core.identification.prony_fit import METHODS
 from ..core.identification.uncertainty import CalibrationUncertainty
@@ -149,20 +149,24 @@ class ComplianceEstimator(Node):
                 indentation_m(d_soft, d_hard),
                 fs,
                 Indenter(**core_kwargs(Indenter, PARAMS, self.p)),
-                order=req.order or None,
-                method=method,
-                cutoff_Hz=self.p["cutoff_hz"],
-                bins_per_decade=self.p["bins_per_decade"],
-                max_order=self.p["max_order"],
-                static=self.p["static_indentation"],
-                calibration=Calibration(**core_kwargs(Calibration, PARAMS, self.p)),
-                uncertainty=CalibrationUncertainty.from_recorded(
-                    {
-                        "spring_constant_stderr_N_per_m": self.p["spring_constant_stderr_n_per_m"],
-                        "sensitivity_stderr_m_per_V": self.p["sensitivity_stderr_m_per_v"],
-                        "size_stderr": self.p["tip_radius_stderr_m"],
-                        "poisson_ratio_stderr": self.p["poisson_ratio_stderr"],
-                    }
+                **grouped_options(
+                    order=req.order or None,
+                    method=method,
+                    cutoff_Hz=self.p["cutoff_hz"],
+                    bins_per_decade=self.p["bins_per_decade"],
+                    max_order=self.p["max_order"],
+                    static=self.p["static_indentation"],
+                    calibration=Calibration(**core_kwargs(Calibration, PARAMS, self.p)),
+                    uncertainty=CalibrationUncertainty.from_recorded(
+                        {
+                            "spring_constant_stderr_N_per_m": self.p[
+                                "spring_constant_stderr_n_per_m"
+                            ],
+                            "sensitivity_stderr_m_per_V": self.p["sensitivity_stderr_m_per_v"],
+                            "size_stderr": self.p["tip_radius_stderr_m"],
+                            "poisson_ratio_stderr": self.p["poisson_ratio_stderr"],
+                        }
+                    ),
                 ),
             )
         except (StreamError, AnalysisInputError, ValueError) as exc:

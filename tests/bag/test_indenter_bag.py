@@ -15,7 +15,7 @@ import pytest
 from nbvs_ros.bag import BagError
 from nbvs_ros.bag.session import load_session, reanalyze
 from nbvs_ros.commands import analyze
-from nbvs_ros.core.identification.analysis import analyze_records
+from nbvs_ros.core.identification.analysis import FitOptions, analyze_records
 from nbvs_ros.core.model.indenter import Indenter
 from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Tip
 from tests.helpers.session_bag import write_session_bag
@@ -58,7 +58,9 @@ def test_reanalysis_uses_the_recorded_cone(cone_bag):
     # the same as the live estimator's call on the same runs (same code, same samples)
     s = loaded.session
     h = s.hard_run.deflection_m - s.soft_run.deflection_m
-    live = analyze_records(s.soft_run.force_N, h, s.sample_rate_Hz, CONE, order=None)
+    live = analyze_records(
+        s.soft_run.force_N, h, s.sample_rate_Hz, CONE, fit=FitOptions(order=None)
+    )
     np.testing.assert_array_equal(res.spectrum.value, live.spectrum.value)
     assert res.series.tau_s == live.series.tau_s
 
@@ -95,7 +97,9 @@ def test_old_bag_without_indenter_is_the_paraboloid(tmp_path):
     res = reanalyze(loaded)
     s = loaded.session
     h = s.hard_run.deflection_m - s.soft_run.deflection_m
-    before = analyze_records(s.soft_run.force_N, h, s.sample_rate_Hz, Tip(), order=2)
+    before = analyze_records(
+        s.soft_run.force_N, h, s.sample_rate_Hz, Tip(), fit=FitOptions(order=2)
+    )
     np.testing.assert_array_equal(res.spectrum.value, before.spectrum.value)
     assert res.series.J0_per_Pa == before.series.J0_per_Pa
 

@@ -9,8 +9,12 @@ import pytest
 
 from nbvs_ros.core.identification.analysis import (
     AnalysisInputError,
+    CalibrationInputs,
+    FitOptions,
+    StaticOptions,
     analyze_deflections,
     analyze_records,
+    grouped_options,
     make_calibration,
     make_tip,
 )
@@ -37,7 +41,7 @@ def deflections(record):
 
 def test_analyze_deflections_recovers_table_ii(deflections):
     ds, dh = deflections
-    res = analyze_deflections(ds, dh, FS, Calibration())
+    res = analyze_deflections(ds, dh, FS, CalibrationInputs(Calibration()))
     assert res.fit.order == 4  # chosen by BIC
     err = params(res.series) / TRUTH - 1
     assert np.all(np.abs(err) < 0.03), err
@@ -59,7 +63,7 @@ def test_analyze_deflections_recovers_table_ii(deflections):
 
 def test_paper_method_is_main_fit(record):
     p, h = record
-    res = analyze_records(p, h, FS, order=4, method="paper")
+    res = analyze_records(p, h, FS, fit=FitOptions(order=4, method="paper"))
     assert res.fit is res.paper_fit and res.fit.method == "paper"
     np.testing.assert_allclose(params(res.series), TRUTH, rtol=1e-3)
 
@@ -69,7 +73,14 @@ def test_self_consistent_static_recovers_offset(deflections, record):
     ds, dh = deflections
     cal = Calibration()
     offset_V = 0.7 * h.min() / cal.sensitivity_m_per_V  # hard-run contact point unknown
-    res = analyze_deflections(ds, dh - offset_V, FS, cal, static="self_consistent", order=4)
+    res = analyze_deflections(
+        ds,
+        dh - offset_V,
+        FS,
+        CalibrationInputs(cal),
+        fit=FitOptions(order=4),
+        static=StaticOptions("self_consistent"),
+    )
     assert res.static is not None and res.static.converged
     assert res.static_offset_m == pytest.approx(offset_V * cal.sensitivity_m_per_V, rel=2e-3)
     err = params(res.series) / TRUTH - 1
@@ -81,7 +92,9 @@ def test_clip_mode_counts_and_warns(record):
     p, h = record
     h2 = h.copy()
     h2[:3] = -1e-12
-    res = analyze_records(p, h2, FS, order=4, negative="clip", paper=False)
+    res = analyze_records(
+        p, h2, FS, fit=FitOptions(order=4, paper=False), static=StaticOptions(negative="clip")
+    )
     assert res.n_clipped == 3 and any(
         w.code == "indentation_clipped" and "3 negative" in w.message for w in res.warnings
     )
@@ -120,6 +133,7 @@ def test_bad_input_messages(kwargs, pattern):
         "indentation_m": 1.5e-7 + 1e-8 * rng.standard_normal(n),
         "sample_rate_Hz": FS,
     }
+    records = ("force_N", "indentation_m", "sample_rate_Hz")
     for key, v in kwargs.items():
         if key in ("force_N", "indentation_m") and isinstance(v, str):
             a = args[key].copy()
@@ -141,7 +155,8 @@ def test_bad_input_messages(kwargs, pattern):
         else:
             args[key] = v
     with pytest.raises(AnalysisInputError, match=pattern) as info:
-        analyze_records(**args)
+        options = {k: v for k, v in args.items() if k not in records}
+        analyze_records(*(args[k] for k in records), **grouped_options(**options))
     msg = str(info.value)
     assert "\n" not in msg and ":" in msg  # one line, problem then fix
 

@@ -12,7 +12,13 @@ import json
 import numpy as np
 import pytest
 
-from nbvs_ros.core.identification.analysis import AnalysisInputError, analyze_records, make_indenter
+from nbvs_ros.core.identification.analysis import (
+    AnalysisInputError,
+    FitOptions,
+    StaticOptions,
+    analyze_records,
+    make_indenter,
+)
 from nbvs_ros.core.identification.compliance import compliance_spectrum, three_halves_power
 from nbvs_ros.core.model.indenter import Indenter
 from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Tip
@@ -63,7 +69,8 @@ def test_moduli_recovered_within_1_percent(ind: Indenter) -> None:
 def test_self_consistent_static_with_the_indenters_exponent(ind: Indenter) -> None:
     p, h = record(ind)
     offset = 0.7 * h.min()  # contact point unknown
-    res = analyze_records(p, h - offset, FS, ind, static="self_consistent", order=4)
+    static = StaticOptions("self_consistent")
+    res = analyze_records(p, h - offset, FS, ind, fit=FitOptions(order=4), static=static)
     assert res.static is not None and res.static.converged
     assert res.static_offset_m == pytest.approx(offset, rel=1e-4)
     assert res.relaxed_modulus_Pa == pytest.approx(T2.relaxed_modulus_Pa, rel=0.01)

@@ -15,11 +15,10 @@ from nbvs_ros.core.identification.compliance import (
     compliance_spectrum,
     force_from_deflection,
     indentation_from_deflections,
-    self_consistent_static,
-    static_offset_from_dc,
     three_halves_power,
 )
 from nbvs_ros.core.identification.prony_fit import fit_prony
+from nbvs_ros.core.identification.static import self_consistent_static, static_offset_from_dc
 from nbvs_ros.core.model.prony import PronySeries
 from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Calibration, Tip
 from nbvs_ros.core.physics.synthetic import synthetic_record

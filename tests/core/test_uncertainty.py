@@ -13,13 +13,18 @@ import math
 import numpy as np
 import pytest
 
-from nbvs_ros.core.identification.analysis import analyze_deflections
+from nbvs_ros.core.identification.analysis import (
+    CalibrationInputs,
+    FitOptions,
+    StaticOptions,
+    analyze_deflections,
+)
+from nbvs_ros.core.identification.budget import compliance_scale
 from nbvs_ros.core.identification.compliance import compliance_spectrum, three_halves_power
+from nbvs_ros.core.identification.dc_identity import dc_compliance
 from nbvs_ros.core.identification.uncertainty import (
     CalibrationUncertainty,
-    compliance_scale,
     cone_sources,
-    dc_compliance,
     flat_punch_sources,
     paraboloid_sources,
 )
@@ -48,8 +53,9 @@ def short_defl():
     return make_deflections(p, h, seed=5)
 
 
-def _fit(ds, dh, cal=CAL, tip=TIP, **kw):
-    return analyze_deflections(ds, dh, FS, cal, tip, order=ORDER, paper=False, **kw)
+def _fit(ds, dh, cal=CAL, tip=TIP, uncertainty=None):
+    inputs = CalibrationInputs(cal, uncertainty)
+    return analyze_deflections(ds, dh, FS, inputs, tip, fit=FitOptions(order=ORDER, paper=False))
 
 
 @pytest.mark.slow
@@ -105,7 +111,15 @@ def test_rerun_with_perturbed_inputs_scales_every_J_and_keeps_taus(static):
     tip = Tip()
 
     def run(cal=CAL, t=tip):
-        r = analyze_deflections(ds, dh, FS, cal, t, order=4, paper=False, static=static)
+        r = analyze_deflections(
+            ds,
+            dh,
+            FS,
+            CalibrationInputs(cal),
+            t,
+            fit=FitOptions(order=4, paper=False),
+            static=StaticOptions(static),
+        )
         assert r.static is None or r.static.converged
         return r
 
@@ -246,7 +260,8 @@ def test_dc_constraint_is_closer_to_the_truth():
     for seed in range(8):
         ds, dh = make_deflections(p, h, seed=seed, noise_V=2e-3)
         for con in (False, True):
-            r = analyze_deflections(ds, dh, FS, CAL, order=4, paper=False, dc_constraint=con)
+            fit = FitOptions(order=4, paper=False, dc_constraint=con)
+            r = analyze_deflections(ds, dh, FS, CalibrationInputs(CAL), fit=fit)
             assert r.dc_constrained is con
             err[con].append(params(r.series) / truth - 1)
     rms = {k: np.sqrt(np.mean(np.square(v), axis=0)) for k, v in err.items()}
@@ -263,7 +278,8 @@ def test_dc_constraint_amplifies_a_contact_point_error():
     dh = dh + 0.05 * h.mean() / CAL.sensitivity_m_per_V
     err = {}
     for con in (False, True):
-        r = analyze_deflections(ds, dh, FS, CAL, order=4, paper=False, dc_constraint=con)
+        fit = FitOptions(order=4, paper=False, dc_constraint=con)
+        r = analyze_deflections(ds, dh, FS, CalibrationInputs(CAL), fit=fit)
         err[con] = abs(r.relaxed_modulus_Pa / T2.relaxed_modulus_Pa - 1)
     print(f"relaxed modulus error, 5 % contact error: plain {err[False]:.4f}, DC {err[True]:.4f}")
     assert err[True] > 1.5 * err[False]

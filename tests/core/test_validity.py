@@ -12,7 +12,12 @@ import json
 import numpy as np
 import pytest
 
-from nbvs_ros.core.identification.analysis import AnalysisInputError, analyze_records, make_tip
+from nbvs_ros.core.identification.analysis import (
+    AnalysisInputError,
+    FitOptions,
+    analyze_records,
+    make_tip,
+)
 from nbvs_ros.core.identification.validity import (
     AnalysisWarning,
     check_hertz_large_indentation,
@@ -54,7 +59,7 @@ def test_paper_case_warns_hertz_with_h_over_R(paper_record):
     p, h = paper_record
     ratio = h.mean() / 57e-9  # the paper's preload on R = 57 nm: about 160 nm, 2.8 R
     assert 2.5 < ratio < 3.1
-    res = analyze_records(p, h, FS, order=4, paper=False)
+    res = analyze_records(p, h, FS, fit=FitOptions(order=4, paper=False))
     hz = [w for w in res.warnings if w.code == "hertz_large_indentation"]
     assert len(hz) == 1
     assert f"h/R = {ratio:.2g}" in hz[0].message and "cone" in hz[0].message
@@ -68,7 +73,7 @@ def test_small_indentation_paraboloid_gives_no_warning():
     p0, h0 = synthetic_record(duration_s=1.0, seed=4)
     assert h.mean() == pytest.approx(h0.mean() * (57e-9 / 1e-5) ** (1 / 3), rel=1e-9)
     assert h.mean() / tip.radius_m < 0.05
-    res = analyze_records(p, h, FS, tip, paper=False)
+    res = analyze_records(p, h, FS, tip, fit=FitOptions(paper=False))
     assert res.warnings == ()
     assert res.relaxed_modulus_Pa == pytest.approx(T2.relaxed_modulus_Pa, rel=5e-3)
     # only the paraboloid is limited to h << R
@@ -139,21 +144,23 @@ def test_record_length_criteria_on_table_ii():
 
 def test_short_record_caps_order_and_warns():
     p, h = synthetic_record(duration_s=0.01, seed=2)  # band 300-4500 Hz: 1.2 decades
-    res = analyze_records(p, h, FS, paper=False)
+    res = analyze_records(p, h, FS, fit=FitOptions(paper=False))
     assert res.fit.order <= 2
     assert "record_too_short" in codes(res.warnings)
-    res = analyze_records(p, h, FS, order=4, paper=False)  # explicit: kept, but flagged
+    res = analyze_records(
+        p, h, FS, fit=FitOptions(order=4, paper=False)
+    )  # explicit: kept, but flagged
     assert res.fit.order == 4
     assert any("order 4 exceeds the 2 terms" in w.message for w in res.warnings)
 
 
 def test_units_nN_and_nm(paper_record):
     p, h = paper_record
-    res = analyze_records(p * 1e9, h, FS, order=4, paper=False)  # nN written as N
+    res = analyze_records(p * 1e9, h, FS, fit=FitOptions(order=4, paper=False))  # nN written as N
     msgs = [w.message for w in res.warnings if w.code == "implausible_units"]
     assert any("nN written as N" in m for m in msgs)
     assert any("outside 1 Pa - 1 TPa" in m for m in msgs)
-    res = analyze_records(p, h * 1e9, FS, order=4, paper=False)  # nm written as m
+    res = analyze_records(p, h * 1e9, FS, fit=FitOptions(order=4, paper=False))  # nm written as m
     msgs = [w.message for w in res.warnings if w.code == "implausible_units"]
     assert any("nm written as m" in m for m in msgs)
     assert check_units(p, h) == []
@@ -195,7 +202,7 @@ def test_tip_radius_range_accepts_sharp_and_colloidal():
 
 def test_to_dict_warnings_are_code_message_objects(paper_record):
     p, h = paper_record
-    res = analyze_records(p, h, FS, order=4, paper=False)
+    res = analyze_records(p, h, FS, fit=FitOptions(order=4, paper=False))
     d = json.loads(json.dumps(res.to_dict()))
     assert d["warnings"] == [{"code": w.code, "message": w.message} for w in res.warnings]
     assert res.warning_messages == tuple(w.message for w in res.warnings)

@@ -8,11 +8,8 @@ import re
 
 import pytest
 
-from nbvs_ros.core.identification.uncertainty import (
-    CalibrationUncertainty,
-    paraboloid_sources,
-    propagate_calibration,
-)
+from nbvs_ros.core.identification.budget import propagate_calibration
+from nbvs_ros.core.identification.uncertainty import CalibrationUncertainty, paraboloid_sources
 from nbvs_ros.core.model.rig import Calibration
 from nbvs_ros.report.html import moduli_table, table_ii
 

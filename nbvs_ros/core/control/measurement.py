@@ -258,7 +258,7 @@ def simulate_measurement(
     6 s, 50 kHz).  Returns the learned input's soft record, the hard replay and the analysis of
     the pair (Eq. 6-12).
     """
-    from ..identification.analysis import analyze_deflections
+    from ..identification.analysis import CalibrationInputs, FitOptions, analyze_deflections
     from ..physics.plant import PlantConfig, check_surface, simulate_run
     from .trajectory import band_limited_white_noise
 
@@ -288,6 +288,11 @@ def simulate_measurement(
     ).photodiode_V
     soft = photodiode[best_label]
     result = analyze_deflections(
-        soft, hard, cfg.sample_rate_Hz, cal, cfg.tip, order=order, method=method
+        soft,
+        hard,
+        cfg.sample_rate_Hz,
+        CalibrationInputs(cal),
+        cfg.tip,
+        fit=FitOptions(order=order, method=method),
     )
     return SimulatedMeasurement(zd, learned, soft, hard, result, cfg, runs)

@@ -1,4 +1,4 @@
-"""Uncertainty budget: calibration errors (K_t, C_t, indenter size, nu) on every Prony parameter.
+"""Calibration error sources (K_t, C_t, indenter size, nu) and how they move every Prony parameter.
 
 The fit's standard errors (``prony_fit``, Jacobian covariance) are *statistical*: they say how
 well the record determines J(t) for a given calibration.  The calibration constants carry their
@@ -40,13 +40,13 @@ any geometry plugs in; :func:`paraboloid_sources`, :func:`cone_sources` and
 
 Where the scaling argument needs care
 -------------------------------------
-* Self-consistent static indentation (``static='self_consistent'``): the offset h0 is solved
-  from the DC identity mean((h_dyn + h0)^m) = C J0 mean(P) with the fitted J0.  The fixed point
-  is equivariant too (h0 scales with C_t; K_t and C leave it unchanged), so the same s holds
-  *at a converged fixed point* (checked numerically by rerunning the analysis with perturbed
-  K_t, C_t, R in ``tests/core/test_uncertainty.py``).  When the iteration did not converge the
-  answer depends on where it stopped and the scaling fails (seen: 0.75 % off for a 10 % K_t
-  change), so the budget warns and its calibration part is not trustworthy.
+* Self-consistent static indentation (``StaticOptions(mode='self_consistent')``): the offset h0 is
+  solved from the DC identity mean((h_dyn + h0)^m) = C J0 mean(P) with the fitted J0.  The fixed
+  point is equivariant too (h0 scales with C_t; K_t and C leave it unchanged), so the same s holds
+  *at a converged fixed point* (checked numerically by rerunning the analysis with perturbed K_t,
+  C_t, R in ``tests/core/test_uncertainty.py``).  When the iteration did not converge the answer
+  depends on where it stopped and the scaling fails (seen: 0.75 % off for a 10 % K_t change), so
+  the budget warns and its calibration part is not trustworthy.
 * Records given as force (N) and indentation (m): K_t and C_t errors can only be propagated
   when their nominal values are known (pass the calibration); otherwise they are listed as
   unknown.
@@ -57,14 +57,10 @@ Where the scaling argument needs care
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
-from ..model.prony import PronySeries
 from ..model.rig import Calibration, Tip
 
 #: Source names, in the order they are reported.
@@ -348,272 +344,6 @@ def flat_punch_sources(
         uncertainty=uncertainty,
         calibration=calibration,
     )
-
-
-def _q(a: float | None, b: float | None) -> float | None:
-    """Quadrature sum, None if the statistical part is unknown."""
-    return None if a is None else float(math.hypot(a, b or 0.0))
-
-
-@dataclass(frozen=True)
-class UncertaintyBudget:
-    """Statistical, calibration and total standard errors of a fitted Prony series.
-
-    ``relative_calibration_stderr``: sqrt(var(ln s)), the relative calibration stderr shared by
-    J0, every J_i and both moduli (the taus have none).  Arrays are over (J0, J_1..J_n,
-    tau_1..tau_n) in 1/Pa and s; moduli in Pa.  ``unknown``: sources left out (lower bound).
-    """
-
-    sources: tuple[Source, ...]
-    relative_calibration_stderr: float
-    parameters: NDArray[np.float64]
-    statistical_stderr: NDArray[np.float64] | None
-    calibration_stderr: NDArray[np.float64]
-    total_stderr: NDArray[np.float64] | None
-    total_covariance: NDArray[np.float64] | None
-    instantaneous_modulus_Pa: float
-    relaxed_modulus_Pa: float
-    instantaneous_modulus_stderr_Pa: float | None
-    relaxed_modulus_stderr_Pa: float | None
-    warnings: tuple[str, ...] = ()
-
-    @property
-    def order(self) -> int:
-        return (self.parameters.size - 1) // 2
-
-    @property
-    def unknown(self) -> tuple[str, ...]:
-        return tuple(s.name for s in self.sources if not s.known)
-
-    @property
-    def instantaneous_modulus_calibration_stderr_Pa(self) -> float:
-        return self.instantaneous_modulus_Pa * self.relative_calibration_stderr
-
-    @property
-    def relaxed_modulus_calibration_stderr_Pa(self) -> float:
-        return self.relaxed_modulus_Pa * self.relative_calibration_stderr
-
-    @property
-    def instantaneous_modulus_total_stderr_Pa(self) -> float | None:
-        return _q(
-            self.instantaneous_modulus_stderr_Pa, self.instantaneous_modulus_calibration_stderr_Pa
-        )
-
-    @property
-    def relaxed_modulus_total_stderr_Pa(self) -> float | None:
-        return _q(self.relaxed_modulus_stderr_Pa, self.relaxed_modulus_calibration_stderr_Pa)
-
-    def split(self, a: NDArray[np.float64] | None) -> dict:
-        """(J0, J, tau) parts of a parameter-length array (None stays None)."""
-        n = self.order
-        if a is None:
-            return {"J0": None, "J": None, "tau": None}
-        return {"J0": float(a[0]), "J": a[1 : n + 1].tolist(), "tau": a[n + 1 :].tolist()}
-
-    def to_dict(self) -> dict:
-        """JSON block ``uncertainty`` of ``nbvs analyze --json`` and results.json."""
-        return {
-            "relative_calibration_stderr": self.relative_calibration_stderr,
-            "sources": [s.to_dict() for s in self.sources],
-            "unknown_sources": list(self.unknown),
-            "complete": not self.unknown,
-            "statistical_stderr": self.split(self.statistical_stderr),
-            "calibration_stderr": self.split(self.calibration_stderr),
-            "total_stderr": self.split(self.total_stderr),
-            "warnings": list(self.warnings),
-        }
-
-
-def propagate_calibration(
-    series: PronySeries,
-    covariance: NDArray[np.float64] | None,
-    sources: Sequence[Source],
-    *,
-    instantaneous_modulus_stderr_Pa: float | None = None,
-    relaxed_modulus_stderr_Pa: float | None = None,
-    warnings: Sequence[str] = (),
-) -> UncertaintyBudget:
-    """Budget of ``series``: statistical (``covariance``) plus calibration (``sources``).
-
-    Parameters
-    ----------
-    series : PronySeries
-        The fitted series (1/Pa, s); its own stderrs are used when ``covariance`` is None.
-    covariance : ndarray or None
-        (2n + 1)^2 statistical covariance over (J0, J_i, tau_i).
-    sources : sequence of Source
-        Calibration sources (:func:`paraboloid_sources` etc.); unknown ones are skipped.
-    instantaneous_modulus_stderr_Pa, relaxed_modulus_stderr_Pa : float or None
-        Statistical stderrs of 1/J(0) and 1/J0 (Pa); derived from ``covariance`` when None.
-    warnings : sequence of str
-        Carried into the budget.
-
-    Returns
-    -------
-    UncertaintyBudget
-        Calibration covariance var(ln s) g g^T, g = (J0, J_i, 0): see the module docstring.
-    """
-    n = series.order
-    theta = np.r_[series.J0_per_Pa, series.J_per_Pa, series.tau_s].astype(float)
-    v = float(sum(s.rel_stderr**2 for s in sources))
-    g = np.r_[theta[: n + 1], np.zeros(n)]
-    cov_cal = v * np.outer(g, g)
-    stat_sd: NDArray[np.float64] | None
-    cov_tot: NDArray[np.float64] | None
-    if covariance is not None:
-        stat_sd = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
-        cov_tot = covariance + cov_cal
-    elif series.J0_stderr is not None and series.J_stderr is not None and series.tau_stderr:
-        stat_sd = np.r_[series.J0_stderr, series.J_stderr, series.tau_stderr].astype(float)
-        cov_tot = None
-    else:
-        stat_sd, cov_tot = None, None
-    cal_sd = np.sqrt(np.diag(cov_cal))
-    tot_sd = None if stat_sd is None else np.hypot(stat_sd, cal_sd)
-    J_inst = series.J_instantaneous_per_Pa
-    if covariance is not None:
-        e = np.r_[np.ones(n + 1), np.zeros(n)]
-        if instantaneous_modulus_stderr_Pa is None:
-            instantaneous_modulus_stderr_Pa = float(
-                np.sqrt(max(float(e @ covariance @ e), 0.0)) / J_inst**2
-            )
-        if relaxed_modulus_stderr_Pa is None:
-            relaxed_modulus_stderr_Pa = float(
-                np.sqrt(max(float(covariance[0, 0]), 0.0)) / series.J0_per_Pa**2
-            )
-    return UncertaintyBudget(
-        sources=tuple(sources),
-        relative_calibration_stderr=float(np.sqrt(v)),
-        parameters=theta,
-        statistical_stderr=stat_sd,
-        calibration_stderr=cal_sd,
-        total_stderr=tot_sd,
-        total_covariance=cov_tot,
-        instantaneous_modulus_Pa=1.0 / J_inst,
-        relaxed_modulus_Pa=1.0 / series.J0_per_Pa,
-        instantaneous_modulus_stderr_Pa=instantaneous_modulus_stderr_Pa,
-        relaxed_modulus_stderr_Pa=relaxed_modulus_stderr_Pa,
-        warnings=tuple(warnings),
-    )
-
-
-def compliance_scale(
-    m: float, K_ratio: float = 1.0, Ct_ratio: float = 1.0, C_ratio: float = 1.0
-) -> float:
-    """Exact factor s'/s = Ct_ratio^(m-1) / (C_ratio K_ratio) on every J for changed constants.
-
-    Both moduli change by the inverse: a paraboloid radius 10 % larger (C_ratio = 1/sqrt(1.1))
-    gives s'/s = sqrt(1.1) and moduli times 1/sqrt(1.1), i.e. 4.65 % lower.
-    """
-    return float(Ct_ratio ** (m - 1.0) / (C_ratio * K_ratio))
-
-
-# --------------------------------------------------------------------------- DC identity
-
-
-@dataclass(frozen=True)
-class DCCompliance:
-    """J0 from the DC identity mean(h^m) = C J0 mean(P) (absolute indentation only).
-
-    ``J0_per_Pa``: mean(h^m) / (C mean(P)) (1/Pa); ``stderr_per_Pa``: its noise stderr (1/Pa);
-    ``noise_power``: the residual noise power per rfft bin used (units of F[h^m]/C squared).
-    """
-
-    J0_per_Pa: float
-    stderr_per_Pa: float
-    noise_power: float
-
-
-def _low_noise_power(spectrum, n_triples: int) -> float:
-    """Residual noise power per rfft bin from the lowest ``n_triples`` bin triples.
-
-    For three neighbouring bins with H_k = Y_k / X_k the combination
-    d = x0 x1 x2 [(f2 - f1) H0 + (f0 - f2) H1 + (f1 - f0) H2] cancels any H linear in f and
-    has E|d|^2 = sigma^2 |c|^2, |c|^2 = |x1 x2|^2 (f2 - f1)^2 + |x2 x0|^2 (f0 - f2)^2
-    + |x0 x1|^2 (f1 - f0)^2: the estimator of ``compliance_spectrum``, needing only |X|.
-    """
-    f = np.asarray(spectrum.bin_freq_Hz, dtype=float)
-    H = np.asarray(spectrum.bin_value, dtype=complex)
-    a2 = np.asarray(spectrum.bin_power, dtype=float)
-    k = int(min(max(n_triples, 1), f.size - 2))
-    if k < 1:
-        raise ValueError("too few bins for a noise estimate")
-    f0, f1, f2 = f[:k], f[1 : k + 1], f[2 : k + 2]
-    H0, H1, H2 = H[:k], H[1 : k + 1], H[2 : k + 2]
-    p0, p1, p2 = a2[:k], a2[1 : k + 1], a2[2 : k + 2]
-    d2 = p0 * p1 * p2 * np.abs((f2 - f1) * H0 + (f0 - f2) * H1 + (f1 - f0) * H2) ** 2
-    c2 = p1 * p2 * (f2 - f1) ** 2 + p2 * p0 * (f0 - f2) ** 2 + p0 * p1 * (f1 - f0) ** 2
-    return float(np.sum(d2) / max(float(np.sum(c2)), 1e-300))
-
-
-def dc_compliance(spectrum, n_triples: int = 32) -> DCCompliance:
-    """J0 from the DC identity of a ``ComplianceSpectrum``, with its noise standard error.
-
-    The DC estimate is Y_0 / X_0 with X_0 = n mean(P), Y_0 = n mean(h^m) / C (rfft DC bins).
-    Its error is (dY_0 - J0 dX_0) / X_0, the residual E = Y - H X at DC, so
-    var = sigma^2 / X_0^2 with sigma^2 the residual noise power per rfft bin.  sigma^2 is taken
-    from the spectrum's local residual-noise estimate of its lowest point (noise is assumed
-    locally white between DC and the band's low end): variance_0 * sum |X|^2 over that
-    point's bins.  Block means are not used: in a periodic band-limited record the mean of a
-    block moves with the excitation itself, not only with the noise.
-
-    Parameters
-    ----------
-    spectrum : ComplianceSpectrum
-        From ``compliance_spectrum`` on the absolute indentation.
-
-    Returns
-    -------
-    DCCompliance
-    """
-    sigma2 = _low_noise_power(spectrum, n_triples)
-    # dc_value = mean(y)/(C mean P) = Y_0/X_0; recover X_0 = n mean(P) from J0 and Y_0
-    X0 = spectrum.n_samples * float(spectrum.mean_force_N)
-    if not np.isfinite(X0):
-        raise ValueError("spectrum lacks its mean force: build it with compliance_spectrum")
-    return DCCompliance(float(spectrum.dc_value), float(np.sqrt(sigma2) / abs(X0)), sigma2)
-
-
-def constrain_J0(
-    series: PronySeries,
-    covariance: NDArray[np.float64],
-    J0_per_Pa: float,
-    J0_stderr_per_Pa: float,
-) -> tuple[PronySeries, NDArray[np.float64]]:
-    """Condition a fit on an independent J0 measurement (linearised constrained least squares).
-
-    theta' = theta + S e (J0_dc - J0_fit) / (S_00 + v),  S' = S - S e e^T S / (S_00 + v),
-    e = (1, 0, ...), v = J0_stderr^2: the Gaussian update, equal to adding the DC row to the
-    linearised fit.  The DC bin is not among the fitted points, so the two are independent.
-
-    Decision (``analyze_records(dc_constraint=False)`` by default): with exact contact points
-    the DC J0 is ~200x sharper than the fitted one and the constrained fit is closer to the
-    truth in every parameter (rms J0 error 0.59 % -> 0.003 %, tau_4 4.9 % -> 2.5 % on 1 s
-    records); but the DC identity takes the static indentation at face value, so a contact
-    point off by 5 % of the mean indentation makes the constrained relaxed modulus 7 % off
-    instead of 3 % (tau_4 31 % instead of 2.6 %).  The fit's J0 is the safer default; the
-    constraint is for records whose contact points are known well (``tests/core/
-    test_uncertainty.py``).
-    """
-    S = np.asarray(covariance, dtype=float)
-    th = np.r_[series.J0_per_Pa, series.J_per_Pa, series.tau_s].astype(float)
-    n = series.order
-    k = S[:, 0] / (S[0, 0] + J0_stderr_per_Pa**2)
-    th2 = th + k * (J0_per_Pa - th[0])
-    S2 = S - np.outer(k, S[0, :])
-    sd = np.sqrt(np.clip(np.diag(S2), 0.0, None))
-    tau = th2[n + 1 :]
-    if np.any(tau <= 0):
-        raise ValueError("the J0 constraint moved a retardation time below 0: not applied")
-    out = PronySeries(
-        J0_per_Pa=float(th2[0]),
-        J_per_Pa=tuple(float(x) for x in th2[1 : n + 1]),
-        tau_s=tuple(float(x) for x in tau),
-        J0_stderr=float(sd[0]),
-        J_stderr=tuple(float(x) for x in sd[1 : n + 1]),
-        tau_stderr=tuple(float(x) for x in sd[n + 1 :]),
-    )
-    return out, S2
 
 
 def indenter_calibration_sources(

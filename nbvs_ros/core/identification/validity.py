@@ -16,6 +16,8 @@ Codes:
 * ``constant_input`` is a refusal, not a warning: :func:`constant_input_problem` returns the
   message the analysis raises as ``AnalysisInputError``.
 
+:func:`check_analysed_record` runs all the checks on one analysed record.
+
 Codes of the analysis' own notes (no check function here): ``static_not_converged``,
 ``indentation_clipped``, ``spikes_downweighted``.
 """
@@ -24,11 +26,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..model.prony import PronySeries
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..model.indenter import Indenter
+    from .compliance import ComplianceSpectrum
 
 #: Largest mean indentation / tip radius for which the paraboloid (Hertz) law is used.
 HERTZ_MAX_H_OVER_R = 0.1
@@ -469,3 +476,26 @@ def constant_input_problem(force_N: ArrayLike, indentation_m: ArrayLike) -> str 
                 "there is no excitation to analyse; pass the record of the white-noise run"
             )
     return None
+
+
+def check_analysed_record(
+    force_N: ArrayLike,
+    indentation_m: ArrayLike,
+    h_power: ArrayLike,
+    indenter: Indenter,
+    spectrum: ComplianceSpectrum,
+    series: PronySeries,
+    sample_rate_Hz: float,
+) -> list[AnalysisWarning]:
+    """Every check of this module on one analysed record (``h_power``: h^m of the indenter)."""
+    p = np.asarray(force_N, dtype=float)
+    h = np.asarray(indentation_m, dtype=float)
+    return [
+        *check_hertz_large_indentation(h, indenter.radius_m, indenter.kind),
+        *check_loss_of_contact(p),
+        *check_nonlinear_excitation(p, h),
+        *check_low_coherence(p, h_power, sample_rate_Hz, spectrum.band_Hz),
+        *check_record_length(series, p.size / sample_rate_Hz, spectrum.band_Hz[0]),
+        *check_units(p, h),
+        *check_moduli(series.instantaneous_modulus_Pa, series.relaxed_modulus_Pa),
+    ]
