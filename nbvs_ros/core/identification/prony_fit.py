@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from ..model.prony import PronySeries
+from .prony_weights import FitData, FitInputs, fit_inputs, model_error_floor
 
 if TYPE_CHECKING:  # pragma: no cover
     from .compliance import ComplianceSpectrum
@@ -97,17 +98,8 @@ class PronyFit:
 # --------------------------------------------------------------------------- data and model
 
 
-@dataclass(frozen=True)
-class _Data:
-    omega: NDArray[np.float64]  # group centres (rad/s)
-    moments: NDArray[np.float64]  # central moments of omega, (G, M)
-    y: NDArray[np.complex128]
-    w_re: NDArray[np.float64]
-    w_im: NDArray[np.float64]
-
-
 def _averaged_basis(
-    data: _Data, tau: NDArray[np.float64]
+    data: FitData, tau: NDArray[np.float64]
 ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
     """Group-averaged phi_i = jw tau_i/(1 + jw tau_i) and d phi_i / d log tau_i, shape (G, n)."""
     jwt = 1j * data.omega[:, None] * tau[None, :]
@@ -130,7 +122,7 @@ def _averaged_basis(
 class _Problem:
     """Variable-projection least squares for one part set ('both', 're' or 'im')."""
 
-    def __init__(self, data: _Data, parts: str, with_J0: bool) -> None:
+    def __init__(self, data: FitData, parts: str, with_J0: bool) -> None:
         self.d = data
         self.parts = parts
         self.with_J0 = with_J0
@@ -224,7 +216,7 @@ def _starts(n: int, lo: float, hi: float, warm: NDArray | None) -> list[NDArray[
 
 
 def _fit_order(
-    data: _Data,
+    data: FitData,
     n: int,
     parts: str,
     with_J0: bool,
@@ -310,94 +302,70 @@ def _series_from(of: _OrderFit, with_J0: bool) -> tuple[PronySeries, NDArray[np.
     return series, C
 
 
-@dataclass(frozen=True)
-class _Inputs:
-    f: NDArray[np.float64]
-    y: NDArray[np.complex128]
-    moments: NDArray[np.float64]  # omega moments
-    var: NDArray[np.float64] | None  # complex variance per point
-    factor: NDArray[np.float64]  # spike down-weighting factor
-    w_given: NDArray[np.float64] | None
-
-    def data(self, w: NDArray[np.float64]) -> _Data:
-        if not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise ValueError("fit weights must be finite and >= 0")
-        return _Data(2 * np.pi * self.f, self.moments, self.y, w, w.copy())
-
-    def relative(self) -> _Data:
-        w = self.factor / np.maximum(np.abs(self.y) ** 2, 1e-300)
-        return self.data(w / np.median(w[w > 0]))
-
-    def floored(self, eps2: float) -> _Data:
-        """Weights 2 / (variance + eps^2 |y|^2) per part, times the spike factor."""
-        # inverse_variance checks for variances and 'auto' picks adaptive only with them
-        assert self.var is not None
-        return self.data(self.factor * 2.0 / (self.var + eps2 * np.abs(self.y) ** 2))
-
-
-def _inputs_from(
-    spectrum: ComplianceSpectrum | None,
-    freq_Hz: ArrayLike | None,
-    value: ArrayLike | None,
-    weight: ArrayLike | None,
-) -> _Inputs:
-    var: NDArray[np.float64] | None
-    w_iv: NDArray[np.float64] | None
-    if spectrum is not None:
-        f = np.asarray(spectrum.freq_Hz, dtype=float)
-        y = np.asarray(spectrum.value, dtype=complex)
-        mom = np.asarray(spectrum.freq_moments_Hz, dtype=float)
-        var = np.asarray(spectrum.variance, dtype=float)
-        w_iv = np.asarray(spectrum.weight, dtype=float)
-        factor = w_iv * var / 2.0  # spike down-weighting factor (1 for normal points)
-    else:
-        f = np.asarray(freq_Hz, dtype=float)
-        y = np.asarray(value, dtype=complex)
-        if f.shape != y.shape or f.ndim != 1:
-            raise ValueError("freq_Hz and value must be 1-D arrays of equal length")
-        if f.size == 0 or np.any(f <= 0) or not np.all(np.isfinite(y)):
-            raise ValueError("freq_Hz must be > 0 and value finite")
-        mom = np.zeros((f.size, 1))
-        mom[:, 0] = 1.0
-        w_iv = None if weight is None else np.asarray(weight, dtype=float)
-        var = None if w_iv is None else 2.0 / np.maximum(w_iv, 1e-300)
-        factor = np.ones(f.size)
-    mom = mom * (2 * np.pi) ** np.arange(mom.shape[1])[None, :]
-    return _Inputs(f, y, mom, var, factor, w_iv)
-
-
-def _model(data: _Data, of: _OrderFit) -> NDArray[np.complex128]:
+def _model(data: FitData, of: _OrderFit) -> NDArray[np.complex128]:
     phi, _ = _averaged_basis(data, np.exp(of.logtau))
     return of.amps[0] + phi @ of.amps[1:]
 
 
-def _series_model(data: _Data, series: PronySeries) -> NDArray[np.complex128]:
+def _series_model(data: FitData, series: PronySeries) -> NDArray[np.complex128]:
     """Group-averaged jw J(jw) of ``series`` at the data points."""
     phi, _ = _averaged_basis(data, np.asarray(series.tau_s, dtype=float))
     return series.J0_per_Pa + phi @ np.asarray(series.J_per_Pa, dtype=float)
 
 
-def _model_error_floor(inp: _Inputs, resid: NDArray[np.complex128], p: int) -> float:
-    """Relative model-error variance eps^2 (Paule-Mandel): chi^2(eps) = N - p, eps >= 0.
+def _log_tau_bounds(
+    inp: FitInputs, tau_bounds_s: tuple[float, float] | None
+) -> tuple[float, float]:
+    """log tau bounds: given, or [1/(2 pi f_max)/10, 10/(2 pi f_min)] of the points."""
+    if tau_bounds_s is None:
+        f_min, f_max = float(inp.f.min()), float(inp.f.max())
+        tau_bounds_s = (1.0 / (2 * np.pi * f_max) / 10.0, 10.0 / (2 * np.pi * f_min))
+    bounds = (float(np.log(tau_bounds_s[0])), float(np.log(tau_bounds_s[1])))
+    if not bounds[0] < bounds[1]:
+        raise ValueError(f"tau bounds must be increasing, got {tau_bounds_s}")
+    return bounds
 
-    chi^2(eps) = sum factor 2 |r|^2 / (variance + eps^2 |y|^2) over the points; eps = 0 when
-    the data are already consistent with the model within their noise.
+
+def _orders(order: int | None, max_order: int, n_points: int) -> list[int]:
+    """The orders to fit: ``order`` alone, or 1..max_order (p = 2n + 1 < N = 2 n_points)."""
+    G = n_points
+    if order is not None:
+        if not 1 <= order <= MAX_ORDER:
+            raise ValueError(f"order must be in 1..{MAX_ORDER}, got {order}")
+        if 2 * order + 1 >= 2 * G:
+            raise ValueError(f"order {order} needs more than {G} spectrum points")
+        return [order]
+    orders = list(range(1, min(max_order, (2 * G - 2) // 2) + 1))
+    if not orders:
+        raise ValueError(f"too few spectrum points ({G}) for a Prony fit")
+    return orders
+
+
+def _weighted(
+    inp: FitInputs, mode: str, orders: list[int], bounds: tuple[float, float], n_starts: int
+) -> tuple[FitData, float, NDArray[np.float64] | None]:
+    """The weighted points of ``mode``, the model-error floor eps^2 and a warm start.
+
+    'adaptive': a relative-weight fit at the highest order, then inverse-variance weights with
+    the floor eps^2 |y|^2 estimated from its residuals (twice); its taus are the warm start.
     """
-    from scipy.optimize import brentq
-
-    a = inp.factor * 2.0 * np.abs(resid) ** 2
-    y2 = np.abs(inp.y) ** 2
-    target = max(2 * inp.y.size - p, 1)
-
-    def g(log_eps2: float) -> float:
-        return float(np.sum(a / (inp.var + np.exp(log_eps2) * y2))) - target
-
-    if g(-80.0) <= 0:
-        return 0.0
-    hi = 0.0
-    while g(hi) > 0 and hi < 20:
-        hi += 5.0
-    return float(np.exp(brentq(g, -80.0, hi, xtol=1e-6)))
+    if mode == "adaptive":
+        n_ref = orders[-1]
+        data = inp.relative()
+        of = _fit_order(data, n_ref, "both", True, bounds, None, n_starts)
+        eps2 = 0.0
+        for _ in range(2):
+            eps2 = model_error_floor(inp, _model(data, of) - inp.y, 2 * n_ref + 1)
+            data = inp.floored(eps2)
+            of = _fit_order(data, n_ref, "both", True, bounds, of.logtau, n_starts)
+        return data, eps2, of.logtau
+    if mode == "inverse_variance":
+        if inp.var is None:
+            raise ValueError("inverse_variance weighting needs weights or a ComplianceSpectrum")
+        return inp.floored(0.0), 0.0, None
+    if mode == "relative":
+        return inp.relative(), 0.0, None
+    return inp.data(inp.factor / np.median(inp.factor)), 0.0, None
 
 
 def fit_prony(
@@ -431,51 +399,16 @@ def fit_prony(
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
-    inp = _inputs_from(spectrum, freq_Hz, value, weight)
-    G = inp.y.size
-    f_min, f_max = float(inp.f.min()), float(inp.f.max())
-    if tau_bounds_s is None:
-        tau_bounds_s = (1.0 / (2 * np.pi * f_max) / 10.0, 10.0 / (2 * np.pi * f_min))
-    bounds = (float(np.log(tau_bounds_s[0])), float(np.log(tau_bounds_s[1])))
-    if not bounds[0] < bounds[1]:
-        raise ValueError(f"tau bounds must be increasing, got {tau_bounds_s}")
-    n_max_points = (2 * G - 2) // 2  # p = 2n + 1 < N = 2G
-    if order is not None:
-        if not 1 <= order <= MAX_ORDER:
-            raise ValueError(f"order must be in 1..{MAX_ORDER}, got {order}")
-        if 2 * order + 1 >= 2 * G:
-            raise ValueError(f"order {order} needs more than {G} spectrum points")
-        orders = [order]
-    else:
-        orders = list(range(1, min(max_order, n_max_points) + 1))
-        if not orders:
-            raise ValueError(f"too few spectrum points ({G}) for a Prony fit")
-
+    inp = fit_inputs(spectrum, freq_Hz, value, weight)
+    bounds = _log_tau_bounds(inp, tau_bounds_s)
+    orders = _orders(order, max_order, inp.y.size)
     mode = weighting
     if mode == "auto":
         mode = "adaptive" if inp.var is not None else "relative"
-    eps2 = 0.0
-    warm = None
-    if mode == "adaptive":
-        # relative-weight fit at the reference order, then inverse-variance weights with a
-        # model-error floor eps^2 |y|^2 estimated from the residuals (twice)
-        n_ref = orders[-1]
-        data = inp.relative()
-        of = _fit_order(data, n_ref, "both", True, bounds, None, n_starts)
-        for _ in range(2):
-            eps2 = _model_error_floor(inp, _model(data, of) - inp.y, 2 * n_ref + 1)
-            data = inp.floored(eps2)
-            of = _fit_order(data, n_ref, "both", True, bounds, of.logtau, n_starts)
-        if order is not None:
-            warm = of.logtau
-    elif mode == "inverse_variance":
-        if inp.var is None:
-            raise ValueError("inverse_variance weighting needs weights or a ComplianceSpectrum")
-        data = inp.floored(0.0)
-    elif mode == "relative":
-        data = inp.relative()
-    else:
-        data = inp.data(inp.factor / np.median(inp.factor))
+    data, eps2, warm = _weighted(inp, mode, orders, bounds, n_starts)
+    if order is None:
+        warm = None  # the BIC search warm-starts each order from the one below
+    G = inp.y.size
     scale = float(np.sum(data.w_re * np.abs(data.y) ** 2))
 
     fits: dict[int, _OrderFit] = {}
@@ -507,7 +440,19 @@ def fit_prony(
             n_points=G,
         )
 
-    # the paper's method: Re and Im separately, then the average (Table II)
+    return _paper_fit(data, of, bounds, n_starts, crit, info)
+
+
+def _paper_fit(
+    data: FitData,
+    of: _OrderFit,
+    bounds: tuple[float, float],
+    n_starts: int,
+    crit: dict[int, float],
+    info: dict,
+) -> PronyFit:
+    """The paper's method at the joint fit's order: Re and Im apart, then averaged (Table II)."""
+    n_best, G = of.logtau.size, data.y.size
     fre = _fit_order(data, n_best, "re", True, bounds, of.logtau, n_starts)
     fim = _fit_order(data, n_best, "im", False, bounds, of.logtau, n_starts)
     s_re, _ = _series_from(fre, True)
