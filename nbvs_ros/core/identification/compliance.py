@@ -292,6 +292,94 @@ def detect_spikes(
     return flags, score, trend
 
 
+def _band_bins(
+    p: NDArray[np.float64],
+    y: NDArray[np.float64],
+    sample_rate_Hz: float,
+    contact_constant: float,
+    band_Hz: tuple[float, float],
+    bins_per_decade: float,
+) -> tuple[
+    NDArray[np.complex128],
+    NDArray[np.complex128],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.intp],
+]:
+    """rfft bins of P and h^m/C in the band, grouped log-spaced: X, Y, f, |X|^2, group starts.
+
+    Bins whose force power is negligible (e.g. guarded bins) carry no information and are
+    dropped; groups left empty disappear.
+    """
+    n = p.size
+    X = np.fft.rfft(p)
+    Y = np.fft.rfft(y) / contact_constant
+    f = np.fft.rfftfreq(n, 1.0 / sample_rate_Hz)
+    tol = 1e-9 * (sample_rate_Hz / n)
+    band = np.flatnonzero((f >= band_Hz[0] - tol) & (f <= band_Hz[1] + tol) & (f > 0))
+    if band.size < 3:
+        raise ValueError(
+            f"only {band.size} frequency bins in {band_Hz[0]:.3g}..{band_Hz[1]:.3g} Hz: "
+            "record too short for the band"
+        )
+    Xb, Yb, fb = X[band], Y[band], f[band]
+    edges = _group_edges(fb[0], fb[-1] * (1 + 1e-12), bins_per_decade)
+    gid = np.clip(np.searchsorted(edges, fb, side="right") - 1, 0, edges.size - 2)
+    # drop bins whose force power is negligible (e.g. guarded bins): they carry no information
+    pw = np.abs(Xb) ** 2
+    keep = pw > 1e-20 * pw.max()
+    Xb, Yb, fb, gid, pw = Xb[keep], Yb[keep], fb[keep], gid[keep], pw[keep]
+    starts = np.flatnonzero(np.r_[True, np.diff(gid) != 0])
+    return Xb, Yb, fb, pw, starts
+
+
+def _group_noise_power(
+    Xb: NDArray[np.complex128],
+    Yb: NDArray[np.complex128],
+    fb: NDArray[np.float64],
+    starts: NDArray[np.intp],
+    n_bins: NDArray[np.intp],
+    min_noise_triples: int,
+) -> NDArray[np.float64]:
+    """Local residual-noise power sigma^2 per group, from at least ``min_noise_triples``
+    triples of neighbouring bins centred on the group (:func:`_noise_spectrum`)."""
+    num, den = _noise_spectrum(Xb, Yb, fb)
+    cnum, cden = np.r_[0.0, np.cumsum(num)], np.r_[0.0, np.cumsum(den)]
+    nt = num.size
+    sigma2 = np.empty(starts.size)
+    for g, (a, m) in enumerate(zip(starts.tolist(), n_bins.tolist(), strict=True)):
+        lo, hi = a - 1, a + m - 1  # triples centred on bins a..a+m-1
+        need = max(min_noise_triples, hi - lo)
+        mid = 0.5 * (lo + hi)
+        lo, hi = int(round(mid - need / 2)), int(round(mid + need / 2))
+        lo, hi = max(0, lo), min(nt, hi)
+        if hi - lo < need:
+            lo, hi = (0, min(nt, need)) if lo == 0 else (max(0, nt - need), nt)
+        sigma2[g] = (cnum[hi] - cnum[lo]) / max(cden[hi] - cden[lo], 1e-300)
+    return sigma2
+
+
+def _spike_weights(
+    freq_Hz: NDArray[np.float64],
+    value: NDArray[np.complex128],
+    variance: NDArray[np.float64],
+    detect: bool,
+    half_window: int,
+    spike_k: float,
+    spike_rel_floor: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Spike flags, scores and fit weights 2/variance, spikes down-weighted to ``spike_k``."""
+    if detect:
+        spike, score, _ = detect_spikes(
+            freq_Hz, value, variance, half_window=half_window, k=spike_k, rel_floor=spike_rel_floor
+        )
+    else:
+        spike, score = np.zeros(freq_Hz.size, bool), np.zeros(freq_Hz.size)
+    factor = np.where(spike, (spike_k / np.maximum(score, spike_k)) ** 2, 1.0)
+    weight = 2.0 / variance * factor
+    return spike, score, weight
+
+
 def compliance_spectrum(
     force_N: ArrayLike,
     h32: ArrayLike,
@@ -327,27 +415,11 @@ def compliance_spectrum(
         f_min_Hz = default_band(n, sample_rate_Hz, f_max_Hz)[0]
     if not 0 < f_min_Hz < f_max_Hz:
         raise ValueError(f"empty band: f_min {f_min_Hz} Hz must be in (0, f_max = {f_max_Hz} Hz)")
-    X = np.fft.rfft(p)
-    Y = np.fft.rfft(y) / contact_constant
-    f = np.fft.rfftfreq(n, 1.0 / sample_rate_Hz)
-    tol = 1e-9 * (sample_rate_Hz / n)
-    band = np.flatnonzero((f >= f_min_Hz - tol) & (f <= f_max_Hz + tol) & (f > 0))
-    if band.size < 3:
-        raise ValueError(
-            f"only {band.size} frequency bins in {f_min_Hz:.3g}..{f_max_Hz:.3g} Hz: "
-            "record too short for the band"
-        )
-    Xb, Yb, fb = X[band], Y[band], f[band]
-    edges = _group_edges(fb[0], fb[-1] * (1 + 1e-12), bins_per_decade)
-    gid = np.clip(np.searchsorted(edges, fb, side="right") - 1, 0, edges.size - 2)
-    # drop bins whose force power is negligible (e.g. guarded bins): they carry no information
-    pw = np.abs(Xb) ** 2
-    keep = pw > 1e-20 * pw.max()
-    Xb, Yb, fb, gid, pw = Xb[keep], Yb[keep], fb[keep], gid[keep], pw[keep]
-    starts = np.flatnonzero(np.r_[True, np.diff(gid) != 0])
+    Xb, Yb, fb, pw, starts = _band_bins(
+        p, y, sample_rate_Hz, contact_constant, (f_min_Hz, f_max_Hz), bins_per_decade
+    )
     n_bins = np.diff(np.r_[starts, fb.size])
     group = np.repeat(np.arange(starts.size), n_bins)
-
     Sxx = np.add.reduceat(pw, starts)
     Sxy: NDArray[np.complex128] = np.add.reduceat(np.conj(Xb) * Yb, starts)
     Syy = np.add.reduceat(np.abs(Yb) ** 2, starts)
@@ -360,36 +432,13 @@ def compliance_spectrum(
         moments[:, m] = np.add.reduceat(pw * df**m, starts) / Sxx
     coherence = np.abs(Sxy) ** 2 / np.maximum(Sxx * Syy, 1e-300)
 
-    # local residual-noise power sigma^2 per group from triples of neighbouring bins
-    num, den = _noise_spectrum(Xb, Yb, fb)
-    cnum, cden = np.r_[0.0, np.cumsum(num)], np.r_[0.0, np.cumsum(den)]
-    nt = num.size
-    sigma2 = np.empty(starts.size)
-    for g, (a, m) in enumerate(zip(starts.tolist(), n_bins.tolist(), strict=True)):
-        lo, hi = a - 1, a + m - 1  # triples centred on bins a..a+m-1
-        need = max(min_noise_triples, hi - lo)
-        mid = 0.5 * (lo + hi)
-        lo, hi = int(round(mid - need / 2)), int(round(mid + need / 2))
-        lo, hi = max(0, lo), min(nt, hi)
-        if hi - lo < need:
-            lo, hi = (0, min(nt, need)) if lo == 0 else (max(0, nt - need), nt)
-        sigma2[g] = (cnum[hi] - cnum[lo]) / max(cden[hi] - cden[lo], 1e-300)
+    sigma2 = _group_noise_power(Xb, Yb, fb, starts, n_bins, min_noise_triples)
     variance = sigma2 / Sxx
     variance = np.maximum(variance, (1e-12 * np.abs(value)) ** 2 + 1e-300)
 
-    if detect:
-        spike, score, _ = detect_spikes(
-            fc,
-            value,
-            variance,
-            half_window=spike_half_window,
-            k=spike_k,
-            rel_floor=spike_rel_floor,
-        )
-    else:
-        spike, score = np.zeros(starts.size, bool), np.zeros(starts.size)
-    factor = np.where(spike, (spike_k / np.maximum(score, spike_k)) ** 2, 1.0)
-    weight = 2.0 / variance * factor
+    spike, score, weight = _spike_weights(
+        fc, value, variance, detect, spike_half_window, spike_k, spike_rel_floor
+    )
 
     mean_p = float(np.mean(p))
     dc_value = float(np.mean(y) / (contact_constant * mean_p)) if mean_p != 0 else float("nan")

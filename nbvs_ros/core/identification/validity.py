@@ -1,9 +1,9 @@
 """Validity and plausibility checks of an analysis, each with a stable code.
 
-A check returns a list of :class:`AnalysisWarning` (empty when the criterion holds); the
-analysis collects them in ``AnalysisResult.warnings``.  Codes are stable identifiers (for
-scripts reading ``nbvs analyze --json`` or ``results.json``); messages are one line with the
-number that failed and what to do.
+A check returns a list of :class:`AnalysisWarning` (empty when the criterion holds);
+:func:`check_analysed_record` runs them all, the analysis keeps them in the result.  Codes are
+stable identifiers (for scripts reading ``nbvs analyze --json`` or ``results.json``); messages
+are one line with the number that failed and what to do.
 
 Codes:
 
@@ -15,8 +15,6 @@ Codes:
 * ``implausible_units`` (:func:`check_units`, :func:`check_moduli`)
 * ``constant_input`` is a refusal, not a warning: :func:`constant_input_problem` returns the
   message the analysis raises as ``AnalysisInputError``.
-
-:func:`check_analysed_record` runs all the checks on one analysed record.
 
 Codes of the analysis' own notes (no check function here): ``static_not_converged``,
 ``indentation_clipped``, ``spikes_downweighted``.
