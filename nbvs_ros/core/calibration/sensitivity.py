@@ -112,6 +112,109 @@ def _line_fit(
     return a, b, np.asarray(t @ cov @ t.T, dtype=float)
 
 
+def _checked_ramp(
+    z_m: ArrayLike,
+    photodiode_V: ArrayLike,
+    sem_V: ArrayLike | None,
+    fit_range: tuple[float, float],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
+    """z (m), V and their sem (V), refused (``SensitivityFitError``) when malformed."""
+    z = np.asarray(z_m, dtype=float)
+    v = np.asarray(photodiode_V, dtype=float)
+    if z.ndim != 1 or v.ndim != 1 or z.size != v.size:
+        raise SensitivityFitError(
+            f"z_m ({z.size}) and photodiode_V ({v.size}) must be 1-D arrays of the same length"
+        )
+    sem: NDArray[np.float64] | None = None
+    if sem_V is not None:
+        sem = np.asarray(sem_V, dtype=float)
+        if sem.shape != z.shape:
+            raise SensitivityFitError(
+                f"sem_V has shape {sem.shape}, z_m {z.shape}; give one standard error per point"
+            )
+        if not (np.all(np.isfinite(sem)) and np.all(sem > 0)):
+            raise SensitivityFitError("sem_V must be finite and > 0 everywhere (or None)")
+    if not (np.all(np.isfinite(z)) and np.all(np.isfinite(v))):
+        raise SensitivityFitError("z_m or photodiode_V contains NaN or inf; drop those points")
+    lo_f, hi_f = (float(fit_range[0]), float(fit_range[1]))
+    if not 0.0 <= lo_f < hi_f <= 1.0:
+        raise SensitivityFitError(f"fit_range = {fit_range!r} must satisfy 0 <= lo < hi <= 1")
+    if z.size < _MIN_FIT_POINTS + _MIN_FREE_POINTS:
+        raise SensitivityFitError(
+            f"the ramp has {z.size} points; need at least {_MIN_FIT_POINTS + _MIN_FREE_POINTS}"
+        )
+    if np.any(np.diff(z) <= 0):
+        raise SensitivityFitError(
+            "z_m is not strictly increasing; pass the approach part only, sorted toward the tip"
+        )
+    return z, v, sem
+
+
+def _free_level_and_rise(v: NDArray[np.float64]) -> tuple[float, float, float]:
+    """Noise sigma (V), first free level (V) and maximal rise (V); refuses a ramp with no
+    contact (rise within 10 sigma) or a falling signal."""
+    sigma = _noise_sigma(v)
+    n_head = max(_MIN_FREE_POINTS, v.size // 10)
+    free = float(np.median(v[:n_head]))
+    rise_max = float(np.max(v)) - free
+    fall_max = free - float(np.min(v))
+    noise_floor = _CONTACT_SNR * max(sigma, 1e-300)
+    if rise_max < noise_floor:
+        if fall_max >= noise_floor:
+            raise SensitivityFitError(
+                "the photodiode signal falls instead of rising in contact; invert its sign"
+            )
+        raise SensitivityFitError(
+            f"the signal rises only {rise_max:.3g} V above the free level (noise {sigma:.3g} V):"
+            " no contact; ramp further toward the surface"
+        )
+    return sigma, free, rise_max
+
+
+def _contact_window(
+    z: NDArray[np.float64],
+    v: NDArray[np.float64],
+    sem: NDArray[np.float64] | None,
+    sigma: float,
+    free: float,
+    rise_max: float,
+    fit_range: tuple[float, float],
+) -> tuple[NDArray[np.bool_], float]:
+    """The points of the contact line and the free level, iterated to a fixed point (step 3)."""
+    lo_f, hi_f = (float(fit_range[0]), float(fit_range[1]))
+    sel = (v - free >= lo_f * rise_max) & (v - free <= hi_f * rise_max)
+    first = int(np.argmax(v - free >= lo_f * rise_max))
+    sel[:first] = False  # free-part noise spikes are not contact
+    for _ in range(10):
+        if int(np.count_nonzero(sel)) < _MIN_FIT_POINTS:
+            raise SensitivityFitError(
+                f"only {int(np.count_nonzero(sel))} points in the fit window {fit_range!r} of "
+                f"the rise (need {_MIN_FIT_POINTS}); sample the contact part more densely"
+            )
+        a, b, cov = _line_fit(z[sel], v[sel], None if sem is None else sem[sel])
+        if not b > 0:
+            raise SensitivityFitError(
+                f"the contact line has slope {b:.3g} V/m (<= 0); the ramp does not press the "
+                "lever (check the z direction and the signal sign)"
+            )
+        z_c = (free - a) / b
+        free_mask = z < z_c - 3.0 * sigma / b
+        if int(np.count_nonzero(free_mask)) < _MIN_FREE_POINTS:
+            raise SensitivityFitError(
+                f"fewer than {_MIN_FREE_POINTS} free points before contact at z = {z_c:.4g} m;"
+                " start the ramp further from the surface"
+            )
+        free = float(np.mean(v[free_mask]))
+        z_c = (free - a) / b
+        rise_line = b * (float(z[-1]) - z_c)
+        pred = b * (z - z_c)
+        new_sel = (pred >= lo_f * rise_line) & (pred <= hi_f * rise_line)
+        if np.array_equal(new_sel, sel):
+            break
+        sel = new_sel
+    return sel, free
+
+
 def fit_force_curve(
     z_m: ArrayLike,
     photodiode_V: ArrayLike,
@@ -154,84 +257,9 @@ def fit_force_curve(
         (no contact), a falling signal, no free points before contact, fewer than 4 fitted
         points, a non-positive slope.
     """
-    z = np.asarray(z_m, dtype=float)
-    v = np.asarray(photodiode_V, dtype=float)
-    if z.ndim != 1 or v.ndim != 1 or z.size != v.size:
-        raise SensitivityFitError(
-            f"z_m ({z.size}) and photodiode_V ({v.size}) must be 1-D arrays of the same length"
-        )
-    sem: NDArray[np.float64] | None = None
-    if sem_V is not None:
-        sem = np.asarray(sem_V, dtype=float)
-        if sem.shape != z.shape:
-            raise SensitivityFitError(
-                f"sem_V has shape {sem.shape}, z_m {z.shape}; give one standard error per point"
-            )
-        if not (np.all(np.isfinite(sem)) and np.all(sem > 0)):
-            raise SensitivityFitError("sem_V must be finite and > 0 everywhere (or None)")
-    if not (np.all(np.isfinite(z)) and np.all(np.isfinite(v))):
-        raise SensitivityFitError("z_m or photodiode_V contains NaN or inf; drop those points")
-    lo_f, hi_f = (float(fit_range[0]), float(fit_range[1]))
-    if not 0.0 <= lo_f < hi_f <= 1.0:
-        raise SensitivityFitError(f"fit_range = {fit_range!r} must satisfy 0 <= lo < hi <= 1")
-    if z.size < _MIN_FIT_POINTS + _MIN_FREE_POINTS:
-        raise SensitivityFitError(
-            f"the ramp has {z.size} points; need at least {_MIN_FIT_POINTS + _MIN_FREE_POINTS}"
-        )
-    if np.any(np.diff(z) <= 0):
-        raise SensitivityFitError(
-            "z_m is not strictly increasing; pass the approach part only, sorted toward the tip"
-        )
-
-    sigma = _noise_sigma(v)
-    n_head = max(_MIN_FREE_POINTS, z.size // 10)
-    free = float(np.median(v[:n_head]))
-    rise_max = float(np.max(v)) - free
-    fall_max = free - float(np.min(v))
-    noise_floor = _CONTACT_SNR * max(sigma, 1e-300)
-    if rise_max < noise_floor:
-        if fall_max >= noise_floor:
-            raise SensitivityFitError(
-                "the photodiode signal falls instead of rising in contact; invert its sign"
-            )
-        raise SensitivityFitError(
-            f"the signal rises only {rise_max:.3g} V above the free level (noise {sigma:.3g} V):"
-            " no contact; ramp further toward the surface"
-        )
-
-    sel = (v - free >= lo_f * rise_max) & (v - free <= hi_f * rise_max)
-    first = int(np.argmax(v - free >= lo_f * rise_max))
-    sel[:first] = False  # free-part noise spikes are not contact
-    a = b = float("nan")
-    cov = np.full((2, 2), np.nan)
-    z_c = float("nan")
-    for _ in range(10):
-        if int(np.count_nonzero(sel)) < _MIN_FIT_POINTS:
-            raise SensitivityFitError(
-                f"only {int(np.count_nonzero(sel))} points in the fit window {fit_range!r} of "
-                f"the rise (need {_MIN_FIT_POINTS}); sample the contact part more densely"
-            )
-        a, b, cov = _line_fit(z[sel], v[sel], None if sem is None else sem[sel])
-        if not b > 0:
-            raise SensitivityFitError(
-                f"the contact line has slope {b:.3g} V/m (<= 0); the ramp does not press the "
-                "lever (check the z direction and the signal sign)"
-            )
-        z_c = (free - a) / b
-        free_mask = z < z_c - 3.0 * sigma / b
-        if int(np.count_nonzero(free_mask)) < _MIN_FREE_POINTS:
-            raise SensitivityFitError(
-                f"fewer than {_MIN_FREE_POINTS} free points before contact at z = {z_c:.4g} m;"
-                " start the ramp further from the surface"
-            )
-        free = float(np.mean(v[free_mask]))
-        z_c = (free - a) / b
-        rise_line = b * (float(z[-1]) - z_c)
-        pred = b * (z - z_c)
-        new_sel = (pred >= lo_f * rise_line) & (pred <= hi_f * rise_line)
-        if np.array_equal(new_sel, sel):
-            break
-        sel = new_sel
+    z, v, sem = _checked_ramp(z_m, photodiode_V, sem_V, fit_range)
+    sigma, free, rise_max = _free_level_and_rise(v)
+    sel, free = _contact_window(z, v, sem, sigma, free, rise_max, fit_range)
     if int(np.count_nonzero(sel)) < _MIN_FIT_POINTS:
         raise SensitivityFitError(
             f"only {int(np.count_nonzero(sel))} points in the fit window {fit_range!r} of the"
