@@ -50,12 +50,9 @@ from typing import cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ...errors import NbvsError
-from ..model.rig import Sampling
-from .limits import Limits, check_force_limits, check_limits
+from .limits import check_force_limits, check_limits
+from .miic_config import IterationReport, MIICConfig, MIICDivergedError
 from .tracking import desired_norms, tracking_errors
-
-_SAMPLING = Sampling()
 
 __all__ = [
     "IterationReport",
@@ -71,20 +68,6 @@ _RAYLEIGH_RMS_PER_MEDIAN = 1.0 / math.sqrt(math.log(2.0))
 _ZERO_DESIRED_REL = 1e-12
 #: Absolute hold threshold relative to max |z_{k-1}| (catches exact zeros without noise).
 _HOLD_EPS_REL = 1e-12
-
-
-# --------------------------------------------------------------------------------------------
-# divergence
-# --------------------------------------------------------------------------------------------
-
-
-class MIICDivergedError(NbvsError, RuntimeError):
-    """MIIC error grew two iterations in a row; ``report`` and ``history`` tell the story."""
-
-    def __init__(self, message: str, report: IterationReport, history: list[IterationReport]):
-        super().__init__(message)
-        self.report = report
-        self.history = list(history)
 
 
 # --------------------------------------------------------------------------------------------
@@ -110,139 +93,6 @@ def initial_input(
 # --------------------------------------------------------------------------------------------
 # the learner
 # --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MIICConfig:
-    """Settings of :class:`MIICLearner`.
-
-    cutoff_Hz, sample_rate_Hz: band limit of the update and record rate (Hz).
-    ratio_min, ratio_max: clip of |z_d / z_{k-1}| per bin (phase kept), default [0.2, 5].
-    noise_floor_factor: hold a bin where |z_{k-1}| <= factor x out-of-band noise floor.
-    max_noise_probes: consecutive clipped steps a noise-dominated bin may take before it is
-        held (0 = always hold: a noise-dominated bin keeps u_{k-1}).
-    max_iterations: number of updates after which the learner stops (stop_reason
-        'max_iterations').
-    target_e2_percent: converged when the convergence metric (by default the AC-part E2)
-        falls to or below this (%).
-    min_relative_improvement: converged ('stalled') when the metric improves by less than this
-        fraction from one iteration to the next (noise / hysteresis plateau).
-    convergence_metric: 'e2_ac' (default: E2 of the AC part, ||z - z_d||_2 / ||z_d -
-        mean(z_d)||_2, the figure comparable with the paper's Table I) or 'e2' (whole signal,
-        ||z - z_d||_2 / ||z_d||_2, diluted by the preload, ~6x for 0.5 nN rms on 3 nN).  Both
-        have the same numerator, so the stall and divergence rules (relative changes) and the
-        best input do not depend on the choice; only the target does.
-    divergence_growth: a relative increase larger than this counts as "growing"; growing two
-        iterations in a row is divergence.
-    divergence_floor_percent: growth below this metric level (%) is round-off, never divergence.
-    raise_on_divergence: raise :class:`MIICDivergedError` (else only flag the report).
-    dc_mode: 'ratio' (Eq. 1 at DC), 'secant', or 'auto' (secant when a static gain is known and
-        the implied contact offset |u_dc - z_dc / g| exceeds dc_offset_threshold x |u_dc|).
-    dc_offset_threshold: see dc_mode.
-    limits: if set, every released u_k is checked (voltage, slew) and its predicted force too.
-    """
-
-    cutoff_Hz: float = _SAMPLING.cutoff_Hz
-    sample_rate_Hz: float = _SAMPLING.sample_rate_Hz
-    ratio_min: float = 0.2
-    ratio_max: float = 5.0
-    noise_floor_factor: float = 3.0
-    max_noise_probes: int = 2
-    max_iterations: int = 10
-    target_e2_percent: float = 0.5
-    min_relative_improvement: float = 0.05
-    convergence_metric: str = "e2_ac"
-    divergence_growth: float = 0.01
-    divergence_floor_percent: float = 1e-6
-    raise_on_divergence: bool = True
-    dc_mode: str = "auto"
-    dc_offset_threshold: float = 0.05
-    limits: Limits | None = None
-
-    def __post_init__(self) -> None:
-        if not self.sample_rate_Hz > 0:
-            raise ValueError(f"sample_rate_Hz = {self.sample_rate_Hz:g} Hz must be > 0")
-        if not 0 < self.cutoff_Hz < self.sample_rate_Hz / 2:
-            nyquist = self.sample_rate_Hz / 2
-            raise ValueError(
-                f"cutoff_Hz = {self.cutoff_Hz:g} Hz is out of range (0, {nyquist:g}) Hz "
-                "(Nyquist); lower cutoff_Hz or raise sample_rate_Hz"
-            )
-        if not 0 < self.ratio_min <= 1 <= self.ratio_max:
-            raise ValueError(
-                f"ratio clip [{self.ratio_min:g}, {self.ratio_max:g}] must satisfy 0 < ratio_min "
-                "<= 1 <= ratio_max; e.g. [0.2, 5]"
-            )
-        if not self.noise_floor_factor >= 0:
-            raise ValueError(f"noise_floor_factor = {self.noise_floor_factor:g} must be >= 0")
-        if self.max_noise_probes < 0:
-            raise ValueError(f"max_noise_probes = {self.max_noise_probes} must be >= 0")
-        if self.max_iterations < 1:
-            raise ValueError(f"max_iterations = {self.max_iterations} must be >= 1")
-        if self.convergence_metric not in ("e2", "e2_ac"):
-            raise ValueError(
-                f"convergence_metric = {self.convergence_metric!r} is not one of 'e2', 'e2_ac'"
-            )
-        if self.dc_mode not in ("ratio", "secant", "auto"):
-            raise ValueError(f"dc_mode = {self.dc_mode!r} is not one of 'ratio', 'secant', 'auto'")
-        if not self.divergence_growth >= 0:
-            raise ValueError(f"divergence_growth = {self.divergence_growth:g} must be >= 0")
-
-
-@dataclass(frozen=True)
-class IterationReport:
-    """What one MIIC update saw and did.
-
-    iteration: index k-1 of the measured run whose output z_{k-1} was scored (0 = the run of
-        u_0); the update produced u_k.
-    e2_percent, einf_percent: whole-signal errors of z_{k-1} (%, relative to z_d with its
-        preload; diluted), see :class:`nbvs_ros.core.control.tracking.TrackingErrors`.
-    e2_ac_percent, einf_ac_percent: AC-part errors of z_{k-1} (%, relative to z_d - mean(z_d);
-        the headline figures, comparable with the paper's Table I).
-    in_band_bins: rfft bins in (0, cutoff].
-    held_bins: in-band bins held at u_{k-1} (|z_{k-1}| within the noise floor).
-    probed_bins: noise-dominated bins that took a clipped ratio step instead (see module doc).
-    clipped_high_bins, clipped_low_bins: bins whose |z_d / z_{k-1}| was clipped to ratio_max /
-        ratio_min (phase kept).
-    zero_desired_bins: in-band bins where z_d is zero (u set to 0, the exact inverse).
-    dc_step: 'ratio' or 'secant' (how DC was updated).
-    noise_rms: noise rms estimated from the out-of-band spectrum (output units, e.g. N).
-    predicted_e2_floor_percent: Theorem-1-based E2 plateau for that noise (whole-signal E2).
-    converged, diverged: flags; stop_reason: '', 'target', 'stalled', 'max_iterations',
-        'diverged'.
-    predicted_e2_ac_floor_percent: the same plateau as an AC-part E2 (%).
-    """
-
-    iteration: int
-    e2_percent: float
-    einf_percent: float
-    e2_ac_percent: float
-    einf_ac_percent: float
-    in_band_bins: int
-    held_bins: int
-    probed_bins: int
-    clipped_high_bins: int
-    clipped_low_bins: int
-    zero_desired_bins: int
-    dc_step: str
-    noise_rms: float
-    predicted_e2_floor_percent: float
-    converged: bool = False
-    diverged: bool = False
-    stop_reason: str = ""
-    predicted_e2_ac_floor_percent: float = math.nan
-
-    @property
-    def guarded_bins(self) -> int:
-        """Held plus clipped bins."""
-        return self.held_bins + self.clipped_high_bins + self.clipped_low_bins
-
-    @property
-    def stop(self) -> bool:
-        """True when the learning loop should end."""
-        return bool(self.stop_reason)
-
-
 @dataclass
 class _Memory:
     U: NDArray[np.complex128] | None = None
@@ -421,11 +271,63 @@ class MIICLearner:
         z = self._check_record("z_prev", z_prev)
         err = tracking_errors(z, self.z_d, self._norms)
         n = self.n_samples
-
-        U = np.fft.rfft(u)
-        Z = np.fft.rfft(z)
+        U, Z = np.fft.rfft(u), np.fft.rfft(z)
         floor = self.noise_floor(Z)
+        U_next, (held, probed, high, low) = self._ratio_step(U, Z, floor)
+        u_dc_next, dc_rule = self._dc_step(U[0].real / n, Z[0].real / n)
+        U_next[0] = u_dc_next * n
+        u_next = np.fft.irfft(U_next, n=n)
+        # bookkeeping: memory for the DC secant and the output prediction
+        self._mem.U, self._mem.Z = U, Z
+        self._mem.dc.append((U[0].real / n, Z[0].real / n))
+        metric = err.e2_percent if cfg.convergence_metric == "e2" else err.e2_ac_percent
+        if metric < self._mem.best_metric:
+            self._mem.best_metric = metric
+            self._mem.best_u = u.copy()
+        k = len(self.history)
+        prev = [self.metric_of(h) for h in self.history[-2:]]
+        converged, diverged, reason = self._stop_rule(metric, prev, k)
+        noise_rms, floor_pct, floor_ac_pct = self._predicted_floor(floor)
+        report = IterationReport(
+            iteration=k,
+            e2_percent=err.e2_percent,
+            einf_percent=err.einf_percent,
+            e2_ac_percent=err.e2_ac_percent,
+            einf_ac_percent=err.einf_ac_percent,
+            in_band_bins=int(self._band.sum()),
+            held_bins=held,
+            probed_bins=probed,
+            clipped_high_bins=high,
+            clipped_low_bins=low,
+            zero_desired_bins=int(self._zero_desired.sum()),
+            dc_step=dc_rule,
+            noise_rms=noise_rms,
+            predicted_e2_floor_percent=floor_pct,
+            converged=converged,
+            diverged=diverged,
+            stop_reason=reason,
+            predicted_e2_ac_floor_percent=floor_ac_pct,
+        )
+        self.history.append(report)
+        if diverged and cfg.raise_on_divergence:
+            raise MIICDivergedError(
+                f"MIIC diverged: {self.metric_name} grew two iterations in a row "
+                f"({prev[0]:.4g} -> {prev[1]:.4g} -> {metric:.4g} %) at iteration {k}; stop, ramp "
+                "down and check the static gain sign, the contact point and the noise level",
+                report,
+                self.history,
+            )
+        self._check_limits(u_next)
+        return u_next, report
 
+    def _ratio_step(
+        self, U: NDArray[np.complex128], Z: NDArray[np.complex128], floor: float
+    ) -> tuple[NDArray[np.complex128], tuple[int, int, int, int]]:
+        """Eq. 1 on the in-band bins with the hold, probe and clip guards (DC left at 0).
+
+        Returns U_k and the held, probed, clipped-high and clipped-low bin counts.
+        """
+        cfg = self.config
         band = self._band
         absZ = np.abs(Z)
         eps_abs = _HOLD_EPS_REL * float(absZ.max())  # |z| at round-off level: "zero"
@@ -446,36 +348,32 @@ class MIICLearner:
         low = active & (mag < cfg.ratio_min)
         clip = high | low
         r[clip] *= np.clip(mag[clip], cfg.ratio_min, cfg.ratio_max) / mag[clip]
-
         U_next = np.zeros_like(U)
         U_next[active] = U[active] * r[active]
         U_next[hold] = U[hold]
-        u_dc_next, dc_rule = self._dc_step(U[0].real / n, Z[0].real / n)
-        U_next[0] = u_dc_next * n
-        u_next = np.fft.irfft(U_next, n=n)
+        counts = (int(hold.sum()), int(probe.sum()), int(high.sum()), int(low.sum()))
+        return U_next, counts
 
-        # noise rms per sample from the per-bin floor: E|X_k|^2 = n sigma^2 for white noise.
-        # Plateau (Theorem 1 regime): in band z_k - z_d ~ n_k - n_{k-1} (variance 2 f_in
-        # sigma^2), out of band the noise stays (variance (1 - f_in) sigma^2).
+    def _predicted_floor(self, floor: float) -> tuple[float, float, float]:
+        """Noise rms per sample and the Theorem 1 E2 plateau (whole signal, AC part; %).
+
+        E|X_k|^2 = n sigma^2 for white noise.  On the plateau z_k - z_d ~ n_k - n_{k-1} in band
+        (variance 2 f_in sigma^2); out of band the noise stays (variance (1 - f_in) sigma^2).
+        """
+        n = self.n_samples
         noise_rms = floor / math.sqrt(n)
-        f_in = float(band.sum()) / (n / 2.0)
+        f_in = float(self._band.sum()) / (n / 2.0)
         floor_pct = 100.0 * noise_rms * math.sqrt(1.0 + f_in) / self._zd_rms
         floor_ac_pct = (
             100.0 * noise_rms * math.sqrt(1.0 + f_in) / self._zd_ac_rms
             if self._zd_ac_rms > 0
             else math.inf
         )
+        return noise_rms, floor_pct, floor_ac_pct
 
-        # bookkeeping: memory for the DC secant and the output prediction
-        self._mem.U, self._mem.Z = U, Z
-        self._mem.dc.append((U[0].real / n, Z[0].real / n))
-
-        metric = err.e2_percent if cfg.convergence_metric == "e2" else err.e2_ac_percent
-        if metric < self._mem.best_metric:
-            self._mem.best_metric = metric
-            self._mem.best_u = u.copy()
-        k = len(self.history)
-        prev = [self.metric_of(h) for h in self.history[-2:]]
+    def _stop_rule(self, metric: float, prev: list[float], k: int) -> tuple[bool, bool, str]:
+        """(converged, diverged, stop reason) of iteration ``k`` scored ``metric``."""
+        cfg = self.config
         grow = 1.0 + cfg.divergence_growth
         diverged = (
             len(prev) == 2
@@ -483,60 +381,30 @@ class MIICLearner:
             and metric > prev[1] * grow
             and prev[1] > prev[0] * grow
         )
-        converged = False
-        reason = ""
         if diverged:
-            reason = "diverged"
-        elif metric <= cfg.target_e2_percent:
-            converged, reason = True, "target"
-        elif (
+            return False, True, "diverged"
+        if metric <= cfg.target_e2_percent:
+            return True, False, "target"
+        if (
             prev
             and metric <= prev[-1] * grow
             and ((prev[-1] - metric) < cfg.min_relative_improvement * prev[-1])
         ):
-            converged, reason = True, "stalled"
-        elif k + 1 >= cfg.max_iterations:
-            reason = "max_iterations"
+            return True, False, "stalled"
+        if k + 1 >= cfg.max_iterations:
+            return False, False, "max_iterations"
+        return False, False, ""
 
-        report = IterationReport(
-            iteration=k,
-            e2_percent=err.e2_percent,
-            einf_percent=err.einf_percent,
-            e2_ac_percent=err.e2_ac_percent,
-            einf_ac_percent=err.einf_ac_percent,
-            in_band_bins=int(band.sum()),
-            held_bins=int(hold.sum()),
-            probed_bins=int(probe.sum()),
-            clipped_high_bins=int(high.sum()),
-            clipped_low_bins=int(low.sum()),
-            zero_desired_bins=int(self._zero_desired.sum()),
-            dc_step=dc_rule,
-            noise_rms=noise_rms,
-            predicted_e2_floor_percent=floor_pct,
-            converged=converged,
-            diverged=diverged,
-            stop_reason=reason,
-            predicted_e2_ac_floor_percent=floor_ac_pct,
+    def _check_limits(self, u_next: NDArray[np.float64]) -> None:
+        """``config.limits`` on u_k and on its predicted output (LimitViolation)."""
+        cfg = self.config
+        if cfg.limits is None:
+            return
+        lim = cfg.limits
+        check_limits(u_next, lim.v_min_V, lim.v_max_V, lim.max_slew_V_per_s, cfg.sample_rate_Hz)
+        check_force_limits(
+            self.predict_output(u_next), lim.force_min_N, lim.force_max_N, what="predicted force"
         )
-        self.history.append(report)
-        if diverged and cfg.raise_on_divergence:
-            raise MIICDivergedError(
-                f"MIIC diverged: {self.metric_name} grew two iterations in a row "
-                f"({prev[0]:.4g} -> {prev[1]:.4g} -> {metric:.4g} %) at iteration {k}; stop, ramp "
-                "down and check the static gain sign, the contact point and the noise level",
-                report,
-                self.history,
-            )
-        if cfg.limits is not None:
-            lim = cfg.limits
-            check_limits(u_next, lim.v_min_V, lim.v_max_V, lim.max_slew_V_per_s, cfg.sample_rate_Hz)
-            check_force_limits(
-                self.predict_output(u_next),
-                lim.force_min_N,
-                lim.force_max_N,
-                what="predicted force",
-            )
-        return u_next, report
 
     def predict_output(self, u_next: ArrayLike) -> NDArray[np.float64]:
         """Predicted output of a candidate input from the last measured run (linear model).
