@@ -250,3 +250,31 @@ def test_core_and_the_sim_path_do_not_load_nidaqmx():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     )
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
+
+
+#: Longest core function (lines from ``def`` to its end, its docstring not counted) and module.
+MAX_CORE_FUNCTION_LINES = 80
+MAX_CORE_MODULE_LINES = 500
+
+
+def test_core_functions_and_modules_stay_short():
+    """A newcomer reads core one screenful at a time: no function over 80 code lines (a longer
+    one is split into named steps), no module over 500 lines (split by concern)."""
+    long = []
+    for path in sorted((PKG / "core").rglob("*.py")):
+        text = path.read_text()
+        where = path.relative_to(PKG.parent)
+        if text.count("\n") > MAX_CORE_MODULE_LINES:
+            long.append(f"{where}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text, str(path))):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            assert node.end_lineno is not None
+            n = node.end_lineno - node.lineno + 1
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                assert first.end_lineno is not None
+                n -= first.end_lineno - first.lineno + 1  # the docstring
+            if n > MAX_CORE_FUNCTION_LINES:
+                long.append(f"{where}:{node.lineno}: {node.name}() has {n} lines")
+    assert not long, "core too long to read (split into named steps):\n" + "\n".join(long)
