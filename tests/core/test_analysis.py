@@ -11,6 +11,7 @@ from nbvs_ros.core.identification.analysis import (
     AnalysisInputError,
     CalibrationInputs,
     FitOptions,
+    SpectrumOptions,
     StaticOptions,
     analyze_deflections,
     analyze_records,
@@ -175,3 +176,18 @@ def test_bad_constants_and_deflections():
     with pytest.raises(AnalysisInputError, match="hard deflection has 1 non-finite"):
         analyze_deflections(np.ones(10), np.r_[np.ones(9), np.nan], FS)
     assert issubclass(AnalysisInputError, ValueError)
+
+
+def test_grouped_options_put_each_flat_name_in_its_group():
+    cal = Calibration()
+    groups = grouped_options(
+        order=4, cutoff_Hz=2000.0, static="self_consistent", negative="clip", calibration=cal
+    )
+    assert groups == {
+        "fit": FitOptions(order=4),
+        "spectrum": SpectrumOptions(cutoff_Hz=2000.0),
+        "static": StaticOptions(mode="self_consistent", negative="clip"),
+        "calibration": CalibrationInputs(calibration=cal),
+    }
+    with pytest.raises(AnalysisInputError, match="unknown analysis option 'mode'"):
+        grouped_options(mode="given")

@@ -173,6 +173,7 @@ def grouped_options(**flat: Any) -> dict[str, Any]:
     "static": ..., "calibration": ...}`` to pass as ``analyze_records(..., **groups)``.
     """
     where = {f.name: (group, f.name) for group, cls in _GROUPS.items() for f in fields(cls)}
+    del where["mode"]  # spelled 'static' (the CLI's and the ROS parameter's name)
     where.update(_RENAMED)
     values: dict[str, dict[str, Any]] = {group: {} for group in _GROUPS}
     for name, value in flat.items():
