@@ -23,6 +23,7 @@ from ..core.identification.analysis import (
     AnalysisResult,
     analyze_deflections,
     analyze_records,
+    grouped_options,
     make_calibration,
     make_indenter,
 )
@@ -293,7 +294,9 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         assert soft is not None and hard is not None  # read_input checked the columns
         cal = make_calibration(args.spring_constant, args.sensitivity)
         try:
-            return analyze_deflections(soft, hard, rec.sample_rate_Hz, cal, tip, **kw)
+            return analyze_deflections(
+                soft, hard, rec.sample_rate_Hz, tip=tip, **grouped_options(calibration=cal, **kw)
+            )
         except AnalysisInputError as exc:  # name the file the bad data came from
             raise AnalysisInputError(f"{path}: {exc}") from None
     need = [
@@ -322,7 +325,9 @@ def _analyze(args: argparse.Namespace) -> AnalysisResult:
         else None
     )
     try:
-        return analyze_records(force, indentation, rec.sample_rate_Hz, tip, calibration=given, **kw)
+        return analyze_records(
+            force, indentation, rec.sample_rate_Hz, tip, **grouped_options(calibration=given, **kw)
+        )
     except AnalysisInputError as exc:  # name the file the bad data came from
         raise AnalysisInputError(f"{path}: {exc}") from None
 

@@ -39,6 +39,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ..errors import NbvsError
 from ..ids import InvalidIdError, check_id
 from ..launch import start_graph, stop_graph
 from ..procs import ProcessGroup, allocate_domain_id, default_discovery, interrupt_on_termination
@@ -58,7 +59,7 @@ STATUSES = ("pending", "done", "failed")
 _GRID_RE = re.compile(r"([0-9]{1,3})[xX]([0-9]{1,3})")
 
 
-class MapError(ValueError):
+class MapError(NbvsError, ValueError):
     """Bad map settings or a corrupt index: one line naming the problem and the fix."""
 
 

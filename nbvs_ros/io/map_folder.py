@@ -13,11 +13,13 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..errors import NbvsError
+
 #: The index file of a map folder.
 MAP_INDEX = "map_index.json"
 
 
-class BatchInputError(ValueError):
+class BatchInputError(NbvsError, ValueError):
     """An input of ``nbvs batch`` is unusable; one line naming it and the fix."""
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ...errors import NbvsError
 from .hold import HoldPlan, HoldResult, evaluate_hold, hold_plan
 from .miic import IterationReport, MIICConfig, MIICLearner
 from .tracking import tracking_errors
@@ -30,11 +31,11 @@ from .trajectory import MIN_PRELOAD_TO_RMS
 PlayFn = Callable[[NDArray[np.float64], str, str], NDArray[np.float64]]
 
 
-class MeasurementCancelled(RuntimeError):
+class MeasurementCancelled(NbvsError, RuntimeError):
     """The caller asked the sequence to stop (e.g. an action goal was cancelled)."""
 
 
-class LossOfContactError(ValueError):
+class LossOfContactError(NbvsError, ValueError):
     """A learning run's measured force touched 0: the tip lost contact with the sample.
 
     A ValueError like the other "bad settings" errors (the preload is too small for the rms),
@@ -257,7 +258,7 @@ def simulate_measurement(
     6 s, 50 kHz).  Returns the learned input's soft record, the hard replay and the analysis of
     the pair (Eq. 6-12).
     """
-    from ..identification.analysis import analyze_deflections
+    from ..identification.analysis import CalibrationInputs, FitOptions, analyze_deflections
     from ..physics.plant import PlantConfig, check_surface, simulate_run
     from .trajectory import band_limited_white_noise
 
@@ -287,6 +288,11 @@ def simulate_measurement(
     ).photodiode_V
     soft = photodiode[best_label]
     result = analyze_deflections(
-        soft, hard, cfg.sample_rate_Hz, cal, cfg.tip, order=order, method=method
+        soft,
+        hard,
+        cfg.sample_rate_Hz,
+        CalibrationInputs(cal),
+        cfg.tip,
+        fit=FitOptions(order=order, method=method),
     )
     return SimulatedMeasurement(zd, learned, soft, hard, result, cfg, runs)

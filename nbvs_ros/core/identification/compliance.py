@@ -15,8 +15,8 @@ Pipeline (all SI):
   Eq. 9 for the spherical tip, the indenter's contact constant in general) as a cross-spectral
   H1 estimate sum(conj(X) Y) / sum(|X|^2) over rfft bins grouped in log-spaced frequency bins,
   with a per-point variance, spike flags and fit weights.
-* ``static_offset_from_dc`` / ``self_consistent_static``: the static indentation h0 when contact
-  points are unknown, from the DC identity mean(h^m) = C J0 mean(P).
+* The static indentation h0 when the contact points are unknown (DC identity
+  mean(h^m) = C J0 mean(P)) is in :mod:`nbvs_ros.core.identification.static`.
 
 Transform convention: numpy's rfft (kernel e^{-jwt}); the storage part is Re and the loss part
 is -Im of jw J(jw).
@@ -24,13 +24,12 @@ is -Im of jw J(jw).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...errors import NbvsError
 from ..model.rig import Calibration, Sampling
 
 #: Record timing defaults; the single source is :mod:`nbvs_ros.core.model.rig`.
@@ -42,7 +41,7 @@ _SAMPLING = Sampling()
 N_MOMENTS = 9
 
 
-class NegativeIndentationError(ValueError):
+class NegativeIndentationError(NbvsError, ValueError):
     """Raised when the indentation record has negative samples (tip not in contact)."""
 
 
@@ -293,6 +292,94 @@ def detect_spikes(
     return flags, score, trend
 
 
+def _band_bins(
+    p: NDArray[np.float64],
+    y: NDArray[np.float64],
+    sample_rate_Hz: float,
+    contact_constant: float,
+    band_Hz: tuple[float, float],
+    bins_per_decade: float,
+) -> tuple[
+    NDArray[np.complex128],
+    NDArray[np.complex128],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.intp],
+]:
+    """rfft bins of P and h^m/C in the band, grouped log-spaced: X, Y, f, |X|^2, group starts.
+
+    Bins whose force power is negligible (e.g. guarded bins) carry no information and are
+    dropped; groups left empty disappear.
+    """
+    n = p.size
+    X = np.fft.rfft(p)
+    Y = np.fft.rfft(y) / contact_constant
+    f = np.fft.rfftfreq(n, 1.0 / sample_rate_Hz)
+    tol = 1e-9 * (sample_rate_Hz / n)
+    band = np.flatnonzero((f >= band_Hz[0] - tol) & (f <= band_Hz[1] + tol) & (f > 0))
+    if band.size < 3:
+        raise ValueError(
+            f"only {band.size} frequency bins in {band_Hz[0]:.3g}..{band_Hz[1]:.3g} Hz: "
+            "record too short for the band"
+        )
+    Xb, Yb, fb = X[band], Y[band], f[band]
+    edges = _group_edges(fb[0], fb[-1] * (1 + 1e-12), bins_per_decade)
+    gid = np.clip(np.searchsorted(edges, fb, side="right") - 1, 0, edges.size - 2)
+    # drop bins whose force power is negligible (e.g. guarded bins): they carry no information
+    pw = np.abs(Xb) ** 2
+    keep = pw > 1e-20 * pw.max()
+    Xb, Yb, fb, gid, pw = Xb[keep], Yb[keep], fb[keep], gid[keep], pw[keep]
+    starts = np.flatnonzero(np.r_[True, np.diff(gid) != 0])
+    return Xb, Yb, fb, pw, starts
+
+
+def _group_noise_power(
+    Xb: NDArray[np.complex128],
+    Yb: NDArray[np.complex128],
+    fb: NDArray[np.float64],
+    starts: NDArray[np.intp],
+    n_bins: NDArray[np.intp],
+    min_noise_triples: int,
+) -> NDArray[np.float64]:
+    """Local residual-noise power sigma^2 per group, from at least ``min_noise_triples``
+    triples of neighbouring bins centred on the group (:func:`_noise_spectrum`)."""
+    num, den = _noise_spectrum(Xb, Yb, fb)
+    cnum, cden = np.r_[0.0, np.cumsum(num)], np.r_[0.0, np.cumsum(den)]
+    nt = num.size
+    sigma2 = np.empty(starts.size)
+    for g, (a, m) in enumerate(zip(starts.tolist(), n_bins.tolist(), strict=True)):
+        lo, hi = a - 1, a + m - 1  # triples centred on bins a..a+m-1
+        need = max(min_noise_triples, hi - lo)
+        mid = 0.5 * (lo + hi)
+        lo, hi = int(round(mid - need / 2)), int(round(mid + need / 2))
+        lo, hi = max(0, lo), min(nt, hi)
+        if hi - lo < need:
+            lo, hi = (0, min(nt, need)) if lo == 0 else (max(0, nt - need), nt)
+        sigma2[g] = (cnum[hi] - cnum[lo]) / max(cden[hi] - cden[lo], 1e-300)
+    return sigma2
+
+
+def _spike_weights(
+    freq_Hz: NDArray[np.float64],
+    value: NDArray[np.complex128],
+    variance: NDArray[np.float64],
+    detect: bool,
+    half_window: int,
+    spike_k: float,
+    spike_rel_floor: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Spike flags, scores and fit weights 2/variance, spikes down-weighted to ``spike_k``."""
+    if detect:
+        spike, score, _ = detect_spikes(
+            freq_Hz, value, variance, half_window=half_window, k=spike_k, rel_floor=spike_rel_floor
+        )
+    else:
+        spike, score = np.zeros(freq_Hz.size, bool), np.zeros(freq_Hz.size)
+    factor = np.where(spike, (spike_k / np.maximum(score, spike_k)) ** 2, 1.0)
+    weight = 2.0 / variance * factor
+    return spike, score, weight
+
+
 def compliance_spectrum(
     force_N: ArrayLike,
     h32: ArrayLike,
@@ -328,27 +415,11 @@ def compliance_spectrum(
         f_min_Hz = default_band(n, sample_rate_Hz, f_max_Hz)[0]
     if not 0 < f_min_Hz < f_max_Hz:
         raise ValueError(f"empty band: f_min {f_min_Hz} Hz must be in (0, f_max = {f_max_Hz} Hz)")
-    X = np.fft.rfft(p)
-    Y = np.fft.rfft(y) / contact_constant
-    f = np.fft.rfftfreq(n, 1.0 / sample_rate_Hz)
-    tol = 1e-9 * (sample_rate_Hz / n)
-    band = np.flatnonzero((f >= f_min_Hz - tol) & (f <= f_max_Hz + tol) & (f > 0))
-    if band.size < 3:
-        raise ValueError(
-            f"only {band.size} frequency bins in {f_min_Hz:.3g}..{f_max_Hz:.3g} Hz: "
-            "record too short for the band"
-        )
-    Xb, Yb, fb = X[band], Y[band], f[band]
-    edges = _group_edges(fb[0], fb[-1] * (1 + 1e-12), bins_per_decade)
-    gid = np.clip(np.searchsorted(edges, fb, side="right") - 1, 0, edges.size - 2)
-    # drop bins whose force power is negligible (e.g. guarded bins): they carry no information
-    pw = np.abs(Xb) ** 2
-    keep = pw > 1e-20 * pw.max()
-    Xb, Yb, fb, gid, pw = Xb[keep], Yb[keep], fb[keep], gid[keep], pw[keep]
-    starts = np.flatnonzero(np.r_[True, np.diff(gid) != 0])
+    Xb, Yb, fb, pw, starts = _band_bins(
+        p, y, sample_rate_Hz, contact_constant, (f_min_Hz, f_max_Hz), bins_per_decade
+    )
     n_bins = np.diff(np.r_[starts, fb.size])
     group = np.repeat(np.arange(starts.size), n_bins)
-
     Sxx = np.add.reduceat(pw, starts)
     Sxy: NDArray[np.complex128] = np.add.reduceat(np.conj(Xb) * Yb, starts)
     Syy = np.add.reduceat(np.abs(Yb) ** 2, starts)
@@ -361,36 +432,13 @@ def compliance_spectrum(
         moments[:, m] = np.add.reduceat(pw * df**m, starts) / Sxx
     coherence = np.abs(Sxy) ** 2 / np.maximum(Sxx * Syy, 1e-300)
 
-    # local residual-noise power sigma^2 per group from triples of neighbouring bins
-    num, den = _noise_spectrum(Xb, Yb, fb)
-    cnum, cden = np.r_[0.0, np.cumsum(num)], np.r_[0.0, np.cumsum(den)]
-    nt = num.size
-    sigma2 = np.empty(starts.size)
-    for g, (a, m) in enumerate(zip(starts.tolist(), n_bins.tolist(), strict=True)):
-        lo, hi = a - 1, a + m - 1  # triples centred on bins a..a+m-1
-        need = max(min_noise_triples, hi - lo)
-        mid = 0.5 * (lo + hi)
-        lo, hi = int(round(mid - need / 2)), int(round(mid + need / 2))
-        lo, hi = max(0, lo), min(nt, hi)
-        if hi - lo < need:
-            lo, hi = (0, min(nt, need)) if lo == 0 else (max(0, nt - need), nt)
-        sigma2[g] = (cnum[hi] - cnum[lo]) / max(cden[hi] - cden[lo], 1e-300)
+    sigma2 = _group_noise_power(Xb, Yb, fb, starts, n_bins, min_noise_triples)
     variance = sigma2 / Sxx
     variance = np.maximum(variance, (1e-12 * np.abs(value)) ** 2 + 1e-300)
 
-    if detect:
-        spike, score, _ = detect_spikes(
-            fc,
-            value,
-            variance,
-            half_window=spike_half_window,
-            k=spike_k,
-            rel_floor=spike_rel_floor,
-        )
-    else:
-        spike, score = np.zeros(starts.size, bool), np.zeros(starts.size)
-    factor = np.where(spike, (spike_k / np.maximum(score, spike_k)) ** 2, 1.0)
-    weight = 2.0 / variance * factor
+    spike, score, weight = _spike_weights(
+        fc, value, variance, detect, spike_half_window, spike_k, spike_rel_floor
+    )
 
     mean_p = float(np.mean(p))
     dc_value = float(np.mean(y) / (contact_constant * mean_p)) if mean_p != 0 else float("nan")
@@ -416,142 +464,3 @@ def compliance_spectrum(
         exponent=float(exponent),
         mean_force_N=mean_p,
     )
-
-
-# --------------------------------------------------------------------------- static indentation
-
-
-def static_offset_from_dc(
-    h_dyn_m: ArrayLike,
-    force_N: ArrayLike,
-    contact_constant: float,
-    J0_per_Pa: float,
-    exponent: float = 1.5,
-) -> float:
-    """Offset h0 (m) such that mean((h_dyn + h0)^m) = C J0 mean(P) (DC of Eq. 8).
-
-    ``contact_constant`` is the indenter's C (m^(m-2); C1 for the spherical tip) and
-    ``exponent`` its m (default 3/2, the spherical tip).  The left side is increasing in h0
-    for h0 >= -min(h_dyn), so the root is unique; solved by bracketing and Brent's method.
-    """
-    from scipy.optimize import brentq
-
-    hd = np.asarray(h_dyn_m, dtype=float)
-    target = contact_constant * J0_per_Pa * float(np.mean(np.asarray(force_N, dtype=float)))
-    if not target > 0:
-        raise ValueError(f"DC identity needs C J0 mean(P) > 0, got {target:.3g}")
-    lo = -float(hd.min())
-
-    def g(h0: float) -> float:
-        return float(np.mean(np.maximum(hd + h0, 0.0) ** exponent)) - target
-
-    span = max(float(np.ptp(hd)), target ** (1.0 / exponent), 1e-15)
-    hi = lo + span
-    while g(hi) < 0:
-        hi = lo + 2.0 * (hi - lo)
-    if g(lo) >= 0:
-        return lo
-    return float(brentq(g, lo, hi, xtol=1e-15 * max(abs(hi), 1e-12), rtol=1e-14, maxiter=200))
-
-
-@dataclass(frozen=True)
-class StaticSolution:
-    """Result of ``self_consistent_static``: offset h0 (m), J0 (1/Pa) and the iteration log."""
-
-    offset_m: float
-    J0_per_Pa: float
-    n_iterations: int
-    converged: bool
-    history_m: tuple[float, ...]
-
-
-def initial_static_offset(
-    h_dyn_m: ArrayLike,
-    force_N: ArrayLike,
-    sample_rate_Hz: float,
-    f_max_Hz: float = _SAMPLING.cutoff_Hz,
-    exponent: float = 1.5,
-) -> float:
-    """First guess h0 = m G_low mean(P) (m), m the indenter's exponent (3/2 by default).
-
-    Linearising h^m about h0: the low-frequency transfer G = dh/dP is C J0 / (m h0^(m-1))
-    and h0^m = C J0 mean(P), hence h0 = m G mean(P) (1.5 G mean(P) for the spherical tip).
-    G is the real H1 transfer of the dynamic indentation over the lowest decade of the band.
-    """
-    hd = np.asarray(h_dyn_m, dtype=float)
-    p = np.asarray(force_N, dtype=float)
-    n = p.size
-    X, Y = np.fft.rfft(p - p.mean()), np.fft.rfft(hd - hd.mean())
-    f = np.fft.rfftfreq(n, 1.0 / sample_rate_Hz)
-    f_lo = default_band(n, sample_rate_Hz, f_max_Hz)[0]
-    sel = (f >= f_lo) & (f <= max(10 * f_lo, f_lo + 20 * f[1]))
-    G = float(np.real(np.sum(np.conj(X[sel]) * Y[sel]) / np.sum(np.abs(X[sel]) ** 2)))
-    guess = exponent * G * float(p.mean())
-    return max(guess, -float(hd.min()) * 1.001 + 1e-15)
-
-
-def self_consistent_static(
-    h_dyn_m: ArrayLike,
-    force_N: ArrayLike,
-    sample_rate_Hz: float,
-    contact_constant: float,
-    fit_J0: Callable[[ComplianceSpectrum], float],
-    *,
-    exponent: float = 1.5,
-    spectrum_kwargs: Mapping[str, Any] | None = None,
-    h0_initial_m: float | None = None,
-    rtol: float = 1e-7,
-    max_iter: int = 40,
-) -> StaticSolution:
-    """Static indentation when the contact points are unknown (DC identity with fitted J0).
-
-    ``h_dyn_m`` is the indentation up to an unknown constant; ``contact_constant`` and
-    ``exponent`` are the indenter's C and m (default: the spherical tip, m = 3/2).  Iterates
-    h0 -> spectrum of (h_dyn + h0)^m -> fitted J0 = ``fit_J0(spectrum)`` -> new h0 from
-    ``static_offset_from_dc``.  The plain iteration contracts by about (m - 1)/m per step in
-    log h0 (J0 scales like h0^(m-1): 1/3 for the spherical tip, 1/2 for a cone; a flat punch's
-    J0 does not depend on h0, so it converges at once); a secant step on log h0 accelerates it
-    to a few iterations.
-    """
-    hd = np.asarray(h_dyn_m, dtype=float)
-    p = np.asarray(force_N, dtype=float)
-    kw = dict(spectrum_kwargs or {})
-    kw.setdefault("detect", True)
-    f_max = kw.get("f_max_Hz", _SAMPLING.cutoff_Hz)
-    h0 = (
-        h0_initial_m
-        if h0_initial_m is not None
-        else initial_static_offset(hd, p, sample_rate_Hz, f_max, exponent)
-    )
-    h0 = max(h0, -float(hd.min()) * 1.001 + 1e-15)
-
-    def step(h0_: float) -> tuple[float, float]:
-        hm, _ = indentation_power(np.maximum(hd + h0_, 0.0), exponent)
-        spec = compliance_spectrum(p, hm, sample_rate_Hz, contact_constant, exponent=exponent, **kw)
-        J0 = float(fit_J0(spec))
-        return static_offset_from_dc(hd, p, contact_constant, J0, exponent), J0
-
-    history = [h0]
-    xs: list[float] = []
-    gs: list[float] = []
-    J0 = float("nan")
-    for it in range(1, max_iter + 1):
-        new, J0 = step(h0)
-        x, gx = np.log(h0), np.log(new) - np.log(h0)
-        xs.append(x)
-        gs.append(gx)
-        if abs(new - h0) <= rtol * abs(new):
-            history.append(new)
-            return StaticSolution(new, J0, it, True, tuple(history))
-        if len(xs) >= 2 and gs[-1] != gs[-2]:
-            x_next = xs[-1] - gs[-1] * (xs[-1] - xs[-2]) / (gs[-1] - gs[-2])
-            # keep the secant step safe: no further than 3x the plain step
-            plain = np.log(new)
-            if not np.isfinite(x_next) or abs(x_next - x) > 3 * abs(plain - x):
-                x_next = plain
-            h0 = float(np.exp(x_next))
-        else:
-            h0 = new
-        h0 = max(h0, -float(hd.min()) * 1.001 + 1e-15)
-        history.append(h0)
-    return StaticSolution(h0, J0, max_iter, False, tuple(history))
