@@ -18,8 +18,8 @@ daq_rig:
     grpc_address: ""  # host:port of the NI gRPC Device Server (or nbvs sim-daq); empty = the local NI-DAQmx driver; a string
     read_timeout_s: 2.0  # wait for AI samples (and AO space) beyond their due time; [0.01, 600] s
     ramp_down_s: 0.05  # ramp to 0 V after a fault or the watchdog; [0, 10] s
-    watchdog_s: 3.0  # ramp to 0 V when a run's commands stop this long; [0.05, 600] s
     latency_probe_amplitude_v: 0.05  # AO amplitude of the start-up latency probe; 0 = skip; [0, 1] V
     latency_probe_samples: 2000  # length of the latency probe; [256, 1e+06] samples
-    max_acquire_rate_hz: 2000000.0  # highest sample rate of /nbvs/rig/acquire (the AI's single-channel rate); [1, 1e+08] Hz
-    max_acquire_samples: 2000000  # largest n_samples of /nbvs/rig/acquire; [1, 1e+08]
+    watchdog_s: 3.0  # ramp to 0 V when a run's commands stop this long; [0.05, 600] s
+    max_acquire_rate_hz: 2000000.0  # highest sample rate of /nbvs/rig/acquire (the photodiode ADC: a DAQ's AI single-channel rate); [1, 1e+08] Hz
+    max_acquire_samples: 2000000  # largest n_samples of /nbvs/rig/acquire (a simulated rig: also the most plant samples it simulates for one record); [1, 1e+08]

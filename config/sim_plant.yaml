@@ -30,7 +30,7 @@ sim_plant:
     cantilever_quality_factor: 20.0  # quality factor Q of the lever's first mode (in the medium); [0.01, 1e+06]
     temperature_k: 298.15  # temperature of the lever (thermal motion); [0.001, 10000] K
     hamaker_constant_j: 0.0  # Hamaker constant of tip and surface: static vdW pull of a free tip; 0 = none; [0, 1e-17] J
-    max_acquire_samples: 2000000  # largest n_samples of /nbvs/rig/acquire (also the most plant samples it simulates); [1, 1e+08]
-    max_acquire_rate_hz: 2000000.0  # highest sample rate of /nbvs/rig/acquire (the photodiode ADC); [1, 1e+09] Hz
-    realtime: false  # pace output at the sample rate instead of as fast as possible; true or false
     watchdog_s: 3.0  # ramp to 0 V when a run's commands stop this long; [0.05, 600] s
+    max_acquire_rate_hz: 2000000.0  # highest sample rate of /nbvs/rig/acquire (the photodiode ADC: a DAQ's AI single-channel rate); [1, 1e+08] Hz
+    max_acquire_samples: 2000000  # largest n_samples of /nbvs/rig/acquire (a simulated rig: also the most plant samples it simulates for one record); [1, 1e+08]
+    realtime: false  # pace output at the sample rate instead of as fast as possible; true or false

@@ -108,27 +108,25 @@ def register(sub) -> None:
 
 def _options(args: argparse.Namespace):
     """ServerOptions from the flags; ValueError (one line) for a bad rig file or fault."""
-    from dataclasses import replace
+    from dataclasses import fields, replace
 
     from ..backends.simdaq import FaultPlan, ServerOptions, Wiring
     from ..backends.simdaq.chain import DEFAULT_HARD_X_M, DEFAULT_STAGE_GAIN_M_PER_V
+    from ..core.physics.at_rest import AtRest
     from ..core.physics.plant import PlantConfig
+    from ..graph import ros_name
 
     plant = PlantConfig()
-    lever: dict[str, float] = {}
+    at_rest = AtRest()
     if args.rig_file is not None:
         from ..io.rig_file import load_rig_file
 
         rig = load_rig_file(args.rig_file)
         plant = rig.plant
+        # the board's record at rest is sim_plant's: the rig file's lever and vdW pull
         sim = rig.overrides.get("sim_plant", {})
-        for ros, name in (
-            ("cantilever_resonance_hz", "cantilever_resonance_Hz"),
-            ("cantilever_quality_factor", "cantilever_quality_factor"),
-            ("temperature_k", "temperature_K"),
-        ):
-            if ros in sim:
-                lever[name] = float(sim[ros])
+        names = [f.name for f in fields(AtRest) if ros_name(f.name) in sim]
+        at_rest = AtRest(**{name: float(sim[ros_name(name)]) for name in names})
     if args.noise_v_rms is not None:
         plant = replace(plant, noise_V_rms=args.noise_v_rms)
     if args.seed is not None:
@@ -142,7 +140,7 @@ def _options(args: argparse.Namespace):
         hard_x_m=DEFAULT_HARD_X_M if args.hard_x_m is None else args.hard_x_m,
         reset_on_start=args.reset_on_start,
         stage_z_gain_m_per_V=args.stage_z_gain,
-        **lever,
+        at_rest=at_rest,
     )
     faults = FaultPlan.from_specs(args.fault, args.exit_after_samples)
     return ServerOptions(

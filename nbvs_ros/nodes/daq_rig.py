@@ -1,5 +1,9 @@
 """daq_rig: the real rig through NI-DAQmx, in sim_plant's place (same topics, same contract).
 
+The rig side of the command stream (:mod:`nbvs_ros.nodes.rig_side`: stream checks, faults on
+``/nbvs/rig/fault``, the watchdog, ``/nbvs/rig/acquire``, ``/nbvs/rig/info``) with a DAQ
+behind it.
+
 Subscribes command blocks on ``/nbvs/piezo/command`` (V at the piezo), divides them by
 ``amplifier_gain_v_per_v`` (V at the piezo per V at AO) and streams them to ``ao_channel``;
 reads ``ai_channel`` (the photodiode deflection signal) on the AO sample clock in the same
@@ -10,37 +14,31 @@ are unchanged.  Protocol (:class:`~nbvs_ros.backends.nidaqmx_io.BlockStreamer`):
 then one AI block is read per command block; keep ``prefill_blocks`` below the driver's
 ``window_blocks``.  AO holds 0 V between runs (the driver's ramp ends every run there).
 
-Refused, with a fault on ``/nbvs/rig/fault`` (JSON run_id, node, message, daqmx_error_code,
-channel) so the driver fails the run at once: another sample rate, a sample gap, a block with
-samples outside [ao_min_v, ao_max_v] at AO (refused before it is written: code -200561), any
-DAQmx error mid-run (tasks stopped, AO ramped to 0 V when the board still answers), and a
-command stream that stops for ``watchdog_s`` (AO ramped to 0 V).  The node stays up for the
-next run.  At start-up the AO -> AI latency is measured with a +-``latency_probe_amplitude_v``
-probe of ``latency_probe_samples`` on ``ao_channel`` read back on ``latency_ai_channel``
-(meaningful only when that AI is wired to the AO output: a loopback; amplitude 0 = skip),
-and the rig description is latched on ``/nbvs/rig/info`` (JSON).  Bad parameters, or a DAQ
+Refused besides what every rig node refuses, with the DAQmx code and channel in the fault:
+a block with samples outside [ao_min_v, ao_max_v] at AO (refused before it is written: code
+-200561) and any DAQmx error mid-run (tasks stopped, AO ramped to 0 V when the board still
+answers).  The node stays up for the next run.
+
+At start-up the AO -> AI latency is measured with a +-``latency_probe_amplitude_v`` probe of
+``latency_probe_samples`` on ``ao_channel`` read back on ``latency_ai_channel`` (meaningful
+only when that AI is wired to the AO output: a loopback; amplitude 0 = skip), and the rig
+description is latched on ``/nbvs/rig/info`` (JSON).  Bad parameters, or a DAQ
 that cannot be reached at start-up, end the node with one line (exit status 2).
 
-``/nbvs/rig/acquire`` (nbvs_msgs/AcquireSignal, as sim_plant serves it) records
-``ai_channel`` alone between runs: a finite AI task on the board's own sample clock at the
-asked rate, AO holding its value (0 V after a run).  Refused in one line while a run
-streams, for a non-finite or too high rate (``max_acquire_rate_hz``) or too many samples
-(``max_acquire_samples``); a DAQmx error is answered with its code in one line and the node
-stays up.  The record is a SignalBlock in V; ``in_contact`` is always false (the DAQ cannot
+``/nbvs/rig/acquire`` records ``ai_channel`` alone between runs: a finite AI task on the
+board's own sample clock at the asked rate, AO holding its value (0 V after a run); a DAQmx
+error is answered with its code in one line.  ``in_contact`` is always false (the DAQ cannot
 tell contact from a deflection: the probe controller judges by the force).
 """
 
 from __future__ import annotations
 
-import json
-import time
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
 from nbvs_msgs.msg import SignalBlock
-from nbvs_msgs.srv import AcquireSignal
-from rclpy.node import Node
-from std_msgs.msg import String
+from numpy.typing import NDArray
 
 from ..backends.nidaqmx_io import (
     INVALID_AO_DATA_WRITE,
@@ -52,12 +50,9 @@ from ..backends.nidaqmx_io import (
     nidaqmx_version,
 )
 from ..core.model.rig import Sampling
-from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
-from ..msgconv import derived_block, make_block
 from ..stream import block_data
-from .acquire import acquire_request_problem
-from .guard import guarded_service
-from .params import Param, ParameterError, core_kwargs, declare, field_param
+from .params import Param, ParameterError, core_kwargs, field_param
+from .rig_side import RIG_PARAMS, Recorded, RigNode
 from .runner import run_node
 
 _D = DaqConfig()
@@ -147,7 +142,6 @@ _PARAMS = (
         field="timeout_s",
     ),
     Param("ramp_down_s", 0.05, "ramp to 0 V after a fault or the watchdog", "s", 0.0, 10.0),
-    Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s", 0.05, 600.0),
     Param(
         "latency_probe_amplitude_v",
         0.05,
@@ -157,24 +151,8 @@ _PARAMS = (
         1.0,
     ),
     Param("latency_probe_samples", 2000, "length of the latency probe", "samples", 256, 1_000_000),
-    Param(
-        "max_acquire_rate_hz",
-        2e6,
-        "highest sample rate of /nbvs/rig/acquire (the AI's single-channel rate)",
-        "Hz",
-        1.0,
-        1e8,
-    ),
-    Param(
-        "max_acquire_samples",
-        2_000_000,
-        "largest n_samples of /nbvs/rig/acquire",
-        min=1,
-        max=100_000_000,
-    ),
+    *RIG_PARAMS,
 )
-#: Acquires of at least this many samples are logged at info level (others at debug).
-LOGGED_ACQUIRE_SAMPLES = 10_000
 #: Read when used; every other parameter configures the DAQ once at start-up.
 LIVE_PARAMS = ("watchdog_s",)
 PARAMS = tuple(p if p.name in LIVE_PARAMS else replace(p, read_only=True) for p in _PARAMS)
@@ -184,10 +162,12 @@ def daq_config(p: dict) -> DaqConfig:
     return DaqConfig(**core_kwargs(DaqConfig, PARAMS, p))
 
 
-class DaqRig(Node):
+class DaqRig(RigNode):
+    FAULTS = (DaqFault,)
+    RUN_VERB = "streaming"
+
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("daq_rig", **node_kwargs)
-        self.p = declare(self, PARAMS)
+        super().__init__("daq_rig", PARAMS, **node_kwargs)
         try:
             self.cfg = daq_config(self.p)
         except ValueError as exc:
@@ -199,28 +179,14 @@ class DaqRig(Node):
             info = self.start_up()
         except DaqFault as fault:
             raise ParameterError(f"daq_rig cannot use the DAQ at start-up: {fault}") from None
-        self.run_id = ""
-        self.broken_run = ""
-        self.stale_run = ""
-        self.started_ns = self.get_clock().now().nanoseconds
-        self.next_index = 0
-        self.last_command_t = 0.0
-        self.pub = self.create_publisher(SignalBlock, Topics.PHOTODIODE, BLOCK_QOS.profile())
-        self.pub_fault = self.create_publisher(String, Topics.RIG_FAULT, EVENT_QOS.profile())
-        self.pub_info = self.create_publisher(String, Topics.RIG_INFO, LATCHED_QOS.profile())
-        self.pub_info.publish(String(data=json.dumps(info)))
-        self.create_subscription(
-            SignalBlock, Topics.COMMAND, self.on_command, COMMAND_QOS.profile()
-        )
-        self.create_timer(0.1, self.watchdog)
-        self.create_service(AcquireSignal, Topics.RIG_ACQUIRE, self.on_acquire)
+        self.serve(info)
         self.get_logger().info(
             f"ready: {self.cfg.ao_channel} -> amplifier x{self.gain:g}, {self.cfg.ai_channel} "
             f"at {self.cfg.sample_rate_Hz:g} Hz via {self.cfg.transport}; latency "
             f"{info['latency_samples']} samples (correlation {info['latency_correlation']:.3f})"
         )
 
-    def start_up(self) -> dict:
+    def start_up(self) -> dict[str, Any]:
         """AO to 0 V, the latency probe, and the rig info to latch."""
         amp, n = self.p["latency_probe_amplitude_v"], self.p["latency_probe_samples"]
         if amp > 0:
@@ -250,64 +216,41 @@ class DaqRig(Node):
             "ao_range_v": [self.cfg.ao_min_V, self.cfg.ao_max_V],
             "ai_range_v": [self.cfg.ai_min_V, self.cfg.ai_max_V],
             "ai_terminal_config": self.cfg.ai_terminal_config,
-            "acquire": True,
-            "max_acquire_rate_hz": self.p["max_acquire_rate_hz"],
-            "max_acquire_samples": self.p["max_acquire_samples"],
         }
 
-    def on_command(self, msg: SignalBlock) -> None:
-        if msg.run_id == self.broken_run:
-            return
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if stamp_ns < self.started_ns:
-            if msg.run_id != self.stale_run:  # history replayed to a late node: never play it
-                self.stale_run = msg.run_id
-                self.get_logger().warning(f"ignoring run {msg.run_id}: commanded before start")
-            return
-        rate = self.cfg.sample_rate_Hz
-        if abs(msg.sample_rate_hz - rate) > 1e-9 * rate:
-            self.fail(
-                msg.run_id,
-                f"run {msg.run_id} is commanded at {msg.sample_rate_hz:g} Hz but daq_rig clocks "
-                f"the DAQ at {rate:g} Hz; set the same sample_rate_hz for z_piezo_driver and "
-                "daq_rig",
-            )
-            return
-        try:
-            ao_V = block_data(msg) / self.gain
-            self.check_range(ao_V, msg)  # before anything of the block is written
-            if msg.block_index == 0:
-                self.run_id, self.next_index = msg.run_id, 0
-                self.streamer.begin()
-            elif (
-                not self.streamer.active
-                or msg.run_id != self.run_id
-                or msg.first_sample_index != self.next_index
-            ):
-                self.fail(
-                    msg.run_id,
-                    f"command gap: expected {self.run_id} sample {self.next_index}, got "
-                    f"{msg.run_id} sample {msg.first_sample_index}",
-                )
-                return
-            done = self.streamer.feed(ao_V, msg, bool(msg.last))
-        except DaqFault as fault:
-            self.fail(msg.run_id, str(fault), fault)
-            return
-        except Exception as exc:  # noqa: BLE001 - any other failure must still ramp AO to 0 V
-            self.fail(msg.run_id, f"internal error in daq_rig: {type(exc).__name__}: {exc}")
-            return
-        self.next_index += int(ao_V.size)
-        self.last_command_t = time.monotonic()
-        for cmd, ai_V in done:
-            self.pub.publish(
-                derived_block(cmd, "photodiode", "V", ai_V, stamp=self.get_clock().now().to_msg())
-            )
+    # -- the rig side's hooks ---------------------------------------------------------------
+    @property
+    def sample_rate_Hz(self) -> float:
+        return self.cfg.sample_rate_Hz
+
+    @property
+    def playing(self) -> bool:
+        return self.streamer.active
+
+    def play(self, msg: SignalBlock) -> list[tuple[SignalBlock, NDArray[np.float64]]]:
+        """Piezo volts / gain to AO (range-checked before anything of the block is
+        written); the AI blocks read so far."""
+        ao_V = block_data(msg) / self.gain
+        self.check_range(ao_V, msg)
+        if msg.block_index == 0:
+            self.streamer.begin()
+        done = self.streamer.feed(ao_V, msg, bool(msg.last))
         for warning in self.streamer.warnings:
             self.get_logger().warning(f"run {msg.run_id}: {warning}")
         self.streamer.warnings.clear()
+        return done
 
-    def check_range(self, ao_V, msg: SignalBlock) -> None:
+    def stop_run(self) -> str:
+        """Stop the tasks and ramp AO to 0 V from the value it holds."""
+        return self.streamer.abort() or "AO ramped to 0 V"
+
+    def record(self, req: Any) -> Recorded:
+        """The photodiode alone, recorded by the DAQ on its own clock (AO holds its value)."""
+        volts = self.daq.acquire(float(req.sample_rate_hz), int(req.n_samples))
+        # the DAQ cannot know contact: the probe controller judges by the force
+        return Recorded(volts, False, f"{self.cfg.ai_channel} alone, AO holding its value")
+
+    def check_range(self, ao_V: NDArray[np.float64], msg: SignalBlock) -> None:
         """Piezo volts whose AO value lies outside the AO range: refused, nothing written."""
         try:
             self.daq.check_range(ao_V)
@@ -322,81 +265,6 @@ class DaqRig(Node):
                 "lower the amplitude or the driver's v_min/v_max, or raise ao_max_v / lower "
                 "ao_min_v within the amplifier's input range (config/daq_rig.yaml)",
             ) from fault
-
-    # -- /nbvs/rig/acquire ------------------------------------------------------------------
-    def acquire_problem(self, req) -> str | None:
-        """Why ``req`` is refused (one line), or None."""
-        if self.streamer.active:
-            return f"run {self.run_id} is streaming; acquire the photodiode between runs"
-        return acquire_request_problem(
-            req, self.p["max_acquire_rate_hz"], self.p["max_acquire_samples"]
-        )
-
-    @guarded_service("acquire")
-    def on_acquire(self, req, resp):
-        """The photodiode alone, recorded by the DAQ on its own clock (AO holds its value)."""
-        try:
-            why = self.acquire_problem(req)
-            if why is not None:
-                resp.success, resp.message = False, why
-                self.get_logger().warning(f"acquire refused: {why}")
-                return resp
-            rate, n = float(req.sample_rate_hz), int(req.n_samples)
-            volts = self.daq.acquire(rate, n)
-        except DaqFault as fault:
-            resp.success, resp.message = False, f"acquire failed: {fault}"
-            self.get_logger().error(resp.message)
-            return resp
-        except Exception as exc:  # noqa: BLE001 - answer, never die
-            resp.success = False
-            resp.message = f"acquire failed: internal error in daq_rig: {type(exc).__name__}: {exc}"
-            self.get_logger().error(resp.message)
-            return resp
-        resp.record = make_block(
-            req.run_id, "photodiode", "V", volts, first_sample_index=0, sample_rate_hz=rate,
-            block_index=0, last=True, record_start_index=0, record_length=n,
-            stamp=self.get_clock().now().to_msg(),
-        )  # fmt: skip
-        resp.in_contact = False  # the DAQ cannot know: the probe controller judges by force
-        resp.success = True
-        resp.message = (
-            f"acquired {n} samples of {self.cfg.ai_channel} at {rate:g} Hz ({n / rate:g} s)"
-        )
-        log = self.get_logger()
-        (log.info if n >= LOGGED_ACQUIRE_SAMPLES else log.debug)(f"{req.run_id}: {resp.message}")
-        return resp
-
-    def watchdog(self) -> None:
-        if not self.streamer.active:
-            return
-        if time.monotonic() - self.last_command_t < self.p["watchdog_s"]:
-            return
-        self.fail(
-            self.run_id,
-            f"command stream of run {self.run_id} stopped for > {self.p['watchdog_s']:g} s at "
-            f"sample {self.next_index} (driver gone?)",
-        )
-
-    def before_shutdown(self) -> None:
-        if self.streamer.active:
-            self.fail(self.run_id, f"shutting down during run {self.run_id}")
-
-    def fail(self, run_id: str, why: str, fault: DaqFault | None = None) -> None:
-        """End ``run_id`` (stop, ramp AO to 0 V if it was playing), log one line, tell the
-        driver on /nbvs/rig/fault; the rest of the run is refused."""
-        ramp = ""
-        if self.streamer.active and run_id == self.run_id:
-            ramp = self.streamer.abort() or "AO ramped to 0 V"
-        self.broken_run = run_id
-        self.get_logger().error(f"run {run_id} refused: {why}" + (f" ({ramp})" if ramp else ""))
-        fault_json = {
-            "run_id": run_id,
-            "node": self.get_name(),
-            "message": why,
-            "daqmx_error_code": fault.code if fault is not None else None,
-            "channel": fault.channel if fault is not None else "",
-        }
-        self.pub_fault.publish(String(data=json.dumps(fault_json)))
 
 
 def main() -> int:

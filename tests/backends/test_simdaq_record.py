@@ -27,6 +27,7 @@ from nbvs_ros.backends.simdaq import ServerOptions, Wiring, serve  # noqa: E402
 from nbvs_ros.backends.simdaq.device import MAX_RECORD_SAMPLES  # noqa: E402
 from nbvs_ros.backends.stage import DaqStage, DaqStageConfig  # noqa: E402
 from nbvs_ros.core.model.rig import Calibration  # noqa: E402
+from nbvs_ros.core.physics.at_rest import AtRest  # noqa: E402
 from nbvs_ros.core.physics.plant import PlantConfig  # noqa: E402
 
 K_B = 1.380649e-23  # J/K (SI, exact)
@@ -70,7 +71,7 @@ def plant(**kw) -> PlantConfig:
 def test_record_noise_has_the_runs_density_at_any_ai_rate(rate_Hz):
     # a lever at 1 mK: its thermal signal (~1e-11 V^2) is far below the noise (>= 5e-8 V^2)
     n = 200_000
-    with board(plant=plant(), temperature_K=1e-3) as (ch, _, _):
+    with board(plant=plant(), at_rest=AtRest(temperature_K=1e-3)) as (ch, _, _):
         v = record(ch, rate_Hz, n)
     var = NOISE**2 * rate_Hz / PLANT_RATE  # the same one-sided density 2 sigma^2 / f_plant
     assert v.size == n
@@ -85,9 +86,8 @@ def test_free_lever_record_has_the_thermal_variance_plus_noise():
     K, C, f0, Q, T = 0.08, 70e-9, 30e3, 20.0, 298.15
     rate, n = 250e3, 500_000
     cfg = plant(calibration=Calibration(K, C), surface_position_m=GAP)
-    with board(
-        plant=cfg, cantilever_resonance_Hz=f0, cantilever_quality_factor=Q, temperature_K=T
-    ) as (ch, _, _):
+    lever = AtRest(cantilever_resonance_Hz=f0, cantilever_quality_factor=Q, temperature_K=T)
+    with board(plant=cfg, at_rest=lever) as (ch, _, _):
         v = record(ch, rate, n)
     expect = BUTT_JASCHKE * K_B * T / (K * C**2) + NOISE**2 * rate / PLANT_RATE
     # SHO: sum_k rho_k^2 ~ f_s Q / w0, so the variance's relative stderr ~ sqrt(2 f_s Q / (w0 n))
@@ -104,7 +104,7 @@ def test_stage_z_on_ao2_closes_the_gap_without_a_reset():
     """Rigid hard reference (ao1 = 5 V = 5 mm): deflection = max(0, z - gap) / C_t."""
     C = 85e-9
     cfg = PlantConfig(sample_rate_Hz=PLANT_RATE, noise_V_rms=0.0, surface_position_m=GAP)
-    with board(plant=cfg, temperature_K=1e-3) as (ch, address, device):
+    with board(plant=cfg, at_rest=AtRest(temperature_K=1e-3)) as (ch, address, device):
         write_on_demand(ch, "Dev1/ao1", 5.0)
         stage = DaqStage(DaqStageConfig(grpc_address=address, z_channel="Dev1/ao2"))
         z = 0.0
@@ -120,6 +120,31 @@ def test_stage_z_on_ao2_closes_the_gap_without_a_reset():
     assert abs(means[0.7e-6]) < 1e-4
     # a z move never reset the plant: its sample count ran on through all three records
     assert ramp_n >= 3 * 2001
+
+
+def _vdw_deflection_m(gap_m: float, h: float, r: float, k: float) -> float:
+    """The stable root of K d = -H R / (6 (g + d)^2) as a cubic in t = -d / g (numpy)."""
+    roots = np.roots([1.0, -2.0, 1.0, -h * r / (6 * k * gap_m**3)])
+    return -min(x.real for x in roots if abs(x.imag) < 1e-12 and 0 < x.real < 1 / 3) * gap_m
+
+
+def test_a_free_tip_feels_the_vdw_pull_and_snaps_in_inside_the_snap_in_gap():
+    """The Hamaker option of the board's record at rest (sim_plant's): the static pull
+    K d = -H R / (6 (g + d)^2) at the gap g, and inside (9 H R / (8 K))^(1/3) the tip pulled
+    onto the surface (d = -g), with no thermal motion left."""
+    H, K, C, R = 1e-19, 0.08, 70e-9, 57e-9  # J, N/m, m/V, m (the default paraboloid)
+    gap_star = (9 * H * R / (8 * K)) ** (1 / 3)
+    cold = AtRest(temperature_K=1e-12, hamaker_constant_J=H)
+    means = {}
+    for gap in (20e-9, 0.9 * gap_star):
+        cfg = PlantConfig(
+            sample_rate_Hz=PLANT_RATE, noise_V_rms=0.0, surface_position_m=gap,
+            calibration=Calibration(K, C),
+        )  # fmt: skip
+        with board(plant=cfg, at_rest=cold) as (ch, _, _):
+            means[gap] = record(ch, 50e3, 2000)
+    assert means[20e-9].mean() == pytest.approx(_vdw_deflection_m(20e-9, H, R, K) / C, rel=1e-6)
+    np.testing.assert_allclose(means[0.9 * gap_star], -0.9 * gap_star / C, rtol=1e-9)
 
 
 def test_a_record_beyond_the_boards_memory_is_refused_with_the_drivers_code():
@@ -156,7 +181,7 @@ def test_rig_file_gives_the_board_its_lever(tmp_path):
     rig.write_text(
         "cantilever: {spring_constant_N_per_m: 0.08, resonance_Hz: 45.0e3, "
         "quality_factor: 7.0}\nenvironment: {temperature_K: 310.0}\n"
-        "approach: {start_gap_m: 2.0e-6}\n"
+        "approach: {start_gap_m: 2.0e-6, hamaker_constant_J: 1.0e-19}\n"
     )
     parser = argparse.ArgumentParser()
     simdaq.register(parser.add_subparsers())
@@ -165,3 +190,4 @@ def test_rig_file_gives_the_board_its_lever(tmp_path):
     assert (lever.spring_constant_N_per_m, lever.resonance_Hz) == (0.08, 45e3)
     assert (lever.quality_factor, lever.temperature_K) == (7.0, 310.0)
     assert w.plant.surface_position_m == 2e-6 and w.stage_z_gain_m_per_V == 10e-6
+    assert w.at_rest.hamaker_constant_J == 1e-19  # the rig file's vdW pull, as sim_plant's

@@ -23,25 +23,24 @@ values, so the chain is primed with L samples of those.  With u_i[j] = x_i[j - L
 The plant runs per chunk of ticks (numba kernel), never per sample in Python, and only while
 a sample clock ticks: between generations it is frozen (no time passes for it).  An AI task
 on its own onboard clock (finite, not clocked by the AO) is a record of the plant at rest
-(:meth:`SignalChain.record`): ao0 held, time passing for the plant at its own rate for the
-record's duration (sample-and-hold to the AI rate), the photodiode's white noise at the
-same density as in a generation (rms ``noise_V_rms`` sqrt(f_AI / f_plant)), and, while the
-tip is free, the free lever's thermal motion (:func:`~nbvs_ros.core.physics.cantilever.
-thermal_photodiode_record` of the lever K_t, ``cantilever_resonance_Hz``,
-``cantilever_quality_factor``, ``temperature_K``); ai1 reads the held ao0.
+(:meth:`SignalChain.record`): ao0 held, the record of
+:func:`~nbvs_ros.core.physics.at_rest.record_at_rest` - the one model sim_plant's acquire
+uses too: time passing for the plant at its own rate, sample-and-hold to the AI rate, the
+runs' noise density, the free lever's thermal motion and, with ``at_rest.hamaker_constant_J``
+> 0, the van der Waals pull and snap-in of a free tip; ai1 reads the held ao0.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ...core.model.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
+from ...core.physics.at_rest import AtRest, record_at_rest, surface_at
 from ...core.physics.cantilever import Cantilever, thermal_photodiode_record
-from ...core.physics.plant import PlantConfig, PlantSimulator, check_surface
+from ...core.physics.plant import PlantConfig, PlantSimulator, Surface
 
 #: defaults of the simulated rig's wiring
 DEFAULT_AMPLIFIER_GAIN_V_PER_V = 15.0  # +-10 V AO -> +-150 V at the piezo
@@ -51,7 +50,6 @@ DEFAULT_STAGE_GAIN_M_PER_V = (
 )
 DEFAULT_HARD_X_M = HARD_REFERENCE_FROM_X_M  # x >= 2.5 mm: the hard reference (xy_stage: 5 V)
 DEFAULT_STAGE_Z_GAIN_M_PER_V = STAGE_Z_GAIN_M_PER_V  # 10 um/V: xy_stage's z_gain_m_per_v
-_LEVER = Cantilever()  # the free lever's defaults (sim_plant's too)
 #: AO channel of the stage z input
 STAGE_Z_AO = 2
 
@@ -67,9 +65,7 @@ class Wiring:
     hard_x_m: float = DEFAULT_HARD_X_M
     reset_on_start: bool = False
     stage_z_gain_m_per_V: float = DEFAULT_STAGE_Z_GAIN_M_PER_V
-    cantilever_resonance_Hz: float = _LEVER.resonance_Hz
-    cantilever_quality_factor: float = _LEVER.quality_factor
-    temperature_K: float = _LEVER.temperature_K
+    at_rest: AtRest = AtRest()
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.amplifier_gain_V_per_V) and self.amplifier_gain_V_per_V > 0):
@@ -82,20 +78,14 @@ class Wiring:
             raise ValueError(f"hard_x_m must be finite (m), got {self.hard_x_m!r}")
         if not (np.isfinite(self.stage_z_gain_m_per_V) and self.stage_z_gain_m_per_V > 0):
             raise ValueError(f"stage z gain must be > 0 m/V, got {self.stage_z_gain_m_per_V!r}")
-        self.lever()  # the lever's fields are checked by core (one line naming the field)
 
     def lever(self) -> Cantilever:
         """The free lever of the plant (its K_t) in the rig's medium and temperature."""
-        return Cantilever(
-            self.plant.calibration.spring_constant_N_per_m,
-            resonance_Hz=self.cantilever_resonance_Hz,
-            quality_factor=self.cantilever_quality_factor,
-            temperature_K=self.temperature_K,
-        )
+        return self.at_rest.lever(self.plant.calibration.spring_constant_N_per_m)
 
-    def surface_at(self, ao1_V: float) -> str:
-        """'hard' when the stage x = s * ao1 is at or beyond ``hard_x_m``, else 'soft'."""
-        return "hard" if ao1_V * self.stage_gain_m_per_V >= self.hard_x_m else "soft"
+    def surface_at(self, ao1_V: float) -> Surface:
+        """The surface under the tip at stage x = s * ao1 (hard from ``hard_x_m`` on)."""
+        return surface_at(ao1_V * self.stage_gain_m_per_V, self.hard_x_m)
 
 
 class SignalChain:
@@ -103,7 +93,7 @@ class SignalChain:
 
     def __init__(self, wiring: Wiring) -> None:
         self.wiring = wiring
-        self.plant = PlantSimulator(wiring.plant, check_surface(wiring.surface_at(0.0)))
+        self.plant = PlantSimulator(wiring.plant, wiring.surface_at(0.0))
         self._delay = np.zeros((2, wiring.latency_samples))
         self.last_photodiode_V = 0.0
         self.lever = wiring.lever()
@@ -125,7 +115,7 @@ class SignalChain:
         if rate_Hz != self.plant.config.sample_rate_Hz:
             # the plant is discretised at the sample rate: a new rate is a new plant (at rest)
             cfg = replace(w.plant, sample_rate_Hz=float(rate_Hz))
-            self.plant = PlantSimulator(cfg, check_surface(self.plant.surface))
+            self.plant = PlantSimulator(cfg, self.plant.surface)
             self.plant.surface_position_m = w.plant.surface_position_m - self.stage_z_m
         elif w.reset_on_start:
             self.plant.reset()
@@ -163,31 +153,15 @@ class SignalChain:
         """An AI record on its own clock: (ai0 photodiode V, ai1 loopback V, tip free).
 
         The outputs hold ``held_V`` (ao0, ao1) throughout; the stage x chooses the surface
-        first (a move across the threshold retracts and re-approaches, as in :meth:`feed`).
-        The plant runs at its own rate f_p for the record's n / f_AI seconds: one held sample
-        first (the plant is strictly proper: sample 0 then shows the state after the last
-        stage move), then ceil(n f_p / f_AI) samples; AI sample i shows plant sample
-        floor(i f_p / f_AI) (sample and hold).  Noise: white, rms ``noise_V_rms``
-        sqrt(f_AI / f_p) (the density of a generation); the free lever's thermal motion is
-        added while no plant sample of the record is in contact.
+        first (a move across the threshold retracts and re-approaches, as in :meth:`feed`);
+        ai0 is :func:`~nbvs_ros.core.physics.at_rest.record_at_rest` of the piezo held at
+        g ao0 (the plant at its own rate, sample-and-hold to the AI rate).
         """
         w, plant = self.wiring, self.plant
         surface = w.surface_at(held_V[1])
         if surface != plant.surface:
-            plant.select_surface(check_surface(surface))
-        fs = plant.config.sample_rate_Hz
+            plant.select_surface(surface)
         u = w.amplifier_gain_V_per_V * float(held_V[0])
-        plant_n = max(1, math.ceil(n * fs / rate_Hz))
-        plant.process(np.full(1, u))
-        blk = plant.process(np.full(plant_n, u), return_internals=True)
-        free = not bool(np.any(blk.force_N > 0))
-        idx = np.minimum((np.arange(n) * (fs / rate_Hz)).astype(np.int64), plant_n - 1)
-        c_t = plant.config.calibration.sensitivity_m_per_V
-        volts = blk.deflection_m[idx] / c_t
-        if free:
-            volts = volts + thermal_photodiode_record(self.lever, c_t, rate_Hz, n, plant.rng)
-        noise = plant.config.noise_V_rms * math.sqrt(rate_Hz / fs)
-        if noise > 0:
-            volts = volts + noise * plant.rng.standard_normal(n)
-        self.last_photodiode_V = float(volts[-1])
-        return volts, np.full(n, float(held_V[0])), free
+        rec = record_at_rest(plant, u, rate_Hz, n, w.at_rest)
+        self.last_photodiode_V = float(rec.photodiode_V[-1])
+        return rec.photodiode_V, np.full(n, float(held_V[0])), rec.free
