@@ -24,7 +24,7 @@ from nidaqmx.error_codes import DAQmxErrors  # noqa: E402
 from nidaqmx.errors import DaqError  # noqa: E402
 
 from nbvs_ros.backends.simdaq import ServerOptions, Wiring, serve  # noqa: E402
-from nbvs_ros.backends.simdaq.device import MAX_RECORD_SAMPLES  # noqa: E402
+from nbvs_ros.backends.simdaq.clock import MAX_RECORD_SAMPLES  # noqa: E402
 from nbvs_ros.backends.stage import DaqStage, DaqStageConfig  # noqa: E402
 from nbvs_ros.core.model.rig import Calibration  # noqa: E402
 from nbvs_ros.core.physics.at_rest import AtRest  # noqa: E402

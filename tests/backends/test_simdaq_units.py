@@ -49,6 +49,23 @@ def task(ch, name):
 
 
 def test_error_codes_are_the_librarys():
+    """Every DAQmx error the simulator raises (each ``DaqmxError("<name>"`` in its source)
+    has NI's message and goes on the wire with the library's code for that name."""
+    import re
+    from pathlib import Path
+
+    from nbvs_ros.backends import simdaq
+    from nbvs_ros.backends.simdaq.errors import DaqmxError, error_string
+
+    raised: set[str] = set()
+    for path in Path(simdaq.__file__).parent.glob("*.py"):
+        raised |= set(re.findall(r'DaqmxError\(\s*"([A-Z_0-9]+)"', path.read_text()))
+    assert len(raised) >= 20 and raised <= set(CODES)
+    for name in raised:
+        err = DaqmxError(name)
+        assert err.code == DAQmxErrors[name].value < 0, name
+        assert ("ni-error", str(DAQmxErrors[name].value)) in err.trailing_metadata()
+        assert error_string(DAQmxErrors[name].value) == str(err)
     for name, code in CODES.items():
         assert DAQmxErrors[name].value == code, name
 

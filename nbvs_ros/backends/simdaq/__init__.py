@@ -7,9 +7,11 @@ script - drives it with ``nidaqmx.Task(name, grpc_options=GrpcSessionOptions(cha
 Board "Dev1" (PCIe-6363-like): ai0..ai15 (+-0.1..+-10 V ranges), ao0..ao3 (+-5/+-10 V).
 Wiring (:mod:`.chain`): ao0 -> amplifier (gain V/V) -> piezo -> the core plant -> photodiode
 on ai0; ai1 = ao0 looped back; ao1 = stage x (m/V) choosing the soft sample or the hard
-reference; both inputs see the outputs ``latency_samples`` ticks late.  Timing, buffers,
-clocks/triggers: :mod:`.device`.  RPCs: :mod:`.servicer` (``IMPLEMENTED``; every other RPC
-answers UNIMPLEMENTED naming itself).  Errors: :mod:`.errors`.  Faults: :mod:`.faults`.
+reference; both inputs see the outputs ``latency_samples`` ticks late.  Tasks, channels,
+timing and buffers: :mod:`.tasks`; the board's operations (write, read, status):
+:mod:`.device`; sample clocks, start/stop and time passing: :mod:`.clock`.  RPCs:
+:mod:`.servicer` (``IMPLEMENTED``; every other RPC answers UNIMPLEMENTED naming itself).
+Errors: :mod:`.errors`.  Faults: :mod:`.faults`.
 
 Deviations from a real NI board and driver (known, deliberate):
 
@@ -26,7 +28,7 @@ Deviations from a real NI board and driver (known, deliberate):
 * a write that does not fit into the free buffer space waits (up to its timeout) and then
   writes nothing (-200292), where DAQmx writes what fits;
 * without ``--realtime`` the clock runs as fast as the application allows (see
-  :mod:`.device`); a starved non-regenerating generation underflows after
+  :mod:`.clock`); a starved non-regenerating generation underflows after
   ``stall_underflow_s`` of wall time instead of at once;
 * on a read timeout the partial samples are consumed but not delivered (as the NI gRPC
   Device Server does: the error status carries only their count);
@@ -37,11 +39,12 @@ Deviations from a real NI board and driver (known, deliberate):
 from __future__ import annotations
 
 from .chain import Wiring
-from .device import BoardSpec, Device
+from .device import Device
 from .errors import CODES, DaqmxError
 from .faults import KINDS as FAULT_KINDS
 from .faults import FaultPlan, FaultSpecError, parse_fault
 from .server import ServerOptions, serve
+from .tasks import BoardSpec
 
 __all__ = [
     "CODES",

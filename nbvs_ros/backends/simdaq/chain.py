@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from ...core.model.rig import HARD_REFERENCE_FROM_X_M, STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
 from ...core.physics.at_rest import AtRest, record_at_rest, surface_at
 from ...core.physics.cantilever import Cantilever, thermal_photodiode_record
-from ...core.physics.plant import PlantConfig, PlantSimulator, Surface
+from ...core.physics.plant import PlantConfig, PlantSimulator, Surface, check_surface
 
 #: defaults of the simulated rig's wiring
 DEFAULT_AMPLIFIER_GAIN_V_PER_V = 15.0  # +-10 V AO -> +-150 V at the piezo
@@ -115,7 +115,7 @@ class SignalChain:
         if rate_Hz != self.plant.config.sample_rate_Hz:
             # the plant is discretised at the sample rate: a new rate is a new plant (at rest)
             cfg = replace(w.plant, sample_rate_Hz=float(rate_Hz))
-            self.plant = PlantSimulator(cfg, self.plant.surface)
+            self.plant = PlantSimulator(cfg, check_surface(self.plant.surface))
             self.plant.surface_position_m = w.plant.surface_position_m - self.stage_z_m
         elif w.reset_on_start:
             self.plant.reset()

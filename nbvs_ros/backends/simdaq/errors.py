@@ -1,9 +1,10 @@
 """DAQmx errors of the simulated device and how they travel over gRPC.
 
-Codes are the values of :class:`nidaqmx.error_codes.DAQmxErrors` (nidaqmx 1.7.0,
-``nidaqmx/error_codes.py``), written out so the device imports no client library;
-``tests/backends/test_simdaq_units.py`` checks each one against that enum.  Messages follow
-the NI wording: the description, then ``Channel Name:``/``Task Name:`` lines.
+Each error is named by its :class:`nidaqmx.error_codes.DAQmxErrors` member and takes its
+code from that enum (the library the server's stubs come from), so no number is written
+here; ``tests/backends/test_simdaq_units.py`` checks that every name the device raises has
+a message and is the library's.  Messages follow the NI wording: the description, then
+``Channel Name:``/``Task Name:`` lines.
 
 On the wire (what the NI gRPC Device Server does, ``ApiErrorAndDescriptionToStatus`` in
 ni/grpc-device): status UNKNOWN, details = the message, trailing metadata
@@ -13,33 +14,9 @@ library turns that into ``DaqError``/``DaqReadError``/``DaqWriteError`` with the
 
 from __future__ import annotations
 
-#: DAQmxErrors member name -> code (the subset the device raises).
-CODES: dict[str, int] = {
-    "INVALID_ATTRIBUTE_VALUE": -200077,
-    "INVALID_TASK": -200088,
-    "DUPLICATE_TASK": -200089,
-    "PHYSICAL_CHAN_DOES_NOT_EXIST": -200170,
-    "INVALID_DEVICE_ID": -200220,
-    "READ_BUFFER_TOO_SMALL": -200229,
-    "SAMPLES_WILL_NEVER_BE_AVAILABLE": -200278,
-    "SAMPLES_NO_LONGER_AVAILABLE": -200279,
-    "SAMPLES_NOT_YET_AVAILABLE": -200284,
-    "GEN_STOPPED_TO_PREVENT_REGEN_OF_OLD_SAMPLES": -200290,
-    "SAMPLES_CAN_NOT_YET_BE_WRITTEN": -200292,
-    "ATTRIBUTE_NOT_SUPPORTED_IN_TASK_CONTEXT": -200452,
-    "WRITE_NO_OUTPUT_CHANS_IN_TASK": -200459,
-    "READ_NO_INPUT_CHANS_IN_TASK": -200460,
-    "OUTPUT_BUFFER_EMPTY": -200462,
-    "CHAN_NOT_IN_TASK": -200486,
-    "CAN_NOT_PERFORM_OP_WHILE_TASK_RUNNING": -200479,
-    "CAN_NOT_PERFORM_OP_WHEN_NO_CHANS_IN_TASK": -200478,
-    "MULTI_CHAN_TYPES_IN_TASK": -200559,
-    "WAIT_UNTIL_DONE_DOES_NOT_INDICATE_DONE": -200560,
-    "INVALID_AO_DATA_WRITE": -200561,
-    "RESOURCE_ALREADY_RESERVED": -200022,
-    "INVALID_ROUTING_SOURCE_TERMINAL_NAME_ROUTING": -89120,
-}
+from nidaqmx.error_codes import DAQmxErrors
 
+#: NI's description of each DAQmxErrors member the device raises (GetErrorString).
 _TEXT: dict[str, str] = {
     "INVALID_ATTRIBUTE_VALUE": "Requested value is not a supported value for this property. "
     "The property value may be invalid because it conflicts with another property.",
@@ -88,6 +65,9 @@ _TEXT: dict[str, str] = {
     "INVALID_ROUTING_SOURCE_TERMINAL_NAME_ROUTING": "Source terminal to be routed could not "
     "be found on the device.",
 }
+
+#: DAQmxErrors member name -> code (the subset the device raises), from the library.
+CODES: dict[str, int] = {name: DAQmxErrors[name].value for name in _TEXT}
 
 
 class DaqmxError(Exception):

@@ -28,8 +28,9 @@ from nidaqmx.utils import flatten_channel_string, unflatten_channel_string
 from session_pb2 import Session
 
 from . import constants as C
-from .device import CallAbandoned, Device, Task, Timing
+from .device import Device
 from .errors import DaqmxError, error_string
+from .tasks import CallAbandoned, Task, Timing
 
 log = logging.getLogger("nbvs.sim_daq")
 
