@@ -9,7 +9,7 @@ Subscribes command blocks on ``/nbvs/piezo/command`` (V at the piezo), divides t
 reads ``ai_channel`` (the photodiode deflection signal) on the AO sample clock in the same
 block sizes and publishes ``/nbvs/raw/photodiode`` with the same run id, block and sample
 indices, window and last flag, so the driver's acknowledgements, the sensor and the recorder
-are unchanged.  Protocol (:class:`~nbvs_ros.backends.nidaqmx_io.BlockStreamer`): the first
+are unchanged.  Protocol (:class:`~nbvs_ros.backends.hardware.streamer.BlockStreamer`): the first
 ``prefill_blocks`` blocks (or the whole run if shorter) are written before the tasks start,
 then one AI block is read per command block; keep ``prefill_blocks`` below the driver's
 ``window_blocks``.  AO holds 0 V between runs (the driver's ramp ends every run there).
@@ -40,15 +40,14 @@ import numpy as np
 from nbvs_msgs.msg import SignalBlock
 from numpy.typing import NDArray
 
-from ..backends.nidaqmx_io import (
-    INVALID_AO_DATA_WRITE,
+from ..backends.hardware.faults import DaqFault
+from ..backends.hardware.nidaqmx_io import (
     TERMINAL_CONFIGS,
-    BlockStreamer,
     DaqConfig,
-    DaqFault,
     DaqTransport,
     nidaqmx_version,
 )
+from ..backends.hardware.streamer import BlockStreamer
 from ..core.model.rig import Sampling
 from ..stream import block_data
 from .params import Param, ParameterError, core_kwargs, field_param
@@ -257,7 +256,7 @@ class DaqRig(RigNode):
         except DaqFault as fault:
             bad = float(ao_V.max() if ao_V.max() > self.cfg.ao_max_V else ao_V.min())
             raise DaqFault(
-                INVALID_AO_DATA_WRITE,
+                fault.code,
                 self.cfg.ao_channel,
                 f"block {msg.block_index} asks {bad * self.gain:.6g} V at the piezo = "
                 f"{bad:.6g} V at AO, outside [{self.cfg.ao_min_V:g}, {self.cfg.ao_max_V:g}] V "

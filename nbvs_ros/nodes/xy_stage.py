@@ -51,7 +51,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..backends.stage import (
+from ..backends.hardware.stage import (
     MANUAL_NO_Z,
     NO_Z_AXIS,
     SURFACES,

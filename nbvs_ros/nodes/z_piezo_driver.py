@@ -1,11 +1,13 @@
-"""z_piezo_driver: plays piezo waveforms (V) through a hardware backend; a lifecycle node.
+"""z_piezo_driver: plays piezo waveforms (V) to the rig side; a lifecycle node.
 
-configure: builds the backend (``backend`` parameter; ``sim`` = the sim_plant over topics),
-whose outputs are the node's managed entities; cleanup destroys it.  activate: output
-enabled, goals accepted.  deactivate / shutdown / cancel: the output is ramped to 0 V first,
-then disabled.  Action ``/nbvs/execute_waveform`` (ExecuteWaveform): composes ramp + cyclic
-pre-roll + waveform + ramp-down (:mod:`nbvs_ros.core.model.waveform`), checks voltage and slew
-limits *before* anything is played (:func:`nbvs_ros.core.control.limits.check_limits` and
+configure: builds the :class:`~nbvs_ros.backends.rig_link.RigLink` (``backend`` parameter:
+``sim``, the only value, = command blocks over DDS to the rig side, the ``sim_plant`` or the
+``daq_rig`` node), whose outputs are the node's managed entities; cleanup destroys it.
+activate: output enabled, goals accepted. deactivate / shutdown / cancel: the output is
+ramped to 0 V first, then disabled. Action ``/nbvs/execute_waveform`` (ExecuteWaveform):
+composes ramp + cyclic pre-roll + waveform + ramp-down
+(:mod:`nbvs_ros.core.model.waveform`), checks voltage and slew limits *before* anything is
+played (:func:`nbvs_ros.core.control.limits.check_limits` and
 :meth:`ZPiezoDriver.check_run`: the step from the present output to the first sample, the
 ramps in and out and the ramp a cancel would play) and streams it in blocks, with feedback.
 """
@@ -23,8 +25,8 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 
-from ..backends import BACKENDS, Backend, BackendError, make_backend
-from ..backends.base import BackendCancelled, RunInfo
+from ..backends.errors import BackendError
+from ..backends.rig_link import BACKENDS, BackendCancelled, RigLink, RunInfo
 from ..core.control.limits import LimitViolation, check_limits
 from ..core.model.rig import Sampling
 from ..core.model.waveform import compose_run, ramp_down
@@ -75,7 +77,7 @@ class ZPiezoDriver(LifecycleNode):
         super().__init__("z_piezo_driver", **node_kwargs)
         guard_transitions(self)
         self.p = declare(self, PARAMS)
-        self.backend: Backend | None = None
+        self.backend: RigLink | None = None
         self.run_params: dict = dict(self.p)  # the parameters of the run in progress
         self.busy = threading.Lock()
         self.abort = threading.Event()
@@ -96,13 +98,7 @@ class ZPiezoDriver(LifecycleNode):
 
     # -- lifecycle -------------------------------------------------------------------------
     def on_configure(self, state) -> TransitionCallbackReturn:
-        try:
-            self.backend = make_backend(
-                self.p["backend"], self, window_blocks=self.p["window_blocks"]
-            )
-        except BackendError as exc:
-            self.get_logger().error(str(exc))
-            return TransitionCallbackReturn.FAILURE
+        self.backend = RigLink(self, window_blocks=self.p["window_blocks"])
         self.get_logger().info(f"configured with backend {self.p['backend']!r}")
         return super().on_configure(state)
 

@@ -33,7 +33,7 @@ def error_fields(error: str) -> dict:
     """Machine-readable parts of a failed session's one-line error: the NI-DAQmx error code
     (``daqmx_error_code``) when a DAQ call failed.  The code travels as text through the
     driver's and the learner's results (the actions carry a message only), in the fixed form
-    ``DAQmx error <code>`` written by :class:`nbvs_ros.backends.nidaqmx_io.DaqFault`."""
+    ``DAQmx error <code>`` written by :class:`nbvs_ros.backends.hardware.faults.DaqFault`."""
     m = _DAQMX_CODE.search(error)
     return {"daqmx_error_code": int(m.group(1))} if m else {}
 

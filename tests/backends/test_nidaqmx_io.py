@@ -12,17 +12,15 @@ import time
 import numpy as np
 import pytest
 
-from nbvs_ros.backends.nidaqmx_io import (
-    INVALID_AO_DATA_WRITE,
-    BlockStreamer,
-    DaqConfig,
-    DaqFault,
-    DaqTransport,
-)
+from nbvs_ros.backends.hardware.faults import DaqFault
+from nbvs_ros.backends.hardware.nidaqmx_io import DaqConfig, DaqTransport
+from nbvs_ros.backends.hardware.streamer import BlockStreamer
 from nbvs_ros.core.control.latency import estimate_latency, probe_signal
 from tests.backends.simdaq_proc import start_sim_daq
 
 pytest.importorskip("nidaqmx")
+from nidaqmx.error_codes import DAQmxErrors  # noqa: E402
+
 LATENCY = 5  # samples, the simulated board's AO -> ai1 delay
 
 
@@ -83,7 +81,8 @@ def test_out_of_range_samples_are_refused_before_writing(daq):
     writes = daq.rpcs("WriteAnalogF64")
     with pytest.raises(DaqFault) as err:
         streamer.feed(np.array([0.0, 4.0, 5.5, 0.0]), 0, last=False)
-    assert err.value.code == INVALID_AO_DATA_WRITE and err.value.channel == "Dev1/ao0"
+    assert err.value.code == DAQmxErrors.INVALID_AO_DATA_WRITE.value == -200561
+    assert err.value.channel == "Dev1/ao0"
     assert "ao_max_v" in str(err.value)
     assert daq.rpcs("WriteAnalogF64") == writes
     streamer.abort()
@@ -128,7 +127,7 @@ def test_bad_channel_is_the_daqmx_code_and_the_config_to_fix(daq):
 def test_acquire_records_ai_alone_on_the_boards_clock_in_chunks(daq):
     """More samples than one read chunk; ai1 (the loopback) reads the held ao0 = 0 V, ai0
     the free lever of the default rig: 0.8174 k_B T / (K C_t^2) plus the runs' noise."""
-    from nbvs_ros.backends.nidaqmx_io import ACQUIRE_CHUNK_SAMPLES
+    from nbvs_ros.backends.hardware.nidaqmx_io import ACQUIRE_CHUNK_SAMPLES
 
     rate, n = 250e3, 2 * ACQUIRE_CHUNK_SAMPLES + 1000
     loop = transport(daq, ai_channel="Dev1/ai1").acquire(rate, n)

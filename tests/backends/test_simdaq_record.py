@@ -5,7 +5,7 @@ Truths are closed forms: white noise of the runs' density (rms sigma sqrt(f_AI /
 the free lever's mean-square photodiode signal 0.8174 k_B T / (K C_t^2) (Butt & Jaschke
 1995, the literature constant, not the code's), and the rigid hard reference deflecting by
 the full base travel z - gap once the stage z closes the start gap.  The z moves are made
-by the xy_stage daq backend's own code (:class:`~nbvs_ros.backends.stage.DaqStage`).
+by the xy_stage daq backend's own code (:class:`~nbvs_ros.backends.hardware.stage.DaqStage`).
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ from nidaqmx.constants import AcquisitionType  # noqa: E402
 from nidaqmx.error_codes import DAQmxErrors  # noqa: E402
 from nidaqmx.errors import DaqError  # noqa: E402
 
+from nbvs_ros.backends.hardware.stage import DaqStage, DaqStageConfig  # noqa: E402
 from nbvs_ros.backends.simdaq import ServerOptions, Wiring, serve  # noqa: E402
 from nbvs_ros.backends.simdaq.clock import MAX_RECORD_SAMPLES  # noqa: E402
-from nbvs_ros.backends.stage import DaqStage, DaqStageConfig  # noqa: E402
 from nbvs_ros.core.model.rig import Calibration  # noqa: E402
 from nbvs_ros.core.physics.at_rest import AtRest  # noqa: E402
 from nbvs_ros.core.physics.plant import PlantConfig  # noqa: E402

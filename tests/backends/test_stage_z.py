@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from nbvs_ros.backends.stage import (
+from nbvs_ros.backends.hardware.stage import (
     MANUAL_NO_Z,
     NO_Z_AXIS,
     DaqStageConfig,

@@ -238,7 +238,7 @@ def sim_daq(domain_id):
 
 def _play_on_the_piezo(address: str, u: np.ndarray) -> np.ndarray:
     """Play ``u`` (AO V) on Dev1/ao0 through the real nidaqmx library; ai0 on the same clock."""
-    from nbvs_ros.backends.nidaqmx_io import DaqConfig, DaqTransport
+    from nbvs_ros.backends.hardware.nidaqmx_io import DaqConfig, DaqTransport
 
     ai = DaqTransport(DaqConfig(grpc_address=address)).play_finite(u, "Dev1/ai0")
     assert ai is not None

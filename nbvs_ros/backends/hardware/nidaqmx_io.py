@@ -14,15 +14,15 @@ both, so AI sample ``k`` is acquired at the clock edge of AO sample ``k``.  Data
 ``AnalogSingleChannelWriter`` / ``AnalogSingleChannelReader`` (one attribute RPC plus the
 data RPC each, where ``task.write``/``task.read`` query channel names and types every time).
 Between runs, :meth:`DaqTransport.acquire` records the photodiode alone (a finite AI task on
-the board's own clock).  Every ``nidaqmx`` error becomes a :class:`DaqFault`: the DAQmx
-code, the channel, NI's first message line and a one-line fix.
+the board's own clock).  Every ``nidaqmx`` error becomes a :class:`~.faults.DaqFault`: the
+DAQmx code, the channel, NI's first message line and a one-line fix.  The block-streaming
+protocol of a run is :class:`~.streamer.BlockStreamer`.
 """
 
 from __future__ import annotations
 
 import itertools
 import os
-import re
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -31,35 +31,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..core.control.latency import Latency, estimate_latency, probe_signal
-from ..core.model.waveform import ramp_down
-from .base import BackendError
+from ...core.control.latency import Latency, estimate_latency, probe_signal
+from ...core.model.waveform import ramp_down
+from .faults import DaqFault, as_fault, fault
 
 TERMINAL_CONFIGS = ("DEFAULT", "DIFF", "RSE", "NRSE", "PSEUDO_DIFF")
 
-# DAQmx error codes (nidaqmx.error_codes.DAQmxErrors) the fixes below know.
-INVALID_AO_DATA_WRITE = -200561  # AO samples outside the channel's range
-INVALID_ATTRIBUTE_VALUE = -200077  # e.g. min/max or rate outside what the device supports
-GEN_STOPPED_TO_PREVENT_REGEN = -200290  # AO underflow (no new samples in time)
-DAC_UNDERFLOW = -200018
-SAMPLES_NOT_YET_AVAILABLE = -200284  # read timeout
-SAMPLES_NO_LONGER_AVAILABLE = -200279  # AI overflow
-NO_MORE_SPACE = -200293  # AO buffer full
-INVALID_DEVICE_ID = -200220
-PHYSICAL_CHAN_DOES_NOT_EXIST = -200170
-INVALID_TASK = -200088
-
 #: Samples per read of an acquire (8 bytes each: a gRPC message well below 4 MiB).
 ACQUIRE_CHUNK_SAMPLES = 1 << 17
-
-
-class DaqFault(BackendError):
-    """A DAQmx error: ``code`` (None for a transport error), ``channel``, one-line message."""
-
-    def __init__(self, code: int | None, channel: str, message: str, fix: str) -> None:
-        self.code, self.channel, self.reason, self.fix = code, channel, message, fix
-        what = f"DAQmx error {code}" if code is not None else "NI-DAQmx transport error"
-        super().__init__(f"{what} on {channel}: {message}; fix: {fix}")
 
 
 @dataclass(frozen=True)
@@ -114,70 +93,6 @@ def nidaqmx_version() -> str:
         return ""
 
 
-def fix_for(code: int | None, cfg: DaqConfig, rpc_status: str = "") -> str:
-    """The one-line fix for DAQmx error ``code`` (or gRPC status ``rpc_status``)."""
-    where = "config/daq_rig.yaml"
-    if code is None:
-        if rpc_status == "UNIMPLEMENTED":
-            return "the gRPC server lacks this call: upgrade the NI gRPC Device Server"
-        return (
-            f"start the NI gRPC Device Server (or `nbvs sim-daq`) at {cfg.grpc_address}, or "
-            f"set grpc_address in {where} ('' = the local NI-DAQmx driver)"
-            if cfg.grpc_address
-            else "install and start the NI-DAQmx driver, or set grpc_address in " + where
-        )
-    if code in (INVALID_AO_DATA_WRITE, INVALID_ATTRIBUTE_VALUE):
-        return (
-            "lower the amplitude, or raise ao_max_v / lower ao_min_v (within the amplifier's "
-            f"input range and the board's) in {where}"
-        )
-    if code in (GEN_STOPPED_TO_PREVENT_REGEN, DAC_UNDERFLOW):
-        return (
-            f"the commands came too late: raise prefill_blocks or output_buffer_samples in "
-            f"{where}, or lower the sample rate"
-        )
-    if code == NO_MORE_SPACE:
-        return f"raise output_buffer_samples or lower prefill_blocks in {where}"
-    if code == SAMPLES_NOT_YET_AVAILABLE:
-        return (
-            f"AI samples did not arrive: check the AI clock (/{cfg.device}/ao/SampleClock) and "
-            f"the wiring, or raise read_timeout_s in {where}"
-        )
-    if code == SAMPLES_NO_LONGER_AVAILABLE:
-        return f"AI was read too late: raise input_buffer_samples in {where}"
-    if code in (INVALID_DEVICE_ID, PHYSICAL_CHAN_DOES_NOT_EXIST):
-        return (
-            f"check device / ao_channel / ai_channel / latency_ai_channel in {where} against "
-            "NI MAX (or the simulated device)"
-        )
-    return f"see NI-DAQmx error {code} in NI's error reference"
-
-
-def _channel_in(message: str, default: str) -> str:
-    """The channel a DAQmx message names ('Channel Name: x' / 'Physical Channel Name: x')."""
-    m = re.search(r"(?:Physical )?Channel Name:\s*(\S+)", message)
-    if not m:
-        return default
-    return m.group(1) if "/" in m.group(1) or not default.endswith(m.group(1)) else default
-
-
-def as_fault(exc: BaseException, cfg: DaqConfig, channel: str) -> DaqFault:
-    """The :class:`DaqFault` of a ``nidaqmx`` exception raised while working on ``channel``."""
-    import nidaqmx.errors
-
-    text = str(exc)
-    first = next((ln.strip() for ln in text.splitlines() if ln.strip()), type(exc).__name__)
-    if isinstance(exc, nidaqmx.errors.RpcError):
-        status = getattr(getattr(exc, "rpc_code", None), "name", "")
-        first = first.removeprefix(f"StatusCode.{status}: ") if status else first
-        return DaqFault(
-            None, channel, f"gRPC {status or 'error'}: {first}", fix_for(None, cfg, status)
-        )
-    code = getattr(exc, "error_code", None)
-    code = int(code) if isinstance(code, int) else None
-    return DaqFault(code, _channel_in(text, channel), first, fix_for(code, cfg))
-
-
 _names = itertools.count()
 
 
@@ -208,7 +123,11 @@ class DaqTransport:
                 # still holding this one fail as before).  A kept channel sits in gRPC's
                 # reconnect backoff (1 s, growing): a server back at once was refused again.
                 self._channel = None
-            raise as_fault(exc, self.cfg, channel) from None
+            raise as_fault(exc, channel, self.cfg.grpc_address, self.cfg.device) from None
+
+    def fault(self, name: str, channel: str, message: str) -> DaqFault:
+        """The :class:`DaqFault` of ``DAQmxErrors.<name>`` found before asking the board."""
+        return fault(name, channel, message, self.cfg.grpc_address, self.cfg.device)
 
     def task(self, role: str) -> Any:
         """A new ``nidaqmx.Task`` (over gRPC when ``grpc_address`` is set)."""
@@ -248,12 +167,11 @@ class DaqTransport:
         lo, hi = float(samples_V.min()), float(samples_V.max())
         if lo < self.cfg.ao_min_V or hi > self.cfg.ao_max_V:
             bad = hi if hi > self.cfg.ao_max_V else lo
-            raise DaqFault(
-                INVALID_AO_DATA_WRITE,
+            raise self.fault(
+                "INVALID_AO_DATA_WRITE",
                 self.cfg.ao_channel,
                 f"AO sample {bad:.6g} V outside the channel's range [{self.cfg.ao_min_V:g}, "
                 f"{self.cfg.ao_max_V:g}] V (refused before writing anything)",
-                fix_for(INVALID_AO_DATA_WRITE, self.cfg),
             )
 
     # -------------------------------------------------------------- operations
@@ -431,11 +349,8 @@ class RunStream:
         with self.t.faults(self.cfg.ai_channel):
             got = self.reader.read_many_sample(out, int(n), timeout=timeout)
         if got != n:
-            raise DaqFault(
-                SAMPLES_NOT_YET_AVAILABLE,
-                self.cfg.ai_channel,
-                f"read {got} of {n} samples",
-                fix_for(SAMPLES_NOT_YET_AVAILABLE, self.cfg),
+            raise self.t.fault(
+                "SAMPLES_NOT_YET_AVAILABLE", self.cfg.ai_channel, f"read {got} of {n} samples"
             )
         self.read += int(n)
         return out
@@ -466,132 +381,3 @@ def _close_all(tasks: list[Any]) -> None:
             task.close()
         except Exception:  # noqa: BLE001 - best effort: the board or server may be gone
             pass
-
-
-class BlockStreamer:
-    """The streaming protocol of one run at a time, ROS-free (the daq_rig node feeds it).
-
-    ``begin`` opens the tasks; ``feed(ao_V, tag, last)`` writes each command block as it
-    arrives: the first ``prefill_blocks`` blocks (or the whole run if shorter) are written
-    before the tasks start; after the start, every new block written is followed by a read
-    of the oldest unread block, so AO stays ``prefill_blocks`` blocks ahead of AI; at the
-    ``last`` block a tail holding the last value is appended (the stop lands inside it, not
-    in an underflow), every remaining block is read, the tasks are stopped and cleared, and
-    AO is ramped to 0 V if the run did not end there.  ``feed`` returns the ``(tag, ai_V)``
-    pairs read, in order: AI blocks have the sizes of their command blocks.
-    """
-
-    def __init__(
-        self, transport: DaqTransport, prefill_blocks: int, ramp_s: float, tail_s: float = 0.2
-    ) -> None:
-        self.t = transport
-        self.cfg = transport.cfg
-        self.prefill = int(prefill_blocks)
-        self.ramp_s = float(ramp_s)
-        self.tail_s = float(tail_s)
-        self.stream: RunStream | None = None
-        self.pending: list[tuple[Any, int]] = []  # (tag, samples) written, not yet read
-        self.recent: list[tuple[int, NDArray[np.float64]]] = []  # (first index, AO V) written
-        self.last_V = 0.0  # the last AO sample written
-        self.warnings: list[str] = []
-
-    @property
-    def active(self) -> bool:
-        return self.stream is not None
-
-    def begin(self) -> None:
-        """Open the tasks of a new run (a run still open is aborted first)."""
-        if self.stream is not None:
-            self.abort()
-        self.pending, self.recent, self.warnings = [], [], []
-        self.stream = self.t.open_run()
-
-    def _check_buffer(self, n: int) -> None:
-        need = (self.prefill + 2) * n + self._tail_samples()
-        if need > self.cfg.output_buffer_samples:
-            raise DaqFault(
-                NO_MORE_SPACE,
-                self.cfg.ao_channel,
-                f"{self.prefill} prefill blocks of {n} samples plus the stop tail need "
-                f"{need} samples of AO buffer, output_buffer_samples is "
-                f"{self.cfg.output_buffer_samples}",
-                fix_for(NO_MORE_SPACE, self.cfg),
-            )
-
-    def _tail_samples(self) -> int:
-        return max(16, int(round(self.tail_s * self.cfg.sample_rate_Hz)))
-
-    def feed(self, ao_V: NDArray[np.float64], tag: Any, last: bool) -> list[tuple[Any, Any]]:
-        s = self.stream
-        if s is None:
-            raise BackendError("feed() without begin()")
-        if s.written == 0:
-            self._check_buffer(int(ao_V.size))
-        first = s.written
-        s.write(ao_V)
-        if ao_V.size:
-            self.last_V = float(ao_V[-1])
-            self.recent = [*self.recent[-(self.prefill + 2) :], (first, np.asarray(ao_V))]
-        self.pending.append((tag, int(ao_V.size)))
-        out: list[tuple[Any, Any]] = []
-        if last:
-            s.write(np.full(self._tail_samples(), self.last_V))
-        if not s.started and (last or len(self.pending) >= self.prefill):
-            s.start()
-        if s.started:
-            keep = 0 if last else self.prefill
-            while len(self.pending) > keep:
-                tag0, n = self.pending.pop(0)
-                out.append((tag0, s.read_block(n)))
-        if last:
-            self._finish()
-        return out
-
-    def _finish(self) -> None:
-        s, self.stream = self.stream, None
-        assert s is not None
-        try:
-            s.stop()
-        except DaqFault as f:  # every sample was acquired already: the run stands
-            self.warnings.append(f"stopping after the last sample: {f}")
-        finally:
-            s.close()
-        if abs(self.last_V) > 1e-9:
-            try:
-                self.t.ramp_to_zero(self.last_V, self.ramp_s)
-                self.warnings.append(f"the run ended at {self.last_V:.6g} V: AO ramped to 0 V")
-            except DaqFault as f:
-                self.warnings.append(f"the run ended at {self.last_V:.6g} V, ramp failed: {f}")
-        self.last_V = 0.0
-
-    def held_V(self, generated: int | None) -> float:
-        """The AO value after ``generated`` samples (the last one written if unknown)."""
-        if generated is not None and generated > 0:
-            for first, block in reversed(self.recent):
-                if first < generated <= first + block.size:
-                    return float(block[generated - first - 1])
-        return self.last_V
-
-    def abort(self) -> str:
-        """Stop mid-run (errors ignored), clear the tasks and try to ramp AO to 0 V from the
-        value it holds; returns '' or why the ramp failed."""
-        s, self.stream = self.stream, None
-        if s is None:
-            return ""
-        generated = None
-        try:
-            generated = s.generated()
-        except DaqFault:
-            pass
-        try:
-            s.stop()
-        except DaqFault:
-            pass
-        s.close()
-        from_V = self.held_V(generated)
-        self.pending, self.recent, self.last_V = [], [], 0.0
-        try:
-            self.t.ramp_to_zero(from_V, self.ramp_s)
-        except DaqFault as f:
-            return f"ramp from {from_V:.3g} V to 0 V failed: {f}"
-        return ""

@@ -1,16 +1,24 @@
-"""``sim`` backend: command blocks to the sim_plant node over DDS, its photodiode blocks as acks.
+"""The z-piezo driver's link to the rig side over DDS: command blocks out, photodiode acks back.
+
+The rig side is the ``sim_plant`` node (the simulated plant) or the ``daq_rig`` node (a DAQ
+board); both answer through :mod:`nbvs_ros.nodes.rig_side`, so the driver does not know
+which one it plays to.  One run at a time: :meth:`RigLink.begin_run`, then
+:meth:`RigLink.write` blocks of drive volts in order, then :meth:`RigLink.finish_run`, which
+waits until every sample has been played.  :attr:`RigLink.last_output_V` is what the piezo
+sees now, so the driver can ramp it to 0 V.
 
 Flow control: at most ``window_blocks`` blocks are in flight; ``write`` waits until the
-plant has answered block ``i - window``.  If the plant stops answering for ``timeout_s``,
-``write``/``finish_run`` raise :class:`BackendError` naming the sim_plant; if it refuses the
-run (``/nbvs/rig/fault``: wrong sample rate, sample gap, watchdog), they raise at once with
-its reason.
+rig has answered block ``i - window``.  If the rig stops answering for ``timeout_s``,
+``write``/``finish_run`` raise :class:`BackendError`; if it refuses the run
+(``/nbvs/rig/fault``: wrong sample rate, sample gap, watchdog, a DAQmx error), they raise at
+once with its reason.
 """
 
 from __future__ import annotations
 
 import json
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 from nbvs_msgs.msg import SignalBlock
@@ -21,10 +29,32 @@ from std_msgs.msg import String
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
 from ..msgconv import make_block
 from ..waiting import wait_until
-from .base import Backend, BackendCancelled, BackendError, RunInfo
+from .errors import BackendError
+
+#: Values of the driver's ``backend`` parameter: ``sim`` is this link (the only one; the name
+#: is kept for existing config files).
+BACKENDS = ("sim",)
 
 
-class SimBackend(Backend):
+class BackendCancelled(BackendError):
+    """A wait was ended by :meth:`RigLink.cancel` (the driver is stopping), not by a fault."""
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What the rig must know about a run: id, rate (Hz) and where the record lies."""
+
+    run_id: str
+    sample_rate_hz: float
+    n_samples: int
+    record_start_index: int
+    record_length: int
+    surface: str
+
+
+class RigLink:
+    """One run at a time; blocks in order; finish waits until everything was played."""
+
     name = "sim"
 
     def __init__(self, node, window_blocks: int = 8) -> None:
@@ -59,21 +89,26 @@ class SimBackend(Backend):
 
     @property
     def last_output_V(self) -> float:
+        """The last sample handed to the rig (V).  With flow control it may still be up to
+        ``window`` blocks ahead of what the piezo sees; after ``finish_run`` or a final ramp
+        it is what the output settles at."""
         return self._last_V
 
     @property
     def enabled(self) -> bool:
+        """Whether the output may be driven (the driver's lifecycle publisher is active)."""
         return bool(getattr(self.pub, "is_activated", True))
 
-    def plant_connected(self) -> bool:
+    def rig_connected(self) -> bool:
+        """A rig side reads the commands and publishes the photodiode."""
         return self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0
 
     def begin_run(self, info: RunInfo) -> None:
         wait_until(
-            self.plant_connected,
+            self.rig_connected,
             5.0,
-            f"no sim_plant matched on {Topics.COMMAND} / {Topics.PHOTODIODE}: start it "
-            "(`sim_plant` or `nbvs launch --sim`)",
+            f"no rig side matched on {Topics.COMMAND} / {Topics.PHOTODIODE}: start one "
+            "(`sim_plant`, `daq_rig` or `nbvs launch --sim`)",
             error=BackendError,
             poll_s=0.02,
         )
@@ -114,15 +149,15 @@ class SimBackend(Backend):
             if self.fault:
                 raise BackendError(self.fault)
             if self._cancelled and not final:
-                raise BackendCancelled(f"run {run} cancelled while waiting for the sim_plant")
+                raise BackendCancelled(f"run {run} cancelled while waiting for the rig side")
 
         wait_until(
             pred,
             timeout_s,
             lambda: (
-                f"sim_plant stopped answering: {what} not acknowledged within "
+                f"the rig side stopped answering: {what} not acknowledged within "
                 f"{timeout_s:g} s (run {run}, {self.acked_blocks}/{self.sent_blocks} blocks "
-                "acknowledged; the sim_plant log says why)"
+                "acknowledged; the sim_plant or daq_rig log says why)"
             ),
             error=BackendError,
             check=check,
@@ -164,6 +199,10 @@ class SimBackend(Backend):
         timeout_s: float,
         final: bool = False,
     ) -> None:
+        """Queue samples; block while the output is ``window`` blocks ahead of the rig.
+
+        ``final``: the ramp that ends a stopped run - :meth:`cancel` does not abort it (only
+        the timeout or a rig fault does), so a deactivation still ramps paced to 0 V."""
         if self.info is None:
             raise BackendError("write() before begin_run()")
         k = self.sent_blocks
@@ -176,25 +215,30 @@ class SimBackend(Backend):
         self._publish(samples_V, first_index, last)
 
     def cancel(self) -> None:
+        """Make a blocked ``write``/``finish_run`` raise BackendCancelled now (driver stopping)."""
         with self.cond:
             self._cancelled = True
             self.cond.notify_all()
 
     def emergency_ramp(self, samples_V: NDArray[np.float64]) -> None:
+        """Play a ramp to 0 V *now*, without flow control, after a run failed mid-way; does
+        not block on the rig (it may be the part that failed); best effort."""
         if self.info is not None:
             self._publish(samples_V, self._next_index, True)
 
     def finish_run(self, timeout_s: float, final: bool = False) -> str:
+        """Wait until the rig played every sample; return the surface it reported."""
         self._wait(lambda: self.acked_last, timeout_s, "the last block", final)
         return self.surface_seen
 
     def flush(self, timeout_s: float) -> bool:
-        """Wait until the plant (every matched reader) acknowledged the last block."""
+        """Wait until the rig side (every matched reader) acknowledged the last block."""
         from rclpy.duration import Duration
 
         return bool(self.pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9))))
 
     def close(self) -> None:
+        """Destroy the publisher and subscriptions (the driver's cleanup)."""
         destroy = getattr(self.node, "destroy_lifecycle_publisher", self.node.destroy_publisher)
         destroy(self.pub)
         self.node.destroy_subscription(self.sub)

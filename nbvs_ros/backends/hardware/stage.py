@@ -19,9 +19,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ..core.model.rig import STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
-from ..core.physics.plant import SURFACES
-from .base import BackendError
+from ...core.model.rig import STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
+from ...core.physics.plant import SURFACES
+from ..errors import BackendError
+from .faults import daqmx_name
 
 __all__ = [
     "MANUAL_NO_Z",
@@ -257,16 +258,18 @@ class DaqStage:
     def _fault_text(self, code: int, text: str, channels: Sequence[str]) -> str:
         first = text.strip().splitlines()[0] if text.strip() else "no message"
         chans = ", ".join(channels)
-        hint = _HINTS.get(code, "see the NI-DAQmx error code")
+        hint = _HINTS.get(daqmx_name(code), "see the NI-DAQmx error code")
         return f"stage AO {chans} ({self.transport}): DAQmx error {code}: {first}; {hint}"
 
 
-#: One fix per DAQmx error a stage move is likely to meet.
+#: One fix per DAQmx error (DAQmxErrors member name) a stage move is likely to meet.
 _HINTS = {
-    -200220: "the device does not exist: check xy_stage.device and the channel names",
-    -200170: "no such physical channel: check xy_stage.x_channel / y_channel / z_channel",
-    -200561: "the value is outside the AO range: check the positions and stage_gain_m_per_v",
-    -200077: "a setting is out of range: check xy_stage.ao_min_v / ao_max_v",
-    -50103: "the AO channels are reserved by another task: put the stage on channels "
-    "another task does not use (or another device)",
+    "INVALID_DEVICE_ID": "the device does not exist: check xy_stage.device and the channel names",
+    "PHYSICAL_CHAN_DOES_NOT_EXIST": "no such physical channel: check xy_stage.x_channel / "
+    "y_channel / z_channel",
+    "INVALID_AO_DATA_WRITE": "the value is outside the AO range: check the positions and "
+    "stage_gain_m_per_v",
+    "INVALID_ATTRIBUTE_VALUE": "a setting is out of range: check xy_stage.ao_min_v / ao_max_v",
+    "PAL_RESOURCE_RESERVED": "the AO channels are reserved by another task: put the stage on "
+    "channels another task does not use (or another device)",
 }

@@ -1,0 +1,7 @@
+"""The error every backend raises: the hardware (or its stand-in) did not do what was asked."""
+
+from __future__ import annotations
+
+
+class BackendError(RuntimeError):
+    """The hardware (or its stand-in) did not do what was asked; the message says what."""
