@@ -3,8 +3,8 @@
 configure: builds the :class:`~nbvs_ros.backends.rig_link.RigLink` (``backend`` parameter:
 ``sim``, the only value, = command blocks over DDS to the rig side, the ``sim_plant`` or the
 ``daq_rig`` node), whose outputs are the node's managed entities; cleanup destroys it.
-activate: output enabled, goals accepted. deactivate / shutdown / cancel: the output is
-ramped to 0 V first, then disabled. Action ``/nbvs/execute_waveform`` (ExecuteWaveform):
+activate: output enabled, goals accepted.  deactivate / shutdown / cancel: the output is
+ramped to 0 V first, then disabled.  Action ``/nbvs/execute_waveform`` (ExecuteWaveform):
 composes ramp + cyclic pre-roll + waveform + ramp-down
 (:mod:`nbvs_ros.core.model.waveform`), checks voltage and slew limits *before* anything is
 played (:func:`nbvs_ros.core.control.limits.check_limits` and
