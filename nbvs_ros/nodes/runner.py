@@ -1,45 +1,56 @@
 """``main()`` plumbing shared by every node executable.
 
 ``run_node(NodeClass)`` initialises rclpy from ``sys.argv`` (so ``--ros-args --params-file``
-works as with ``ros2 run``), builds the node, spins it on a MultiThreadedExecutor and on
-SIGINT/SIGTERM calls the node's ``before_shutdown()`` (e.g. the driver ramps its output to 0 V)
-*before* the context goes away.  A :class:`~nbvs_ros.nodes.params.ParameterError` at start-up
-is printed as one line and the process exits with status 2.
+works as with ``ros2 run``), builds the node on a :class:`~nbvs_ros.nodes.host.NodeHost`
+(context, executor, spin thread and their teardown) and on SIGINT/SIGTERM lets the host call
+the node's ``before_shutdown()`` (e.g. the driver ramps its output to 0 V) *before* the
+context goes away.  A :class:`~nbvs_ros.nodes.params.ParameterError` at start-up is printed
+as one line and the process exits with status 2.
 """
 
 from __future__ import annotations
 
 import signal
 import sys
-import threading
 import time
 from collections.abc import Callable
-
-import rclpy
-from rclpy.executors import (
-    ExternalShutdownException,
-    MultiThreadedExecutor,
-    SingleThreadedExecutor,
-)
-from rclpy.signals import SignalHandlerOptions
+from typing import Any
 
 from ..procs import die_with_parent
+from .host import NodeHost
 from .params import ParameterError
 
 
 def run_node(
-    factory: Callable[[], object],
+    factory: Callable[..., Any],
     argv: list[str] | None = None,
     num_threads: int = 4,
-    until: Callable[[object], bool] | None = None,
-    status: Callable[[object], int] | None = None,
+    until: Callable[[Any], bool] | None = None,
+    status: Callable[[Any], int] | None = None,
+    **node_kwargs: Any,
 ) -> int:
-    """Spin ``factory()`` until a signal (or ``until(node)`` turns true); exit status.
+    """Spin ``factory(context=..., **node_kwargs)`` until a signal (or ``until(node)``).
 
-    ``num_threads=1`` spins a SingleThreadedExecutor: for nodes whose callbacks never block
-    it is much faster (rclpy 7.1's MultiThreadedExecutor delivered only ~150 blocks/s of
-    80 kB, the single-threaded one every block at 200/s).  ``status(node)`` gives the exit
-    status after a normal stop (default 0).
+    Parameters
+    ----------
+    factory
+        The node class (or any callable taking rclpy ``Node`` keywords).
+    argv
+        Command line (default ``sys.argv``); its ``--ros-args`` apply to the node.
+    num_threads
+        Executor threads; 1 spins a SingleThreadedExecutor (see :class:`NodeHost`).
+    until
+        Polled every 0.05 s: the node is done when it returns true.
+    status
+        The exit status after a normal stop (default 0).
+    **node_kwargs
+        Further ``rclpy.node.Node`` keywords (``parameter_overrides``, ...).
+
+    Returns
+    -------
+    int
+        0 after a normal stop, 1 if a callback raised, 2 for bad ``--ros-args`` or
+        parameters, else ``status(node)``.
     """
     args = sys.argv if argv is None else argv
     # A plain flag, polled below: a handler that takes a lock (threading.Event.set) can block
@@ -54,7 +65,7 @@ def run_node(
     signal.signal(signal.SIGTERM, on_signal)
     die_with_parent()
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        host = NodeHost(args=args, num_threads=num_threads, name="nbvs-node-spin")
     except Exception as exc:  # noqa: BLE001 - rcl's RCLError: a malformed --ros-args
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(
@@ -65,60 +76,25 @@ def run_node(
         )
         return 2
     if stop:  # signalled while starting up (e.g. the launcher died)
-        rclpy.try_shutdown()
+        host.close()
         return 0
     try:
-        node = factory()
+        node = host.add(factory(context=host.context, **node_kwargs))
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
+        host.close()
         return 2
-    executor = (
-        SingleThreadedExecutor()
-        if num_threads == 1
-        else MultiThreadedExecutor(num_threads=num_threads)
-    )
-    executor.add_node(node)
-    crashed: list[BaseException] = []
-    stopping = threading.Event()
-    spin = threading.Thread(target=_spin, args=(executor, crashed, stopping), daemon=True)
-    spin.start()
+    except BaseException:  # a bug: its traceback, and the context still goes down cleanly
+        host.close()
+        raise
     poll_s = 0.05 if until is not None else 0.2
     try:
         while not stop:
-            if not spin.is_alive() or (until is not None and until(node)):
+            if not host.spinning or (until is not None and until(node)):
                 break
             time.sleep(poll_s)
     finally:
-        hook = getattr(node, "before_shutdown", None)
-        if hook is not None:
-            try:
-                hook()
-            except Exception as exc:  # noqa: BLE001 - shutdown must go on
-                node.get_logger().error(f"shutdown hook failed: {exc}")
-        # Stop spinning and *join* the spin thread before destroying anything: a spin thread
-        # still inside the wait set at interpreter exit aborts the process (SIGABRT).
-        stopping.set()
-        executor.shutdown(timeout_sec=2.0)
-        spin.join(timeout=5.0)
-        if spin.is_alive():
-            rclpy.try_shutdown()
-            spin.join(timeout=5.0)
-        code = 1 if crashed else (status(node) if status is not None else 0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return code
-
-
-def _spin(executor, crashed: list[BaseException], stopping: threading.Event) -> None:
-    try:
-        executor.spin()
-    except (ExternalShutdownException, KeyboardInterrupt):
-        pass
-    except BaseException as exc:
-        if stopping.is_set():
-            # rclpy 7.1 can raise InvalidHandle from a callback finishing while the executor
-            # is torn down; the node's work is over by then, so this is no crash.
-            return
-        crashed.append(exc)  # a callback raised while running: the node is broken, exit 1
-        raise
+        host.close()
+    if host.crashed:
+        return 1  # a callback raised while running: the node is broken
+    return status(node) if status is not None else 0
