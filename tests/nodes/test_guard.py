@@ -13,7 +13,6 @@ import pytest
 from nbvs_msgs.action import ExecuteWaveform
 from rclpy.node import Node
 
-from nbvs_ros.launch import default_config_dir, node_argv
 from nbvs_ros.nodes.guard import guarded_action, guarded_service
 
 NODES = Path(__file__).resolve().parents[2] / "nbvs_ros" / "nodes"
@@ -150,15 +149,14 @@ def test_unexpected_exceptions_become_answers_over_dds(ros_context, executor):
 
 @pytest.mark.ros
 @pytest.mark.fault
-def test_learner_refuses_an_unsafe_session_id(ros_context, executor, processes):
+def test_learner_refuses_an_unsafe_session_id(inproc):
     from nbvs_msgs.action import LearnTrajectory
 
     from nbvs_ros.graph import Topics
     from nbvs_ros.nodes.actions import SafeActionClient
 
-    processes.start("miic_learner", node_argv("miic_learner", default_config_dir()))
-    node = Node("id_probe", context=ros_context)
-    executor.add_node(node)
+    inproc.start("miic_learner")
+    node = inproc.client
     act = SafeActionClient(node, LearnTrajectory, Topics.LEARN)
     assert act.wait_for_server(timeout_sec=60)
     goal = LearnTrajectory.Goal(session_id="../../tmp/evil", max_iterations=1)
@@ -171,28 +169,19 @@ def test_learner_refuses_an_unsafe_session_id(ros_context, executor, processes):
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.fault
-def test_driver_refuses_an_unsafe_run_id_and_plays_nothing(ros_context, executor, processes):
+def test_driver_refuses_an_unsafe_run_id_and_plays_nothing(inproc):
     from nbvs_msgs.msg import SignalBlock, Waveform
 
     from nbvs_ros.graph import COMMAND_QOS, Topics
     from nbvs_ros.msgconv import to_float_array
-    from nbvs_ros.session import SessionClient, SessionError
 
-    for name in ("sim_plant", "z_piezo_driver"):
-        processes.start(name, node_argv(name, default_config_dir()))
-    node = Node("id_probe", context=ros_context)
-    executor.add_node(node)
+    inproc.start("sim_plant", "z_piezo_driver")
+    node = inproc.client
     played: list[str] = []
     node.create_subscription(
         SignalBlock, Topics.COMMAND, lambda m: played.append(m.run_id), COMMAND_QOS.profile()
     )
-
-    def alive() -> None:
-        dead = processes.first_dead()
-        if dead is not None:
-            raise SessionError(f"{dead.name} died: {dead.lines[-5:]}")
-
-    client = SessionClient(node, alive, say=lambda s: None)
+    client = inproc.session_client()
     client.activate("z_piezo_driver")
     wf = Waveform(waveform_id="t", kind="miic_input", unit="V", sample_rate_hz=50e3)
     wf.samples = to_float_array(np.full(5000, 1.0))

@@ -1,4 +1,5 @@
-"""Ids that are paths: the real recorder over DDS writes nothing outside its bag_root."""
+"""Ids that are paths: the real recorder over DDS writes nothing outside its bag_root (the
+recorder built in the test's process, its events published by the test's node)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,6 @@ import time
 from pathlib import Path
 
 import pytest
-from rclpy.node import Node
-
-from nbvs_ros.launch import default_config_dir, node_argv
 
 pytestmark = [pytest.mark.ros, pytest.mark.fault]
 
@@ -20,7 +18,7 @@ def tree(root: Path) -> set[str]:
 
 
 def test_session_events_with_unsafe_ids_create_nothing_outside_bag_root(
-    ros_context, executor, processes, tmp_path
+    inproc, tmp_path, monkeypatch
 ):
     from std_msgs.msg import String
 
@@ -36,10 +34,10 @@ def test_session_events_with_unsafe_ids_create_nothing_outside_bag_root(
         "..",
         "a/../../b",
     ]
-    argv = node_argv("recorder", default_config_dir())
-    processes.start("recorder", [*argv, "-p", f"bag_root:={bag_root}"], cwd=work)
-    node = Node("id_probe", context=ros_context)
-    executor.add_node(node)
+    monkeypatch.chdir(work)  # the node's working directory, as the launcher's cwd: a write
+    # relative to it would land under tmp_path too, where the check below sees it
+    inproc.start("recorder", overrides={"recorder": {"bag_root": str(bag_root)}})
+    node = inproc.client
     statuses: list[dict] = []
     got = threading.Condition()
 
@@ -59,8 +57,7 @@ def test_session_events_with_unsafe_ids_create_nothing_outside_bag_root(
                 if hit is not None:
                     return hit
                 left = deadline - time.monotonic()
-                dead = processes.first_dead()
-                assert dead is None, f"recorder died: {dead.lines[-5:]}"
+                inproc.check_alive()  # NodeDied: a recorder callback raised
                 assert left > 0, f"no such status; got {statuses}"
                 got.wait(min(left, 0.2))
 
@@ -85,5 +82,6 @@ def test_session_events_with_unsafe_ids_create_nothing_outside_bag_root(
         p for p in tree(tmp_path) if p.startswith("work/bags/good-1")
     }
     assert (bag_root / "good-1" / "metadata.yaml").is_file()
-    log = "\n".join(next(c for c in processes.children if c.name == "recorder").lines)
+    inproc.check_alive()
+    log = inproc.log("recorder")
     assert "Traceback" not in log, log[-2000:]
