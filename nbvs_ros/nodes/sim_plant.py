@@ -314,6 +314,10 @@ class SimPlant(Node):
                 raise ParameterError(f"sim_plant.sample_map_file: {exc}") from None
         self.material = ""  # name of the sample map's material under the tip
         self.plant = PlantSimulator(self.config, self.p["initial_surface"])
+        # Compile (or load) the numba kernels now, before the node is on the graph: done in
+        # the first block's callback it took seconds under load, longer than the driver's
+        # ack_timeout_s, and that run failed "not acknowledged" (as SignalChain.warm_up).
+        PlantSimulator(replace(self.config, noise_V_rms=0.0)).process(np.zeros(16))
         self.run_id = ""
         self.broken_run = ""  # a run the watchdog ended: its late blocks are refused
         self.stale_run = ""

@@ -193,6 +193,8 @@ def test_driver_refuses_an_unsafe_run_id_and_plays_nothing(inproc):
         results[run_id] = _wait(gh.get_result_async(), 60.0).result
     bad = results["/tmp/evil-run"]
     assert not bad.success and "run_id '/tmp/evil-run'" in bad.message, bad.message
-    assert results["fine-run"].success, results["fine-run"].message
+    assert results["fine-run"].success, (
+        results["fine-run"].message + "\nsim_plant log:\n" + inproc.log("sim_plant")[-2000:]
+    )
     time.sleep(0.5)
     assert "fine-run" in played and "/tmp/evil-run" not in played
