@@ -21,16 +21,18 @@ from ..core.identification.analysis import AnalysisInputError, make_indenter
 from ..core.model.indenter import INDENTERS, Indenter
 from ..graph import LATCHED_QOS
 from ..msgconv import prony_message, set_prony_result, spectrum_message
+from .defaults import BagAnalysisDefaults
 from .guard import one_line
 from .params import Param, ParameterError, declare
 from .runner import run_node
 
 #: All read-only: the node analyses its bag once, right after start-up.
+_BA = BagAnalysisDefaults()
 PARAMS = (
-    Param("bag_path", "", "session bag directory to re-analyse", read_only=True),
+    Param("bag_path", _BA.bag_path, "session bag directory to re-analyse", read_only=True),
     Param(
         "order",
-        -1,
+        _BA.order,
         "Prony order: -1 = as recorded, 0 = choose by BIC",
         min=-1,
         max=12,
@@ -38,28 +40,56 @@ PARAMS = (
     ),
     Param(
         "method",
-        "",
+        _BA.method,
         "'' = as recorded, or 'joint' / 'paper'",
         choices=("", "joint", "paper"),
         read_only=True,
     ),
     Param(
         "indenter",
-        "",
+        _BA.indenter,
         "'' = as recorded, or the contact geometry",
         choices=("", *INDENTERS),
         read_only=True,
     ),
-    Param("tip_radius_m", 0.0, "tip radius R; 0 = as recorded", "m", 0.0, 1e-3, read_only=True),
     Param(
-        "half_angle_deg", 0.0, "cone half-angle; 0 = as recorded", "deg", 0.0, 89.9, read_only=True
+        "tip_radius_m",
+        _BA.tip_radius_m,
+        "tip radius R; 0 = as recorded",
+        "m",
+        0.0,
+        1e-3,
+        read_only=True,
     ),
     Param(
-        "punch_radius_m", 0.0, "flat punch radius; 0 = as recorded", "m", 0.0, 1e-3, read_only=True
+        "half_angle_deg",
+        _BA.half_angle_deg,
+        "cone half-angle; 0 = as recorded",
+        "deg",
+        0.0,
+        89.9,
+        read_only=True,
     ),
-    Param("poisson_ratio", -1.0, "Poisson ratio; -1 = as recorded", "", -1.0, 0.5, read_only=True),
-    Param("report_dir", "", "write the report here ('' = no report)", read_only=True),
-    Param("keep_alive", False, "stay up after publishing the result", read_only=True),
+    Param(
+        "punch_radius_m",
+        _BA.punch_radius_m,
+        "flat punch radius; 0 = as recorded",
+        "m",
+        0.0,
+        1e-3,
+        read_only=True,
+    ),
+    Param(
+        "poisson_ratio",
+        _BA.poisson_ratio,
+        "Poisson ratio; -1 = as recorded",
+        "",
+        -1.0,
+        0.5,
+        read_only=True,
+    ),
+    Param("report_dir", _BA.report_dir, "write the report here ('' = no report)", read_only=True),
+    Param("keep_alive", _BA.keep_alive, "stay up after publishing the result", read_only=True),
 )
 PRONY_TOPIC = "/nbvs/offline/prony"
 SPECTRUM_TOPIC = "/nbvs/offline/spectrum"

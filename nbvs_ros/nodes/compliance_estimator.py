@@ -37,18 +37,20 @@ from ..msgconv import prony_message, set_prony_result, spectrum_message
 from ..stream import StreamError
 from ..waiting import wait_until
 from .collector import RunCollector
+from .defaults import EstimatorDefaults
 from .guard import guarded_service
 from .params import Param, calibration_params, core_kwargs, declare, field_param, indenter_params
 from .runner import run_node
 
 _T = Indenter()
 _S = Sampling()
+_ED = EstimatorDefaults()
 PARAMS = (
     *indenter_params(_T),
     *calibration_params("the deflection sensor uses (for the uncertainty budget)"),
     Param(
         "tip_radius_stderr_m",
-        0.0,
+        _ED.tip_radius_stderr_m,
         "standard error of the tip radius for the uncertainty budget (0 = unknown)",
         "m",
         0.0,
@@ -56,22 +58,22 @@ PARAMS = (
     ),
     Param(
         "poisson_ratio_stderr",
-        0.0,
+        _ED.poisson_ratio_stderr,
         "standard error of nu for the uncertainty budget (0 = unknown)",
         "",
         0.0,
         1.0,
     ),
     field_param(_S, "cutoff_Hz", "upper end of the fitted band", "Hz", 1.0, 1e7),
-    Param("bins_per_decade", 20.0, "log bins of the spectrum", "", 1.0, 1000.0),
-    Param("max_order", 6, "largest Prony order tried by BIC", min=1, max=12),
+    Param("bins_per_decade", _ED.bins_per_decade, "log bins of the spectrum", "", 1.0, 1000.0),
+    Param("max_order", _ED.max_order, "largest Prony order tried by BIC", min=1, max=12),
     Param(
         "static_indentation",
-        "given",
+        _ED.static_indentation,
         "absolute indentation ('given') or solve the static offset from the DC identity",
         choices=("given", "self_consistent"),
     ),
-    Param("keep_runs", 24, "runs kept in memory", min=2, max=1000, read_only=True),
+    Param("keep_runs", _ED.keep_runs, "runs kept in memory", min=2, max=1000, read_only=True),
 )
 
 

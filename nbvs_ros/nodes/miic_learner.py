@@ -37,11 +37,13 @@ from ..waiting import wait_future, wait_until
 from .actions import RESULT_TIMEOUT_S
 from .actions import SafeActionClient as ActionClient
 from .collector import RunCollector
+from .defaults import LearnerDefaults
 from .guard import guarded_action
 from .params import Param, declare
 from .runner import run_node
 
 _M = MIICConfig()
+_LD = LearnerDefaults()
 PARAMS = (
     Param("ratio_min", _M.ratio_min, "lower clip of |z_d/z_{k-1}| per bin", "", 1e-3, 1.0),
     Param("ratio_max", _M.ratio_max, "upper clip of |z_d/z_{k-1}| per bin", "", 1.0, 1e3),
@@ -68,12 +70,21 @@ PARAMS = (
         0.0,
         1.0,
     ),
-    Param("preroll_s", 1.0, "cyclic pre-roll before each record", "s", 0.0, 60.0),
-    Param("ramp_s", 0.1, "ramp from 0 V to the first pre-roll sample", "s", 0.0, 10.0),
-    Param("hold_max_v", 40.0, "highest level of the static hold staircase", "V", 0.1, 1000.0),
-    Param("hold_levels", 21, "levels of the static hold staircase", min=3, max=1000),
-    Param("hold_step_s", 0.1, "duration of each hold level", "s", 0.001, 10.0),
-    Param("run_timeout_s", 60.0, "longest a single run may take end to end", "s", 1.0, 3600.0),
+    Param("preroll_s", _LD.preroll_s, "cyclic pre-roll before each record", "s", 0.0, 60.0),
+    Param("ramp_s", _LD.ramp_s, "ramp from 0 V to the first pre-roll sample", "s", 0.0, 10.0),
+    Param(
+        "hold_max_v", _LD.hold_max_v, "highest level of the static hold staircase", "V", 0.1, 1000.0
+    ),
+    Param("hold_levels", _LD.hold_levels, "levels of the static hold staircase", min=3, max=1000),
+    Param("hold_step_s", _LD.hold_step_s, "duration of each hold level", "s", 0.001, 10.0),
+    Param(
+        "run_timeout_s",
+        _LD.run_timeout_s,
+        "longest a single run may take end to end",
+        "s",
+        1.0,
+        3600.0,
+    ),
 )
 
 

@@ -145,8 +145,10 @@ def calibration_params(purpose: str = "") -> tuple[Param, ...]:
     sensor's calibration, and the same four on the compliance estimator for the uncertainty
     budget (``purpose`` is appended to the K_t / C_t descriptions there)."""
     from ..core.model.rig import Calibration
+    from .defaults import CalibrationStderrDefaults
 
     c = Calibration()
+    stderr = CalibrationStderrDefaults()
     tail = f" {purpose}" if purpose else ""
     return (
         field_param(
@@ -167,7 +169,7 @@ def calibration_params(purpose: str = "") -> tuple[Param, ...]:
         ),
         Param(
             "spring_constant_stderr_n_per_m",
-            0.0,
+            stderr.spring_constant_stderr_n_per_m,
             "standard error of K_t for the uncertainty budget (0 = unknown)",
             "N/m",
             0.0,
@@ -175,7 +177,7 @@ def calibration_params(purpose: str = "") -> tuple[Param, ...]:
         ),
         Param(
             "sensitivity_stderr_m_per_v",
-            0.0,
+            stderr.sensitivity_stderr_m_per_v,
             "standard error of C_t for the uncertainty budget (0 = unknown)",
             "m/V",
             0.0,

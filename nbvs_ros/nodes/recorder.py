@@ -38,119 +38,24 @@ from ..bag.cdr import message_class
 from ..bag.completeness import INCOMPLETE_KEY, Completeness
 from ..graph import BLOCK_TOPICS, EVENT_QOS, LATCHED_QOS, TOPIC_TYPES, Topics
 from ..ids import InvalidIdError, check_session_id
-from .params import Param, ParameterError, declare
+from .params import ParameterError, declare
+from .recorder_bags import (
+    CARRIED_LATCHED,
+    EXPECTED_LATCHED,
+    PARAMS,
+    QUIET_S,
+    SOLO_BLOCK_TOPICS,
+    STATUS,
+    _deep,
+    _expectations,
+    _serialized_string,
+    _short_text,
+    _why,
+    bag_parts,
+    expected_latched,
+    software_versions,
+)
 from .runner import run_node
-
-PARAMS = (
-    Param(
-        "client_timeout_s",
-        5.0,
-        "close the bag (session_end client_lost) when the session's client has been gone "
-        "from the graph this long",
-        "s",
-        0.5,
-        3600.0,
-    ),
-    Param(
-        "bag_root",
-        "bags",
-        "directory that receives one bag directory per session",
-        read_only=True,
-    ),
-    Param(
-        "topic_regex",
-        r"^/nbvs/",
-        "topics to record (Python regex on the full name)",
-        read_only=True,
-    ),
-    Param(
-        "chunk_size_bytes",
-        2 * 1024 * 1024,
-        "MCAP chunk size: a crash loses at most one",
-        "B",
-        4096,
-        1 << 30,
-    ),
-    Param(
-        "discovery_period_s",
-        1.0,
-        "how often to look for new topics",
-        "s",
-        0.05,
-        60.0,
-        read_only=True,
-    ),
-    Param(
-        "flush_period_s",
-        0.1,
-        "close an open chunk after this long without new data",
-        "s",
-        0.05,
-        60.0,
-        read_only=True,
-    ),
-    Param(
-        "drain_s",
-        10.0,
-        "after a session's end event, keep recording queued blocks up to this long",
-        "s",
-        0.0,
-        600.0,
-    ),
-)
-QUIET_S = 0.3  # after 'end', every run complete and the topics silent this long: close
-STATUS = Topics.RECORDER_STATUS
-#: Latched outputs a finished session must have in its bag.
-EXPECTED_LATCHED = (
-    Topics.TRAJECTORY,
-    Topics.RIG,
-    Topics.LEARNED_INPUT,
-    Topics.SPECTRUM,
-    Topics.PRONY,
-)
-#: Block topics whose runs are on that topic only (a calibration's thermal noise record).
-SOLO_BLOCK_TOPICS = (Topics.CAL_THERMAL,)
-
-
-def bag_parts(session_id: str, group: object) -> tuple[str, ...]:
-    """The bag's directory below ``bag_root``: ``(session_id,)``, or, for a session of a
-    group (a start event's ``options.bag_group``, e.g. a map id), ``(group, member)`` where
-    the session id is ``<group>.<member>``: a map's point ``m1.p004`` is recorded in
-    ``<bag_root>/m1/p004/``.  Both parts are safe ids (InvalidIdError, one line, otherwise):
-    never a path."""
-    if group in ("", None):
-        return (session_id,)
-    check_session_id(group, "options.bag_group")
-    assert isinstance(group, str)
-    prefix = group + "."
-    if not session_id.startswith(prefix):
-        raise InvalidIdError(
-            f"session id {session_id!r} of bag group {group!r} must be '{group}.<name>'; "
-            "name the session after its group"
-        )
-    return (group, check_session_id(session_id[len(prefix) :], "session id's member name"))
-
-
-def expected_latched(options: object) -> tuple[str, ...]:
-    """The latched outputs a session's bag must hold, from its start event's options: a
-    calibration-only session (``nbvs calibrate``) has no trajectory or estimate, and one
-    that calibrates has the calibration result too."""
-    opts = options if isinstance(options, dict) else {}
-    if opts.get("calibrate_only") is True:
-        return (Topics.RIG, Topics.CAL_RESULT)
-    if opts.get("calibrate") is True:
-        return (*EXPECTED_LATCHED, Topics.CAL_RESULT)
-    return EXPECTED_LATCHED
-
-
-#: Latched descriptions of the graph that hold for every session and are published once, at
-#: a node's start-up (before any bag is open): the last one seen is written into every bag
-#: when it opens.  Other latched topics are not carried over: an earlier session's
-#: trajectory or Prony fit must not appear in the next session's bag.
-CARRIED_LATCHED = (Topics.RIG_INFO,)
-#: The recorder's readers keep at least this many messages per topic: a latched topic
-#: published twice before the executor takes the first (depth 1) would lose that one.
-MIN_READER_DEPTH = 100
 
 
 class Recorder(Node):
@@ -496,67 +401,6 @@ class Recorder(Node):
 
     def before_shutdown(self) -> None:
         self.close({"event": "shutdown"})
-
-
-def _short_text(value: object, limit: int = 256) -> str:
-    """A string field of an event, or '' when it is anything else (or absurdly long)."""
-    return value if isinstance(value, str) and len(value) < limit else ""
-
-
-def _expectations(event: dict) -> tuple[dict | None, bool]:
-    """(summary, expect latched outputs) of a closing event: only a session that finished
-    (an 'end' with a summary and no error) must have all its runs and latched outputs."""
-    summary = event.get("summary")
-    if event.get("event") == "end" and isinstance(summary, dict) and "error" not in summary:
-        return summary, True
-    return None, False
-
-
-def _deep(qos: QoSProfile) -> QoSProfile:
-    """``qos`` with a reader history of at least MIN_READER_DEPTH (durability kept)."""
-    if qos.depth >= MIN_READER_DEPTH:
-        return qos
-    return QoSProfile(
-        depth=MIN_READER_DEPTH,
-        history=qos.history,
-        reliability=qos.reliability,
-        durability=qos.durability,
-    )
-
-
-def _why(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and exc.strerror:
-        return f"{exc.strerror}: {exc.filename}" if exc.filename else exc.strerror
-    return str(exc)
-
-
-def software_versions() -> dict[str, str]:
-    import importlib.metadata as md
-    import platform
-
-    out = {"python": platform.python_version()}
-    for dist in (
-        "nbvs_ros",
-        "ros-rclpy",
-        "ros-rmw-fastrtps-cpp",
-        "numpy",
-        "scipy",
-        "numba",
-        "mcap",
-        "rosbags",
-        "matplotlib",
-    ):
-        try:
-            out[dist] = md.version(dist)
-        except md.PackageNotFoundError:
-            pass
-    return out
-
-
-def _serialized_string(text: str) -> bytes:
-    from ..bag import serialize
-
-    return serialize(String(data=text))
 
 
 def main() -> int:

@@ -31,6 +31,7 @@ from ..core.control.trajectory import (
 )
 from ..graph import LATCHED_QOS, Topics
 from ..msgconv import spec_settings, trajectory_message
+from .defaults import TrajectoryServerDefaults
 from .guard import guarded_service
 from .params import Param, core_kwargs, declare, field_param
 from .runner import run_node
@@ -38,6 +39,7 @@ from .runner import run_node
 _T = TrajectorySettings()
 
 #: The defaults of a request's settings (a 0 / '' TrajectorySpec field takes these).
+_TD = TrajectoryServerDefaults()
 SETTING_PARAMS = (
     Param(
         "kind",
@@ -84,14 +86,14 @@ PARAMS = (
     *SETTING_PARAMS,
     Param(
         "max_samples",
-        10_000_000,
+        _TD.max_samples,
         "longest trajectory served (duration x sample rate; 8 bytes each)",
         min=64,
         max=200_000_000,
     ),
     Param(
         "max_stored_bytes",
-        256 * 2**20,
+        _TD.max_stored_bytes,
         "sample bytes of the trajectories kept for get_trajectory (oldest dropped first; "
         "the current one is always kept)",
         "B",
