@@ -1,5 +1,6 @@
-"""compliance_estimator (a real process): a request that overtakes its runs' first blocks waits
-for them (bounded) instead of failing with "never received"; an unknown id still fails."""
+"""compliance_estimator (built in the test's process): a request that overtakes its runs'
+first blocks waits for them (bounded) instead of failing with "never received"; an unknown id
+still fails."""
 
 from __future__ import annotations
 
@@ -7,9 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from rclpy.node import Node
 
-from nbvs_ros.launch import default_config_dir, node_argv
 from nbvs_ros.waiting import wait_future, wait_until
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -39,7 +38,7 @@ def _publish_run(pub, run_id: str, signal: str, unit: str, x: np.ndarray) -> Non
         )
 
 
-def test_estimate_waits_for_a_run_not_yet_seen(ros_context, executor, processes):
+def test_estimate_waits_for_a_run_not_yet_seen(inproc):
     from nbvs_msgs.msg import SignalBlock
     from nbvs_msgs.srv import EstimateCompliance
 
@@ -47,11 +46,8 @@ def test_estimate_waits_for_a_run_not_yet_seen(ros_context, executor, processes)
     from nbvs_ros.graph import BLOCK_QOS, Topics
     from tests.core.test_compliance import make_record
 
-    est = processes.start(
-        "compliance_estimator", node_argv("compliance_estimator", default_config_dir())
-    )
-    node = Node("late_run_probe", context=ros_context)
-    executor.add_node(node)
+    inproc.start("compliance_estimator")
+    node = inproc.client
     pub_force = node.create_publisher(SignalBlock, Topics.FORCE, BLOCK_QOS.profile())
     pub_defl = node.create_publisher(SignalBlock, Topics.DEFLECTION, BLOCK_QOS.profile())
     srv = node.create_client(EstimateCompliance, Topics.ESTIMATE)
@@ -87,5 +83,5 @@ def test_estimate_waits_for_a_run_not_yet_seen(ros_context, executor, processes)
     _publish_run(pub_defl, "s-late-soft", "deflection", "m", d_soft)
     _publish_run(pub_defl, "s-late-hard", "deflection", "m", d_hard)
     resp = wait_future(fut, 60.0, "estimate")
-    assert resp.success, resp.message + "\n" + "\n".join(est.lines[-20:])
+    assert resp.success, resp.message + "\n" + inproc.log("compliance_estimator")[-2000:]
     unknown_id()

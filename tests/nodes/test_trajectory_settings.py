@@ -1,5 +1,6 @@
-"""trajectory_server's request defaults over DDS: a 0 / '' TrajectorySpec field takes the
-server's parameter, a set field wins, and the reply states the resolved settings.
+"""trajectory_server (built in the test's process) and its request defaults over DDS: a 0 /
+'' TrajectorySpec field takes the server's parameter, a set field wins, and the reply states
+the resolved settings.
 
 The truths are independent of the generator: the record's mean is the preload, its standard
 deviation the rms, its length duration x rate, and its rfft is zero above the cutoff.
@@ -11,9 +12,7 @@ import json
 
 import numpy as np
 import pytest
-from rclpy.node import Node
 
-from nbvs_ros.launch import default_config_dir, node_argv
 from tests.nodes.test_hostile_requests import answer
 
 pytestmark = [pytest.mark.ros]
@@ -42,24 +41,18 @@ def _check_record(wf, rms_N: float, preload_N: float, n: int, rate: float, cutof
     return x, spec, f
 
 
-def test_server_parameters_are_the_defaults_and_request_fields_win(
-    ros_context, executor, processes
-):
+def test_server_parameters_are_the_defaults_and_request_fields_win(inproc):
     from nbvs_msgs.srv import GenerateTrajectory
 
     from nbvs_ros.graph import Topics
     from nbvs_ros.msgconv import trajectory_record, trajectory_spec
 
-    argv = node_argv("trajectory_server", default_config_dir())
-    processes.start(
-        "trajectory_server", [*argv, *(a for k, v in SERVER.items() for a in ("-p", f"{k}:={v}"))]
-    )
-    node = Node("settings_probe", context=ros_context)
-    executor.add_node(node)
+    inproc.start("trajectory_server", overrides={"trajectory_server": SERVER})
+    node = inproc.client
     gen = node.create_client(GenerateTrajectory, Topics.GENERATE_TRAJECTORY)
 
     # 1. everything unset: the server's parameters
-    resp = answer(gen, GenerateTrajectory.Request(spec=trajectory_spec()), processes=processes)
+    resp = answer(gen, GenerateTrajectory.Request(spec=trajectory_spec()), graph=inproc)
     assert resp.success, resp.message
     x, spec, f = _check_record(resp.trajectory, 2e-10, 1.5e-9, 8000, 20000.0, 2000.0)
     assert resp.trajectory.kind == "multisine"
@@ -82,7 +75,7 @@ def test_server_parameters_are_the_defaults_and_request_fields_win(
     req = GenerateTrajectory.Request(
         spec=trajectory_spec(kind="white_noise", rms_N=1e-10, cutoff_Hz=1000.0, seed=7)
     )
-    resp = answer(gen, req, processes=processes)
+    resp = answer(gen, req, graph=inproc)
     assert resp.success, resp.message
     _check_record(resp.trajectory, 1e-10, 1.5e-9, 8000, 20000.0, 1000.0)
     params = json.loads(resp.trajectory.parameters_json)
@@ -91,32 +84,30 @@ def test_server_parameters_are_the_defaults_and_request_fields_win(
 
     # 3. the merged settings break a rule: refused with one line naming it
     bad = GenerateTrajectory.Request(spec=trajectory_spec(rms_N=1e-9))  # 1.5 nN < 5 x 1 nN
-    resp = answer(gen, bad, processes=processes)
+    resp = answer(gen, bad, graph=inproc)
     assert not resp.success and "preload_N" in resp.message and "\n" not in resp.message
     bad = GenerateTrajectory.Request(spec=trajectory_spec(kind="white_noise", f_min_Hz=50.0))
-    resp = answer(gen, bad, processes=processes)
+    resp = answer(gen, bad, graph=inproc)
     assert not resp.success and "white noise" in resp.message, resp.message
     bad = GenerateTrajectory.Request(spec=trajectory_spec(cutoff_Hz=12000.0))  # Nyquist 10 kHz
-    resp = answer(gen, bad, processes=processes)
+    resp = answer(gen, bad, graph=inproc)
     assert not resp.success and "Nyquist" in resp.message, resp.message
 
 
-def test_allow_low_preload_parameter(ros_context, executor, processes):
+def test_allow_low_preload_parameter(inproc):
     from nbvs_msgs.srv import GenerateTrajectory
 
     from nbvs_ros.graph import Topics
     from nbvs_ros.msgconv import trajectory_spec
 
-    argv = node_argv("trajectory_server", default_config_dir())
-    processes.start("trajectory_server", [*argv, "-p", "allow_low_preload:=true"])
-    node = Node("settings_probe", context=ros_context)
-    executor.add_node(node)
+    inproc.start("trajectory_server", overrides={"trajectory_server": {"allow_low_preload": True}})
+    node = inproc.client
     gen = node.create_client(GenerateTrajectory, Topics.GENERATE_TRAJECTORY)
     # preload 4 x rms: below the 5 x rule, still > 0 for this flat-spectrum record
     req = GenerateTrajectory.Request(
         spec=trajectory_spec(rms_N=5e-10, preload_N=2e-9, duration_s=0.2)
     )
-    resp = answer(gen, req, processes=processes)
+    resp = answer(gen, req, graph=inproc)
     assert resp.success, resp.message
     assert "low preload allowed" in resp.message
     x = np.asarray(resp.trajectory.samples)
