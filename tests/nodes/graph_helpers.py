@@ -295,15 +295,16 @@ class InProcGraph:
         with self._log_lock:
             return "\n".join(self._logs.get(name, []))
 
-    def wait_log(self, name: str, text: str, timeout_s: float = 10.0) -> str:
-        """The log of ``name`` once it contains ``text`` (/rosout is asynchronous); the log
-        as it is after ``timeout_s`` otherwise (the caller's assertion names what is missing)."""
+    def wait_log(self, name: str, text: str, timeout_s: float = 30.0, count: int = 1) -> str:
+        """The log of ``name`` once it contains ``text`` ``count`` times (/rosout is
+        asynchronous); the log as it is after ``timeout_s`` otherwise (the caller's assertion
+        names what is missing)."""
         deadline = time.monotonic() + timeout_s
         with self._log_lock:
             while True:
                 joined = "\n".join(self._logs.get(name, []))
                 left = deadline - time.monotonic()
-                if text in joined or left <= 0:
+                if joined.count(text) >= count or left <= 0:
                     return joined
                 self._log_lock.wait(min(left, 0.2))
 

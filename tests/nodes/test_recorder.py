@@ -1,7 +1,8 @@
 """The recorder node alone over DDS: one session at a time, unwritable bag roots, completeness.
 
-The recorder runs as its own process on the test's domain; the test plays the session client
-(the project's RecorderLink) and the publishing nodes, so every fault is injected exactly.
+The recorder is built in the test's process (``inproc``: its executable's parameter file, one
+executor) on the test's domain; the test plays the session client (the project's RecorderLink)
+and the publishing nodes, so every fault is injected exactly.
 Bags are read back with the project's BagReader and with ``rosbags`` (tests/bag interop).
 """
 
@@ -19,7 +20,6 @@ import pytest
 
 from nbvs_ros.bag import BagReader, deserialize
 from nbvs_ros.graph import BLOCK_QOS, EVENT_QOS, LATCHED_QOS, Topics
-from nbvs_ros.launch import node_executable
 from nbvs_ros.session import SessionError
 from tests.bag import run_interop
 
@@ -29,48 +29,25 @@ N = 100  # samples per test block
 
 
 class Rig:
-    """The recorder process plus in-process session links and publishers."""
+    """The recorder (built in-process) plus session links and publishers of the test."""
 
-    def __init__(
-        self, processes, ros_context, executor, bag_root: Path, drain_s: float = 1.0, extra=()
-    ):
-        from rclpy.node import Node
-
-        self.processes = processes
-        self.child = processes.start(
-            "recorder",
-            [
-                node_executable("recorder"),
-                "--ros-args",
-                "-p",
-                f"bag_root:={bag_root}",
-                "-p",
-                f"drain_s:={drain_s}",
-                *extra,
-            ],
-        )
-        self.ctx, self.executor = ros_context, executor
-        self.node = Node("recorder_test", context=ros_context)
-        executor.add_node(self.node)
+    def __init__(self, inproc, bag_root: Path, drain_s: float = 1.0, overrides=None):
+        self.inproc = inproc
+        values = {"bag_root": str(bag_root), "drain_s": drain_s, **(overrides or {})}
+        inproc.start("recorder", overrides={"recorder": values})
+        self.node = inproc.client
         self.said: list[str] = []
 
     def check_alive(self) -> None:
-        dead = self.processes.first_dead()
-        if dead is not None:
-            raise SessionError(
-                f"node {dead.name} died (exit status {dead.returncode}): "
-                + " | ".join(dead.lines[-3:])
-            )
+        """NodeDied (a SessionError) if a recorder callback raised: its spin ended."""
+        self.inproc.check_alive()
 
     def link(self, name: str):
         """A RecorderLink on its own node (one per session client, as two `nbvs measure`)."""
-        from rclpy.node import Node
-
         from nbvs_ros.session.graph_client import GraphClient
         from nbvs_ros.session.recording import RecorderLink
 
-        node = Node(name, context=self.ctx)
-        self.executor.add_node(node)
+        node = self.inproc.add_client(name)
         link = RecorderLink(GraphClient(node, self.check_alive, say=self.said.append))
         # Both clients see the recorder before either starts (as in a running graph).
         deadline = time.monotonic() + 20
@@ -88,14 +65,18 @@ class Rig:
             time.sleep(0.05)
         return pub
 
-    def log(self) -> str:
-        return "\n".join(self.child.lines)
+    def log(self, wait_for: str = "", count: int = 1) -> str:
+        """What the recorder logged (/rosout); with ``wait_for``, once that text is in it
+        ``count`` times (or as it is after the wait: the caller's assertion says what)."""
+        if not wait_for:
+            return self.inproc.log("recorder")
+        return self.inproc.wait_log("recorder", wait_for, count=count)
 
 
 @pytest.fixture
-def rig_factory(processes, ros_context, executor):
-    def make(bag_root: Path, drain_s: float = 1.0, extra=()) -> Rig:
-        return Rig(processes, ros_context, executor, bag_root, drain_s, extra)
+def rig_factory(inproc):
+    def make(bag_root: Path, drain_s: float = 1.0, overrides=None) -> Rig:
+        return Rig(inproc, bag_root, drain_s, overrides)
 
     return make
 
@@ -204,7 +185,7 @@ def test_unwritable_bag_root_fails_the_session_at_once_and_recorder_lives(tmp_pa
     rig.check_alive()
     time.sleep(1.5)  # a dead spin thread would end the process within ~0.2 s
     rig.check_alive()
-    log = rig.log()
+    log = rig.log("cannot create bag", count=2)
     assert "Traceback" not in log
     assert log.count("cannot create bag") == 2, log
 
@@ -341,21 +322,24 @@ def _bare_link(ros_context, executor, said: list[str], check_alive=lambda: None)
     return RecorderLink(GraphClient(node, check_alive, say=said.append))
 
 
-def test_session_waits_for_a_recorder_still_being_discovered(
-    tmp_path, processes, ros_context, executor
-):
+def test_session_waits_for_a_recorder_still_being_discovered(tmp_path, inproc):
     """The session starts while the recorder is still starting: it waits, it is recorded."""
+    from nbvs_ros.session.graph_client import GraphClient
+    from nbvs_ros.session.recording import RecorderLink
+
     said: list[str] = []
-    link = _bare_link(ros_context, executor, said)
-    processes.start(
-        "recorder", [node_executable("recorder"), "--ros-args", "-p", f"bag_root:={tmp_path}"]
+    link = RecorderLink(
+        GraphClient(inproc.add_client("bare_client"), lambda: None, say=said.append)
     )
+    # Built 1 s from now, while the session below already waits for it (as a slow start-up).
+    later = inproc.build_later(1.0, "recorder", overrides={"recorder": {"bag_root": str(tmp_path)}})
     assert "recorder" not in link.graph.node.get_node_names()  # not discovered yet
     bag = link.start("s-late", {})
     assert bag == str(tmp_path / "s-late"), said
     assert not any("not recorded" in s for s in said), said
     st = link.stop("s-late", {"error": "test"})
     assert st["state"] == "closed"
+    later.join()
 
 
 def test_no_recorder_fails_clearly_unless_recording_is_off(ros_context, executor, monkeypatch):
@@ -397,8 +381,7 @@ def test_a_client_that_dies_without_ending_does_not_hold_the_graph(
         doomed = rig.link("doomed_client")
         assert doomed.start("sess-dead", {}).endswith("sess-dead")
         # The client's node disappears from the graph as when its process is SIGKILLed.
-        rig.executor.remove_node(doomed.graph.node)
-        doomed.graph.node.destroy_node()
+        rig.inproc.remove(doomed.graph.node)
         nxt = rig.link("next_client")
         t0 = time.monotonic()
         bag = ""
@@ -411,6 +394,7 @@ def test_a_client_that_dies_without_ending_does_not_hold_the_graph(
         assert bag.endswith("sess-next"), "the dead client's bag held the graph"
         reader = BagReader(tmp_path / "bags" / "sess-dead")
         assert reader.complete and reader.custom_data["session_end"] == "client_lost"
+        rig.log("client_lost")
         assert "doomed_client" in rig.log() and "client_lost" in rig.log()
         nxt.stop("sess-next", {"note": "done"})
 
@@ -422,7 +406,7 @@ def test_hostile_session_events_cannot_take_over_the_open_bag(tmp_path, rig_fact
     neither close, steal nor kill anything (review findings)."""
     from std_msgs.msg import String
 
-    rig = rig_factory(tmp_path / "bags", extra=("-p", "client_timeout_s:=1.0"))
+    rig = rig_factory(tmp_path / "bags", overrides={"client_timeout_s": 1.0})
     link_a = rig.link("client_a")
     with fault_ledger.inject("hostile_request", "session events against an open bag"):
         assert link_a.start("sess-a", {}).endswith("sess-a")
