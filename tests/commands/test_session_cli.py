@@ -2,7 +2,8 @@
 
 A failed session still writes its ``--json`` (``"ok": false`` and the error) and its bag ends
 with the ``end`` event carrying the error; a killed node is named; SIGKILL of the launcher
-leaves no process of its graph behind.
+leaves no process of its graph behind.  (``nbvs measure`` against ``nbvs launch`` with a
+killed node: the kill matrix, ``tests/nodes/test_node_failures.py``.)
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ from pathlib import Path
 
 import pytest
 
-from nbvs_ros.graph import REQUIRED_NODES
 from tests.commands.cli_procs import (
     Cli,
     cli_env,
@@ -147,42 +147,6 @@ def test_sigkill_of_demo_leaves_no_orphans(tmp_path: Path) -> None:
     print(f"orphans per trial after SIGKILL of nbvs demo: {counts}")
     LEDGER.orphans += sum(counts)  # the demo's own domains: the fixture cannot see them
     assert counts == [0, 0, 0], orphans
-
-
-@pytest.mark.parametrize("victim", REQUIRED_NODES)
-def test_measure_names_the_killed_node(tmp_path: Path, domain_id: int, victim: str) -> None:
-    """``nbvs launch --sim`` in the background, ``nbvs measure``, kill ``victim`` mid-session."""
-    env = cli_env(ROS_DOMAIN_ID=str(domain_id))
-    launch = Cli(["launch", "--sim", "--domain-id", str(domain_id)], tmp_path, env, "launch")
-    out = tmp_path / "out.json"
-    measure = None
-    try:
-        for node in ("trajectory_server", "miic_learner", "compliance_estimator"):
-            node_pid(domain_id, node, 60)
-        measure = Cli(
-            ["measure", "--json", str(out), "--no-report", "--session-id", "m"],
-            tmp_path,
-            env,
-            "measure",
-        )
-        measure.wait_for(FIRST_ITERATION, 120)
-        os.kill(node_pid(domain_id, victim), signal.SIGKILL)
-        rc = measure.wait(60)
-        assert rc == 1, measure.output()
-        err = [ln for ln in measure.stderr().splitlines() if ln.startswith("error:")]
-        assert err and victim in err[-1], measure.output()
-        assert not any(n in err[-1] for n in set(REQUIRED_NODES) - {victim}), err[-1]
-        # Named from the launcher's announcement, not guessed from the graph (a survivor slow
-        # to leave the graph on a loaded machine was once named by that fallback).
-        assert "reported by nbvs launch" in err[-1], err[-1]
-        result = _json(out)
-        assert result["ok"] is False and victim in result["error"]
-    finally:
-        if measure is not None:
-            measure.close()
-        launch.close()
-        # Survivors of the domain are found, counted and killed by the fault fixture
-        # (tests/conftest.py) after this test: they would be orphans of `nbvs launch`.
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
