@@ -14,6 +14,7 @@ import time
 import pytest
 from rclpy.node import Node
 
+from nbvs_ros.msgconv import trajectory_spec
 from nbvs_ros.session import SessionOptions
 from tests.nodes.graph_helpers import Graph, run_session_in_thread
 
@@ -39,7 +40,10 @@ def test_sigstop_of_a_node_fails_the_session(
     pid = graph.child(victim).popen.pid
     with fault_ledger.inject("sigstop", victim):
         try:
-            th, box = run_session_in_thread(graph, SessionOptions(session_id=f"stop-{victim}"))
+            # A 1 s trajectory: no fit number is asserted here (the paper's 6 s is for the
+            # fit tests).
+            opts = SessionOptions(session_id=f"stop-{victim}", spec=trajectory_spec(duration_s=1.0))
+            th, box = run_session_in_thread(graph, opts)
             deadline = time.monotonic() + 90
             while not box["reports"] and "error" not in box and time.monotonic() < deadline:
                 time.sleep(0.05)
