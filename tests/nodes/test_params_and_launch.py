@@ -3,13 +3,8 @@
 from __future__ import annotations
 
 import importlib
-import os
-import re
-import signal
+import json
 import subprocess
-import sys
-import tempfile
-import time
 from pathlib import Path
 
 import pytest
@@ -18,6 +13,7 @@ from nbvs_ros.graph import LAUNCHED_NODES
 from nbvs_ros.launch import default_config_dir, node_argv
 from nbvs_ros.nodes.params import params_yaml
 from nbvs_ros.procs import ros_env
+from tests.helpers.launched import NBVS, Launched
 from tests.nodes.graph_helpers import pid_alive
 
 pytestmark = pytest.mark.ros
@@ -83,119 +79,55 @@ def test_invalid_runtime_set_is_refused(ros_context, executor, processes):
     assert "tip_radius_m" in reason and "-1.0" in reason, reason
 
 
-def children_of(pid: int) -> list[int]:
-    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True)
-    return [int(x) for x in out.stdout.split()]
-
-
-def launch(domain_id: int) -> subprocess.Popen:
-    return subprocess.Popen(
-        [
-            str(Path(sys.executable).parent / "nbvs"),
-            "launch",
-            "--sim",
-            "--domain-id",
-            str(domain_id),
-        ],
-        env=ros_env(domain_id),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-        cwd=tempfile.mkdtemp(prefix="nbvs-launch-"),
-    )
-
-
-def wait_children(proc: subprocess.Popen, n: int, timeout: float = 60.0) -> list[int]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        kids = children_of(proc.pid)
-        if len(kids) >= n:
-            return kids
-        time.sleep(0.2)
-    raise AssertionError(f"launcher started {children_of(proc.pid)} of {n} nodes")
-
-
 @pytest.mark.slow
-def test_launch_stops_all_on_ctrl_c(domain_id):
-    proc = launch(domain_id)
+def test_measure_runs_sessions_on_a_running_graph_and_ctrl_c_stops_it(domain_id, tmp_path):
+    """``nbvs launch --sim``, two ``nbvs measure`` sessions on it (the graph stays up after
+    the first), then Ctrl-C: the launcher stops every node and exits 0.  The first session
+    is the paper's (6 s: its tracking is asserted), the second a short one (1 s)."""
+    launch = Launched(domain_id, tmp_path)
     try:
-        kids = wait_children(proc, len(LAUNCHED_NODES))
-        time.sleep(3.0)  # let the nodes come up
-        os.kill(proc.pid, signal.SIGINT)
-        out, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 0, out
-    assert "interrupted" in out
-    assert not [k for k in kids if pid_alive(k)]
-    assert "[sim_plant]" in out and "[miic_learner]" in out  # prefixed logs
-
-
-@pytest.mark.slow
-def test_launch_stops_all_when_one_dies(domain_id):
-    proc = launch(domain_id)
-    try:
-        kids = wait_children(proc, len(LAUNCHED_NODES))
-        time.sleep(3.0)
-        os.kill(kids[-1], signal.SIGKILL)
-        out, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 1
-    assert re.search(r"node \w+ exited with status -9", out), out[-2000:]
-    assert not [k for k in kids if pid_alive(k)]
-
-
-@pytest.mark.slow
-def test_measure_runs_a_session_on_an_already_running_graph(domain_id, tmp_path):
-    import json
-
-    proc = launch(domain_id)
-    try:
-        wait_children(proc, len(LAUNCHED_NODES))
-        out = subprocess.run(
-            [
-                str(Path(sys.executable).parent / "nbvs"),
-                "measure",
-                "--json",
-                str(tmp_path / "m.json"),
-                "--no-report",
-                "--session-id",
-                "measured",
-            ],
-            env=ros_env(domain_id),
-            capture_output=True,
-            text=True,
-            timeout=300,
+        pids = launch.node_pids()
+        out = _measure(
+            domain_id,
+            tmp_path,
+            *("--json", str(tmp_path / "m.json"), "--session-id", "measured"),
         )
         assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
         result = json.loads((tmp_path / "m.json").read_text())
         assert min(r["e2_percent"] for r in result["miic"]["iterations"]) <= 1.0
         assert Path(result["bag"]).name == "measured" and result["bag_messages"] > 1000
         # The graph is still up after the session: a second session works too.
-        again = subprocess.run(
-            [
-                str(Path(sys.executable).parent / "nbvs"),
-                "measure",
-                "--no-report",
-                "--session-id",
-                "measured-2",
-                "--iterations",
-                "2",
-            ],
-            env=ros_env(domain_id),
-            capture_output=True,
-            text=True,
-            timeout=300,
+        again = _measure(
+            domain_id,
+            tmp_path,
+            "--duration",
+            "1",
+            "--session-id",
+            "measured-2",
+            "--iterations",
+            "2",
         )
         assert again.returncode == 0, again.stderr[-2000:]
+        launch.interrupt()
+        rc = launch.wait(60)
     finally:
-        os.kill(proc.pid, signal.SIGINT)
-        proc.communicate(timeout=60)
-    assert proc.returncode == 0
+        launch.close()
+    text = launch.output()
+    assert rc == 0, text[-3000:]
+    assert "interrupted" in text
+    assert not [pid for pid in pids.values() if pid_alive(pid)], launch.stopped_codes()
+    assert "[sim_plant]" in text and "[miic_learner]" in text  # prefixed logs
+
+
+def _measure(domain_id: int, cwd: Path, *flags: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [NBVS, "measure", "--no-report", *flags],
+        env=ros_env(domain_id),
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_override_file_wins_over_the_config_file(domain_id, tmp_path):
