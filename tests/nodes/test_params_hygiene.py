@@ -8,8 +8,9 @@ import time
 from pathlib import Path
 
 import pytest
+from nbvs_msgs.srv import GenerateTrajectory
 
-from nbvs_ros.graph import LAUNCHED_NODES
+from nbvs_ros.graph import LAUNCHED_NODES, Topics
 from nbvs_ros.launch import default_config_dir, node_executable
 from nbvs_ros.procs import ros_env
 
@@ -41,15 +42,21 @@ def test_misspelt_parameter_in_params_file_is_refused_at_start(key, domain_id, t
     assert "Traceback" not in out.stderr
 
 
-def test_known_parameters_and_ros_internal_ones_start(domain_id, tmp_path):
-    # The shipped file plus use_sim_time: the node comes up (and is then stopped by the test).
+def test_known_parameters_and_ros_internal_ones_start(domain_id, tmp_path, probe):
+    # The shipped file plus use_sim_time: the node comes up - it serves its service, which
+    # it creates after every parameter was checked - and keeps running.
     params = tmp_path / "trajectory_server.yaml"
     text = (default_config_dir() / "trajectory_server.yaml").read_text()
     params.write_text(text + "    use_sim_time: false\n")
     argv = [node_executable("trajectory_server"), "--ros-args", "--params-file", str(params)]
     proc = subprocess.Popen(argv, env=ros_env(domain_id), stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(6.0)
+        gen = probe.create_client(GenerateTrajectory, Topics.GENERATE_TRAJECTORY)
+        deadline = time.monotonic() + 60.0
+        while not gen.service_is_ready() and proc.poll() is None:
+            assert time.monotonic() < deadline, "trajectory_server never served its service"
+            time.sleep(0.1)
+        time.sleep(0.5)
         assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
     finally:
         proc.terminate()
