@@ -1,80 +1,93 @@
-"""The whole NBVS session over DDS, every node in its own process, on an isolated domain."""
+"""The whole NBVS session over DDS, every node in its own process, on an isolated domain, at
+the paper's settings (6 s of white noise at 50 kHz, six iterations): the suite's shared
+``nbvs demo`` (``demo_run``, one graph start for every test that reads a demo's outputs).
+
+Truths: the paper's Table II (the simulated sample), config/xy_stage.yaml for where the
+stage went, and the session's bag read with ``rosbags`` (what went over DDS: the command
+streams, the iteration reports, the stage positions).
+"""
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
-from rclpy.node import Node
+import yaml
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
 
 from nbvs_ros.core.model.rig import TABLE_II_AVERAGE as TRUTH
-from nbvs_ros.session import SessionOptions
-from tests.nodes.graph_helpers import Graph, pid_alive
+from nbvs_ros.graph import Topics
+from nbvs_ros.launch import default_config_dir
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
-def session(request):
-    # Module scope: one graph, one session; fixtures of function scope are built by hand.
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import MultiThreadedExecutor
-
-    from nbvs_ros.procs import allocate_domain_id
-
-    lease = allocate_domain_id()
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=lease.domain_id)
-    node = Node("test_session", context=ctx)
-    ex = MultiThreadedExecutor(num_threads=4, context=ctx)
-    ex.add_node(node)
-    import threading
-
-    threading.Thread(target=ex.spin, daemon=True).start()
-    from nbvs_msgs.msg import SignalBlock
-
-    from nbvs_ros.graph import COMMAND_QOS, Topics
-    from nbvs_ros.stream import block_data
-
+def session(demo_run) -> tuple[dict, dict]:
+    """(session summary, what the bag says), the bag read once with rosbags: the first and
+    last commanded volts of every run, the iteration reports in order, the stage positions
+    (log time, frame, x, y) and each run's first photodiode block's log time."""
+    work, result, bag, _report = demo_run
+    # The demo stopped its whole graph: no process it started (all run in its work
+    # directory) is left.
+    left = _processes_in(work)
+    assert not left, f"processes left behind: {left}"
     ends: dict[str, list[float]] = {}
+    seen: dict = {"ends": ends, "iterations": [], "positions": [], "first_block": {}}
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with AnyReader([Path(bag)], default_typestore=store) as reader:
+        for conn, t, raw in reader.messages():
+            if conn.topic == Topics.COMMAND:
+                m = reader.deserialize(raw, conn.msgtype)
+                if m.block_index == 0:
+                    ends[m.run_id] = [float(m.data[0]), float("nan")]
+                if m.last:
+                    ends.setdefault(m.run_id, [float("nan"), 0.0])[1] = float(m.data[-1])
+            elif conn.topic == Topics.ITERATION:
+                seen["iterations"].append(reader.deserialize(raw, conn.msgtype).iteration)
+            elif conn.topic == Topics.STAGE_POSITION:
+                m = reader.deserialize(raw, conn.msgtype)
+                seen["positions"].append((t, m.header.frame_id, m.point.x, m.point.y))
+            elif conn.topic == Topics.PHOTODIODE:
+                m = reader.deserialize(raw, conn.msgtype)
+                seen["first_block"].setdefault(m.run_id, t)
+    return result, seen
 
-    def on_command(msg) -> None:  # first and last commanded volts of every run
-        x = block_data(msg)
-        if msg.block_index == 0:
-            ends[msg.run_id] = [float(x[0]), float("nan")]
-        if msg.last:
-            ends.setdefault(msg.run_id, [float("nan"), 0.0])[1] = float(x[-1])
 
-    node.create_subscription(SignalBlock, Topics.COMMAND, on_command, COMMAND_QOS.profile())
-    graph = Graph(lease.domain_id, node)
-    graph.command_ends = ends
-    reports = []
-    try:
-        opts = SessionOptions(session_id="e2e", max_iterations=6)
-        result = graph.client.run(opts, reports.append)
-        yield result, reports, graph
-    finally:
-        codes = graph.stop()
-        pids = graph.pids()
-        ex.shutdown(timeout_sec=2.0)
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
-        lease.release()
-        assert not [p for p in pids if pid_alive(p)], f"processes left behind: {codes}"
+def _processes_in(cwd: Path) -> dict[int, str]:
+    """pid -> command line of every live process of ours whose working directory is ``cwd``."""
+    found: dict[int, str] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if (
+                entry.stat().st_uid != os.getuid()
+                or Path(os.readlink(entry / "cwd")) != cwd.resolve()
+            ):
+                continue
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        found[int(entry.name)] = cmd.rstrip()
+    return found
 
 
 def test_tracking_by_iteration_5(session):
-    result, reports, _ = session
+    result, seen = session
     its = {r["iteration"]: r for r in result["miic"]["iterations"]}
     assert set(range(1, 6)) <= set(its)
     assert min(its[k]["e2_percent"] for k in range(1, 6)) <= 1.0
     assert min(its[k]["einf_percent"] for k in range(1, 6)) <= 3.0
-    # Progress reached the client over DDS while learning, one report per iteration.
-    assert [r.iteration for r in reports] == sorted(its)
+    # Progress went out over DDS while learning, one report per iteration, in order.
+    assert seen["iterations"] == sorted(its)
 
 
 def test_prony_within_3_percent_of_table_ii(session):
-    result, _, _ = session
+    result, _ = session
     p = result["prony"]
     assert result["order"] == 4
     np.testing.assert_allclose(p["J0"], TRUTH.J0_per_Pa, rtol=0.03)
@@ -83,14 +96,14 @@ def test_prony_within_3_percent_of_table_ii(session):
 
 
 def test_moduli_within_half_percent(session):
-    result, _, _ = session
+    result, _ = session
     assert result["instantaneous_modulus_Pa"] == pytest.approx(1 / 1.62e-6, rel=0.005)
     assert result["relaxed_modulus_Pa"] == pytest.approx(1 / 9.11e-6, rel=0.005)
 
 
 def test_every_run_starts_and_ends_at_zero_volts(session):
-    result, _, graph = session
-    ends = graph.command_ends
+    result, seen = session
+    ends = seen["ends"]
     runs = [r["run_id"] for r in result["miic"]["iterations"]] + [result["hard_run_id"]]
     assert set(runs) <= set(ends), f"command streams seen: {sorted(ends)}"
     for run_id, (first, last) in ends.items():
@@ -101,35 +114,18 @@ def test_the_stage_position_of_every_run_is_in_the_json_and_the_bag(session):
     """xy_stage put the soft sample under the tip for learning and the hard reference for
     the replay: the session JSON says where (config/xy_stage.yaml), and the bag, read with
     rosbags, has the latched position before each run's first photodiode block."""
-    from pathlib import Path
-
-    import yaml
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    from nbvs_ros.launch import default_config_dir
-
-    result, _, _graph = session
+    result, seen = session
     cfg = yaml.safe_load((default_config_dir() / "xy_stage.yaml").read_text())
     cfg = cfg["xy_stage"]["ros__parameters"]
     where = {s: {"x_m": cfg[f"{s}_x_m"], "y_m": cfg[f"{s}_y_m"]} for s in ("soft", "hard")}
     assert result["stage"] == where
-    positions: list[tuple[int, str, float, float]] = []
-    first_block: dict[str, int] = {}
-    store = get_typestore(Stores.ROS2_JAZZY)
-    with AnyReader([Path(result["bag"])], default_typestore=store) as reader:
-        for conn, t, raw in reader.messages():
-            if conn.topic == "/nbvs/stage/position":
-                m = reader.deserialize(raw, conn.msgtype)
-                positions.append((t, m.header.frame_id, m.point.x, m.point.y))
-            elif conn.topic == "/nbvs/raw/photodiode":
-                m = reader.deserialize(raw, conn.msgtype)
-                first_block.setdefault(m.run_id, t)
+    positions = seen["positions"]
     assert [(s, x, y) for _t, s, x, y in positions] == [
         (s, where[s]["x_m"], where[s]["y_m"]) for s in ("soft", "hard")
     ]
     runs = [r["run_id"] for r in result["miic"]["iterations"]] + [result["hard_run_id"]]
     for run in runs:
-        before = [s for t, s, _x, _y in positions if t < first_block[run]]
+        first = seen["first_block"][run]
+        before = [s for t, s, _x, _y in positions if t < first]
         expect = "hard" if run == result["hard_run_id"] else "soft"
-        assert before and before[-1] == expect, (run, positions, first_block[run])
+        assert before and before[-1] == expect, (run, positions, first)
