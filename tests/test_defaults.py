@@ -31,9 +31,6 @@ CONFIG = ROOT / "config"
 ELSEWHERE = {
     "probe_controller": "branch probe moves probe_controller's defaults to config dataclasses",
     "xy_stage": "branch probe moves xy_stage's defaults to config dataclasses",
-    "sim_plant": "branch rig moves sim_plant's defaults to config dataclasses",
-    "daq_rig": "branch rig moves daq_rig's defaults to config dataclasses",
-    "z_piezo_driver": "branch rig (owner of z_piezo_driver) moves its defaults",
 }
 
 

@@ -50,10 +50,12 @@ from ..backends.hardware.nidaqmx_io import (
 from ..backends.hardware.streamer import BlockStreamer
 from ..core.model.rig import Sampling
 from ..stream import block_data
+from .defaults import DaqRigDefaults
 from .params import Param, ParameterError, core_kwargs, field_param
 from .rig_side import RIG_PARAMS, Recorded, RigNode
 from .runner import run_node
 
+_NODE = DaqRigDefaults()
 _D = DaqConfig()
 _PARAMS = (
     Param("device", _D.device, "NI-DAQmx device name (NI MAX)", field="device"),
@@ -89,7 +91,7 @@ _PARAMS = (
     ),
     Param(
         "amplifier_gain_v_per_v",
-        15.0,
+        _NODE.amplifier_gain_v_per_v,
         "piezo amplifier gain (V at the piezo per V at AO)",
         "V/V",
         1e-3,
@@ -118,7 +120,7 @@ _PARAMS = (
     ),
     Param(
         "prefill_blocks",
-        4,
+        _NODE.prefill_blocks,
         "command blocks written before the tasks start (below the driver's window_blocks)",
         "blocks",
         1,
@@ -140,16 +142,30 @@ _PARAMS = (
         600.0,
         field="timeout_s",
     ),
-    Param("ramp_down_s", 0.05, "ramp to 0 V after a fault or the watchdog", "s", 0.0, 10.0),
+    Param(
+        "ramp_down_s",
+        _NODE.ramp_down_s,
+        "ramp to 0 V after a fault or the watchdog",
+        "s",
+        0.0,
+        10.0,
+    ),
     Param(
         "latency_probe_amplitude_v",
-        0.05,
+        _NODE.latency_probe_amplitude_v,
         "AO amplitude of the start-up latency probe; 0 = skip",
         "V",
         0.0,
         1.0,
     ),
-    Param("latency_probe_samples", 2000, "length of the latency probe", "samples", 256, 1_000_000),
+    Param(
+        "latency_probe_samples",
+        _NODE.latency_probe_samples,
+        "length of the latency probe",
+        "samples",
+        256,
+        1_000_000,
+    ),
     *RIG_PARAMS,
 )
 #: Read when used; every other parameter configures the DAQ once at start-up.

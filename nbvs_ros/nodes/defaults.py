@@ -82,3 +82,45 @@ class BagAnalysisDefaults:
     poisson_ratio: float = -1.0
     report_dir: str = ""
     keep_alive: bool = False
+
+
+@dataclass(frozen=True)
+class DriverDefaults:
+    """z_piezo_driver: drive limits, blocks and timeouts."""
+
+    backend: str = "sim"
+    v_min: float = -10.0
+    v_max: float = 150.0
+    max_slew_v_per_s: float = 5.0e6
+    block_samples: int = 5000
+    window_blocks: int = 8
+    ack_timeout_s: float = 5.0
+    ramp_down_s: float = 0.05
+    max_run_s: float = 600.0
+
+
+@dataclass(frozen=True)
+class DaqRigDefaults:
+    """daq_rig: the amplifier, the output buffer and the latency probe."""
+
+    amplifier_gain_v_per_v: float = 15.0
+    prefill_blocks: int = 4
+    ramp_down_s: float = 0.05
+    latency_probe_amplitude_v: float = 0.05
+    latency_probe_samples: int = 2000
+
+
+@dataclass(frozen=True)
+class SimPlantDefaults:
+    """sim_plant: the settings of the simulated rig that set no core field."""
+
+    hard_reference_stiffness_n_per_m: float = 0.0
+    sample_map_file: str = ""
+    realtime: bool = False
+
+
+@dataclass(frozen=True)
+class RigSideDefaults:
+    """Every rig node (sim_plant, daq_rig): the command-stream watchdog."""
+
+    watchdog_s: float = 3.0

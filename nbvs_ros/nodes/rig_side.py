@@ -44,14 +44,23 @@ from ..core.physics.at_rest import AcquireLimits
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, LATCHED_QOS, Topics
 from ..ids import InvalidIdError, check_id
 from ..msgconv import derived_block, make_block
+from .defaults import RigSideDefaults
 from .guard import guarded_service
 from .params import Param, declare, field_param
 
+_D = RigSideDefaults()
 _LIMITS = AcquireLimits()
 #: The parameters every rig node has (``watchdog_s`` is read when used; the acquire limits
 #: are latched in the rig info, so a node declares them read-only).
 RIG_PARAMS = (
-    Param("watchdog_s", 3.0, "ramp to 0 V when a run's commands stop this long", "s", 0.05, 600.0),
+    Param(
+        "watchdog_s",
+        _D.watchdog_s,
+        "ramp to 0 V when a run's commands stop this long",
+        "s",
+        0.05,
+        600.0,
+    ),
     field_param(
         _LIMITS,
         "max_acquire_rate_Hz",

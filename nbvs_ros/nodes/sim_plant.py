@@ -66,10 +66,12 @@ from ..core.physics.zdynamics import ZDynamics, ZMode
 from ..graph import LATCHED_QOS, Topics
 from ..io.sample_map import SampleMap, SampleMapError, load_sample_map
 from ..stream import block_data
+from .defaults import SimPlantDefaults
 from .params import Param, ParameterError, core_kwargs, field_param, indenter_params
 from .rig_side import RIG_PARAMS, Recorded, RigNode
 from .runner import run_node
 
+_NODE = SimPlantDefaults()
 _D = PlantConfig()
 _REST = AtRest()
 _PARAMS = (
@@ -158,7 +160,7 @@ _PARAMS = (
     ),
     Param(
         "hard_reference_stiffness_n_per_m",
-        0.0,
+        _NODE.hard_reference_stiffness_n_per_m,
         "contact stiffness k_h of the hard reference, in series with the lever; 0 = rigid",
         "N/m",
         0.0,
@@ -174,7 +176,7 @@ _PARAMS = (
     ),
     Param(
         "sample_map_file",
-        "",
+        _NODE.sample_map_file,
         "heterogeneous sample: YAML file of materials by stage position (config/samples/); "
         "empty = a uniform sample of the prony_* parameters",
     ),
@@ -212,7 +214,9 @@ _PARAMS = (
         1e-17,
     ),
     *RIG_PARAMS,
-    Param("realtime", False, "pace output at the sample rate instead of as fast as possible"),
+    Param(
+        "realtime", _NODE.realtime, "pace output at the sample rate instead of as fast as possible"
+    ),
 )
 #: Read at every block or timer tick; every other parameter builds the simulated rig once at
 #: start-up and is read-only (restart the node to change the rig).

@@ -35,6 +35,7 @@ from ..ids import check_id
 from ..msgconv import waveform_samples
 from ..stream import split_blocks
 from .actions import RESULT_TIMEOUT_S
+from .defaults import DriverDefaults
 from .guard import guarded_action
 from .lifecycle import guard_transitions
 from .params import Param, declare, field_param
@@ -42,28 +43,33 @@ from .runner import run_node
 
 #: At shutdown: the longest wait (s) for the rig to acknowledge the final ramp (and for DDS
 #: to deliver it); the ramp itself is always sent.
+_D = DriverDefaults()
 SHUTDOWN_ACK_S = 1.0
 
 PARAMS = (
-    Param("backend", "sim", "hardware backend", choices=BACKENDS, read_only=True),
+    Param("backend", _D.backend, "hardware backend", choices=BACKENDS, read_only=True),
     field_param(Sampling(), "sample_rate_Hz", "output sample rate", "Hz", 1.0, 1e8),
-    Param("v_min", -10.0, "lowest drive voltage allowed", "V", -1000.0, 1000.0),
-    Param("v_max", 150.0, "highest drive voltage allowed", "V", -1000.0, 1000.0),
-    Param("max_slew_v_per_s", 5.0e6, "largest drive slew rate allowed", "V/s", 1.0, 1e12),
-    Param("block_samples", 5000, "samples per command block", min=16, max=1_000_000),
+    Param("v_min", _D.v_min, "lowest drive voltage allowed", "V", -1000.0, 1000.0),
+    Param("v_max", _D.v_max, "highest drive voltage allowed", "V", -1000.0, 1000.0),
+    Param(
+        "max_slew_v_per_s", _D.max_slew_v_per_s, "largest drive slew rate allowed", "V/s", 1.0, 1e12
+    ),
+    Param("block_samples", _D.block_samples, "samples per command block", min=16, max=1_000_000),
     Param(
         "window_blocks",
-        8,
+        _D.window_blocks,
         "blocks in flight before waiting for the rig",
         min=1,
         max=1000,
         read_only=True,
     ),
-    Param("ack_timeout_s", 5.0, "rig silence after which a run fails", "s", 0.1, 600.0),
-    Param("ramp_down_s", 0.05, "ramp to 0 V after each run and on abort", "s", 0.0, 10.0),
+    Param(
+        "ack_timeout_s", _D.ack_timeout_s, "rig silence after which a run fails", "s", 0.1, 600.0
+    ),
+    Param("ramp_down_s", _D.ramp_down_s, "ramp to 0 V after each run and on abort", "s", 0.0, 10.0),
     Param(
         "max_run_s",
-        600.0,
+        _D.max_run_s,
         "longest run (ramp + pre-roll + record) a goal may ask",
         "s",
         0.001,
