@@ -7,6 +7,7 @@ sets the environment that rclpy reads (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOV
 from __future__ import annotations
 
 import fcntl
+import functools
 import os
 import shutil
 import signal
@@ -17,7 +18,7 @@ import threading
 from collections.abc import Callable, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from .waiting import wait_until
 
@@ -118,6 +119,11 @@ _RESET_SIGINT = (
     "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
     "os.execv(sys.argv[1], sys.argv[2:])"
 )
+
+
+def _all_exited(children: Sequence[Any]) -> bool:
+    """Whether every child (a ``returncode`` holder) has exited."""
+    return all(c.returncode is not None for c in children)
 
 
 def sigint_ignored() -> bool:
@@ -263,7 +269,7 @@ class ProcessGroup:
                     pass
             try:  # escalate to the next signal when the grace period passes
                 wait_until(
-                    lambda alive=alive: all(c.returncode is not None for c in alive),
+                    functools.partial(_all_exited, alive),
                     grace_s if sig != signal.SIGKILL else 10.0,
                     "",
                     poll_s=0.05,

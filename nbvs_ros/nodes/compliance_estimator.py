@@ -145,7 +145,9 @@ class ComplianceEstimator(Node):
             force = self.record(self.force, req.soft_run_id)
             d_soft = self.record(self.deflection, req.soft_run_id)
             d_hard = self.record(self.deflection, req.hard_run_id)
-            fs = self.force.get(req.soft_run_id).sample_rate_hz
+            soft = self.force.get(req.soft_run_id)
+            assert soft is not None  # self.record waited for it
+            fs = soft.sample_rate_hz
             result = analyze_records(
                 force,
                 indentation_m(d_soft, d_hard),

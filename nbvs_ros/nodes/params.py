@@ -195,7 +195,7 @@ def indenter_params(default: Indenter, *, read_only: bool = False) -> tuple[Para
     geometric value is used only by its kind.  ROS ranges are closed, so the cone's open
     (0, 90) deg is [0.1, 89.9] deg here.
     """
-    kw = {"read_only": read_only}
+    kw: dict[str, Any] = {"read_only": read_only}
     return (
         Param(
             "indenter",
@@ -278,9 +278,9 @@ def declare(node, params: Sequence[Param]) -> dict[str, Any]:
                 else f"outside {p.allowed()}"
             )
             raise ParameterError(_message(node, p, given, reason)) from None
-        reason = p.check(values[p.name])
-        if reason:
-            raise ParameterError(_message(node, p, values[p.name], reason))
+        problem = p.check(values[p.name])
+        if problem:
+            raise ParameterError(_message(node, p, values[p.name], problem))
 
     def on_set(changes) -> SetParametersResult:
         for change in changes:

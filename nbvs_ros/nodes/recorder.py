@@ -21,6 +21,7 @@ keeps running.
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 import threading
@@ -114,7 +115,7 @@ class Recorder(Node):
         self.subs[topic] = self.create_subscription(
             cls,
             topic,
-            lambda data, t=topic: self.on_message(t, data),
+            functools.partial(self.on_message, topic),
             _deep(qos),
             raw=True,
             callback_group=self.group,

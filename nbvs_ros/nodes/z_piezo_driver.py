@@ -301,6 +301,8 @@ class ZPiezoDriver(LifecycleNode):
         start = run.n_ramp + run.n_preroll
         info = RunInfo(goal.run_id, rate, samples.size, start, run.n_record, goal.surface)
         backend = self.backend
+        if backend is None:  # not configured: the action server exists only once it is
+            raise ValueError("z_piezo_driver is not configured; configure and activate it")
         backend.begin_run(info)
         blocks = split_blocks(samples.size, p["block_samples"])
         timeout = p["ack_timeout_s"]

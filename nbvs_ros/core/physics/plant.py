@@ -208,7 +208,7 @@ class PlantSimulator:
 
     # -- state --------------------------------------------------------------------------
     @property
-    def surface(self) -> str:
+    def surface(self) -> Surface:
         return self._surface
 
     @property
