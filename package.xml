@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>nbvs_ros</name>
-  <version>0.1.0</version>
+  <version>0.3.0</version>
   <description>Broadband nanomechanical viscoelastic spectroscopy: MIIC force tracking, compliance estimation and Prony identification on a ROS 2 node graph.</description>
   <maintainer email="maintainers@nbvs-ros.org">nbvs_ros maintainers</maintainer>
   <license>Apache-2.0</license>

@@ -289,8 +289,15 @@ def ensure_interfaces(force: bool) -> None:
 
 def ensure_project(force: bool) -> None:
     # graph.py holds the node registry setup.py makes the executables from: a new node
-    # needs the reinstall too
-    key = digest(ROOT / "setup.py", ROOT / "setup.cfg", ROOT / "pyproject.toml", LOCK, GRAPH_PY)
+    # needs the reinstall too; package.xml holds the version the metadata carries
+    key = digest(
+        ROOT / "setup.py",
+        ROOT / "setup.cfg",
+        ROOT / "pyproject.toml",
+        ROOT / "package.xml",
+        LOCK,
+        GRAPH_PY,
+    )
     if not force and stamp_ok("nbvs_ros", key) and (VENV / "bin" / "nbvs").exists():
         return
     log("installing nbvs_ros (editable) and its executables into .venv/bin")

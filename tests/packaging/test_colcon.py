@@ -97,3 +97,17 @@ def test_workspace_packages_shadow_the_venv(workspace: Path) -> None:
     assert lines[0].startswith(str(workspace / "install" / "nbvs_msgs"))
     assert lines[1].startswith(str(workspace / "install" / "nbvs_ros"))
     assert lines[2] == "V"
+
+
+def test_the_shipped_config_files_are_installed(workspace: Path) -> None:
+    """Every file under config/ (node parameters, rigs, samples) lands in share/nbvs_ros,
+    where ``nbvs launch`` looks for it on a colcon install."""
+    share = workspace / "install" / "nbvs_ros" / "share" / "nbvs_ros"
+    shipped = sorted(
+        p.relative_to(REPO).as_posix()
+        for p in (REPO / "config").rglob("*")
+        if p.is_file() and p.suffix in {".yaml", ".yml", ".md"}
+    )
+    assert any(s.startswith("config/samples/") for s in shipped), shipped
+    missing = [s for s in shipped if not (share / s).is_file()]
+    assert not missing, f"not installed by setup.py data_files: {missing}"
