@@ -1,11 +1,21 @@
-"""Approach rules against their closed forms and a simulated approach onto series springs."""
+"""Approach rules against their closed forms and a simulated approach onto series springs;
+the withdraw target and a reading's mean and standard error."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
-from nbvs_ros.core.control.probe import contact_point_z_m, contact_threshold_N, next_approach_step_m
+from nbvs_ros.core.control.probe import (
+    ProbeError,
+    contact_point_z_m,
+    contact_threshold_N,
+    mean_and_sem,
+    next_approach_step_m,
+    withdraw_target_z_m,
+)
 
 
 def test_step_out_of_contact_is_the_force_budget() -> None:
@@ -91,3 +101,28 @@ def test_contact_point_from_the_force_line() -> None:
         contact_point_z_m(z1, np.zeros(9), 0.5e-9)
     with pytest.raises(ValueError, match="threshold_N"):
         contact_point_z_m(z1, np.zeros(10), 0.0)
+
+
+def test_withdraw_target_and_its_refusals() -> None:
+    """The withdraw distances moved from test_probe_hostile (over DDS)."""
+    assert withdraw_target_z_m(0.0, 1e-6) == pytest.approx(-1e-6, abs=1e-18)
+    assert withdraw_target_z_m(-1e-6, 1e-6) == pytest.approx(-2e-6, abs=1e-18)
+    for distance, expect in (
+        (float("nan"), "distance_m = nan"),
+        (-1e-6, "distance_m = -1e-06"),
+        (float("inf"), "distance_m = inf"),
+        (1.0, "must lie in (0, 1e-3] m"),
+    ):
+        with pytest.raises(ProbeError) as err:
+            withdraw_target_z_m(0.0, distance)
+        assert expect in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_reading_is_the_mean_and_its_standard_error() -> None:
+    mean, sem = mean_and_sem([1.0, 2.0, 3.0, 6.0])
+    # mean 3, sample std sqrt(((-2)^2 + 1 + 0 + 9) / 3) = sqrt(14 / 3), sem = std / 2
+    assert mean == 3.0 and sem == pytest.approx(math.sqrt(14 / 3) / 2)
+    with pytest.raises(ProbeError, match="record again"):
+        mean_and_sem([1.0])
+    with pytest.raises(ProbeError, match="record again"):
+        mean_and_sem([1.0, float("nan")])

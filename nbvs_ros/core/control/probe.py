@@ -1,6 +1,10 @@
-"""Rules for bringing the tip to the surface: step size, contact threshold, contact point.
+"""What every probe step shares: its errors, its rig access settings, and the approach rules.
 
-Scalars and arrays in SI units (m, N, N/m); no ROS.
+Scalars and arrays in SI units (m, N, N/m); no ROS.  The procedures themselves take the rig
+as callables: :func:`~nbvs_ros.core.control.approach.approach`,
+:func:`~nbvs_ros.core.control.ramp.sensitivity_ramp` and
+:func:`~nbvs_ros.core.control.thermal_tune.thermal_tune`; ``probe_controller`` wires them to
+the stage and the rig.
 
 The approach moves the sample toward the tip in steps and reads the lever force
 F = K d (d the deflection) after each step.  Lever (stiffness K) and contact (stiffness k_c,
@@ -16,11 +20,104 @@ whatever the sample.  Bounding s by the force budget therefore bounds the oversh
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["contact_point_z_m", "contact_threshold_N", "next_approach_step_m"]
+from ..model.rig import Sampling
+
+__all__ = [
+    "MoveZ",
+    "ProbeCancelled",
+    "ProbeError",
+    "ProbeRig",
+    "WithdrawConfig",
+    "check_cancelled",
+    "contact_point_z_m",
+    "contact_threshold_N",
+    "mean_and_sem",
+    "next_approach_step_m",
+    "withdraw_target_z_m",
+]
+
+#: Move the stage z to ``z_m`` (m) at most at ``speed_m_per_s`` (m/s); the z reached (m).
+MoveZ = Callable[[float, float], float]
+#: Longest withdraw (m): a millimetre lowers any sample clear of the tip.
+MAX_WITHDRAW_M = 1e-3
+
+
+class ProbeError(ValueError):
+    """A probe step refused or failed: one line naming the problem and the fix."""
+
+
+class ProbeCancelled(RuntimeError):
+    """The step was cancelled (by its client, or because its node is shutting down)."""
+
+
+@dataclass(frozen=True)
+class ProbeRig:
+    """How the probe steps read the rig.
+
+    Attributes
+    ----------
+    sample_rate_Hz : float
+        Rate of the short photodiode records of an approach or a ramp (Hz); the rig's rate.
+    record_samples : int
+        Samples of each such record (one reading = their mean), 200.
+    timeout_s : float
+        Longest wait for one stage move or record beyond its own travel or record time
+        (s), 20 s.
+    """
+
+    sample_rate_Hz: float = Sampling().sample_rate_Hz
+    record_samples: int = 200
+    timeout_s: float = 20.0
+
+
+@dataclass(frozen=True)
+class WithdrawConfig:
+    """A withdraw: lower the stage z by ``distance_m`` (2 um) at ``speed_factor`` (10) times
+    the approach speed (lifting the tip is always safe)."""
+
+    distance_m: float = 2e-6
+    speed_factor: float = 10.0
+
+
+def withdraw_target_z_m(start_z_m: float, distance_m: float) -> float:
+    """Stage z after a withdraw of ``distance_m`` (m) from ``start_z_m`` (m).
+
+    Raises
+    ------
+    ProbeError
+        ``distance_m`` not in (0, :data:`MAX_WITHDRAW_M`] m.
+    """
+    if not (math.isfinite(distance_m) and 0 < distance_m <= MAX_WITHDRAW_M):
+        raise ProbeError(f"withdraw distance_m = {distance_m!r} must lie in (0, 1e-3] m")
+    return float(start_z_m - distance_m)
+
+
+def mean_and_sem(record: ArrayLike) -> tuple[float, float]:
+    """Mean of a short record and its standard error s / sqrt(n) (the record's unit).
+
+    Raises
+    ------
+    ProbeError
+        Fewer than 2 samples or non-finite ones.
+    """
+    v = np.asarray(record, dtype=float)
+    if v.ndim != 1 or v.size < 2 or not np.all(np.isfinite(v)):
+        raise ProbeError(
+            f"a reading needs a 1-D record of >= 2 finite samples, got {v.size}; record again"
+        )
+    return float(v.mean()), float(v.std(ddof=1) / math.sqrt(v.size))
+
+
+def check_cancelled(cancelled: Callable[[], bool] | None) -> None:
+    """Raise :class:`ProbeCancelled` if ``cancelled()`` says so (None: never)."""
+    if cancelled is not None and cancelled():
+        raise ProbeCancelled("cancelled")
 
 
 def _finite(name: str, value: float) -> None:
