@@ -43,7 +43,6 @@ import time
 from dataclasses import replace
 from typing import Any
 
-from action_msgs.msg import GoalStatus, GoalStatusArray
 from geometry_msgs.msg import PointStamped
 from nbvs_msgs.srv import MoveStage, SelectSurface
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -59,37 +58,34 @@ from ..backends.stage import (
     DaqStageConfig,
     StageError,
     StagePosition,
-    stage_positions,
-    stage_volts,
-    z_volts,
 )
-from ..core.model.rig import HARD_X_M, SOFT_X_M
-from ..graph import ACTION_STATUS_QOS, LATCHED_QOS, Topics
+from ..graph import LATCHED_QOS, Topics
 from ..waiting import wait_until
+from .busy import BusyWatcher
 from .guard import guarded_service
-from .params import Param, ParameterError, declare
+from .params import Param, ParameterError, declare, field_param
 from .runner import run_node
+from .stage_settings import BACKENDS, StageConfig, move_problem, settings_problem
 
-BACKENDS = ("sim", "daq", "manual")
-_D = DaqStageConfig()
+_S, _D = StageConfig(), DaqStageConfig()
 _PARAMS = (
-    Param("backend", "sim", "what moves the stage", choices=BACKENDS),
-    Param("soft_x_m", SOFT_X_M, "stage x of the soft sample", "m", -1.0, 1.0),
-    Param("soft_y_m", 0.0, "stage y of the soft sample", "m", -1.0, 1.0),
-    Param("hard_x_m", HARD_X_M, "stage x of the hard reference", "m", -1.0, 1.0),
-    Param("hard_y_m", 0.0, "stage y of the hard reference", "m", -1.0, 1.0),
-    Param("settle_s", 0.2, "wait after a move before answering", "s", 0.0, 600.0),
-    Param(
+    field_param(_S, "backend", "what moves the stage", choices=BACKENDS),
+    field_param(_S, "soft_x_m", "stage x of the soft sample", "m", -1.0, 1.0),
+    field_param(_S, "soft_y_m", "stage y of the soft sample", "m", -1.0, 1.0),
+    field_param(_S, "hard_x_m", "stage x of the hard reference", "m", -1.0, 1.0),
+    field_param(_S, "hard_y_m", "stage y of the hard reference", "m", -1.0, 1.0),
+    field_param(_S, "settle_s", "wait after a move before answering", "s", 0.0, 600.0),
+    field_param(
+        _S,
         "z_settle_s",
-        0.002,
         "wait after a z-only move (approach step) before answering",
         "s",
         0.0,
         600.0,
     ),
-    Param(
+    field_param(
+        _S,
         "move_timeout_s",
-        10.0,
         "longest move: the simulated plant's answer, the DAQ write",
         "s",
         0.1,
@@ -109,20 +105,20 @@ _PARAMS = (
     Param("ao_min_v", _D.ao_min_V, "daq: AO range minimum of the stage channels", "V", -10.0, 10.0),
     Param("ao_max_v", _D.ao_max_V, "daq: AO range maximum of the stage channels", "V", -10.0, 10.0),
     Param("grpc_address", _D.grpc_address, "daq: NI gRPC Device Server host:port; empty = local"),
-    Param("initial_z_m", 0.0, "stage z (sample height) at start-up", "m", -1e-2, 1e-2),
-    Param("z_min_m", -100e-6, "lowest stage z (sample lowered: largest gap)", "m", -1e-2, 1e-2),
-    Param("z_max_m", 100e-6, "highest stage z (sample raised toward the tip)", "m", -1e-2, 1e-2),
-    Param(
+    field_param(_S, "initial_z_m", "stage z (sample height) at start-up", "m", -1e-2, 1e-2),
+    field_param(_S, "z_min_m", "lowest stage z (sample lowered: largest gap)", "m", -1e-2, 1e-2),
+    field_param(_S, "z_max_m", "highest stage z (sample raised toward the tip)", "m", -1e-2, 1e-2),
+    field_param(
+        _S,
         "max_speed_m_per_s",
-        20e-6,
         "fastest z move (a request's max_speed_m_per_s is capped by it)",
         "m/s",
         1e-12,
         1.0,
     ),
-    Param(
+    field_param(
+        _S,
         "park_z_m",
-        0.0,
         "safe z: at shutdown a stage above it moves down to it (tip withdrawn)",
         "m",
         -1e-2,
@@ -137,9 +133,9 @@ _PARAMS = (
         1e-12,
         1.0,
     ),
-    Param(
+    field_param(
+        _S,
         "confirm_timeout_s",
-        300.0,
         "manual: how long to wait for the operator's confirmation",
         "s",
         1.0,
@@ -151,61 +147,6 @@ LIVE_PARAMS = ("settle_s", "z_settle_s", "move_timeout_s", "confirm_timeout_s")
 PARAMS = tuple(p if p.name in LIVE_PARAMS else replace(p, read_only=True) for p in _PARAMS)
 #: How long a move waits for a goal that just ended to say so on its status topic (s).
 STATUS_GRACE_S = 3.0
-#: Goal states in which the tip may be in contact: no stage move then.
-_ACTIVE = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING, GoalStatus.STATUS_CANCELING)
-
-
-def daq_config(p: dict) -> DaqStageConfig:
-    return DaqStageConfig(
-        device=p["device"],
-        x_channel=p["x_channel"],
-        y_channel=p["y_channel"],
-        gain_m_per_V=p["stage_gain_m_per_v"],
-        ao_min_V=p["ao_min_v"],
-        ao_max_V=p["ao_max_v"],
-        grpc_address=p["grpc_address"],
-        timeout_s=p["move_timeout_s"],
-        z_channel=p["z_channel"],
-        z_gain_m_per_V=p["z_gain_m_per_v"],
-    )
-
-
-#: The axes of a MoveStage request.
-AXES = ("z", "xy", "xyz")
-
-
-def z_travel_problem(p: dict) -> str | None:
-    """Why the z parameters are inconsistent (one line), or None."""
-    lo, hi = p["z_min_m"], p["z_max_m"]
-    if lo >= hi:
-        return f"z_min_m = {lo:g} m is not below z_max_m = {hi:g} m; give z_min_m < z_max_m"
-    for name in ("initial_z_m", "park_z_m"):
-        if not lo <= p[name] <= hi:
-            return (
-                f"{name} = {p[name]:g} m is outside the z travel [{lo:g}, {hi:g}] m; put it "
-                "inside z_min_m..z_max_m"
-            )
-    return None
-
-
-def move_problem(req, p: dict) -> str | None:
-    """Why a MoveStage request is refused before anything moves (one line), or None."""
-    if req.axes not in AXES:
-        return f"unknown axes {req.axes!r}; use one of {', '.join(AXES)}"
-    for name in (("x_m", "y_m") if "xy" in req.axes else ()) + (
-        ("z_m",) if "z" in req.axes else ()
-    ):
-        if not math.isfinite(getattr(req, name)):
-            return f"{name} = {getattr(req, name)!r} is not finite; give a position in m"
-    if "z" in req.axes and not p["z_min_m"] <= req.z_m <= p["z_max_m"]:
-        return (
-            f"z_m = {req.z_m:g} m is outside the z travel [{p['z_min_m']:g}, "
-            f"{p['z_max_m']:g}] m (z_min_m, z_max_m); give a height inside it"
-        )
-    speed = req.max_speed_m_per_s
-    if not (math.isfinite(speed) and speed > 0):
-        return f"max_speed_m_per_s = {speed!r} must be finite and > 0 m/s; give a speed"
-    return None
 
 
 class XyStage(Node):
@@ -214,28 +155,8 @@ class XyStage(Node):
         self.p = declare(self, PARAMS)
         self.backend = self.p["backend"]
         try:
-            self.places = stage_positions(
-                self.p["soft_x_m"], self.p["soft_y_m"], self.p["hard_x_m"], self.p["hard_y_m"]
-            )
-            why = z_travel_problem(self.p)
-            if why is not None:
-                raise ValueError(why)
-            self.daq: DaqStage | None = None
-            if self.backend == "daq":
-                cfg = daq_config(self.p)
-                if cfg.ao_min_V >= cfg.ao_max_V:
-                    raise ValueError(
-                        f"ao_min_v = {cfg.ao_min_V:g} V is not below ao_max_v = "
-                        f"{cfg.ao_max_V:g} V; give the AO range as min < max"
-                    )
-                if not cfg.x_channel.strip():
-                    raise ValueError("x_channel is empty; name the stage x AO (e.g. Dev1/ao1)")
-                for place in self.places.values():
-                    stage_volts(cfg, place)  # both surfaces reachable, or refuse now
-                if cfg.z_channel.strip():
-                    for z in (self.p["z_min_m"], self.p["z_max_m"]):
-                        z_volts(cfg, z)  # the whole z travel reachable, or refuse now
-                self.daq = DaqStage(cfg)
+            self.places, cfg = settings_problem(self.p)
+            self.daq: DaqStage | None = DaqStage(cfg) if cfg is not None else None
         except (ValueError, StageError) as exc:
             raise ParameterError(f"xy_stage parameters are inconsistent: {exc}") from None
         self.group = ReentrantCallbackGroup()
@@ -246,7 +167,6 @@ class XyStage(Node):
         self.pending: StagePosition | None = None
         self.position: StagePosition | None = None
         self.z_m = float(self.p["initial_z_m"])  # stage z, known from the start
-        self.active_goals: dict[str, bool] = {}
         self.pub = self.create_publisher(PointStamped, Topics.STAGE_POSITION, LATCHED_QOS.profile())
         self.create_service(
             SelectSurface, Topics.SELECT_SURFACE, self.on_select, callback_group=self.group
@@ -264,14 +184,7 @@ class XyStage(Node):
                 LATCHED_QOS.profile(),
                 callback_group=self.group,
             )
-        for action in (Topics.EXECUTE, Topics.LEARN):
-            self.create_subscription(
-                GoalStatusArray,
-                f"{action}/_action/status",
-                lambda msg, a=action: self.on_status(a, msg),
-                ACTION_STATUS_QOS.profile(),
-                callback_group=self.group,
-            )
+        self.busy = BusyWatcher(self, callback_group=self.group)
         where = "; ".join(f"{s} at x={q.x_m:g}, y={q.y_m:g} m" for s, q in self.places.items())
         how = {
             "sim": "the simulated plant follows",
@@ -293,34 +206,14 @@ class XyStage(Node):
 
     def busy_problem(self) -> str | None:
         """Why no move may start now (a run in progress), or None."""
-        # A goal's final status travels apart from its result: a session that just got the
-        # learner's result may be here before the status says the goal is done.
-        try:
-            wait_until(lambda: not self.busy(), STATUS_GRACE_S, "", poll_s=0.02)
-        except TimeoutError:
-            return (
-                f"a run is in progress ({', '.join(self.busy())}); the tip is in contact: "
-                "move the stage between runs"
-            )
-        return None
-
-    def busy(self) -> list[str]:
-        """The actions with a goal in progress (the tip may be in contact).
-
-        A server that died with a goal in progress leaves its last, latched status behind
-        ("executing", forever): an action whose status topic has no publisher any more is
-        not busy (else a dead learner would keep the tip from being withdrawn).
-        """
-        return [
-            a
-            for a, on in self.active_goals.items()
-            if on and self.count_publishers(f"{a}/_action/status") > 0
-        ]
+        if self.busy.wait_idle(STATUS_GRACE_S):
+            return None
+        return (
+            f"a run is in progress ({', '.join(self.busy.busy())}); the tip is in contact: "
+            "move the stage between runs"
+        )
 
     # -- callbacks -------------------------------------------------------------------------
-    def on_status(self, action: str, msg: GoalStatusArray) -> None:
-        self.active_goals[action] = any(s.status in _ACTIVE for s in msg.status_list)
-
     def on_plant(self, msg: String) -> None:
         try:
             state = json.loads(msg.data)
@@ -518,8 +411,8 @@ class XyStage(Node):
     def move_sim(self, target: StagePosition, timeout_s: float | None = None) -> str:
         stamp_ns = self.publish(target)
         timeout = self.p["move_timeout_s"] if timeout_s is None else timeout_s
-        state = wait_until(
-            lambda: self.plant if self.plant.get("position_stamp_ns") == stamp_ns else None,
+        state: dict = wait_until(
+            lambda: self.plant if self.plant.get("position_stamp_ns") == stamp_ns else {},
             timeout,
             f"sim_plant did not follow the stage within {timeout:g} s "
             f"(it answers on {Topics.SIM_PLANT_SURFACE}); is sim_plant running?",
