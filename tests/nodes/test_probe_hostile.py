@@ -1,8 +1,17 @@
-"""Hostile goals and parameter changes against probe_controller and deflection_sensor over DDS.
+"""probe_controller's goals over DDS, where the graph matters: arbitration and the adapter.
 
-Only the nodes a step needs run: sim_plant, xy_stage, deflection_sensor, probe_controller.
-Every hostile request must be answered with one line naming the problem (goal refused or
-aborted with a message), and the node must still serve a good request afterwards.
+The procedures' own decisions (hostile goal values, a setpoint above the force limit, an
+approach or a thermal tune in contact, absurd sensitivities, the order of steps) are tested
+below ROS in tests/core/test_approach.py, test_ramp.py and test_thermal_tune.py.  Here:
+two goals at once, goals during another goal or a session step, a withdraw during a run, a
+dead server's latched status, the session ids and surfaces of goals, a full calibration
+through the adapter, and the deflection_sensor's and the rig's refusals.
+
+The nodes run in this process (sim_plant, xy_stage, deflection_sensor, probe_controller on
+their own executor, the test's client on the ``executor`` fixture), over real DDS on the
+test's domain.  Every hostile request must be answered with one line naming the problem
+(goal refused or aborted with a message), and the nodes must still serve a good request
+afterwards (and their executor must not have crashed).
 
 Truths: the simulated rig's geometry (``surface_position_m``: the tip starts that far above
 the surface at stage z 0), the stage's latched position, and the deflection sensor's
@@ -19,11 +28,25 @@ import uuid
 import numpy as np
 import pytest
 from action_msgs.msg import GoalInfo, GoalStatus, GoalStatusArray
+from geometry_msgs.msg import PointStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from nbvs_msgs.action import Approach, CalibrateSensitivity, ThermalTune, Withdraw
+from nbvs_msgs.msg import ForceCurve, SignalBlock
+from nbvs_msgs.srv import AcquireSignal, MoveStage, SelectSurface
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionClient
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter as NodeParameter
 
-from nbvs_ros.graph import ACTION_STATUS_QOS, BLOCK_QOS, Topics
-from nbvs_ros.launch import default_config_dir, node_argv, write_overrides
+from nbvs_ros.graph import ACTION_STATUS_QOS, BLOCK_QOS, CALIBRATION_QOS, LATCHED_QOS, Topics
+from nbvs_ros.nodes.compliance_estimator import ComplianceEstimator
+from nbvs_ros.nodes.deflection_sensor import DeflectionSensor
+from nbvs_ros.nodes.probe_controller import ProbeController
+from nbvs_ros.nodes.sim_plant import SimPlant
+from nbvs_ros.nodes.xy_stage import XyStage
 
 pytestmark = [pytest.mark.ros]
 
@@ -43,6 +66,16 @@ PROBE = {
     "thermal_sample_rate_hz": 100e3,
     "withdraw_distance_m": 300e-9,
 }
+NODES = {
+    "sim_plant": SimPlant,
+    "xy_stage": XyStage,
+    "deflection_sensor": DeflectionSensor,
+    "probe_controller": ProbeController,
+    "compliance_estimator": ComplianceEstimator,
+}
+#: Threads of the rig's executor: a probe goal blocks one, its stage move another, while the
+#: plant's and the stage's callbacks still need theirs.
+RIG_THREADS = 8
 
 
 def _wait(fut, timeout: float = 60.0):
@@ -62,39 +95,85 @@ def _until(pred, timeout: float = 30.0, poll: float = 0.05):
     return pred()
 
 
-def _start(processes, tmp_path, nodes=("sim_plant", "xy_stage", "deflection_sensor"), **over):
-    params = {
-        "sim_plant": PLANT,
-        "xy_stage": {"settle_s": 0.0},
-        "deflection_sensor": SENSOR,
-        "probe_controller": PROBE,
-    }
-    for name, values in over.items():
-        params[name] = {**params.get(name, {}), **values}
-    started = (*nodes, "probe_controller")
-    files = write_overrides({n: params[n] for n in started if n in params}, tmp_path)
-    for name in started:
-        processes.start(name, node_argv(name, default_config_dir(), files.get(name)))
+class InProcessNodes:
+    """Nodes built in this process on ``context``, spun by their own executor thread."""
+
+    def __init__(self, context, params: dict[str, dict]) -> None:
+        self.executor = MultiThreadedExecutor(num_threads=RIG_THREADS, context=context)
+        self.nodes: dict[str, Node] = {}
+        self.crashed: list[BaseException] = []
+        try:
+            for name, values in params.items():
+                overrides = [NodeParameter(k, value=v) for k, v in values.items()]
+                self.nodes[name] = NODES[name](context=context, parameter_overrides=overrides)
+                self.executor.add_node(self.nodes[name])
+        except BaseException:
+            self.stop()
+            raise
+        self.thread = threading.Thread(target=self._spin, daemon=True, name="rig-executor")
+        self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except BaseException as exc:  # a callback raised: the node would have died
+            self.crashed.append(exc)
+
+    def alive(self) -> bool:
+        """No node died: the executor still spins and no callback raised out of it."""
+        return self.thread.is_alive() and not self.crashed
+
+    def stop(self) -> None:
+        for node in reversed(list(self.nodes.values())):
+            hook = getattr(node, "before_shutdown", None)
+            if hook is not None:
+                hook()
+        self.executor.shutdown(timeout_sec=5.0)
+        if getattr(self, "thread", None) is not None:
+            self.thread.join(timeout=10.0)
+        for node in self.nodes.values():
+            node.destroy_node()
+
+
+@pytest.fixture
+def start_nodes(ros_context):
+    """``start_nodes(**overrides)``: the probe's rig in this process (sim_plant, xy_stage,
+    deflection_sensor, probe_controller) with the test's parameters; ``nodes=(...)`` picks
+    others (each with its own overrides)."""
+    started: list[InProcessNodes] = []
+
+    def start(nodes=("sim_plant", "xy_stage", "deflection_sensor", "probe_controller"), **over):
+        params = {
+            "sim_plant": PLANT,
+            "xy_stage": {"settle_s": 0.0},
+            "deflection_sensor": SENSOR,
+            "probe_controller": PROBE,
+        }
+        for name, values in over.items():
+            params[name] = {**params.get(name, {}), **values}
+        group = InProcessNodes(ros_context, {n: params.get(n, {}) for n in nodes})
+        started.append(group)
+        return group
+
+    try:
+        yield start
+    finally:
+        for group in started:
+            group.stop()
 
 
 class Rig:
     """The test's node: the four probe actions, select_surface, the stage position."""
 
     def __init__(self, ros_context, executor) -> None:
-        from geometry_msgs.msg import PointStamped
-        from nbvs_msgs.action import Approach, CalibrateSensitivity, ThermalTune, Withdraw
-        from nbvs_msgs.srv import MoveStage, SelectSurface
-
-        from nbvs_ros.graph import LATCHED_QOS
-
         self.node = Node(f"hostile_{uuid.uuid4().hex[:6]}", context=ros_context)
         executor.add_node(self.node)
-        self.Approach, self.Sens, self.Thermal, self.Withdraw = (
-            Approach,
-            CalibrateSensitivity,
-            ThermalTune,
-            Withdraw,
-        )
+        self.types = {
+            "approach": Approach,
+            "sens": CalibrateSensitivity,
+            "thermal": ThermalTune,
+            "withdraw": Withdraw,
+        }
         self.clients = {
             "approach": ActionClient(self.node, Approach, Topics.APPROACH),
             "sens": ActionClient(self.node, CalibrateSensitivity, Topics.CALIBRATE_SENSITIVITY),
@@ -103,7 +182,6 @@ class Rig:
         }
         self.select_cli = self.node.create_client(SelectSurface, Topics.SELECT_SURFACE)
         self.move_cli = self.node.create_client(MoveStage, Topics.STAGE_MOVE)
-        self.MoveStage, self.SelectSurface = MoveStage, SelectSurface
         self.positions: list = []
         self.node.create_subscription(
             PointStamped, Topics.STAGE_POSITION, self.positions.append, LATCHED_QOS.profile()
@@ -113,29 +191,24 @@ class Rig:
 
     def select(self, surface: str) -> None:
         assert self.select_cli.wait_for_service(timeout_sec=60.0)
-        r = _wait(self.select_cli.call_async(self.SelectSurface.Request(surface=surface)))
+        r = _wait(self.select_cli.call_async(SelectSurface.Request(surface=surface)))
         assert r.success, r.message
         assert _until(
             lambda: self.positions and self.positions[-1].header.frame_id == surface, 10.0
         )
 
-    def move_z(self, z: float):
-        assert self.move_cli.wait_for_service(timeout_sec=60.0)
-        req = self.MoveStage.Request(axes="z", z_m=z, max_speed_m_per_s=1e-3)
-        return _wait(self.move_cli.call_async(req))
-
     def z(self) -> float:
         return self.positions[-1].point.z
 
+    def move_z(self, z: float) -> None:
+        assert self.move_cli.wait_for_service(timeout_sec=60.0)
+        req = MoveStage.Request(axes="z", z_m=z, max_speed_m_per_s=1e-3)
+        r = _wait(self.move_cli.call_async(req))
+        assert r.success, r.message
+
     def send(self, which: str, feedback=None, **fields):
-        client = self.clients[which]
-        goal_type = {
-            "approach": self.Approach,
-            "sens": self.Sens,
-            "thermal": self.Thermal,
-            "withdraw": self.Withdraw,
-        }[which].Goal
-        return client.send_goal_async(goal_type(**fields), feedback_callback=feedback)
+        goal = self.types[which].Goal(**fields)
+        return self.clients[which].send_goal_async(goal, feedback_callback=feedback)
 
     def goal(self, which: str, timeout: float = 60.0, **fields):
         """(accepted, result or None, final status)."""
@@ -169,112 +242,85 @@ def _withdraw_ok(rig: Rig, **fields) -> float:
     return res.z_m
 
 
-def test_hostile_approach_goals_are_refused_and_a_good_one_still_works(
-    ros_context, executor, processes, tmp_path
+def test_goal_ids_surfaces_and_values_reach_the_procedures(
+    ros_context, executor, start_nodes
 ) -> None:
-    _start(processes, tmp_path)
+    """What the adapter reads from a goal: its session id (checked: it names records), its
+    surface, and one hostile value per action (the procedures refuse the rest, below ROS)."""
+    nodes = start_nodes()
     rig = Rig(ros_context, executor)
     rig.select("soft")
     long_id = "a" * 300
-    cases = [
-        (dict(setpoint_n=math.nan), "setpoint_n = nan"),
-        (dict(setpoint_n=math.inf), "setpoint_n = inf"),
-        (dict(setpoint_n=-1e-9), "setpoint_n = -1e-09"),
-        (dict(max_speed_m_per_s=math.nan), "max_speed_m_per_s = nan"),
-        (dict(max_speed_m_per_s=-1e-6), "max_speed_m_per_s = -1e-06"),
-        (dict(max_travel_m=math.nan), "max_travel_m = nan"),
-        (dict(max_travel_m=-1e-6), "max_travel_m = -1e-06"),
-        (dict(max_travel_m=math.inf), "max_travel_m = inf"),
-        (dict(max_travel_m=1.0), "max_travel_m = 1.0 must lie in (0, 1e-3]"),
-        (dict(surface="../etc"), "surface '../etc' must be 'soft', 'hard'"),
-        (dict(session_id="../escape"), "contains '..'"),
-        (dict(session_id="a/b"), "contains characters other than"),
-        (dict(session_id=long_id), "is 300 characters long"),
-    ]
-    for fields, expect in cases:
-        _refused(rig, "approach", expect, **fields)
+    for which, fields, expect in (
+        ("approach", dict(surface="../etc"), "surface '../etc' must be 'soft', 'hard'"),
+        ("approach", dict(session_id="../escape"), "contains '..'"),
+        ("approach", dict(session_id="a/b"), "contains characters other than"),
+        ("approach", dict(session_id=long_id), "is 300 characters long"),
+        ("approach", dict(setpoint_n=math.nan), "setpoint_n = nan"),
+        ("approach", dict(setpoint_n=1e-3), "force_limit_n = 5e-08 N"),
+        ("approach", dict(max_speed_m_per_s=-1e-6), "max_speed_m_per_s = -1e-06"),
+        ("approach", dict(max_travel_m=1.0), "max_travel_m = 1.0 must lie in (0, 1e-3]"),
+        ("sens", dict(session_id="x/../../y"), "session_id"),
+        ("sens", dict(session_id="b" * 300), "is 300 characters long"),
+        ("sens", dict(max_force_n=1e-6), "force_limit_n = 5e-08 N; ask for at most 5e-08 N"),
+        ("sens", dict(points=7), "points = 7 must lie in [8, 10000]"),
+        ("thermal", dict(session_id="../../tmp/x"), "contains '..'"),
+        ("thermal", dict(session_id="c" * 300), "is 300 characters long"),
+        ("thermal", dict(temperature_k=math.nan), "temperature_k = nan"),
+        ("thermal", dict(sensitivity_m_per_v=1.0), "sensitivity 1.0 m/V"),
+        ("withdraw", dict(distance_m=math.nan), "distance_m = nan"),
+    ):
+        _refused(rig, which, expect, **fields)
         assert rig.z() == pytest.approx(0.0, abs=1e-12), fields  # nothing moved
-    # a huge setpoint would press the tip far beyond the force limit: refused, limit named
-    _refused(rig, "approach", "force_limit_n = 5e-08 N", setpoint_n=1e-3)
-    assert rig.z() == pytest.approx(0.0, abs=1e-12)
-    _approach_ok(rig)
-    assert processes.first_dead() is None
+    assert _withdraw_ok(rig, distance_m=1e-6) == pytest.approx(-1e-6, abs=1e-12)
+    # lifting the tip is always safe: a hostile session id (only a label) does not stop it
+    assert _withdraw_ok(rig, distance_m=1e-6, session_id="../x") == pytest.approx(-2e-6, abs=1e-12)
+    assert nodes.alive()
 
 
-def test_hostile_sensitivity_goals_and_the_order_of_steps(
-    ros_context, executor, processes, tmp_path
+def test_calibration_through_the_adapter_and_the_order_of_steps(
+    ros_context, executor, start_nodes
 ) -> None:
-    _start(processes, tmp_path)
+    nodes = start_nodes()
     rig = Rig(ros_context, executor)
+    curves: list = []
+    rig.node.create_subscription(
+        ForceCurve, Topics.CAL_FORCE_CURVE, curves.append, CALIBRATION_QOS.profile()
+    )
     # without any approach: refused, the fix named
     rig.select("hard")
     _refused(rig, "sens", "run /nbvs/approach on it first", session_id="cal")
-    # on the soft surface (after an approach there): the hard reference is named
+    # on the soft surface (after an approach there): the hard reference is named; the tip
+    # is in contact, so a thermal tune is refused
     rig.select("soft")
     _approach_ok(rig)
     _refused(rig, "sens", "needs the hard reference", session_id="cal")
+    _refused(rig, "thermal", "withdraw before a thermal tune", session_id="th")
     _withdraw_ok(rig)
     rig.select("hard")
     _approach_ok(rig, surface="hard")
-    cases = [
-        (dict(max_force_n=math.nan), "max_force_n = nan"),
-        (dict(max_force_n=math.inf), "max_force_n = inf"),
-        (dict(max_force_n=-1e-9), "max_force_n = -1e-09"),
-        (dict(max_force_n=1e-6), "force_limit_n = 5e-08 N; ask for at most 5e-08 N"),
-        (dict(points=7), "points = 7 must lie in [8, 10000]"),
-        (dict(points=10_001), "points = 10001 must lie in [8, 10000]"),
-        (dict(points=2**32 - 1), "must lie in [8, 10000]"),
-        (dict(session_id="x/../../y"), "session_id"),
-        (dict(session_id="b" * 300), "is 300 characters long"),
-    ]
     z = rig.z()
-    for fields, expect in cases:
-        _refused(rig, "sens", expect, **fields)
-        assert rig.z() == pytest.approx(z, abs=1e-12), fields
+    _refused(rig, "sens", "max_force_n = inf", max_force_n=math.inf)
+    assert rig.z() == pytest.approx(z, abs=1e-12)
     accepted, res, status = rig.goal("sens", session_id="cal")
     assert accepted and res.success, res.message
     # the rigid reference: the photodiode follows the stage with slope 1 / C_t
     assert res.sensitivity_m_per_v == pytest.approx(C_T, rel=0.02), res.message
-    assert processes.first_dead() is None
-
-
-def test_hostile_thermal_goals_and_thermal_in_contact(
-    ros_context, executor, processes, tmp_path
-) -> None:
-    _start(processes, tmp_path)
-    rig = Rig(ros_context, executor)
-    rig.select("soft")
-    cases = [
-        (dict(temperature_k=math.nan), "temperature_k = nan"),
-        (dict(temperature_k=-300.0), "temperature_k = -300.0"),
-        (dict(temperature_k=1e6), "must lie in [1, 1000] K"),
-        (dict(sensitivity_m_per_v=math.nan), "sensitivity nan m/V"),
-        (dict(sensitivity_m_per_v=-70e-9), "sensitivity -7e-08 m/V"),
-        (dict(sensitivity_m_per_v=math.inf), "sensitivity inf m/V"),
-        (dict(sensitivity_m_per_v=70e-9, sensitivity_stderr_m_per_v=-1e-9), "stderr -1e-09"),
-        (dict(sensitivity_m_per_v=70e-9, sensitivity_stderr_m_per_v=math.nan), "stderr nan"),
-        # a sensitivity no deflection sensor accepts (its range is [1e-12, 1e-3] m/V)
-        (dict(sensitivity_m_per_v=1.0), "sensitivity 1.0 m/V"),
-        (dict(session_id="../../tmp/x"), "contains '..'"),
-        (dict(session_id="c" * 300), "is 300 characters long"),
-    ]
-    for fields, expect in cases:
-        _refused(rig, "thermal", expect, **fields)
-    _approach_ok(rig)
-    _refused(rig, "thermal", "withdraw before a thermal tune", session_id="th")
+    assert res.curve.curve_id == "cal-sensitivity" and res.curve.surface == "hard"
+    assert sum(res.curve.fitted) >= 4 and len(res.curve.z_m) == len(res.curve.photodiode_v)
+    assert _until(lambda: curves, 10.0) and curves[-1].curve_id == "cal-sensitivity"
     _withdraw_ok(rig)
     accepted, res, status = rig.goal("thermal", session_id="th")
     assert accepted and res.success, res.message
     assert res.calibration.thermal_record_id == "th-thermal"
-    assert processes.first_dead() is None
+    assert res.calibration.spring_constant_n_per_m > 0
+    assert nodes.alive()
 
 
-def test_thermal_after_a_cancel_in_contact_is_refused(
-    ros_context, executor, processes, tmp_path
-) -> None:
+def test_thermal_after_a_cancel_in_contact_is_refused(ros_context, executor, start_nodes) -> None:
     """An approach cancelled once the tip touched leaves it pressing on the surface: a
     thermal tune then must be refused like after a finished approach."""
-    _start(processes, tmp_path, probe_controller={"approach_max_step_m": 2e-9})
+    nodes = start_nodes(probe_controller={"approach_max_step_m": 2e-9})
     rig = Rig(ros_context, executor)
     rig.select("soft")
     box: dict = {}
@@ -291,18 +337,13 @@ def test_thermal_after_a_cancel_in_contact_is_refused(
     assert rig.z() > GAP  # the tip is past the surface
     _refused(rig, "thermal", "withdraw before a thermal tune", session_id="th")
     _withdraw_ok(rig)
-    assert processes.first_dead() is None
+    assert nodes.alive()
 
 
-def test_cancel_mid_approach_then_concurrent_goals(
-    ros_context, executor, processes, tmp_path
-) -> None:
+def test_cancel_mid_approach_then_concurrent_goals(ros_context, executor, start_nodes) -> None:
     # the surface far away: the approach runs long enough to be cancelled and raced
-    _start(
-        processes,
-        tmp_path,
-        sim_plant={"surface_position_m": 2e-6},
-        probe_controller={"approach_max_step_m": 5e-9},
+    nodes = start_nodes(
+        sim_plant={"surface_position_m": 2e-6}, probe_controller={"approach_max_step_m": 5e-9}
     )
     rig = Rig(ros_context, executor)
     rig.select("soft")
@@ -321,17 +362,21 @@ def test_cancel_mid_approach_then_concurrent_goals(
     z_cancel = rig.z()
     assert 0 < z_cancel < 2e-6
     assert _withdraw_ok(rig) == pytest.approx(z_cancel - 300e-9, abs=1e-12)
+    # the full approach from 200 nm below the surface: out of contact a step is at most
+    # (1/2) 0.2 F_sp / K = 3.75 nm, and ~600 steps from the withdrawn z are ~600 stage and
+    # rig round trips (minutes on a loaded machine) that test nothing more
+    rig.move_z(1.8e-6)
     accepted, res2, status = rig.goal("approach", setpoint_n=3e-9, max_travel_m=5e-6)
     assert accepted and res2.success, res2.message
     assert res2.contact_z_m == pytest.approx(2e-6, abs=20e-9)
-    assert processes.first_dead() is None
+    assert nodes.alive()
 
 
-def test_two_goals_sent_at_once_run_one(ros_context, executor, processes, tmp_path) -> None:
+def test_two_goals_sent_at_once_run_one(ros_context, executor, start_nodes) -> None:
     """Two approaches sent back to back (no wait between): one is accepted, the other
     refused - two accepted would run one after the other, the second pressing the tip in
     from the first's setpoint as if that were free."""
-    _start(processes, tmp_path)
+    nodes = start_nodes()
     rig = Rig(ros_context, executor)
     rig.select("soft")
     futs = [rig.send("approach", setpoint_n=3e-9, session_id=f"twin{i}") for i in range(2)]
@@ -340,22 +385,26 @@ def test_two_goals_sent_at_once_run_one(ros_context, executor, processes, tmp_pa
     assert len(accepted) == 1, [h.accepted for h in handles]
     res = _wait(accepted[0].get_result_async())
     assert res.result.success, res.result.message
-    assert processes.first_dead() is None
+    assert nodes.alive()
+
+
+def _executing() -> GoalStatusArray:
+    status = GoalStatus(status=GoalStatus.STATUS_EXECUTING, goal_info=GoalInfo())
+    status.goal_info.goal_id.uuid = np.frombuffer(uuid.uuid4().bytes, dtype=np.uint8)
+    return GoalStatusArray(status_list=[status])
 
 
 def test_busy_learner_refuses_probe_goals_but_not_withdraw(
-    ros_context, executor, processes, tmp_path
+    ros_context, executor, start_nodes
 ) -> None:
-    _start(processes, tmp_path)
+    nodes = start_nodes()
     rig = Rig(ros_context, executor)
     rig.select("soft")
     # a learner goal in progress, as its status topic says (a live publisher of it)
     pub = rig.node.create_publisher(
         GoalStatusArray, f"{Topics.LEARN}/_action/status", ACTION_STATUS_QOS.profile()
     )
-    status = GoalStatus(status=GoalStatus.STATUS_EXECUTING, goal_info=GoalInfo())
-    status.goal_info.goal_id.uuid = np.frombuffer(uuid.uuid4().bytes, dtype=np.uint8)
-    pub.publish(GoalStatusArray(status_list=[status]))
+    pub.publish(_executing())
     time.sleep(1.0)
     for which, fields in (
         ("approach", dict(setpoint_n=3e-9)),
@@ -375,32 +424,35 @@ def test_busy_learner_refuses_probe_goals_but_not_withdraw(
     time.sleep(0.5)
     accepted, res, _ = rig.goal("approach", setpoint_n=3e-9, max_travel_m=1e-6)
     assert accepted and res.success, res and res.message
-    assert processes.first_dead() is None
+    assert nodes.alive()
 
 
-def test_hostile_withdraw_goals(ros_context, executor, processes, tmp_path) -> None:
-    _start(processes, tmp_path)
+def test_a_dead_learners_latched_status_does_not_block(ros_context, executor, start_nodes):
+    """A learner that died mid-goal leaves "executing" latched on its status topic: with no
+    publisher left it is not busy (else a dead learner would keep the tip from being used or
+    withdrawn), for probe_controller and xy_stage alike (one busy watcher)."""
+    nodes = start_nodes()
     rig = Rig(ros_context, executor)
     rig.select("soft")
-    for fields, expect in (
-        (dict(distance_m=math.nan), "distance_m = nan"),
-        (dict(distance_m=-1e-6), "distance_m = -1e-06"),
-        (dict(distance_m=math.inf), "distance_m = inf"),
-        (dict(distance_m=1.0), "must lie in (0, 1e-3] m"),
-    ):
-        _refused(rig, "withdraw", expect, **fields)
-        assert rig.z() == pytest.approx(0.0, abs=1e-12)
-    assert _withdraw_ok(rig, distance_m=1e-6) == pytest.approx(-1e-6, abs=1e-12)
-    # lifting the tip is always safe: a hostile session id (only a label) does not stop it
-    assert _withdraw_ok(rig, distance_m=1e-6, session_id="../x") == pytest.approx(-2e-6, abs=1e-12)
-    assert processes.first_dead() is None
+    ghost = Node(f"ghost_learner_{uuid.uuid4().hex[:6]}", context=ros_context)
+    executor.add_node(ghost)
+    pub = ghost.create_publisher(
+        GoalStatusArray, f"{Topics.LEARN}/_action/status", ACTION_STATUS_QOS.profile()
+    )
+    pub.publish(_executing())
+    probe = nodes.nodes["probe_controller"]
+    stage = nodes.nodes["xy_stage"]
+    assert _until(lambda: probe.goals.busy.busy() and stage.busy.busy(), 10.0)
+    assert not _wait(rig.send("approach", setpoint_n=3e-9)).accepted
+    ghost.destroy_publisher(pub)  # the learner's process is gone; its last status stays
+    assert _until(lambda: not probe.goals.busy.busy() and not stage.busy.busy(), 10.0)
+    assert probe.goals.busy.active[Topics.LEARN]  # the latched status still says executing
+    _approach_ok(rig)
+    assert nodes.alive()
 
 
 # -- deflection_sensor: calibration settable between runs only ------------------------------
 def _set(node, name: str, value: float, target: str = "deflection_sensor"):
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-
     cli = node.create_client(SetParameters, f"/{target}/set_parameters")
     assert cli.wait_for_service(timeout_sec=60.0)
     p = Parameter(
@@ -413,9 +465,6 @@ def _set(node, name: str, value: float, target: str = "deflection_sensor"):
 
 
 def _lifecycle(node, target: str, *transitions: int) -> None:
-    from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
-
     cli = node.create_client(ChangeState, f"/{target}/change_state")
     assert cli.wait_for_service(timeout_sec=60.0)
     for t in transitions:
@@ -425,8 +474,6 @@ def _lifecycle(node, target: str, *transitions: int) -> None:
 
 
 def _block(run_id: str, first: int, data, last: bool, index: int):
-    from nbvs_msgs.msg import SignalBlock
-
     return SignalBlock(
         run_id=run_id,
         signal="photodiode",
@@ -443,13 +490,12 @@ def _block(run_id: str, first: int, data, last: bool, index: int):
 
 
 @pytest.mark.parametrize(
-    ("targets",), [(("deflection_sensor",),), (("compliance_estimator",),)], ids=["sensor", "est"]
+    "target", ["deflection_sensor", "compliance_estimator"], ids=["sensor", "est"]
 )
 def test_calibration_parameter_sets_refuse_nonsense(
-    targets, ros_context, executor, processes, tmp_path
+    target, ros_context, executor, start_nodes
 ) -> None:
-    target = targets[0]
-    processes.start(target, node_argv(target, default_config_dir()))
+    nodes = start_nodes(nodes=(target,), deflection_sensor={})
     node = Node("hostile_params", context=ros_context)
     executor.add_node(node)
     for name, value in (
@@ -471,19 +517,16 @@ def test_calibration_parameter_sets_refuse_nonsense(
         assert name in r.reason and "\n" not in r.reason, r.reason
     r = _set(node, "spring_constant_n_per_m", 0.08, target)
     assert r.successful, r.reason
-    assert processes.first_dead() is None
+    assert nodes.alive()
 
 
 def test_sensor_calibration_change_is_refused_while_a_run_streams(
-    ros_context, executor, processes
+    ros_context, executor, start_nodes
 ) -> None:
-    processes.start(
-        "deflection_sensor",
-        node_argv("deflection_sensor", default_config_dir())
-        + ["-p", "spring_constant_n_per_m:=0.1", "-p", "sensitivity_m_per_v:=5e-8"],
+    nodes = start_nodes(
+        nodes=("deflection_sensor",),
+        deflection_sensor={"spring_constant_n_per_m": 0.1, "sensitivity_m_per_v": 5e-8},
     )
-    from nbvs_msgs.msg import SignalBlock
-
     node = Node("hostile_stream", context=ros_context)
     executor.add_node(node)
     forces: list = []
@@ -507,16 +550,13 @@ def test_sensor_calibration_change_is_refused_while_a_run_streams(
     pub.publish(_block("run-b", 0, v, True, 0))
     assert _until(lambda: len(forces) == 3, 10.0)
     assert np.asarray(forces[-1].data) == pytest.approx(0.1 * 7e-8 * v, rel=1e-12)
-    assert processes.first_dead() is None
+    assert nodes.alive()
 
 
-def test_acquire_refuses_unsafe_run_ids(ros_context, executor, processes, tmp_path) -> None:
+def test_acquire_refuses_unsafe_run_ids(ros_context, executor, start_nodes) -> None:
     """The record's run id travels on (published thermal blocks, log lines): checked like
     every id that enters the graph."""
-    from nbvs_msgs.srv import AcquireSignal
-
-    files = write_overrides({"sim_plant": PLANT}, tmp_path)
-    processes.start("sim_plant", node_argv("sim_plant", default_config_dir(), files["sim_plant"]))
+    nodes = start_nodes(nodes=("sim_plant",))
     node = Node("hostile_acquire", context=ros_context)
     executor.add_node(node)
     cli = node.create_client(AcquireSignal, Topics.RIG_ACQUIRE)
@@ -536,4 +576,4 @@ def test_acquire_refuses_unsafe_run_ids(ros_context, executor, processes, tmp_pa
         cli.call_async(AcquireSignal.Request(run_id="ok-1", sample_rate_hz=50e3, n_samples=100))
     )
     assert r.success and r.record.run_id == "ok-1", r.message
-    assert processes.first_dead() is None
+    assert nodes.alive()
