@@ -1,5 +1,7 @@
-"""probe_controller over DDS against the simulated rig: approach, no surface, withdraw after a
-failure.
+"""probe_controller over DDS against the simulated rig: approach, withdraw after a failure.
+
+An approach without a surface in its travel (the message, the stage back where it started)
+is tested below ROS: tests/core/test_approach.py.
 
 Truths: the simulated rig's geometry (sim_plant's ``surface_position_m``: how far the tip
 starts above the surface) and its true lever (K_t, C_t) against the forces the controller
@@ -18,7 +20,6 @@ from nbvs_ros.graph import LATCHED_QOS, Topics
 from nbvs_ros.io.rig_file import load_rig_file
 from nbvs_ros.launch import default_config_dir
 from nbvs_ros.session import SessionOptions
-from nbvs_ros.session.options import SessionError
 from tests.nodes.graph_helpers import Graph, run_session_in_thread
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -61,32 +62,6 @@ def test_approach_from_1um_reaches_the_preload_within_20_percent(ros_context, ex
         assert rec["final_force_N"] >= setpoint
         z = c.probe.withdraw("approach-test")
         assert z == pytest.approx(rec["final_z_m"] - 2e-6, abs=1e-12)
-    finally:
-        graph.stop()
-
-
-def test_an_approach_without_a_surface_in_travel_fails_clearly(ros_context, executor, domain_id):
-    node = Node("test_probe_nosurf", context=ros_context)
-    executor.add_node(node)
-    seen = _positions(node)
-    # the surface 20 um away, the approach allowed 2 um of travel
-    graph = _graph(
-        domain_id,
-        node,
-        sim_plant={"surface_position_m": 20e-6},
-        probe_controller={"approach_max_travel_m": 2e-6, "approach_max_step_m": 50e-9},
-    )
-    try:
-        c = graph.client
-        c.wait_ready(probe=True)
-        c.select("soft")
-        with pytest.raises(SessionError) as err:
-            c.probe.approach("nosurf", 3e-9)
-        text = str(err.value)
-        assert "no surface within 2e-06 m" in text and "went back" in text, text
-        # the stage went back to where the approach started
-        time.sleep(0.5)
-        assert seen and seen[-1].point.z == pytest.approx(0.0, abs=1e-12)
     finally:
         graph.stop()
 
