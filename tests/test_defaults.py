@@ -28,10 +28,7 @@ CONFIG = ROOT / "config"
 
 #: Nodes another helper's branch is rewriting (their literals move to config dataclasses
 #: there); the lead removes these marks after merging those branches.
-ELSEWHERE = {
-    "probe_controller": "branch probe moves probe_controller's defaults to config dataclasses",
-    "xy_stage": "branch probe moves xy_stage's defaults to config dataclasses",
-}
+ELSEWHERE: dict[str, str] = {}
 
 
 def _param_modules() -> list[str]:

@@ -59,12 +59,14 @@ from rclpy.executors import (
 )
 from rclpy.signals import SignalHandlerOptions
 
+from ..errors import NbvsError
+
 #: How long teardown waits for the executor to stop, and for the spin thread to end (s).
 EXECUTOR_SHUTDOWN_S = 2.0
 SPIN_JOIN_S = 5.0
 
 
-class NodeCrashed(RuntimeError):
+class NodeCrashed(NbvsError, RuntimeError):
     """A callback of a hosted node raised: the spin ended, as the node's process would."""
 
 
