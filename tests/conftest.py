@@ -20,6 +20,8 @@ sys.path.insert(0, str(REPO))
 from nbvs_ros.procs import ProcessGroup, allocate_domain_id, ros_env  # noqa: E402
 from tests.helpers.procscan import processes_with_env  # noqa: E402
 
+pytest_plugins = ["tests.helpers.session_fixtures"]
+
 
 @pytest.fixture
 def domain_id() -> Iterator[int]:
@@ -69,26 +71,6 @@ def processes(domain_id: int) -> Iterator[ProcessGroup]:
         yield group
     finally:
         group.stop()
-
-
-@pytest.fixture(scope="session")
-def demo_run(tmp_path_factory):
-    """One ``nbvs demo`` in a scratch directory: (work dir, session JSON, bag dir, report)."""
-    import json
-    import subprocess
-
-    work = tmp_path_factory.mktemp("demo")
-    nbvs = str(Path(sys.executable).parent / "nbvs")
-    out = subprocess.run(
-        [nbvs, "demo", "--json", str(work / "session.json")],
-        cwd=work,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    result = json.loads((work / "session.json").read_text())
-    return work, result, Path(result["bag"]), work / result["report"]
 
 
 # ----------------------------------------------------------------------- fault injection

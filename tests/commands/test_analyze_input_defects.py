@@ -1,5 +1,6 @@
-"""``nbvs analyze FILE`` as a real process: every observed input defect is one error line (rc 2)
-or a coded warning line, never a traceback.
+"""``nbvs analyze FILE`` (in this process, ``cli.main``, its Python warnings shown as a process
+prints them): every observed input defect is one error line (rc 2) or a coded warning line,
+never a traceback.
 
 Truths: exact periodic Lee-Radok records (core/physics/synthetic.py) and their known h/R, units and
 lengths; the byte layouts of the encodings.
@@ -8,18 +9,15 @@ lengths; the byte layouts of the encodings.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from nbvs_ros.core.physics.synthetic import synthetic_record
+from tests.helpers.session_fixtures import run_nbvs
 
-REPO = Path(__file__).resolve().parents[2]
-NBVS = str(Path(sys.executable).parent / "nbvs")
 FS = 50_000.0
 HEADER = "time_s,force_N,indentation_m"
 
@@ -41,15 +39,7 @@ def good_text(rec):
 
 
 def nbvs(cwd: Path, *args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run(
-        [NBVS, "analyze", *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=cwd,
-        timeout=300,
-    )
+    return run_nbvs(["analyze", *args], cwd)
 
 
 def one_error(proc: subprocess.CompletedProcess, *needles: str) -> str:

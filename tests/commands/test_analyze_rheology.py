@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,17 +17,12 @@ from nbvs_ros.core.model.rig import TABLE_II_AVERAGE, Sampling
 from nbvs_ros.core.physics.synthetic import synthetic_record
 from tests.helpers import rheology_truth as truth
 from tests.helpers.records import write_record_csv
-
-ROOT = Path(__file__).resolve().parents[2]
-NBVS = Path(sys.executable).with_name("nbvs")
+from tests.helpers.session_fixtures import run_nbvs
 
 
 def _nbvs(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    cmd = [str(NBVS)] if NBVS.exists() else [sys.executable, "-m", "nbvs_ros.cli"]
-    return subprocess.run(
-        [*cmd, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300
-    )
+    """``nbvs ARGS`` in this process (``cli.main``) in ``cwd``."""
+    return run_nbvs(list(args), cwd)
 
 
 @pytest.fixture(scope="module")

@@ -1,15 +1,13 @@
 """Bad values of the session commands are refused at parse time: status 2, one line naming
-the flag, the value and the allowed range, within seconds, and nothing is started."""
+the flag, the value and the allowed range, within seconds, and nothing is started.  The
+command runs in this process (``cli.main``) in the test's empty directory."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
-NBVS = str(Path(sys.executable).parent / "nbvs")
+from tests.helpers.session_fixtures import run_cli_capsys
+
 pytestmark = [pytest.mark.fault]
 
 CASES = [
@@ -32,36 +30,28 @@ CASES = [
 
 
 @pytest.mark.parametrize("command, flag, value, allowed", CASES)
-def test_bad_value_is_refused_before_anything_starts(tmp_path, command, flag, value, allowed):
-    out = subprocess.run(
-        [NBVS, command, f"{flag}={value}"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert out.returncode == 2, out.stdout[-1500:] + out.stderr[-1500:]
-    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, out.stderr
+def test_bad_value_is_refused_before_anything_starts(
+    tmp_path, monkeypatch, capsys, command, flag, value, allowed
+):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run_cli_capsys([command, f"{flag}={value}"], capsys)
+    assert code == 2, out[-1500:] + err[-1500:]
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
     line = lines[0]
     assert f"nbvs {command}: error: argument {flag}:" in line, line
     assert value in line and allowed in line, line
-    assert "Traceback" not in out.stderr
-    assert out.stdout == ""  # no 'nbvs demo: session ...' banner: nothing was launched
+    assert "Traceback" not in err
+    assert out == ""  # no 'nbvs demo: session ...' banner: nothing was launched
     assert list(tmp_path.iterdir()) == []  # no node log, no bags, no reports
 
 
 @pytest.mark.parametrize("value", ["-1", "50"])
-def test_analyze_order_is_checked_before_reading_the_input(tmp_path, value):
-    out = subprocess.run(
-        [NBVS, "analyze", "missing.csv", f"--order={value}"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert out.returncode == 2
-    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+def test_analyze_order_is_checked_before_reading_the_input(tmp_path, monkeypatch, capsys, value):
+    monkeypatch.chdir(tmp_path)
+    code, _out, err = run_cli_capsys(["analyze", "missing.csv", f"--order={value}"], capsys)
+    assert code == 2
+    lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and "argument --order:" in lines[0] and "0..12" in lines[0], lines
     assert value in lines[0] and "missing.csv" not in lines[0]
 

@@ -1,20 +1,19 @@
 """Crafted session bags whose ids are paths: `nbvs report` / `nbvs analyze` write nothing
-outside reports/ (real bags written with the project's BagWriter, the real CLI in a
-subprocess, the filesystem as the truth)."""
+outside reports/ (real bags written with the project's BagWriter, the real CLI in this
+process via ``cli.main``, the filesystem as the truth)."""
 
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.helpers.session_bag import write_session_bag
+from tests.helpers.session_fixtures import run_nbvs
 
 pytestmark = [pytest.mark.fault]
-NBVS = str(Path(sys.executable).parent / "nbvs")
 EVIL = "../../../tmp/evil"
 
 
@@ -23,7 +22,7 @@ def tree(root: Path) -> set[str]:
 
 
 def nbvs(cwd: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([NBVS, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+    return run_nbvs(list(args), cwd)
 
 
 @pytest.fixture

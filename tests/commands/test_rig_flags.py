@@ -1,32 +1,16 @@
 """``--rig`` of ``nbvs launch`` / ``nbvs demo``: combinations that cannot work are refused
-with one line and exit status 2 before anything starts; the overrides of an NI-DAQmx rig."""
+with one line and exit status 2 before anything starts (the command in this process,
+``cli.main``); the overrides of an NI-DAQmx rig."""
 
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from nbvs_ros.commands import rigs
-
-REPO = Path(__file__).resolve().parents[2]
-
-
-def _nbvs(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    env.pop("ROS_DOMAIN_ID", None)
-    return subprocess.run(
-        [sys.executable, "-m", "nbvs_ros.cli", *args],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+from tests.helpers.session_fixtures import run_cli_capsys
 
 
 @pytest.mark.parametrize(
@@ -39,17 +23,22 @@ def _nbvs(*args: str, cwd: Path) -> subprocess.CompletedProcess:
         (["launch", "--rig", "nidaqmx", "--rig-file", "x.yaml"], "--rig-file"),
     ],
 )
-def test_launch_refuses_bad_rig_flags(tmp_path: Path, argv: list[str], names: str) -> None:
-    out = _nbvs(*argv, cwd=tmp_path)
-    assert out.returncode == 2, out.stdout + out.stderr
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and names in lines[0], out.stderr
-    assert "Traceback" not in out.stderr and "nbvs launch: domain" not in out.stdout
+def test_launch_refuses_bad_rig_flags(
+    tmp_path: Path, monkeypatch, capsys, argv: list[str], names: str
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    code, out, err = run_cli_capsys(argv, capsys)
+    assert code == 2, out + err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and names in lines[0], err
+    assert "Traceback" not in err and "nbvs launch: domain" not in out
 
 
-def test_demo_refuses_a_rig_it_does_not_know(tmp_path: Path) -> None:
-    out = _nbvs("demo", "--rig", "nidaqmx", cwd=tmp_path)  # a real rig is `launch`'s
-    assert out.returncode == 2 and "invalid choice: 'nidaqmx'" in out.stderr
+def test_demo_refuses_a_rig_it_does_not_know(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, _out, err = run_cli_capsys(["demo", "--rig", "nidaqmx"], capsys)  # `launch`'s rig
+    assert code == 2 and "invalid choice: 'nidaqmx'" in err
 
 
 def _args(**kw) -> argparse.Namespace:

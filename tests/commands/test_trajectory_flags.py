@@ -1,15 +1,13 @@
 """``nbvs demo`` / ``nbvs measure`` trajectory flags: a bad value or combination is one line
-and exit status 2 before anything is launched (no ROS: fast); the core rule they share."""
+and exit status 2 before anything is launched (no ROS: fast; the command in this process,
+``cli.main``); the core rule they share."""
 
 from __future__ import annotations
-
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 from nbvs_ros.core.control.trajectory import TrajectorySettings, check_settings, resolve_settings
+from tests.helpers.session_fixtures import run_cli_capsys
 
 BAD = [
     (["--rms", "0"], "--rms"),
@@ -32,30 +30,27 @@ BAD = [
 ]
 
 
-def _run(cmd: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "nbvs_ros.cli", cmd, *args, "--json", str(cwd / "s.json")],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+def _run(cmd: str, args: list[str], tmp_path, monkeypatch, capsys) -> tuple[int, str, str]:
+    monkeypatch.chdir(tmp_path)
+    return run_cli_capsys([cmd, *args, "--json", str(tmp_path / "s.json")], capsys)
 
 
 @pytest.mark.parametrize(("args", "named"), BAD, ids=[" ".join(a) for a, _ in BAD])
-def test_demo_refuses_bad_trajectory_flags_before_launching(tmp_path, args, named):
-    out = _run("demo", args, tmp_path)
-    assert out.returncode == 2, out.stdout + out.stderr
-    lines = [ln for ln in out.stderr.splitlines() if "error" in ln]
-    assert len(lines) == 1 and named in lines[0], out.stderr
-    assert "Traceback" not in out.stderr and out.stdout == ""
+def test_demo_refuses_bad_trajectory_flags_before_launching(
+    tmp_path, monkeypatch, capsys, args, named
+):
+    code, out, err = _run("demo", args, tmp_path, monkeypatch, capsys)
+    assert code == 2, out + err
+    lines = [ln for ln in err.splitlines() if "error" in ln]
+    assert len(lines) == 1 and named in lines[0], err
+    assert "Traceback" not in err and out == ""
     # nothing launched: no node log, no overrides, no JSON, no bag
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
-def test_measure_refuses_a_bad_flag_at_parse_time(tmp_path):
-    out = _run("measure", ["--kind", "sawtooth"], tmp_path)
-    assert out.returncode == 2 and "--kind" in out.stderr and "chirp" in out.stderr
+def test_measure_refuses_a_bad_flag_at_parse_time(tmp_path, monkeypatch, capsys):
+    code, _out, err = _run("measure", ["--kind", "sawtooth"], tmp_path, monkeypatch, capsys)
+    assert code == 2 and "--kind" in err and "chirp" in err
 
 
 def test_force_preload_lifts_only_the_ratio_rule():
