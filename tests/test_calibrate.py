@@ -4,40 +4,29 @@ Truths: the rig description file itself (config/rigs/miscalibrated_rig.yaml: the
 K_t = 0.08 N/m and C_t = 70 nm/V, while its ``calibration`` block - what the lab believes,
 given to the deflection sensor - says 0.065 N/m and 85 nm/V; the sample's Prony series).
 The bag is read back with ``rosbags`` (an independent reader) for the calibration topics.
+
+``nbvs calibrate --running`` and ``nbvs measure --calibrate`` ran on one launched graph of
+that rig (tests/helpers/session_fixtures.py ``miscal_launch``, shared with
+tests/commands/test_calibrate_cli.py); the other sessions run in this process
+(``cli.main``).
 """
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
-from nbvs_ros.launch import default_config_dir
-from tests.commands.cli_procs import cli_env
+from tests.helpers.session_fixtures import MISCALIBRATED_RIG as RIG
+from tests.helpers.session_fixtures import run_cli
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-RIG = default_config_dir() / "rigs" / "miscalibrated_rig.yaml"
 
 
 def _truth() -> dict:
     return yaml.safe_load(RIG.read_text())
-
-
-def _nbvs(tmp_path: Path, *args: str, timeout: float = 400.0) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "nbvs_ros.cli", *args],
-        cwd=tmp_path,
-        env=cli_env(),
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
 
 
 def _moduli(prony: dict) -> tuple[float, float]:
@@ -46,15 +35,15 @@ def _moduli(prony: dict) -> tuple[float, float]:
     return 1.0 / (j0 + sum(js)), 1.0 / j0
 
 
-def test_nbvs_calibrate_finds_the_rigs_true_spring_constant_and_sensitivity(tmp_path):
-    out = _nbvs(tmp_path, "calibrate", "--rig-file", str(RIG), "--json", "cal.json")
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+def test_nbvs_calibrate_finds_the_rigs_true_spring_constant_and_sensitivity(miscal_launch):
+    out = miscal_launch["calibrate"]  # nbvs calibrate --running --apply on the launched rig
+    assert out.code == 0, out.output()
     truth = _truth()
     K_true = truth["cantilever"]["spring_constant_N_per_m"]
     C_true = truth["cantilever"]["sensitivity_m_per_V"]
     assert (K_true, C_true) == (0.08, 70e-9)
     assert truth["calibration"]["spring_constant_N_per_m"] == 0.065
-    cal = json.loads((tmp_path / "cal.json").read_text())["calibration"]
+    cal = out.json("cal.json")["calibration"]
     K, sK = cal["spring_constant_N_per_m"], cal["spring_constant_N_per_m_stderr"]
     C, sC = cal["sensitivity_m_per_V"], cal["sensitivity_m_per_V_stderr"]
     assert abs(K - K_true) < 0.05 * K_true, cal
@@ -63,12 +52,12 @@ def test_nbvs_calibrate_finds_the_rigs_true_spring_constant_and_sensitivity(tmp_
     assert 0 < sK < 0.05 * K and 0 < sC < 0.02 * C
     assert cal["f0_Hz"] == pytest.approx(float(truth["cantilever"]["resonance_Hz"]), rel=0.02)
     assert cal["method"] == "force_curve+thermal_sho"
-    assert "spring constant K_t" in out.stdout and "sensitivity C_t" in out.stdout
+    assert "spring constant K_t" in out.out and "sensitivity C_t" in out.out
 
     # the bag holds the raw records and the result on their own topics (rosbags reads them)
     from rosbags.highlevel import AnyReader
 
-    bag = json.loads((tmp_path / "cal.json").read_text())["bag"]
+    bag = out.json("cal.json")["bag"]
     with AnyReader([Path(bag)]) as reader:
         topics = {c.topic: c for c in reader.connections}
         for t in (
@@ -100,19 +89,12 @@ def test_nbvs_calibrate_finds_the_rigs_true_spring_constant_and_sensitivity(tmp_
     assert thermal < x.var() < 1.5 * thermal
 
 
-def test_demo_calibrate_recovers_the_moduli_on_the_miscalibrated_rig(tmp_path):
-    out = _nbvs(
-        tmp_path,
-        "demo",
-        "--calibrate",
-        "--rig-file",
-        str(RIG),
-        "--json",
-        "s.json",
-        "--no-report",
-    )
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    res = json.loads((tmp_path / "s.json").read_text())
+def test_measure_calibrate_recovers_the_moduli_on_the_miscalibrated_rig(miscal_launch):
+    """``nbvs measure --calibrate`` on the launched rig, its sensor still holding the lab's
+    believed lever (the session calibrates, applies, approaches, measures, withdraws)."""
+    out = miscal_launch["measure"]
+    assert out.code == 0, out.output()
+    res = out.json("s.json")
     truth = _truth()["sample"]["prony"]
     e0_true, einf_true = _moduli(truth)
     e0 = res["instantaneous_modulus_Pa"]
@@ -133,7 +115,7 @@ def test_demo_calibrate_recovers_the_moduli_on_the_miscalibrated_rig(tmp_path):
     sensor = ls.session.rig_parameters["deflection_sensor"]
     assert sensor["spring_constant_n_per_m"] == cal["spring_constant_N_per_m"]
     assert sensor["sensitivity_m_per_v"] == cal["sensitivity_m_per_V"]
-    assert "withdrawn" in out.stdout
+    assert "withdrawn" in out.out
 
 
 def test_without_calibrate_the_moduli_are_off_by_the_calibration_error(tmp_path):
@@ -147,9 +129,9 @@ def test_without_calibrate_the_moduli_are_off_by_the_calibration_error(tmp_path)
     doc["approach"] = {"start_gap_m": 0.0}  # in contact at 0 V, as the paper's rig
     rig = tmp_path / "in_contact.yaml"
     rig.write_text(yaml.safe_dump(doc))
-    out = _nbvs(tmp_path, "demo", "--rig-file", str(rig), "--json", "s.json", "--no-report")
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    res = json.loads((tmp_path / "s.json").read_text())
+    out = run_cli(["demo", "--rig-file", str(rig), "--json", "s.json", "--no-report"], tmp_path)
+    assert out.code == 0, out.output()
+    res = out.json("s.json")
     e0_true, einf_true = _moduli(doc["sample"]["prony"])
     K, C = doc["calibration"]["spring_constant_N_per_m"], doc["calibration"]["sensitivity_m_per_V"]
     Kt, Ct = doc["cantilever"]["spring_constant_N_per_m"], doc["cantilever"]["sensitivity_m_per_V"]
@@ -163,22 +145,13 @@ def test_nbvs_calibrate_on_the_nidaqmx_sim_board(tmp_path):
     """The same calibration through daq_rig and the daq stage, the real nidaqmx library over
     gRPC against ``nbvs sim-daq --rig-file``: approach and force curve move the stage z on
     Dev1/ao2, the thermal tune records Dev1/ai0 alone on the board's own clock."""
-    out = _nbvs(
-        tmp_path,
-        "calibrate",
-        "--rig",
-        "nidaqmx-sim",
-        "--rig-file",
-        str(RIG),
-        "--json",
-        "cal.json",
-        timeout=110.0,
-    )
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    argv = ["calibrate", "--rig", "nidaqmx-sim", "--rig-file", str(RIG), "--json", "cal.json"]
+    out = run_cli(argv, tmp_path)
+    assert out.code == 0, out.output()
     truth = _truth()
     K_true = truth["cantilever"]["spring_constant_N_per_m"]
     C_true = truth["cantilever"]["sensitivity_m_per_V"]
-    res = json.loads((tmp_path / "cal.json").read_text())
+    res = out.json("cal.json")
     assert res["rig"]["backend"] == "nidaqmx" and res["rig"]["transport"] == "grpc"
     assert res["rig"]["acquire"] is True
     cal = res["calibration"]

@@ -3,13 +3,14 @@ JSON and bag) and still recovers the simulated sample.
 
 Truths: the flags themselves (the record's mean / rms / length / band, computed from the
 bag's samples) and sim_plant's Prony series in config/sim_plant.yaml.
+
+The demo runs in this process (``cli.main``); the refused ``nbvs measure`` ran on the shared
+launched graph (tests/helpers/session_fixtures.py ``miscal_launch``, 50 kHz like the paper's).
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -17,7 +18,8 @@ import yaml
 
 from nbvs_ros.bag.reader import BagReader
 from nbvs_ros.launch import default_config_dir
-from tests.commands.cli_procs import cli_env, session_events
+from tests.commands.cli_procs import session_events
+from tests.helpers.session_fixtures import run_cli
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -37,16 +39,9 @@ TOLERANCE = 0.03
 
 
 def test_demo_runs_records_and_recovers_with_the_chosen_trajectory(tmp_path):
-    out = subprocess.run(
-        [sys.executable, "-m", "nbvs_ros.cli", "demo", *FLAGS, "--json", "s.json", "--no-report"],
-        cwd=tmp_path,
-        env=cli_env(),
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    result = json.loads((tmp_path / "s.json").read_text())
+    out = run_cli(["demo", *FLAGS, "--json", "s.json", "--no-report"], tmp_path)
+    assert out.code == 0, out.output()
+    result = out.json("s.json")
     traj = result["trajectory"]
     assert {k: traj[k] for k in WANT} == WANT, traj
     assert traj["id"].startswith("traj-") and traj["n_samples"] == 200_000  # 4 s x 50 kHz
@@ -84,37 +79,12 @@ def test_demo_runs_records_and_recovers_with_the_chosen_trajectory(tmp_path):
     assert max(errors.values()) < TOLERANCE, errors
 
 
-def test_measure_refuses_another_sample_rate_than_the_running_rigs(tmp_path, domain_id):
-    from nbvs_ros.launch import start_graph
-
-    group = start_graph(domain_id, sim=True, cwd=tmp_path)
-    try:
-        out = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "nbvs_ros.cli",
-                "measure",
-                "--sample-rate",
-                "100000",
-                "--cutoff",
-                "4500",
-                "--no-record",
-                "--no-report",
-                "--json",
-                "m.json",
-            ],
-            cwd=tmp_path,
-            env=cli_env(ROS_DOMAIN_ID=str(domain_id)),
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-    finally:
-        group.stop()
-    assert out.returncode == 2, out.stdout[-2000:] + out.stderr[-2000:]
-    lines = [ln for ln in out.stderr.splitlines() if ln.startswith("error:")]
-    assert len(lines) == 1, out.stderr
+def test_measure_refuses_another_sample_rate_than_the_running_rigs(miscal_launch):
+    """``nbvs measure --sample-rate 100000 --cutoff 4500 --no-record`` on a graph at 50 kHz."""
+    out = miscal_launch["refused"]
+    assert out.code == 2, out.output()
+    lines = [ln for ln in out.err.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1, out.err
     assert "--sample-rate 100000 Hz" in lines[0] and "z_piezo_driver's 50000 Hz" in lines[0]
-    assert "learning" not in out.stdout and "iteration 1" not in out.stdout
-    assert json.loads((tmp_path / "m.json").read_text())["ok"] is False
+    assert "learning" not in out.out and "iteration 1" not in out.out
+    assert json.loads((miscal_launch["work"] / "m.json").read_text())["ok"] is False
