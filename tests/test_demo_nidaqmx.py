@@ -1,13 +1,11 @@
 """``nbvs demo --rig nidaqmx-sim``: the whole session through the real nidaqmx library over
 gRPC against a private ``nbvs sim-daq``; it recovers Table II like the sim path, the JSON and
-the bag say which rig recorded it, and nothing is left running afterwards."""
+the bag say which rig recorded it, and nothing is left running afterwards.  The demo runs in
+this process (``cli.main``); its children carry ``NBVS_TEST_TAG`` in their environment."""
 
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 import time
 import uuid
 from pathlib import Path
@@ -15,10 +13,9 @@ from pathlib import Path
 import pytest
 
 from tests.helpers.procscan import processes_with_env
+from tests.helpers.session_fixtures import run_cli
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-REPO = Path(__file__).resolve().parent.parent
 
 #: Table II of the paper (the simulated sample: config/sim_plant.yaml, core.model.rig), 1/Pa and s.
 J0 = 9.11e-6
@@ -50,22 +47,16 @@ def _bag_rig_info(bag: Path) -> list[dict]:
 
 def test_demo_through_nidaqmx_and_sim_daq_recovers_table_ii(tmp_path: Path) -> None:
     tag = uuid.uuid4().hex
-    env = dict(os.environ, PYTHONPATH=str(REPO), NBVS_TEST_TAG=tag)
-    env.pop("ROS_DOMAIN_ID", None)
     t0 = time.monotonic()
-    out = subprocess.run(
-        [sys.executable, "-m", "nbvs_ros.cli", "demo", "--rig", "nidaqmx-sim"]
-        + ["--json", "s.json", "--no-report"],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
+    out = run_cli(
+        ["demo", "--rig", "nidaqmx-sim", "--json", "s.json", "--no-report"],
+        tmp_path,
+        env={"NBVS_TEST_TAG": tag},
     )
     wall = time.monotonic() - t0
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    assert "sim-daq listening on 127.0.0.1:" in out.stdout
-    result = json.loads((tmp_path / "s.json").read_text())
+    assert out.code == 0, out.output()
+    assert "sim-daq listening on 127.0.0.1:" in out.out
+    result = out.json("s.json")
 
     # Table II within 3 % per parameter, the moduli within 0.5 %, like the sim path.
     fit = result["prony"]

@@ -1,16 +1,15 @@
 """``nbvs demo --rig-file config/rigs/example_rig.yaml``: a rig with none of the paper's values,
-measured end to end; MIIC tracks it and the fit recovers the configured material."""
+measured end to end (in this process, ``cli.main``); MIIC tracks it and the fit recovers the
+configured material."""
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
+
+from tests.helpers.session_fixtures import run_cli
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -18,22 +17,10 @@ REPO = Path(__file__).resolve().parent.parent
 EXAMPLE = REPO / "config" / "rigs" / "example_rig.yaml"
 
 
-def _nbvs(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run(
-        [sys.executable, "-m", "nbvs_ros.cli", *args],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-
-
 def test_demo_on_the_example_rig_tracks_and_recovers_its_material(tmp_path) -> None:
-    out = _nbvs("demo", "--rig-file", str(EXAMPLE), "--json", "s.json", "--no-report", cwd=tmp_path)
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    result = json.loads((tmp_path / "s.json").read_text())
+    out = run_cli(["demo", "--rig-file", str(EXAMPLE), "--json", "s.json", "--no-report"], tmp_path)
+    assert out.code == 0, out.output()
+    result = out.json("s.json")
     truth = yaml.safe_load(EXAMPLE.read_text())  # the file itself, not the loader
     # The rig that ran is on record: in the JSON and as the nodes' override params files.
     assert result["rig_description"]["file"] == str(EXAMPLE)

@@ -1,13 +1,12 @@
 """Rheology outputs of a real ``nbvs demo`` (the session-scoped demo_run fixture): the session
 JSON's rheology/relaxation blocks against closed forms (tests/helpers/rheology_truth.py) of
 the fitted series printed in the same JSON and of the simulated sample; ``nbvs analyze BAG
---export-csv`` on the demo's bag; the report's Rheology section."""
+--export-csv`` on the demo's bag (in this process, ``cli.main``); the report's Rheology
+section."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,9 +15,9 @@ import yaml
 
 from nbvs_ros.launch import default_config_dir
 from tests.helpers import rheology_truth as truth
+from tests.helpers.session_fixtures import run_cli
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-NBVS = str(Path(sys.executable).parent / "nbvs")
 
 
 def _errors(out: dict, J0: float, J: list[float], tau: list[float]) -> dict[str, float]:
@@ -67,15 +66,11 @@ def test_session_json_blocks_near_the_simulated_sample(demo_run) -> None:
 
 def test_analyze_demo_bag_export_equals_the_session_blocks(demo_run, tmp_path: Path) -> None:
     _work, result, bag, _report = demo_run
-    r = subprocess.run(
-        [NBVS, "analyze", str(bag), "--export-csv", "csv", "--json", "a.json", "--no-report"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
+    r = run_cli(
+        ["analyze", str(bag), "--export-csv", "csv", "--json", "a.json", "--no-report"], tmp_path
     )
-    assert r.returncode == 0, r.stderr
-    out = json.loads((tmp_path / "a.json").read_text())
+    assert r.code == 0, r.output()
+    out = r.json("a.json")
     assert out["live_reproduced"] is True
     # one builder, same series, same grids: the session JSON and analyze agree exactly
     for block, keys in (
