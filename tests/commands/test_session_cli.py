@@ -2,7 +2,9 @@
 
 A failed session still writes its ``--json`` (``"ok": false`` and the error) and its bag ends
 with the ``end`` event carrying the error; a killed node is named; SIGKILL of the launcher
-leaves no process of its graph behind.
+leaves no process of its graph behind.  Sessions whose test asserts no fit number run the
+short trajectory (tests/helpers/session_fixtures.py ``SHORT_TRAJECTORY``); the successful
+demo's JSON and bag are the shared ``demo_run``'s.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from tests.commands.cli_procs import (
     survivors,
 )
 from tests.conftest import LEDGER
+from tests.helpers.session_fixtures import SHORT_MEASURE, SHORT_TRAJECTORY, run_cli
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
 
@@ -40,7 +43,10 @@ def _json(path: Path) -> dict:
 
 def test_demo_with_a_killed_node_writes_failed_json_and_end_event(tmp_path: Path) -> None:
     out = tmp_path / "out.json"
-    demo = Cli(["demo", "--json", str(out), "--no-report", "--session-id", "killed"], tmp_path)
+    demo = Cli(
+        ["demo", "--json", str(out), "--no-report", "--session-id", "killed", *SHORT_TRAJECTORY],
+        tmp_path,
+    )
     dom = None
     try:
         dom = domain_of(demo)
@@ -78,32 +84,22 @@ def test_demo_refused_by_the_plant_writes_failed_json(tmp_path: Path) -> None:
         text.replace("initial_surface: soft", "initial_surface: rubber")
     )
     out = tmp_path / "out.json"
-    demo = Cli(
+    demo = run_cli(
         ["demo", "--json", str(out), "--no-report", "--config-dir", str(cdir), "--session-id", "r"],
         tmp_path,
     )
-    try:
-        rc = demo.wait(90)
-        assert rc == 1, demo.output()
-        result = _json(out)
-        assert result["ok"] is False and result["session_id"] == "r"
-        assert "sim_plant" in result["error"], result
-        assert not result.get("bag")
-    finally:
-        demo.close()
+    assert demo.code == 1, demo.output()
+    result = _json(out)
+    assert result["ok"] is False and result["session_id"] == "r"
+    assert "sim_plant" in result["error"], result
+    assert not result.get("bag")
 
 
-def test_successful_demo_json_says_ok(tmp_path: Path) -> None:
-    out = tmp_path / "out.json"
-    demo = Cli(["demo", "--json", str(out), "--no-report", "--iterations", "1"], tmp_path)
-    try:
-        assert demo.wait(180) == 0, demo.output()
-        result = _json(out)
-        assert result["ok"] is True and "error" not in result
-        events = session_events(Path(result["bag"]))
-        assert events[-1]["event"] == "end" and events[-1]["summary"]["ok"] is True
-    finally:
-        demo.close()
+def test_successful_demo_json_says_ok(demo_run) -> None:
+    _work, result, bag, _report = demo_run
+    assert result["ok"] is True and "error" not in result
+    events = session_events(bag)
+    assert events[-1]["event"] == "end" and events[-1]["summary"]["ok"] is True
 
 
 def test_sigint_during_report_one_line_json_written(tmp_path: Path) -> None:
@@ -129,7 +125,7 @@ def test_sigkill_of_demo_leaves_no_orphans(tmp_path: Path) -> None:
     for trial in range(3):
         work = tmp_path / f"t{trial}"
         work.mkdir()
-        demo = Cli(["demo", "--no-report", "--session-id", f"k{trial}"], work)
+        demo = Cli(["demo", "--no-report", "--session-id", f"k{trial}", *SHORT_TRAJECTORY], work)
         dom = None
         try:
             dom = domain_of(demo)
@@ -160,7 +156,7 @@ def test_measure_names_the_killed_node(tmp_path: Path, domain_id: int, victim: s
         for node in ("trajectory_server", "miic_learner", "compliance_estimator"):
             node_pid(domain_id, node, 60)
         measure = Cli(
-            ["measure", "--json", str(out), "--no-report", "--session-id", "m"],
+            ["measure", "--json", str(out), "--no-report", "--session-id", "m", *SHORT_MEASURE],
             tmp_path,
             env,
             "measure",
