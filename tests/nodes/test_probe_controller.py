@@ -1,7 +1,8 @@
 """probe_controller over DDS against the simulated rig: approach, withdraw after a failure.
 
-An approach without a surface in its travel (the message, the stage back where it started)
-is tested below ROS: tests/core/test_approach.py.
+An approach without a surface in its travel: the procedure's decision (the message, the
+stage back where it started) below ROS in tests/core/test_approach.py, the session's side
+(SessionError with that line) here, on nodes built in this process.
 
 Truths: the simulated rig's geometry (sim_plant's ``surface_position_m``: how far the tip
 starts above the surface) and its true lever (K_t, C_t) against the forces the controller
@@ -19,7 +20,8 @@ from rclpy.node import Node
 from nbvs_ros.graph import LATCHED_QOS, Topics
 from nbvs_ros.io.rig_file import load_rig_file
 from nbvs_ros.launch import default_config_dir
-from nbvs_ros.session import SessionOptions
+from nbvs_ros.session import SessionClient, SessionError, SessionOptions
+from nbvs_ros.waiting import wait_until
 from tests.nodes.graph_helpers import Graph, run_session_in_thread
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -93,3 +95,37 @@ def test_a_killed_learner_leaves_the_tip_lifted(ros_context, executor, domain_id
         assert seen[-1].point.z == pytest.approx(z_contact - 2e-6, abs=1e-9)
     finally:
         graph.stop()
+
+
+def test_an_approach_without_a_surface_in_travel_fails_the_session_step(inproc) -> None:
+    """The session's side of a failed approach (nodes in this process, over DDS): the
+    client raises SessionError with the controller's one line, and the stage is back where
+    the approach started.  The procedure's own decision is tested below ROS
+    (tests/core/test_approach.py::test_no_surface_within_the_travel_goes_back_and_fails)."""
+    overrides = {
+        name: dict(values)
+        for name, values in load_rig_file(RIG).overrides.items()
+        if name in ("sim_plant", "xy_stage", "deflection_sensor", "probe_controller")
+    }
+    # the surface 20 um away, the approach allowed 2 um of travel
+    overrides.setdefault("sim_plant", {})["surface_position_m"] = 20e-6
+    overrides.setdefault("probe_controller", {}).update(
+        approach_max_travel_m=2e-6, approach_max_step_m=50e-9
+    )
+    seen = _positions(inproc.client)
+    inproc.start(
+        "sim_plant", "xy_stage", "deflection_sensor", "probe_controller", overrides=overrides
+    )
+    c = SessionClient(inproc.client, inproc.check_alive, say=lambda _line: None)
+    wait_until(
+        lambda: all(ready() for ready in c.probe.pending().values()),
+        60.0,
+        "probe_controller's actions and the stage's services",
+    )
+    c.select("soft")
+    with pytest.raises(SessionError) as err:
+        c.probe.approach("nosurf", 3e-9)
+    text = str(err.value)
+    assert "no surface within 2e-06 m" in text and "went back" in text, text
+    wait_until(lambda: seen and seen[-1].point.z == 0.0, 5.0, "the stage back at z = 0")
+    assert seen[-1].point.z == pytest.approx(0.0, abs=1e-12)
