@@ -30,7 +30,7 @@ ALLOWED: dict[str, set[str]] = {
     "ids": set(),
     "msgconv": {"core", "stream", "graph"},
     "session_data": {"core"},
-    "io": {"core"},
+    "io": {"core", "ids"},
     "bag": {"core", "graph", "stream", "session_data", "ids"},
     "backends": {"core", "graph", "stream", "msgconv", "waiting"},
     # the simulated NI-DAQmx device (nbvs sim-daq): a device, not a node; the plant and rig files

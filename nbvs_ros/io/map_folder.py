@@ -14,9 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import NbvsError
+from .map_index import INDEX_NAME
 
-#: The index file of a map folder.
-MAP_INDEX = "map_index.json"
+#: The index file of a map folder (written by ``nbvs map``).
+MAP_INDEX = INDEX_NAME
 
 
 class BatchInputError(NbvsError, ValueError):

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from nbvs_ros.commands.map import MapError, ascii_summary, grid_points, parse_grid
+from nbvs_ros.io.map_index import MapError, ascii_summary, grid_points, parse_grid
 from nbvs_ros.io.results_table import read_csv_results
 from tests.helpers.session_fixtures import run_cli, run_cli_capsys
 

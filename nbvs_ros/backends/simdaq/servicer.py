@@ -16,11 +16,9 @@ reads int32 attributes from ``value_raw`` (see ``nidaqmx/_grpc_interpreter.py``)
 from __future__ import annotations
 
 import logging
-import threading
 from collections.abc import Callable
 from typing import Any
 
-import grpc
 import numpy as np
 from nidaqmx._stubs import nidaqmx_pb2 as pb
 from nidaqmx._stubs import nidaqmx_pb2_grpc as pb_grpc
@@ -30,7 +28,8 @@ from session_pb2 import Session
 from . import constants as C
 from .device import Device
 from .errors import DaqmxError, error_string
-from .tasks import CallAbandoned, Task, Timing
+from .rpc import call_active, handler, unimplemented
+from .tasks import Task, Timing
 
 log = logging.getLogger("nbvs.sim_daq")
 
@@ -459,50 +458,6 @@ ALL_RPCS: tuple[str, ...] = tuple(m.name for m in pb.DESCRIPTOR.services_by_name
 IMPLEMENTED: tuple[str, ...] = tuple(n for n in ALL_RPCS if n in SimDaqServicer.__dict__)
 
 
-_CALL = threading.local()  # the grpc context of the RPC this server thread is serving
-
-
-def call_active() -> bool:
-    """False once the client of this thread's RPC has gone (cancelled, disconnected)."""
-    ctx = getattr(_CALL, "ctx", None)
-    return ctx is None or ctx.is_active()
-
-
-def _handler(name: str, fn: Callable) -> Callable:
-    def rpc(self, req, ctx):
-        log.debug("%s", name)
-        _CALL.ctx = ctx
-        try:
-            return fn(self, req, ctx)
-        except CallAbandoned as e:
-            log.info("%s -> abandoned (%s)", name, e)
-            ctx.abort(grpc.StatusCode.UNAVAILABLE, f"sim-daq: {name} abandoned: {e}")
-        except DaqmxError as e:
-            log.info("%s -> DAQmx error %d", name, e.code)
-            ctx.set_trailing_metadata(e.trailing_metadata())
-            ctx.abort(grpc.StatusCode.UNKNOWN, str(e))
-        except Exception as e:  # a device bug must not kill the server: report it
-            log.exception("%s failed", name)
-            ctx.abort(grpc.StatusCode.INTERNAL, f"sim-daq: {name} failed: {type(e).__name__}: {e}")
-        finally:
-            _CALL.ctx = None
-
-    rpc.__name__ = name
-    return rpc
-
-
-def _unimplemented(name: str) -> Callable:
-    def rpc(self, req, ctx):
-        log.info("%s -> UNIMPLEMENTED", name)
-        ctx.abort(
-            grpc.StatusCode.UNIMPLEMENTED,
-            f"sim-daq: the RPC {name} is not implemented by the simulated NI-DAQmx device",
-        )
-
-    rpc.__name__ = name
-    return rpc
-
-
 for _name in ALL_RPCS:
     _fn = SimDaqServicer.__dict__.get(_name)
-    setattr(SimDaqServicer, _name, _handler(_name, _fn) if _fn else _unimplemented(_name))
+    setattr(SimDaqServicer, _name, handler(_name, _fn) if _fn else unimplemented(_name))
