@@ -93,7 +93,8 @@ class QosSpec:
         """The rclpy ``QoSProfile`` (built once per spec)."""
         cached = _PROFILES.get(self)
         if cached is None:
-            from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+            # rclpy only when asked: a ROS-free layer
+            from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: PLC0415
 
             cached = _PROFILES[self] = QoSProfile(
                 depth=self.depth,

@@ -6,6 +6,7 @@ sets the environment that rclpy reads (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOV
 
 from __future__ import annotations
 
+import ctypes
 import fcntl
 import functools
 import os
@@ -309,8 +310,6 @@ def die_with_parent() -> None:
     expected = os.environ.get(PARENT_PID_VAR, "")
     parent = int(expected) if expected.isdigit() else os.getppid()
     try:
-        import ctypes
-
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         return

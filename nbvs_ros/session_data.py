@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from .core.identification.compliance import indentation_m as _indentation_m
 from .core.model.indenter import Indenter
 from .core.model.rig import Calibration, Sampling, Tip, as_indenter
 
@@ -128,14 +129,13 @@ class SessionData:
     @property
     def indentation_m(self) -> NDArray[np.float64]:
         """Z_I = d_H - d_S (Eq. 7, deflections already in metres)."""
-        from .core.identification.compliance import indentation_m
-
-        return indentation_m(self.soft_run.deflection_m, self.hard_run.deflection_m)
+        return _indentation_m(self.soft_run.deflection_m, self.hard_run.deflection_m)
 
 
 def from_simulated(m, session_id: str = "simulated") -> SessionData:
     """SessionData of a :class:`nbvs_ros.core.control.measurement.SimulatedMeasurement`."""
-    from .core.physics.plant import PlantConfig
+    # numba plant kernel and scipy; bag and report do not need them
+    from .core.physics.plant import PlantConfig  # noqa: PLC0415
 
     cfg = m.config if hasattr(m, "config") else PlantConfig()
     cal, tip, fs = cfg.calibration, cfg.tip, cfg.sample_rate_Hz

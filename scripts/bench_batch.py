@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import json
 import math
 import statistics
 import sys
@@ -34,10 +35,12 @@ def main() -> int:
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     args = ap.parse_args()
 
-    import pyarrow.parquet as pq
+    # optional 'batch' extra: --help works without it
+    import pyarrow.parquet as pq  # noqa: PLC0415
 
-    from nbvs_ros.cli import main as nbvs
-    from tests.helpers.session_bag import write_session_bag
+    # after sys.path.insert(ROOT)
+    from nbvs_ros.cli import main as nbvs  # noqa: PLC0415
+    from tests.helpers.session_bag import write_session_bag  # noqa: PLC0415
 
     with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
         base = Path(tmp)
@@ -82,8 +85,6 @@ def main() -> int:
 
 
 def _write_map(folder: Path, n: int, nx: int, duration_s: float, write_session_bag) -> None:
-    import json
-
     folder.mkdir(parents=True)
     points = []
     for k in range(n):

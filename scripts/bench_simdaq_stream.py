@@ -32,11 +32,12 @@ def server_cpu_s(pid: int) -> float:
 
 
 def run_rate(channel, rate: float, seconds: float, block_s: float) -> dict:
-    import nidaqmx
-    from nidaqmx.constants import AcquisitionType, RegenerationMode
-    from nidaqmx.errors import DaqError
-    from nidaqmx.stream_readers import AnalogMultiChannelReader
-    from nidaqmx.stream_writers import AnalogSingleChannelWriter
+    # optional 'daq' extra
+    import nidaqmx  # noqa: PLC0415
+    from nidaqmx.constants import AcquisitionType, RegenerationMode  # noqa: PLC0415
+    from nidaqmx.errors import DaqError  # noqa: PLC0415
+    from nidaqmx.stream_readers import AnalogMultiChannelReader  # noqa: PLC0415
+    from nidaqmx.stream_writers import AnalogSingleChannelWriter  # noqa: PLC0415
 
     block = int(rate * block_s)
     n_blocks = int(round(seconds * rate / block))
@@ -94,7 +95,7 @@ def main() -> int:
     ap.add_argument("--rates", default="50e3,200e3,500e3")
     ap.add_argument("--block-s", type=float, default=0.1, help="block length (s)")
     args = ap.parse_args()
-    import grpc
+    import grpc  # noqa: PLC0415 - grpcio, from the optional 'daq' extra
 
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(

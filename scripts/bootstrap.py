@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import os
 import re
 import shutil
@@ -161,7 +162,6 @@ def check_installed_versions() -> None:
         "    out[d.metadata['Name'].lower().replace('_', '-')] = d.version\n"
         "print(json.dumps(out))\n"
     )
-    import json
 
     out = run(
         [str(VPY), "-c", code],

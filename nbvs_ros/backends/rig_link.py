@@ -24,6 +24,7 @@ import numpy as np
 from nbvs_msgs.msg import SignalBlock
 from numpy.typing import NDArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.duration import Duration
 from std_msgs.msg import String
 
 from ..graph import BLOCK_QOS, COMMAND_QOS, EVENT_QOS, Topics
@@ -233,8 +234,6 @@ class RigLink:
 
     def flush(self, timeout_s: float) -> bool:
         """Wait until the rig side (every matched reader) acknowledged the last block."""
-        from rclpy.duration import Duration
-
         return bool(self.pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9))))
 
     def close(self) -> None:

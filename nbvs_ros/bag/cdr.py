@@ -39,7 +39,8 @@ def message_class(type_name: str) -> Any:
 
 def deserialize(type_name: str, data: bytes) -> Any:
     """A ROS message object from its CDR bytes (rclpy.serialization)."""
-    from rclpy.serialization import deserialize_message
+    # rclpy only when asked: a ROS-free layer
+    from rclpy.serialization import deserialize_message  # noqa: PLC0415
 
     cls = message_class(type_name)
     try:
@@ -114,7 +115,8 @@ def serialize(msg: Any) -> bytes:
     CDR length (rounded up to 4 bytes, as DDS delivers them); messages delivered by a ``raw``
     subscription are already exact.
     """
-    from rclpy.serialization import serialize_message
+    # rclpy only when asked: a ROS-free layer
+    from rclpy.serialization import serialize_message  # noqa: PLC0415
 
     raw: bytes = serialize_message(msg)
     try:

@@ -12,11 +12,13 @@ in ``warnings`` (and issued as :class:`BagWarning`); anything unreadable raises
 
 from __future__ import annotations
 
+import json
 import warnings
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+from mcap.reader import make_reader
 from mcap.records import Channel, Schema
 
 from .bag_types import FileInfo, RawMessage, TopicInfo, metadata_problem
@@ -198,8 +200,6 @@ class BagReader:
         return fi
 
     def _from_summary(self, path: Path, size: int) -> FileInfo | None:
-        from mcap.reader import make_reader
-
         try:
             with path.open("rb") as f:
                 reader = make_reader(f)
@@ -306,8 +306,6 @@ class BagReader:
 
         The larger of metadata.yaml's ``nbvs.accepted_counts`` and the ``.progress`` sidecar.
         """
-        import json
-
         hints: list[str] = []
         if self.custom_data.get(ACCEPTED_KEY):
             hints.append(self.custom_data[ACCEPTED_KEY])

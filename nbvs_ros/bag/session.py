@@ -459,7 +459,8 @@ def reanalyze(
     ``uncertainty``: calibration stderrs (default: as recorded in the nodes' parameters),
     propagated with the recorded calibration as the nominal K_t, C_t.
     """
-    from ..core.identification.analysis import analyze_records, grouped_options
+    # scipy (~1 s); loading a bag does not need it
+    from ..core.identification.analysis import analyze_records, grouped_options  # noqa: PLC0415
 
     s, st, live = loaded.session, loaded.settings, loaded.live or {}
     if order == -1:  # the order the session asked for (0 = BIC); from 'end', else 'start'

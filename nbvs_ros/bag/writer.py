@@ -21,6 +21,7 @@ releases the lock when the process dies, so a crashed recording is recoverable a
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import os
 import threading
@@ -62,9 +63,7 @@ _COMPRESSION = {
 
 def _mcap_library() -> str:
     try:
-        from importlib.metadata import version
-
-        mcap_version = version("mcap")
+        mcap_version = importlib.metadata.version("mcap")
     except Exception:  # noqa: BLE001 - a version string is cosmetic
         mcap_version = "unknown"
     return f"nbvs_ros {__version__} (python mcap {mcap_version})"

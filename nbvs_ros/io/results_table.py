@@ -109,8 +109,9 @@ def write_results(rows: Sequence[Mapping[str, object]], folder: Path) -> list[Pa
     Both are written to hidden temporaries and renamed into place when complete.  Raises
     OSError when the folder cannot be written.
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    # optional 'batch' extra (parquet export)
+    import pyarrow as pa  # noqa: PLC0415
+    import pyarrow.parquet as pq  # noqa: PLC0415
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

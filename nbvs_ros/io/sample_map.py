@@ -27,6 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from ..core.model.prony import PronySeries
 from ..errors import NbvsError
 
@@ -250,8 +252,6 @@ def load_sample_map(path: str | Path) -> SampleMap:
 
 def parse_sample_map_text(text: str, source: str = "") -> SampleMap:
     """Parse YAML (a superset of JSON) text of a sample map; SampleMapError (one line)."""
-    import yaml
-
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

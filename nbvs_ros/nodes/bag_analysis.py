@@ -17,6 +17,7 @@ from nbvs_msgs.msg import ComplianceSpectrum, PronySeries
 from rclpy.node import Node
 
 from ..bag import BagError
+from ..bag.session import load_session, reanalyze
 from ..core.identification.analysis import AnalysisInputError, make_indenter
 from ..core.model.indenter import INDENTERS, Indenter
 from ..graph import LATCHED_QOS
@@ -141,8 +142,6 @@ class BagAnalysis(Node):
             self.failed = self.done = True
 
     def analyse(self) -> None:
-        from ..bag.session import load_session, reanalyze
-
         loaded = load_session(self.p["bag_path"])
         for warning in loaded.warnings:
             self.get_logger().warning(warning)
@@ -162,7 +161,8 @@ class BagAnalysis(Node):
         for w in result.warnings:  # validity findings: "[code] message"
             self.get_logger().warning(f"{sid}: {w}")
         if self.p["report_dir"]:
-            from ..report import build_report
+            # matplotlib (~1 s), only with report_dir
+            from ..report import build_report  # noqa: PLC0415
 
             loaded.session.analysis = result
             loaded.session.tip = result.indenter  # the report shows the indenter analysed

@@ -9,6 +9,7 @@ run time (``ros2 param set``).
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from collections.abc import Mapping, Sequence
@@ -25,8 +26,10 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
 from ..core.model.indenter import INDENTERS, Indenter
+from ..core.model.rig import Calibration
 from ..errors import NbvsError
 from ..graph import ros_name
+from .defaults import CalibrationStderrDefaults
 
 BIG = 1.0e300  # "unbounded" side of a FloatingPointRange (inf is not portable over DDS)
 
@@ -145,9 +148,6 @@ def calibration_params(purpose: str = "") -> tuple[Param, ...]:
     """K_t, C_t and their standard errors (0 = unknown) as parameters: the deflection
     sensor's calibration, and the same four on the compliance estimator for the uncertainty
     budget (``purpose`` is appended to the K_t / C_t descriptions there)."""
-    from ..core.model.rig import Calibration
-    from .defaults import CalibrationStderrDefaults
-
     c = Calibration()
     stderr = CalibrationStderrDefaults()
     tail = f" {purpose}" if purpose else ""
@@ -368,8 +368,6 @@ def _message(node, p: Param, value: Any, reason: str) -> str:
 
 def params_yaml(node_name: str, params: Sequence[Param]) -> str:
     """The ``config/<node>.yaml`` text for ``params`` (defaults, with units and ranges)."""
-    import json
-
     lines = [
         f"# {node_name} parameters, SI units; defaults are the paper's rig.",
         f"{node_name}:",
@@ -390,6 +388,4 @@ def params_yaml(node_name: str, params: Sequence[Param]) -> str:
 def _yaml_str(text: str) -> str:
     """``text`` as a YAML scalar that reads back as this string (quoted when needed: an
     empty string would otherwise read as null)."""
-    import json
-
     return text if text and yaml.safe_load(text) == text else json.dumps(text)

@@ -3,9 +3,13 @@ bag must hold, the helpers of :mod:`nbvs_ros.nodes.recorder` that need no node."
 
 from __future__ import annotations
 
+import importlib.metadata as md
+import platform
+
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 
+from ..bag import serialize
 from ..graph import Topics
 from ..ids import InvalidIdError, check_session_id
 from .defaults import RecorderDefaults
@@ -157,9 +161,6 @@ def _why(exc: BaseException) -> str:
 
 
 def software_versions() -> dict[str, str]:
-    import importlib.metadata as md
-    import platform
-
     out = {"python": platform.python_version()}
     for dist in (
         "nbvs_ros",
@@ -180,6 +181,4 @@ def software_versions() -> dict[str, str]:
 
 
 def _serialized_string(text: str) -> bytes:
-    from ..bag import serialize
-
     return serialize(String(data=text))

@@ -16,8 +16,11 @@ from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import matplotlib
 import numpy as np
+import scipy
 
+from .. import __version__
 from ..core.identification.spectra import FrequencyResponse
 from . import figures as F
 from .captions import (
@@ -102,11 +105,6 @@ def jsonable(x: Any) -> Any:
 
 def software_versions() -> dict[str, str]:
     """Versions of the packages used to build the report."""
-    import matplotlib
-    import scipy
-
-    from .. import __version__
-
     return {
         "nbvs_ros": __version__,
         "python": platform.python_version(),

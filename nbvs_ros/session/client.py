@@ -13,10 +13,11 @@ import threading
 import time
 from collections.abc import Callable
 
+import numpy as np
 from geometry_msgs.msg import PointStamped
-from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory
+from nbvs_msgs.action import ExecuteWaveform, LearnTrajectory, Withdraw
 from nbvs_msgs.msg import IterationReport, TrajectorySpec
-from nbvs_msgs.srv import EstimateCompliance, GenerateTrajectory, SelectSurface
+from nbvs_msgs.srv import EstimateCompliance, GenerateTrajectory, MoveStage, SelectSurface
 from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -24,7 +25,7 @@ from std_msgs.msg import String
 from ..graph import EVENT_QOS, LATCHED_QOS, LIFECYCLE_NODES, Topics
 from ..msgconv import trajectory_record
 from ..nodes.actions import SafeActionClient as ActionClient
-from ..waiting import wait_until
+from ..waiting import wait_future, wait_until
 from .graph_client import GraphClient
 from .options import NodeDied, SessionError, SessionOptions
 from .probe import ProbeClient
@@ -35,8 +36,6 @@ from .trajectory import check_against_graph
 
 def traj_preload(traj) -> float:
     """The preload (mean force, N) of a Waveform trajectory."""
-    import numpy as np
-
     return float(np.asarray(traj.samples, dtype=np.float64).mean())
 
 
@@ -167,8 +166,6 @@ class SessionClient(GraphClient):
 
     def move_xy(self, x_m: float, y_m: float) -> None:
         """Move the stage laterally to (x_m, y_m) (a map point); ``self.stage['soft']``."""
-        from nbvs_msgs.srv import MoveStage
-
         req = MoveStage.Request(axes="xy", x_m=float(x_m), y_m=float(y_m), max_speed_m_per_s=1e-3)
         resp = self.wait(
             self.probe.move_srv.call_async(req), SELECT_TIMEOUT_S, "xy_stage stage/move"
@@ -432,9 +429,6 @@ class SessionClient(GraphClient):
             return
         try:
             client = self.probe.withdraw_client
-            from nbvs_msgs.action import Withdraw
-
-            from ..waiting import wait_future
 
             gh = wait_future(
                 client.send_goal_async(Withdraw.Goal(session_id=session_id)), 3.0, "withdraw"

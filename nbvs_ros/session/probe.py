@@ -10,6 +10,7 @@ compliance_estimator's) parameters, so the runs that follow use it and the bag r
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 from nbvs_msgs.action import Approach, CalibrateSensitivity, ThermalTune, Withdraw
@@ -29,8 +30,6 @@ LIFT_M = 2e-6
 
 def calibration_block(sens, cal, approach: dict | None = None) -> dict:
     """The session JSON's ``calibration`` block (SI names) from the two actions' results."""
-    import json
-
     try:
         details = json.loads(cal.details_json or "{}")
     except ValueError:

@@ -18,14 +18,14 @@ CONFIG_FILE = "config/daq_rig.yaml"
 
 def daqmx_code(name: str) -> int:
     """The code of ``nidaqmx.error_codes.DAQmxErrors.<name>`` (negative)."""
-    from nidaqmx.error_codes import DAQmxErrors
+    from nidaqmx.error_codes import DAQmxErrors  # noqa: PLC0415 - optional 'daq' extra
 
     return int(DAQmxErrors[name].value)
 
 
 def daqmx_name(code: int) -> str:
     """The DAQmxErrors member name of ``code`` ('' for a code the library does not know)."""
-    from nidaqmx.error_codes import DAQmxErrors
+    from nidaqmx.error_codes import DAQmxErrors  # noqa: PLC0415 - optional 'daq' extra
 
     try:
         return DAQmxErrors(code).name
@@ -99,7 +99,7 @@ def _channel_in(message: str, default: str) -> str:
 
 def as_fault(exc: BaseException, channel: str, grpc_address: str, device: str) -> DaqFault:
     """The :class:`DaqFault` of a ``nidaqmx`` exception raised while working on ``channel``."""
-    import nidaqmx.errors
+    import nidaqmx.errors  # noqa: PLC0415 - optional 'daq' extra
 
     text = str(exc)
     first = next((ln.strip() for ln in text.splitlines() if ln.strip()), type(exc).__name__)

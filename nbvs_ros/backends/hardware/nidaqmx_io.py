@@ -21,6 +21,7 @@ protocol of a run is :class:`~.streamer.BlockStreamer`.
 
 from __future__ import annotations
 
+import importlib.metadata
 import itertools
 import os
 from collections.abc import Iterator
@@ -85,8 +86,6 @@ class DaqConfig:
 
 def nidaqmx_version() -> str:
     """The installed ``nidaqmx`` package version ('' when it is not installed)."""
-    import importlib.metadata
-
     try:
         return importlib.metadata.version("nidaqmx")
     except importlib.metadata.PackageNotFoundError:
@@ -113,7 +112,7 @@ class DaqTransport:
     @contextmanager
     def faults(self, channel: str) -> Iterator[None]:
         """Turn every nidaqmx error inside the block into a DaqFault about ``channel``."""
-        import nidaqmx.errors
+        import nidaqmx.errors  # noqa: PLC0415 - optional 'daq' extra
 
         try:
             yield
@@ -131,12 +130,12 @@ class DaqTransport:
 
     def task(self, role: str) -> Any:
         """A new ``nidaqmx.Task`` (over gRPC when ``grpc_address`` is set)."""
-        import nidaqmx
+        import nidaqmx  # noqa: PLC0415 - optional 'daq' extra
 
         name = _task_name(role)
         if not self.cfg.grpc_address:
             return nidaqmx.Task(name)
-        import grpc
+        import grpc  # noqa: PLC0415 - optional 'daq' extra
 
         if self._channel is None:
             # its own subchannel: not one shared with (and backing off like) a dead channel's
@@ -151,7 +150,7 @@ class DaqTransport:
         )
 
     def _ai(self, task: Any, channel: str) -> None:
-        from nidaqmx.constants import TerminalConfiguration
+        from nidaqmx.constants import TerminalConfiguration  # noqa: PLC0415 - optional 'daq' extra
 
         task.ai_channels.add_ai_voltage_chan(
             channel,
@@ -184,9 +183,10 @@ class DaqTransport:
     ) -> NDArray[np.float64] | None:
         """Play ``samples_V`` once on AO (finite, sample-clocked), reading ``ai_channel`` on
         the same clock if given; returns the AI samples (or None).  Tasks are cleared after."""
-        from nidaqmx.constants import AcquisitionType
-        from nidaqmx.stream_readers import AnalogSingleChannelReader
-        from nidaqmx.stream_writers import AnalogSingleChannelWriter
+        # optional 'daq' extra
+        from nidaqmx.constants import AcquisitionType  # noqa: PLC0415
+        from nidaqmx.stream_readers import AnalogSingleChannelReader  # noqa: PLC0415
+        from nidaqmx.stream_writers import AnalogSingleChannelWriter  # noqa: PLC0415
 
         cfg, n = self.cfg, int(samples_V.size)
         self.check_range(samples_V)
@@ -236,8 +236,9 @@ class DaqTransport:
         own sample clock, nothing generated (AO holds its value); read in chunks of at most
         ``chunk`` samples (a gRPC message stays below the client's 4 MiB default).  The task
         is cleared after; every nidaqmx error is a :class:`DaqFault`."""
-        from nidaqmx.constants import AcquisitionType
-        from nidaqmx.stream_readers import AnalogSingleChannelReader
+        # optional 'daq' extra
+        from nidaqmx.constants import AcquisitionType  # noqa: PLC0415
+        from nidaqmx.stream_readers import AnalogSingleChannelReader  # noqa: PLC0415
 
         cfg, n = self.cfg, int(n)
         tasks: list[Any] = []
@@ -286,9 +287,10 @@ class RunStream:
     """One streamed run: prefill, start, then write and read blocks; stop; close."""
 
     def __init__(self, transport: DaqTransport) -> None:
-        from nidaqmx.constants import AcquisitionType, RegenerationMode
-        from nidaqmx.stream_readers import AnalogSingleChannelReader
-        from nidaqmx.stream_writers import AnalogSingleChannelWriter
+        # optional 'daq' extra
+        from nidaqmx.constants import AcquisitionType, RegenerationMode  # noqa: PLC0415
+        from nidaqmx.stream_readers import AnalogSingleChannelReader  # noqa: PLC0415
+        from nidaqmx.stream_writers import AnalogSingleChannelWriter  # noqa: PLC0415
 
         self.t = transport
         cfg = self.cfg = transport.cfg

@@ -210,8 +210,9 @@ class DaqStage:
     ) -> None:
         """Write each of ``steps`` (volts per channel) in one on-demand task, ``step_s`` apart."""
         try:
-            import nidaqmx
-            import nidaqmx.errors
+            # optional 'daq' extra
+            import nidaqmx  # noqa: PLC0415
+            import nidaqmx.errors  # noqa: PLC0415
         except ImportError as exc:
             raise StageError(
                 f"the daq stage backend needs the nidaqmx library ({exc}); install the "
@@ -223,7 +224,7 @@ class DaqStage:
         channel: Any = None
         try:
             if self.cfg.grpc_address:
-                import grpc
+                import grpc  # noqa: PLC0415 - optional 'daq' extra
 
                 channel = grpc.insecure_channel(self.cfg.grpc_address)
                 task = nidaqmx.Task(name, grpc_options=nidaqmx.GrpcSessionOptions(channel, name))

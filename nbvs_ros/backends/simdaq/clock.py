@@ -21,6 +21,8 @@ plant at rest (:meth:`~.chain.SignalChain.record`), simulated whole at its start
 from __future__ import annotations
 
 import math
+import os
+import sys
 from collections.abc import Callable
 
 import numpy as np
@@ -220,9 +222,6 @@ class SampleClock:
     def _exit_if_due(self, n: int) -> None:
         at = self.faults.pending("exit")
         if at is not None and self.total_ao_ticks + n >= at:
-            import os
-            import sys
-
             sys.stderr.write(f"sim-daq: exiting after {at} AO samples (fault exit@{at})\n")
             sys.stderr.flush()
             os._exit(3)

@@ -24,10 +24,13 @@ class ServerOptions:
 
 def serve(options: ServerOptions):
     """Start the server; returns (grpc.Server, bound port, Device).  The plant is compiled first."""
-    import grpc
-    from nidaqmx._stubs import nidaqmx_pb2_grpc as pb_grpc
+    import grpc  # noqa: PLC0415 - grpcio, from the optional 'daq' extra
 
-    from .servicer import SimDaqServicer
+    # optional 'daq' extra; importing simdaq must not load nidaqmx
+    from nidaqmx._stubs import nidaqmx_pb2_grpc as pb_grpc  # noqa: PLC0415
+
+    # the servicer loads grpc and nidaqmx._stubs
+    from .servicer import SimDaqServicer  # noqa: PLC0415
 
     device = Device(
         options.wiring,

@@ -16,7 +16,7 @@ running on until the errors grow and the divergence guard blames the static gain
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +25,7 @@ from ...errors import NbvsError
 from .hold import HoldPlan, HoldResult, evaluate_hold, hold_plan
 from .miic import IterationReport, MIICConfig, MIICLearner
 from .tracking import tracking_errors
-from .trajectory import MIN_PRELOAD_TO_RMS
+from .trajectory import MIN_PRELOAD_TO_RMS, band_limited_white_noise
 
 #: play(drive_V, surface, label) -> measured force record (N), same length as drive_V.
 PlayFn = Callable[[NDArray[np.float64], str, str], NDArray[np.float64]]
@@ -221,8 +221,6 @@ def learn_input(
 
 def _renumber(report: IterationReport, k: int) -> IterationReport:
     """Table I numbering: iteration k is the k-th played input (the learner counts from 0)."""
-    from dataclasses import replace
-
     return replace(report, iteration=k)
 
 
@@ -258,9 +256,11 @@ def simulate_measurement(
     6 s, 50 kHz).  Returns the learned input's soft record, the hard replay and the analysis of
     the pair (Eq. 6-12).
     """
-    from ..identification.analysis import CalibrationInputs, FitOptions, analyze_deflections
-    from ..physics.plant import PlantConfig, check_surface, simulate_run
-    from .trajectory import band_limited_white_noise
+    # scipy (~1.5 s); only the in-process simulation analyses
+    from ..identification.analysis import CalibrationInputs, FitOptions, analyze_deflections  # noqa: PLC0415
+
+    # numba plant kernel (~1.5 s); the MIIC learner node does not need it
+    from ..physics.plant import PlantConfig, check_surface, simulate_run  # noqa: PLC0415
 
     cfg = plant if plant is not None else PlantConfig(seed=0)
     zd = band_limited_white_noise() if trajectory is None else np.asarray(trajectory, float)

@@ -94,7 +94,7 @@ def model_error_floor(inp: FitInputs, resid: NDArray[np.complex128], p: int) -> 
     chi^2(eps) = sum factor 2 |r|^2 / (variance + eps^2 |y|^2) over the points; eps = 0 when
     the data are already consistent with the model within their noise.
     """
-    from scipy.optimize import brentq
+    from scipy.optimize import brentq  # noqa: PLC0415 - scipy.optimize (0.7 s); only fits need it
 
     a = inp.factor * 2.0 * np.abs(resid) ** 2
     y2 = np.abs(inp.y) ** 2

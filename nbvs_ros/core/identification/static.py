@@ -36,7 +36,7 @@ def static_offset_from_dc(
     ``exponent`` its m (default 3/2, the spherical tip).  The left side is increasing in h0
     for h0 >= -min(h_dyn), so the root is unique; solved by bracketing and Brent's method.
     """
-    from scipy.optimize import brentq
+    from scipy.optimize import brentq  # noqa: PLC0415 - scipy.optimize (0.7 s); only fits need it
 
     hd = np.asarray(h_dyn_m, dtype=float)
     target = contact_constant * J0_per_Pa * float(np.mean(np.asarray(force_N, dtype=float)))

@@ -247,7 +247,8 @@ def check_low_coherence(
     list of AnalysisWarning
         ``low_coherence`` with the count and frequency range, or empty.
     """
-    from .spectra import frequency_response
+    # scipy.signal (~2 s); only this check needs it
+    from .spectra import frequency_response  # noqa: PLC0415
 
     p = np.asarray(force_N, dtype=float)
     y = np.asarray(h32, dtype=float)
