@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import inspect
 import os
 import sys
 import threading
@@ -230,28 +231,41 @@ def pytest_runtest_makereport(item, call):
     LEDGER.record(kind, clean=report.passed, what=item.name)
 
 
-def session_fixtures_of_ours(item: pytest.Item) -> list[str]:
-    """The session-scoped fixtures of this suite that ``item`` asks for (e.g. ``demo_run``:
-    a whole ``nbvs demo``), sorted: under xdist each worker would build its own."""
+#: Markers of the graph tests: node processes over DDS, CPU-heavy simulators.
+GRAPH_MARKERS = ("ros", "daq")
+#: The xdist group every graph test is put in (one worker runs them all, in order).
+GRAPH_GROUP = "graph"
+
+
+def _uses_a_session_fixture_of_ours(item: pytest.Item) -> bool:
+    """Whether ``item`` asks for a session-scoped fixture of this suite (e.g. ``demo_run``:
+    a whole ``nbvs demo``), i.e. one defined in a file of the checkout, not of an installed
+    plugin: built once per worker under xdist, so its users share one worker."""
     info = getattr(item, "_fixtureinfo", None)
     if info is None:
-        return []
-    names = set()
+        return False
+    root, venv = item.config.rootpath.resolve(), Path(sys.prefix).resolve()
     for name in item.fixturenames:
         for fdef in info.name2fixturedefs.get(name, ()):
-            if fdef.scope == "session" and fdef.func.__module__.startswith("tests."):
-                names.add(name)
-    return sorted(names)
+            if fdef.scope != "session":
+                continue
+            try:
+                where = Path(inspect.getfile(fdef.func)).resolve()
+            except TypeError:  # a builtin
+                continue
+            if where.is_relative_to(root) and not where.is_relative_to(venv):
+                return True
+    return False
 
 
 def lane_of(item: pytest.Item) -> str:
-    """The xdist group of ``item``: the users of one shared session fixture form one group
-    (``session:<fixture>``), so it is built once; every other test is grouped by its module,
-    so a module's fixtures are built once.  Groups are handed to the two workers as they
-    free up: a graph test may run beside another graph test."""
-    shared = session_fixtures_of_ours(item)
-    if shared:
-        return "session:" + "+".join(shared)
+    """The xdist group of ``item``: ``GRAPH_GROUP`` for a graph test (marker ``ros`` or
+    ``daq``, or a user of a session fixture of ours), else its module's file, so a module's
+    fixtures are built once."""
+    if any(item.get_closest_marker(m) is not None for m in GRAPH_MARKERS):
+        return GRAPH_GROUP
+    if _uses_a_session_fixture_of_ours(item):
+        return GRAPH_GROUP
     return item.nodeid.split("::", 1)[0]
 
 
@@ -259,10 +273,11 @@ def lane_of(item: pytest.Item) -> str:
 # the ``xdist_group`` markers into node ids; the markers must be on the items by then.
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Two workers on two cores (``scripts/test``: ``-n 2 --dist loadgroup``), each taking
-    whole groups (:func:`lane_of`) as it frees up.  Without ``--dist loadgroup`` (e.g.
-    ``scripts/test tests/core``) nothing is added.  No test is rerun: a flaky test is a bug
-    to fix at its cause."""
+    """Two lanes on two cores (``scripts/test``: ``-n 2 --dist loadgroup``): the graph tests
+    form one xdist group, which one worker runs serially in collection order (the largest
+    group, so it is handed out first), while the other worker runs the rest module by
+    module.  Without ``--dist loadgroup`` (e.g. ``scripts/test tests/core``) nothing is
+    added.  No test is rerun: a flaky test is a bug to fix at its cause."""
     if not getattr(config.option, "loadgroup", False):  # set in xdist workers only
         return
     for item in items:

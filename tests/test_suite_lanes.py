@@ -1,5 +1,5 @@
-"""The test runner itself: xdist groups (a module's tests together, the users of one shared
-session fixture together) and the fault ledger summed over the workers.
+"""The test runner itself: two xdist lanes (graph tests on one worker) and the fault ledger
+summed over the workers.
 
 A real ``pytest -n 2 --dist loadgroup`` runs in a scratch directory whose conftest loads
 ``tests/conftest.py`` as a plugin.  Truths: the counts written into the scratch test files
@@ -71,15 +71,12 @@ _FILES = {
         def test_two():
             note("beta_two")
         """,
-    # graph tests in two modules, each with a user of a session-scoped fixture of the suite
+    # graph tests in two modules, and a user of a session-scoped fixture of the suite
     "test_graph_a.py": """
         pytestmark = pytest.mark.ros
 
         def test_a():
             note("graph_a")
-
-        def test_session_user_a(shared):
-            note("graph_session_user_a")
         """,
     "test_graph_b.py": """
         @pytest.mark.daq
@@ -133,7 +130,7 @@ def _pytest(root: Path, *args: str, env: dict[str, str], timeout_s: float):
     )
 
 
-def test_groups_keep_modules_and_fixture_users_together_and_sum_the_ledger(tmp_path: Path):
+def test_two_lanes_group_graph_tests_and_sum_the_fault_ledger(tmp_path: Path) -> None:
     root = _scratch_suite(tmp_path / "suite")
     log = tmp_path / "log"
     log.mkdir()
@@ -142,13 +139,13 @@ def test_groups_keep_modules_and_fixture_users_together_and_sum_the_ledger(tmp_p
     out = _pytest(root, "-n", "2", "--dist", "loadgroup", env=env, timeout_s=300)
     text = out.stdout + out.stderr
     assert out.returncode == 1, text[-4000:]  # exactly the one deliberate failure
-    assert "1 failed, 9 passed" in text, text[-4000:]
+    assert "1 failed, 8 passed" in text, text[-4000:]
 
     where = {p.name: p.read_text() for p in log.iterdir()}
-    assert len(where) == 10, where
+    assert len(where) == 9, where
     assert set(where.values()) == {"gw0", "gw1"}, where  # both lanes ran tests
-    users = {where[n] for n in ("graph_session_user_a", "graph_session_user")}
-    assert len(users) == 1, where  # one shared fixture: its users on one worker
+    graph = {where[n] for n in ("graph_a", "graph_b", "graph_session_user")}
+    assert len(graph) == 1, where  # every graph test on one worker
     alpha = {where[n] for n in ("alpha_clean0", "alpha_clean1", "alpha_not_clean")}
     assert len(alpha) == 1, where  # a module's tests stay together
 
@@ -191,4 +188,4 @@ def test_without_loadgroup_no_group_is_added(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     ids = [line for line in out.stdout.splitlines() if "::" in line]
     assert "test_graph_a.py::test_a" in ids, out.stdout
-    assert len(ids) == 10 and not any("@" in i for i in ids), ids
+    assert len(ids) == 9 and not any("@" in i for i in ids), ids
