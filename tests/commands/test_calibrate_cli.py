@@ -74,8 +74,11 @@ def test_a_graph_stopped_after_a_death_parks_the_stage(miscal_launch) -> None:
     assert res["ok"] is False and "miic_learner" in res["error"]
     log = miscal_launch["launch_log"]
     # the tip was in contact at z ~ 1 um (the start gap): lifted to park_z_m = 0 m, or
-    # withdrawn by the session before the graph went down
-    lifted = re.findall(r"withdrawn: (?:stage )?z from (\S+) to (\S+) m", log + m.stdout())
+    # withdrawn by the session before the graph went down.  Only what was logged after the
+    # killed session's first iteration counts: before it, its calibration (and the earlier
+    # sessions') withdrew from the hard surface with the same kind of line.
+    after = log[log.rindex("iteration 1:") :] + m.stdout()[m.stdout().index("iteration 1:") :]
+    lifted = re.findall(r"withdrawn: (?:stage )?z from (\S+) to (\S+) m", after)
     assert lifted, log[-3000:]
     z_from, z_to = (float(v) for v in lifted[-1])
     assert z_from > 0.9e-6 and z_to <= z_from - 0.9e-6, lifted
