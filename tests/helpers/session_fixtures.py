@@ -238,7 +238,8 @@ def miscal_launch(tmp_path_factory) -> dict:
     four clients on that one graph, in this order:
 
     1. ``refused``: ``measure --sample-rate 100000`` (the rig runs at 50 kHz): refused;
-    2. ``measure``: ``measure --calibrate`` from the lab's believed (wrong) lever values;
+    2. ``measure``: ``measure --calibrate --iterations 4`` from the lab's believed (wrong)
+       lever values;
     3. ``calibrate``: ``calibrate --running --apply``;
     4. ``killed``: ``measure --calibrate`` (a process, short trajectory) whose miic_learner
        is killed at its first iteration; ``nbvs launch`` then stops the graph.
@@ -263,10 +264,12 @@ def miscal_launch(tmp_path_factory) -> dict:
                 node_pid(dom, node, 60)
             refused = ["measure", "--sample-rate", "100000", "--cutoff", "4500", "--no-record"]
             out["refused"] = run_cli([*refused, "--no-report", "--json", "m.json"], work, on_graph)
+            # 4 MIIC iterations, not the default 6: E0 is checked to 2 %, and the 5th and 6th
+            # iterations only refine a tracking error already below 1 % AC-part E2 (seen
+            # 126, 16, 2.8, 0.98, 0.92, 0.91 %)
+            measure = ["measure", "--calibrate", "--iterations", "4", "--no-report"]
             out["measure"] = run_cli(
-                ["measure", "--calibrate", "--json", "s.json", "--no-report", "--session-id", "mc"],
-                work,
-                on_graph,
+                [*measure, "--json", "s.json", "--session-id", "mc"], work, on_graph
             )
             out["calibrate"] = run_cli(
                 ["calibrate", "--running", "--apply", "--json", "cal.json"], work, on_graph
