@@ -118,12 +118,6 @@ def test_map_bags_analyse_and_batch_equals_analyze(small_map, tmp_path) -> None:
     """Each point's bag reads as a session (``nbvs analyze BAG``), and ``nbvs batch`` over the
     map (2 local Dask workers) gives each point's ``nbvs analyze BAG``."""
     index = small_map["index"]
-    second = index["points"][1]
-    run = run_cli(["analyze", str(second["bag"]), "--json", "a.json"], tmp_path)
-    assert run.code == 0, run.output()
-    a = run.json("a.json")
-    assert a["instantaneous_modulus_Pa"] == pytest.approx(TRUTH["matrix"][0], rel=0.01)
-
     maps = small_map["root"] / "bags" / "m3"
     args = ["batch", str(maps), "--workers", "2", "--no-progress", "--out", "batch"]
     run = run_cli(args, tmp_path)
@@ -135,6 +129,8 @@ def test_map_bags_analyse_and_batch_equals_analyze(small_map, tmp_path) -> None:
         got = run_cli(["analyze", str(p["bag"]), "--json", name, "--no-report"], tmp_path)
         assert got.code == 0, got.output()
         a = got.json(name)
+        if p["point"] == "p001":  # the warm-started neighbour's bag, re-analysed
+            assert a["instantaneous_modulus_Pa"] == pytest.approx(TRUTH["matrix"][0], rel=0.01)
         row = rows[p["point"]]
         assert row["status"] == "done", row
         for key in ("instantaneous_modulus_Pa", "relaxed_modulus_Pa"):
