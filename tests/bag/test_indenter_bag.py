@@ -71,17 +71,14 @@ def test_the_cli_reads_and_overrides_the_recorded_indenter(cone_bag, tmp_path, c
     d = json.loads(out.read_text())
     assert d["indenter"]["kind"] == "cone" and d["indenter"]["half_angle_deg"] == 70.0
     assert d["relaxed_modulus_Pa"] == pytest.approx(T2.relaxed_modulus_Pa, rel=0.01)
-    # a different half-angle (the recorded kind stays): C scales as 1/tan(alpha)
-    assert (
-        analyze.main([str(cone_bag), "--half-angle-deg", "60", "--json", str(out), "--no-report"])
-        == 0
-    )
+    # a different half-angle (the recorded kind stays): C scales as 1/tan(alpha); one run
+    # (the order as live) for the JSON and the report
+    rep = tmp_path / "rep"
+    argv = [str(cone_bag), "--half-angle-deg", "60", "--json", str(out), "--report", str(rep)]
+    assert analyze.main(argv) == 0
     d60 = json.loads(out.read_text())
     assert d60["indenter"]["kind"] == "cone" and d60["indenter"]["half_angle_deg"] == 60.0
     # the report shows the indenter analysed, not only the recorded one
-    rep = tmp_path / "rep"
-    argv = [str(cone_bag), "--half-angle-deg", "60", "--order", "0", "--report", str(rep)]
-    assert analyze.main(argv) == 0
     results = json.loads((rep / "results.json").read_text())
     assert results["tip"]["kind"] == "cone" and results["tip"]["half_angle_deg"] == 60.0
     # the recorded kind refuses another kind's parameter
