@@ -20,6 +20,7 @@ from rclpy.node import Node
 from nbvs_ros.graph import LATCHED_QOS, Topics
 from nbvs_ros.io.rig_file import load_rig_file
 from nbvs_ros.launch import default_config_dir
+from nbvs_ros.msgconv import trajectory_spec
 from nbvs_ros.session import SessionClient, SessionError, SessionOptions
 from nbvs_ros.waiting import wait_until
 from tests.nodes.graph_helpers import Graph, run_session_in_thread
@@ -74,7 +75,15 @@ def test_a_killed_learner_leaves_the_tip_lifted(ros_context, executor, domain_id
     seen = _positions(node)
     graph = _graph(domain_id, node)
     try:
-        opts = SessionOptions(session_id="kill-lift", calibrate=True, max_iterations=6)
+        # An approach (the calibration before it is not what is tested: the withdraw after a
+        # failure follows any session that approached) and a 1 s trajectory: the run the
+        # learner dies in plays to its end before the withdraw, 1 s instead of 6 s.
+        opts = SessionOptions(
+            session_id="kill-lift",
+            approach=True,
+            max_iterations=6,
+            spec=trajectory_spec(duration_s=1.0),
+        )
         with fault_ledger.inject("kill", "miic_learner"):
             th, box = run_session_in_thread(graph, opts)
             deadline = time.monotonic() + 180
@@ -107,10 +116,11 @@ def test_an_approach_without_a_surface_in_travel_fails_the_session_step(inproc) 
         for name, values in load_rig_file(RIG).overrides.items()
         if name in ("sim_plant", "xy_stage", "deflection_sensor", "probe_controller")
     }
-    # the surface 20 um away, the approach allowed 2 um of travel
+    # the surface 20 um away, the approach allowed 0.5 um of travel (10 steps of 50 nm: each
+    # step is a stage move and a force read; 2 um took 40 of them for the same decision)
     overrides.setdefault("sim_plant", {})["surface_position_m"] = 20e-6
     overrides.setdefault("probe_controller", {}).update(
-        approach_max_travel_m=2e-6, approach_max_step_m=50e-9
+        approach_max_travel_m=0.5e-6, approach_max_step_m=50e-9
     )
     seen = _positions(inproc.client)
     inproc.start(
@@ -126,6 +136,6 @@ def test_an_approach_without_a_surface_in_travel_fails_the_session_step(inproc) 
     with pytest.raises(SessionError) as err:
         c.probe.approach("nosurf", 3e-9)
     text = str(err.value)
-    assert "no surface within 2e-06 m" in text and "went back" in text, text
+    assert "no surface within 5e-07 m" in text and "went back" in text, text
     wait_until(lambda: seen and seen[-1].point.z == 0.0, 5.0, "the stage back at z = 0")
     assert seen[-1].point.z == pytest.approx(0.0, abs=1e-12)
