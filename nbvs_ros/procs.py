@@ -317,6 +317,23 @@ def die_with_parent() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+#: The termination signal :func:`interrupt_on_termination`'s handler took (at most one).
+_FIRED: list[int] = []
+
+
+def check_interrupt() -> None:
+    """Raise the KeyboardInterrupt of a termination signal that was lost.
+
+    Python runs a signal handler between bytecodes of the main thread; when that happens
+    inside a weakref callback or a ``__del__`` (garbage collection during a long step such
+    as drawing a report), the KeyboardInterrupt it raises is only printed ("Exception
+    ignored in ...") and the program carries on.  The handler records the signal first, so
+    a command calls this at its next safe point and still ends as interrupted.
+    """
+    if _FIRED:
+        raise KeyboardInterrupt(f"signal {_FIRED[0]}")
+
+
 def interrupt_on_termination() -> None:
     """Turn SIGINT, SIGTERM and SIGHUP into one KeyboardInterrupt, so ``finally`` blocks run.
 
@@ -330,12 +347,12 @@ def interrupt_on_termination() -> None:
     SIGINT at the default (:func:`with_default_sigint`), since SIGINT is how it stops them.
     A test that plays a user pressing Ctrl-C starts the command the same way.
     """
-    fired: list[int] = []
+    _FIRED.clear()
 
     def handler(signum: int, _frame: object) -> None:
-        if fired:
+        if _FIRED:
             return
-        fired.append(signum)
+        _FIRED.append(signum)
         raise KeyboardInterrupt(f"signal {signum}")
 
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):

@@ -181,3 +181,50 @@ def test_the_inherited_domain_is_never_handed_out(monkeypatch: pytest.MonkeyPatc
         monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_RANGE[k]))
         with allocate_domain_id(start=k) as lease:
             assert lease.domain_id != DOMAIN_RANGE[k]
+
+
+_SWALLOWED = r"""
+import gc, os, signal, sys, weakref
+sys.path.insert(0, sys.argv[1])
+from nbvs_ros.procs import check_interrupt, interrupt_on_termination
+
+interrupt_on_termination()
+
+class Thing:
+    pass
+
+def on_collect(_ref):
+    os.kill(os.getpid(), signal.SIGINT)  # the handler runs inside this weakref callback
+    for _ in range(1000):  # bytecodes for the pending handler to run on
+        pass
+
+t = Thing()
+ref = weakref.ref(t, on_collect)
+del t
+gc.collect()
+print("carried on", flush=True)  # Python only printed the KeyboardInterrupt
+try:
+    check_interrupt()
+except KeyboardInterrupt as exc:
+    print(f"interrupted: {exc}", flush=True)
+    sys.exit(130)
+print("lost", flush=True)
+"""
+
+
+def test_a_sigint_swallowed_by_a_gc_callback_is_not_lost(tmp_path: Path) -> None:
+    """A KeyboardInterrupt raised inside a weakref callback is only printed by Python (seen
+    in ``nbvs demo``: Ctrl-C during the report, the command exited 0); check_interrupt()
+    at the next safe point still ends the program as interrupted."""
+    script = tmp_path / "swallowed.py"
+    script.write_text(_SWALLOWED)
+    out = subprocess.run(
+        [sys.executable, str(script), str(REPO)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert "Exception ignored" in out.stderr and "KeyboardInterrupt" in out.stderr, out.stderr
+    assert "carried on" in out.stdout, out.stdout
+    assert "interrupted: signal 2" in out.stdout and "lost" not in out.stdout, out.stdout
+    assert out.returncode == 130, (out.returncode, out.stdout, out.stderr)

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..procs import check_interrupt
 from .flags import flag_names
 from .report import session_report
 
@@ -56,7 +57,9 @@ def hosted_session(
 
     holder = {} if holder is None else holder
     try:
-        return run_session(domain_id, check_alive, opts, holder, print_iteration)
+        code = run_session(domain_id, check_alive, opts, holder, print_iteration)
+        check_interrupt()  # a Ctrl-C whose KeyboardInterrupt a GC callback swallowed
+        return code
     except SettingsRefused as exc:
         what = flag_names(str(exc))
         fail(failed(opts, holder, what, t0), json_path, what)
@@ -143,6 +146,7 @@ def finish(result: dict, json_path: Path | None, report: bool = True) -> int:
             print(f"summary written to {json_path}", flush=True)
         if report and result.get("bag"):
             _report(result, json_path, write=code == 0)
+        check_interrupt()  # a Ctrl-C whose KeyboardInterrupt a GC callback swallowed
         return code
     except KeyboardInterrupt:
         hint = f"; run `nbvs report {result['bag']}`" if report and result.get("bag") else ""
