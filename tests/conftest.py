@@ -29,7 +29,7 @@ from tests.helpers.procscan import processes_with_env  # noqa: E402
 # ... and every participant (in-process and children) gets the project's 5 s DDS lease.
 default_dds_profile()
 
-pytest_plugins = ["tests.helpers.session_fixtures"]
+pytest_plugins = ["tests.helpers.session_fixtures", "tests.helpers.cpu_profile"]
 
 
 @pytest.fixture

@@ -1,0 +1,61 @@
+"""Opt-in per-test CPU accounting, to balance the suite's lanes with numbers.
+
+``NBVS_TEST_CPU=FILE scripts/test ...`` appends one JSON line per test phase to FILE: the
+test id, the phase (setup, call, teardown), its wall time and the CPU seconds it cost this
+process (user + system) and the child processes reaped meanwhile (``RUSAGE_CHILDREN``: the
+node processes and commands a test starts and waits for).  ``scripts/cpu_table.py FILE``
+sums them per module.  Off (no hook work) without the variable.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import time
+from collections.abc import Iterator
+
+import pytest
+
+VAR = "NBVS_TEST_CPU"
+
+
+def _cpu() -> tuple[float, float]:
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime, kids.ru_utime + kids.ru_stime
+
+
+def _phase(item: pytest.Item, phase: str) -> Iterator[None]:
+    path = os.environ.get(VAR)
+    if not path:
+        yield
+        return
+    wall0, (me0, kids0) = time.monotonic(), _cpu()
+    yield
+    me1, kids1 = _cpu()
+    line = {
+        "test": item.nodeid,
+        "phase": phase,
+        "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"),
+        "wall_s": round(time.monotonic() - wall0, 3),
+        "cpu_self_s": round(me1 - me0, 3),
+        "cpu_children_s": round(kids1 - kids0, 3),
+    }
+    with open(path, "a") as fh:
+        fh.write(json.dumps(line) + "\n")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item: pytest.Item) -> Iterator[None]:
+    yield from _phase(item, "setup")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item: pytest.Item) -> Iterator[None]:
+    yield from _phase(item, "call")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_teardown(item: pytest.Item) -> Iterator[None]:
+    yield from _phase(item, "teardown")
