@@ -24,6 +24,8 @@ from dataclasses import asdict
 from pathlib import Path
 
 from ..io.map_folder import BatchInputError, BatchItem, MapInfo, discover
+from ..io.out_folder import output_folder_problem
+from ..io.results_table import RESULT_FILES, write_results
 from . import argtypes
 from .analyze import ANALYSIS_OPTIONS, add_analysis_options
 
@@ -209,23 +211,7 @@ def result_columns(result, frequency_Hz: float) -> dict:
 
 def out_problem(folder: Path, force: bool) -> str | None:
     """Why ``--out folder`` cannot take the results (one line with the fix), else None."""
-    from ..io.results_table import RESULT_FILES
-
-    if folder.exists() and not folder.is_dir():
-        return f"--out {folder} is a file, not a folder: pass a folder path (it is created)"
-    if folder.is_dir():
-        there = [n for n in RESULT_FILES if (folder / n).exists()]
-        if there and not force:
-            return (
-                f"--out {folder} already holds {', '.join(there)}: pass --force to overwrite "
-                "them, or another folder"
-            )
-    anc = folder
-    while not anc.exists() and anc != anc.parent:
-        anc = anc.parent
-    if not anc.is_dir() or not os.access(anc, os.W_OK | os.X_OK):
-        return f"--out {folder}: {anc} is not a writable folder: pass a folder you can write"
-    return None
+    return output_folder_problem("--out", folder, RESULT_FILES, force, "the results")
 
 
 def scheduler_problem(address: str) -> str | None:
@@ -377,7 +363,6 @@ def run(args: argparse.Namespace) -> int:
 def _write_outputs(
     args: argparse.Namespace, rows: list[dict], maps: list[MapInfo], where: str, wall_s: float
 ) -> int:
-    from ..io.results_table import write_results
     from ..report.maps import MapGrid, build_map_report
 
     try:

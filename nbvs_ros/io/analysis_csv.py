@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .out_folder import output_folder_problem
+
 if TYPE_CHECKING:  # pragma: no cover
     from ..core.identification.analysis import AnalysisResult
 
@@ -22,30 +24,9 @@ CSV_FILES = ("spectrum.csv", "rheology.csv", "creep.csv", "relaxation.csv")
 
 
 def export_problem(folder: Path, force: bool = False) -> str | None:
-    """Why ``--export-csv folder`` cannot be written (one line naming the fix), else None.
-
-    A lab user's folder may hold another sample's export under the same four fixed names, so
-    existing CSV files are refused unless ``force``; other files in the folder are left alone.
-    """
-    folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
-        return f"--export-csv {folder} is a file, not a folder: pass a folder path (it is created)"
-    if folder.is_dir():
-        there = [n for n in CSV_FILES if (folder / n).exists()]
-        if there and not force:
-            return (
-                f"--export-csv {folder} already holds {', '.join(there)}: pass --force to "
-                "overwrite them, or another folder"
-            )
-    anc = folder
-    while not anc.exists() and anc != anc.parent:
-        anc = anc.parent
-    where = f"cannot write CSV files to {folder}"
-    if not anc.is_dir():
-        return f"{where}: {anc} is a file, not a folder: pass a folder path that can be created"
-    if not os.access(anc, os.W_OK | os.X_OK):
-        return f"{where}: {anc} is not writable: pass a folder you can write"
-    return None
+    """Why ``--export-csv folder`` cannot be written (one line naming the fix), else None
+    (:func:`~nbvs_ros.io.out_folder.output_folder_problem` with the four CSV names)."""
+    return output_folder_problem("--export-csv", folder, CSV_FILES, force, "CSV files")
 
 
 def _write_csv(path: Path, columns: Mapping[str, ArrayLike | None]) -> Path:
