@@ -19,8 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ...core.model.rig import STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V
-from ...core.physics.plant import SURFACES
+from ...core.model.rig import STAGE_GAIN_M_PER_V, STAGE_Z_GAIN_M_PER_V, SURFACES
 from ..errors import BackendError
 from .faults import daqmx_name
 

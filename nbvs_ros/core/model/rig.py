@@ -8,6 +8,7 @@ them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from .indenter import POISSON_RATIO, TIP_RADIUS_M, Indenter
 from .prony import PronySeries
@@ -122,6 +123,11 @@ class Sampling:
 #: Room temperature (K): the default temperature of the cantilever's bath, in the simulated
 #: lever's thermal motion and in the thermal tune's spring constant K = beta k_B T / (C_t^2 <V^2>).
 ROOM_TEMPERATURE_K = 298.15
+
+#: The rig's two sample positions: the sample under test and the hard reference the learned
+#: input is replayed on (the paper's glass).
+Surface = Literal["soft", "hard"]
+SURFACES: tuple[str, ...] = ("soft", "hard")
 
 #: The simulated rig's sample stage (one layout for xy_stage, sim_plant and nbvs sim-daq):
 #: the soft sample at x = 0, the hard reference at x = 5 mm, the plant switching surfaces at

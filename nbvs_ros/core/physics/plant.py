@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..model.indenter import Indenter
 from ..model.prony import PronySeries
-from ..model.rig import TABLE_II_AVERAGE, Calibration, Sampling, Tip, as_indenter
+from ..model.rig import SURFACES, TABLE_II_AVERAGE, Calibration, Sampling, Surface, Tip, as_indenter
 from ..model.waveform import ComposedRun, compose_run, validate_waveform
 from ._kernels import N_ST, plant_block
 from .contact import prony_step_coefficients
@@ -45,9 +45,6 @@ from .zdynamics import ZDynamics
 
 #: Record timing defaults; the single source is :mod:`nbvs_ros.core.model.rig`.
 _SAMPLING = Sampling()
-
-Surface = Literal["soft", "hard"]
-SURFACES: tuple[str, ...] = ("soft", "hard")
 
 
 def check_surface(surface: str) -> Surface:
