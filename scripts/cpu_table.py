@@ -47,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     wall = sum(r[0] for r in mods.values())
     me = sum(r[1] for r in mods.values())
     kids = sum(r[2] for r in mods.values())
-    print(f"\ntotal: wall {wall:.0f} s, CPU {me:.0f} s in test processes + {kids:.0f} s in children")
+    print(f"\ntotal: wall {wall:.0f} s, CPU {me:.0f} s in test processes", end="")
+    print(f" + {kids:.0f} s in children")
     return 0
 
 
