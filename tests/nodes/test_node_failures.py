@@ -34,8 +34,11 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
 #: The session: a 1 s trajectory (the paper's 6 s is for the fit tests); its rate and band
 #: are the launched nodes' (short_run_config).
 MEASURE_FLAGS = ("--no-report", "--duration", "1")
-#: How soon after the kill the session must have failed (s).
-NOTICED_WITHIN_S = 5.0
+#: How soon after the kill the session must have failed (s): a bound, not a speed target
+#: (the launcher's announcement is checked below), kept under Fast DDS's
+#: default 20 s participant lease so that waiting out a lease would fail it, loose enough for
+#: a loaded 2-core machine.
+NOTICED_WITHIN_S = 15.0
 #: The MCAP chunk the recorder was writing is what a crash may cost (README): 2 MiB, plus
 #: the chunk's framing.
 MAX_BYTES_LOST = 2 * 1024 * 1024 + 64 * 1024
