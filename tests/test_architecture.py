@@ -51,7 +51,8 @@ ALLOWED: dict[str, set[str]] = {
         "ids",
     },
     "launch": {"graph", "procs"},
-    "session": {"core", "graph", "stream", "msgconv", "waiting", "nodes", "ids"},
+    # procs: the DDS lease the liveness checks wait out (procs.dds_lease_s)
+    "session": {"core", "graph", "stream", "msgconv", "waiting", "procs", "nodes", "ids"},
     "commands": {"*"},
     "cli": {"*"},
 }
