@@ -241,8 +241,11 @@ def pytest_runtest_makereport(item, call):
 
 #: Markers of the graph tests: node processes over DDS, CPU-heavy simulators.
 GRAPH_MARKERS = ("ros", "daq")
-#: The xdist group every graph test is put in (one worker runs them all, in order).
-GRAPH_GROUP = "graph"
+#: The xdist group of every user of a session-scoped fixture of ours (a whole ``nbvs demo``
+#: shared by its readers): one worker, so the fixture is built once.
+SESSION_GROUP = "graph-sessions"
+#: A graph module's xdist group is this prefix and its file.
+GRAPH_PREFIX = "graph:"
 
 
 def _uses_a_session_fixture_of_ours(item: pytest.Item) -> bool:
@@ -266,28 +269,46 @@ def _uses_a_session_fixture_of_ours(item: pytest.Item) -> bool:
     return False
 
 
-def lane_of(item: pytest.Item) -> str:
-    """The xdist group of ``item``: ``GRAPH_GROUP`` for a graph test (marker ``ros`` or
-    ``daq``, or a user of a session fixture of ours), else its module's file, so a module's
-    fixtures are built once."""
-    if any(item.get_closest_marker(m) is not None for m in GRAPH_MARKERS):
-        return GRAPH_GROUP
-    if _uses_a_session_fixture_of_ours(item):
-        return GRAPH_GROUP
+def _module_of(item: pytest.Item) -> str:
     return item.nodeid.split("::", 1)[0]
+
+
+def lane_of(item: pytest.Item) -> str:
+    """The xdist group of ``item``: ``SESSION_GROUP`` for a user of a session fixture of
+    ours, ``GRAPH_PREFIX + <file>`` for a graph test (marker ``ros`` or ``daq``), else its
+    file: a module's fixtures are built once, and a module's graph tests run one at a time."""
+    if _uses_a_session_fixture_of_ours(item):
+        return SESSION_GROUP
+    if any(item.get_closest_marker(m) is not None for m in GRAPH_MARKERS):
+        return GRAPH_PREFIX + _module_of(item)
+    return _module_of(item)
+
+
+def hand_out_rank(item: pytest.Item, slow_modules: set[str]) -> int:
+    """When ``item``'s group is handed out (``--no-loadscope-reorder`` keeps the collection
+    order): 0 the session fixtures' users (the costliest group), 1 a module with a ``slow``
+    test (graph or not: the colcon build is one), 2 the rest, which fill the gaps at the end."""
+    if lane_of(item) == SESSION_GROUP:
+        return 0
+    return 1 if _module_of(item) in slow_modules else 2
 
 
 # tryfirst: xdist's worker hook (registered after this conftest, so called before it) turns
 # the ``xdist_group`` markers into node ids; the markers must be on the items by then.
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Two lanes on two cores (``scripts/test``: ``-n 2 --dist loadgroup``): the graph tests
-    form one xdist group, which one worker runs serially in collection order (the largest
-    group, so it is handed out first), while the other worker runs the rest module by
-    module.  Without ``--dist loadgroup`` (e.g. ``scripts/test tests/core``) nothing is
-    added.  No test is rerun: a flaky test is a bug to fix at its cause."""
+    """Lanes for ``scripts/test`` (``-n 3 --dist loadgroup --no-loadscope-reorder``): each
+    group (:func:`lane_of`) runs on one worker, serially; groups are handed out costliest
+    first (:func:`hand_out_rank`, a stable sort of the items), so no long module is left for
+    the end.  Three workers on two cores: tests wait (on DDS discovery, on real-time paced
+    plants, on child processes), so two lanes kept only 1.2 of the 2 cores busy (graph lane
+    0.84, the rest 0.74: ``scripts/cpu_table.py``).  Without ``--dist loadgroup`` (e.g.
+    ``scripts/test tests/core``) nothing changes.  No test is rerun: a flaky test is a bug
+    to fix at its cause."""
     if not getattr(config.option, "loadgroup", False):  # set in xdist workers only
         return
+    slow = {_module_of(i) for i in items if i.get_closest_marker("slow") is not None}
+    items.sort(key=lambda i: hand_out_rank(i, slow))
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(lane_of(item)))

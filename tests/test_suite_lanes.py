@@ -1,7 +1,7 @@
-"""The test runner itself: two xdist lanes (graph tests on one worker) and the fault ledger
-summed over the workers.
+"""The test runner itself: the xdist lanes (a module's tests on one worker, the session
+fixtures' users on one, costliest groups first) and the fault ledger summed over the workers.
 
-A real ``pytest -n 2 --dist loadgroup`` runs in a scratch directory whose conftest loads
+A real ``pytest -n N --dist loadgroup`` runs in a scratch directory whose conftest loads
 ``tests/conftest.py`` as a plugin.  Truths: the counts written into the scratch test files
 by hand (which pass, which fail, of which kind) and the worker each test saw itself run on
 (``PYTEST_XDIST_WORKER``), not the ledger's own bookkeeping.
@@ -27,6 +27,7 @@ _CONFTEST = 'pytest_plugins = ["tests.conftest"]\n'
 _INI = """\
 [pytest]
 markers =
+    slow: slow test
     ros: graph test
     daq: graph test
     fault: injects a fault
@@ -43,6 +44,8 @@ import pytest
 def note(name):
     log = Path(os.environ["LANES_LOG"])
     (log / name).write_text(os.environ.get("PYTEST_XDIST_WORKER", "none"))
+    with open(log / "order", "a") as fh:
+        fh.write(name + "\\n")
 """
 
 _FILES = {
@@ -73,7 +76,7 @@ _FILES = {
         """,
     # graph tests in two modules, and a user of a session-scoped fixture of the suite
     "test_graph_a.py": """
-        pytestmark = pytest.mark.ros
+        pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
         def test_a():
             note("graph_a")
@@ -89,6 +92,12 @@ _FILES = {
     "test_plain.py": """
         def test_plain():
             note("plain")
+        """,
+    # a slow module that is not a graph module (as the colcon build is)
+    "test_plain_slow.py": """
+        @pytest.mark.slow
+        def test_plain_slow():
+            note("plain_slow")
         """,
 }
 
@@ -130,24 +139,27 @@ def _pytest(root: Path, *args: str, env: dict[str, str], timeout_s: float):
     )
 
 
-def test_two_lanes_group_graph_tests_and_sum_the_fault_ledger(tmp_path: Path) -> None:
+LANES = ("-n", "3", "--dist", "loadgroup", "--no-loadscope-reorder")  # as scripts/test
+
+
+def test_lanes_group_tests_and_sum_the_fault_ledger(tmp_path: Path) -> None:
     root = _scratch_suite(tmp_path / "suite")
     log = tmp_path / "log"
     log.mkdir()
     report = tmp_path / "faults.json"
     env = _env(LANES_LOG=str(log), NBVS_FAULT_REPORT=str(report))
-    out = _pytest(root, "-n", "2", "--dist", "loadgroup", env=env, timeout_s=300)
+    out = _pytest(root, *LANES, env=env, timeout_s=300)
     text = out.stdout + out.stderr
     assert out.returncode == 1, text[-4000:]  # exactly the one deliberate failure
-    assert "1 failed, 8 passed" in text, text[-4000:]
+    assert "1 failed, 9 passed" in text, text[-4000:]
 
-    where = {p.name: p.read_text() for p in log.iterdir()}
-    assert len(where) == 9, where
-    assert set(where.values()) == {"gw0", "gw1"}, where  # both lanes ran tests
-    graph = {where[n] for n in ("graph_a", "graph_b", "graph_session_user")}
-    assert len(graph) == 1, where  # every graph test on one worker
+    where = {p.name: p.read_text() for p in log.iterdir() if p.name != "order"}
+    assert len(where) == 10, where
+    assert len(set(where.values())) >= 2, where  # more than one lane ran tests
+    assert set(where.values()) <= {"gw0", "gw1", "gw2"}, where
     alpha = {where[n] for n in ("alpha_clean0", "alpha_clean1", "alpha_not_clean")}
     assert len(alpha) == 1, where  # a module's tests stay together
+    assert where["beta_one"] == where["beta_two"], where
 
     s = json.loads(report.read_text())
     assert s["faults_injected"] == 5, s
@@ -181,6 +193,30 @@ def test_fault_ledger_sums_two_workers_that_each_ran_one_fault_module(tmp_path: 
     assert (s["faults_injected"], s["failed_cleanly"], s["bytes_lost"]) == (5, 4, 20), s
 
 
+def test_groups_are_handed_out_costliest_first(tmp_path: Path) -> None:
+    """One worker runs the groups in the order they are handed out: the session fixture's
+    user first, then the modules with a slow test (graph or not) in file order, then the
+    rest in file order.  Truth: the order the tests noted themselves running in."""
+    root = _scratch_suite(tmp_path / "suite")
+    log = tmp_path / "log"
+    log.mkdir()
+    out = _pytest(root, *LANES[:1], "1", *LANES[2:], env=_env(LANES_LOG=str(log)), timeout_s=300)
+    assert out.returncode == 1, (out.stdout + out.stderr)[-4000:]
+    order = (log / "order").read_text().split()
+    assert order == [
+        "graph_session_user",
+        "graph_a",
+        "plain_slow",
+        "alpha_clean0",
+        "alpha_clean1",
+        "alpha_not_clean",
+        "beta_one",
+        "beta_two",
+        "graph_b",
+        "plain",
+    ], order
+
+
 def test_without_loadgroup_no_group_is_added(tmp_path: Path) -> None:
     """A developer's plain run (no xdist) keeps the node ids as they are."""
     root = _scratch_suite(tmp_path / "suite")
@@ -188,4 +224,4 @@ def test_without_loadgroup_no_group_is_added(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     ids = [line for line in out.stdout.splitlines() if "::" in line]
     assert "test_graph_a.py::test_a" in ids, out.stdout
-    assert len(ids) == 9 and not any("@" in i for i in ids), ids
+    assert len(ids) == 10 and not any("@" in i for i in ids), ids
