@@ -34,6 +34,9 @@ LOCK = ROOT / "requirements.lock"
 VPY = VENV / "bin" / "python"
 STAMPS = VENV / ".nbvs-stamps"
 GRAPH_PY = ROOT / "nbvs_ros" / "graph.py"
+#: nbvs_msgs's cmake build tree; tests/packaging/test_colcon.py reuses it as colcon's
+#: ``<build base>/nbvs_msgs`` (reconfigured for its workspace: the next build here
+#: reconfigures it for the venv first, as ensure_interfaces always does).
 BUILD = VENV / ".nbvs-build" / "nbvs_msgs"
 
 

@@ -1,7 +1,17 @@
-"""The ROS way: colcon builds nbvs_msgs and nbvs_ros into a workspace, as on a Jazzy PC."""
+"""The ROS way: colcon builds nbvs_msgs and nbvs_ros into a workspace, as on a Jazzy PC.
+
+The interfaces are compiled once per checkout: colcon's build tree is the one
+``scripts/bootstrap.py`` compiled nbvs_msgs in (``.venv/.nbvs-build/nbvs_msgs``, its cmake
+build of the same CMakeLists.txt).  colcon reconfigures it for the workspace's install
+prefix, finds the objects up to date and installs, as a developer's second ``colcon build``
+does; a missing tree is built from scratch.  This cut the test from ~190 s to ~6 s of wall.
+What is checked is colcon's part: configure, build and install of both packages, the ament
+index, the executables where ``ros2 run`` looks, the workspace shadowing the venv.
+"""
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import subprocess
@@ -14,6 +24,24 @@ from tests.conftest import REPO
 
 pytestmark = pytest.mark.slow
 VENV = Path(sys.prefix)
+#: bootstrap.py's build tree: colcon's ``<build base>/nbvs_msgs``.
+BOOTSTRAP_BUILD_BASE = VENV / ".nbvs-build"
+MSG_PKG = REPO / "msg_schemas" / "nbvs_msgs"
+
+
+def build_base_for(ws: Path) -> Path:
+    """bootstrap.py's build base if its nbvs_msgs tree was configured from this checkout's
+    sources (cmake refuses a tree of other sources: a worktree sharing another checkout's
+    venv), else a fresh one in the workspace (a full build)."""
+    cache = BOOTSTRAP_BUILD_BASE / "nbvs_msgs" / "CMakeCache.txt"
+    try:
+        lines = cache.read_text().splitlines()
+    except OSError:
+        return ws / "build"
+    home = [ln.split("=", 1)[1] for ln in lines if ln.startswith("CMAKE_HOME_DIRECTORY:")]
+    if home and Path(home[0]).resolve() == MSG_PKG.resolve():
+        return BOOTSTRAP_BUILD_BASE
+    return ws / "build"
 
 
 @pytest.fixture(scope="module")
@@ -22,6 +50,24 @@ def workspace(tmp_path_factory) -> Path:
     if not colcon.exists():
         pytest.fail("colcon is not in the venv: run scripts/bootstrap.py (requirements.lock)")
     ws = tmp_path_factory.mktemp("colcon_ws")
+    base = build_base_for(ws)
+    base.mkdir(parents=True, exist_ok=True)
+    # Runs sharing this venv take turns on the shared build tree.
+    with open(base / ".colcon-test.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            proc = _colcon_build(colcon, ws, base)
+        finally:
+            # nbvs_ros's own build dir is this test's; nbvs_msgs's stays for the next run
+            # (bootstrap.py reconfigures it for the venv before it builds there again).
+            shutil.rmtree(base / "nbvs_ros", ignore_errors=True)
+    assert proc.returncode == 0, proc.stdout[-4000:]
+    assert "Finished <<< nbvs_msgs" in proc.stdout and "Finished <<< nbvs_ros" in proc.stdout
+    yield ws
+    shutil.rmtree(ws, ignore_errors=True)
+
+
+def _colcon_build(colcon: Path, ws: Path, base: Path) -> subprocess.CompletedProcess[str]:
     env = {
         **os.environ,
         "PATH": f"{VENV / 'bin'}{os.pathsep}{os.environ['PATH']}",
@@ -29,7 +75,7 @@ def workspace(tmp_path_factory) -> Path:
         "AMENT_PREFIX_PATH": str(VENV),
         "CMAKE_PREFIX_PATH": str(VENV),
     }
-    proc = subprocess.run(
+    return subprocess.run(
         [
             str(colcon),
             "--log-base",
@@ -37,9 +83,9 @@ def workspace(tmp_path_factory) -> Path:
             "build",
             "--paths",
             str(REPO),
-            str(REPO / "msg_schemas" / "nbvs_msgs"),
+            str(MSG_PKG),
             "--build-base",
-            str(ws / "build"),
+            str(base),
             "--install-base",
             str(ws / "install"),
             "--cmake-args",
@@ -53,10 +99,6 @@ def workspace(tmp_path_factory) -> Path:
         text=True,
         timeout=900,
     )
-    assert proc.returncode == 0, proc.stdout[-4000:]
-    assert "Finished <<< nbvs_msgs" in proc.stdout and "Finished <<< nbvs_ros" in proc.stdout
-    yield ws
-    shutil.rmtree(ws, ignore_errors=True)
 
 
 def sourced(ws: Path, command: str) -> subprocess.CompletedProcess[str]:
