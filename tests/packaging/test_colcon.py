@@ -88,6 +88,9 @@ def _colcon_build(colcon: Path, ws: Path, base: Path) -> subprocess.CompletedPro
             str(base),
             "--install-base",
             str(ws / "install"),
+            # colcon reconfigures a tree only when the --cmake-args changed, not the
+            # install base: the reused tree would install into the last workspace.
+            "--cmake-force-configure",
             "--cmake-args",
             "-DBUILD_TESTING=OFF",
             f"-DPython3_EXECUTABLE={sys.executable}",
