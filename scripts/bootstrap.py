@@ -210,8 +210,20 @@ def ensure_wheels(force: bool) -> None:
         check_installed_versions()  # ~0.1 s: catches a hand-upgraded or removed package
         return
     log("installing pinned wheels from requirements.lock (first run: ~1 min)")
+    # --no-compile: Python compiles what is imported, on first import (pip's byte-compiling
+    # of every module of every wheel took 28 s of the 85 s install, most of it never run).
     run(
-        [str(VPY), "-m", "pip", "install", "--disable-pip-version-check", "-q", "-r", str(LOCK)],
+        [
+            str(VPY),
+            "-m",
+            "pip",
+            "install",
+            "--disable-pip-version-check",
+            "--no-compile",
+            "-q",
+            "-r",
+            str(LOCK),
+        ],
         "downloading/installing the pinned wheels (pip install -r requirements.lock)",
         "check that PyPI is reachable (pip config, proxy), that the pinned versions exist "
         "for Python 3.11 on this platform, then rerun scripts/bootstrap.py.",

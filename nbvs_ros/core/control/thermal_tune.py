@@ -13,21 +13,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..calibration.thermal import (
-    SpringConstant,
-    ThermalFit,
-    ThermalFitError,
-    fit_sho,
-    spring_constant,
-    thermal_psd,
-)
-from ..physics.cantilever import Cantilever
+from ..model.rig import ROOM_TEMPERATURE_K
 from .probe import ProbeError
+
+if TYPE_CHECKING:
+    from ..calibration.thermal import SpringConstant, ThermalFit
 
 __all__ = [
     "SENSITIVITY_RANGE_M_PER_V",
@@ -72,7 +67,7 @@ class ThermalTuneConfig:
     sample_rate_Hz: float = 250e3
     duration_s: float = 2.0
     block_samples: int = 50_000
-    temperature_K: float = Cantilever.temperature_K
+    temperature_K: float = ROOM_TEMPERATURE_K  # Cantilever.temperature_K's
     temperature_stderr_K: float = 0.5
 
     def __post_init__(self) -> None:
@@ -198,6 +193,15 @@ def thermal_tune(
     v = acquire("thermal", cfg.sample_rate_Hz, cfg.n_samples)
     if feedback is not None:
         feedback("fitting", 0.5)
+    # Deliberately lazy: the fit's scipy.signal/.stats/.ndimage and numba cost 1.2 s of CPU
+    # at every probe_controller start (2.1 s -> 0.9 s), and only a thermal tune needs them.
+    from ..calibration.thermal import (  # noqa: PLC0415
+        ThermalFitError,
+        fit_sho,
+        spring_constant,
+        thermal_psd,
+    )
+
     try:
         f, psd, n_avg = thermal_psd(v, cfg.sample_rate_Hz)
         fit = fit_sho(f, psd, n_avg)
