@@ -60,8 +60,12 @@ class BootstrapError(RuntimeError):
     """A step failed; the message names the problem and the fix."""
 
 
+#: When this run started: each line says how far in it is (where a slow first run spends).
+_T0 = time.monotonic()
+
+
 def log(msg: str) -> None:
-    print(f"bootstrap: {msg}", flush=True)
+    print(f"bootstrap: [{time.monotonic() - _T0:5.1f} s] {msg}", flush=True)
 
 
 def run(

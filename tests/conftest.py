@@ -297,14 +297,13 @@ def hand_out_rank(item: pytest.Item, slow_modules: set[str]) -> int:
 # the ``xdist_group`` markers into node ids; the markers must be on the items by then.
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Lanes for ``scripts/test`` (``-n 3 --dist loadgroup --no-loadscope-reorder``): each
+    """Lanes for ``scripts/test`` (``-n 2 --dist loadgroup --no-loadscope-reorder``): each
     group (:func:`lane_of`) runs on one worker, serially; groups are handed out costliest
     first (:func:`hand_out_rank`, a stable sort of the items), so no long module is left for
-    the end.  Three workers on two cores: tests wait (on DDS discovery, on real-time paced
-    plants, on child processes), so two lanes kept only 1.2 of the 2 cores busy (graph lane
-    0.84, the rest 0.74: ``scripts/cpu_table.py``).  Without ``--dist loadgroup`` (e.g.
-    ``scripts/test tests/core``) nothing changes.  No test is rerun: a flaky test is a bug
-    to fix at its cause."""
+    the end.  Per-module graph groups let both workers run graph tests: one serial graph
+    lane took 1052 s while the other lane was done after 547 s (``scripts/cpu_table.py``).
+    Without ``--dist loadgroup`` (e.g. ``scripts/test tests/core``) nothing changes.  No
+    test is rerun: a flaky test is a bug to fix at its cause."""
     if not getattr(config.option, "loadgroup", False):  # set in xdist workers only
         return
     slow = {_module_of(i) for i in items if i.get_closest_marker("slow") is not None}

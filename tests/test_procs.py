@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from nbvs_ros.procs import with_default_sigint
 from tests.conftest import REPO
 
 PY = sys.executable
@@ -218,8 +219,10 @@ def test_a_sigint_swallowed_by_a_gc_callback_is_not_lost(tmp_path: Path) -> None
     at the next safe point still ends the program as interrupted."""
     script = tmp_path / "swallowed.py"
     script.write_text(_SWALLOWED)
+    # at a terminal's default SIGINT, also when this run ignores SIGINT (a background job:
+    # the child would inherit that and never see its own SIGINT)
     out = subprocess.run(
-        [sys.executable, str(script), str(REPO)],
+        with_default_sigint([sys.executable, str(script), str(REPO)]),
         capture_output=True,
         text=True,
         timeout=60,

@@ -139,7 +139,7 @@ def _pytest(root: Path, *args: str, env: dict[str, str], timeout_s: float):
     )
 
 
-LANES = ("-n", "3", "--dist", "loadgroup", "--no-loadscope-reorder")  # as scripts/test
+LANES = ("-n", "2", "--dist", "loadgroup", "--no-loadscope-reorder")  # as scripts/test
 
 
 def test_lanes_group_tests_and_sum_the_fault_ledger(tmp_path: Path) -> None:
@@ -155,8 +155,7 @@ def test_lanes_group_tests_and_sum_the_fault_ledger(tmp_path: Path) -> None:
 
     where = {p.name: p.read_text() for p in log.iterdir() if p.name != "order"}
     assert len(where) == 10, where
-    assert len(set(where.values())) >= 2, where  # more than one lane ran tests
-    assert set(where.values()) <= {"gw0", "gw1", "gw2"}, where
+    assert set(where.values()) == {"gw0", "gw1"}, where  # both lanes ran tests
     alpha = {where[n] for n in ("alpha_clean0", "alpha_clean1", "alpha_not_clean")}
     assert len(alpha) == 1, where  # a module's tests stay together
     assert where["beta_one"] == where["beta_two"], where

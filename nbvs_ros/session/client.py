@@ -450,8 +450,10 @@ HOLD_CLEARANCE_M = 20e-9
 #: whose learner died plays to its end first (the stage refuses moves during a run).
 WITHDRAW_WAIT_S = 30.0
 #: How long a session waits for the rig node's latched /nbvs/rig/info (s): it is published
-#: at the rig node's start-up, so it is normally there at once.
-RIG_INFO_WAIT_S = 3.0
+#: at the rig node's start-up, so it is normally there at once; on a loaded 2-core machine
+#: the latched sample once took over 3 s to arrive after discovery (the session JSON then
+#: said backend 'unknown').  Only a rig node that never publishes it waits this long.
+RIG_INFO_WAIT_S = 10.0
 #: The longest select_surface: above xy_stage's longest manual confirm_timeout_s (3600 s);
 #: a dead stage node is still noticed at once by the liveness checks.
 SELECT_TIMEOUT_S = 3700.0

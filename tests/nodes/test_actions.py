@@ -12,6 +12,7 @@ from rclpy.node import Node
 from nbvs_ros.launch import default_config_dir, node_argv
 from nbvs_ros.msgconv import to_float_array
 from nbvs_ros.session import SessionClient, SessionError, SessionOptions
+from nbvs_ros.waiting import wait_until
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -131,8 +132,14 @@ def test_cancel_learning_ramps_down(rig):
     wait_future(gh.cancel_goal_async())  # now inside the second run
     res = wait_future(gh.get_result_async(), 60.0)
     assert res.status == 5, res.result.message  # GoalStatus.STATUS_CANCELED
-    driver = "\n".join(next(p for p in procs.children if p.name == "z_piezo_driver").lines)
-    assert "run cancel-it02-soft stopped at sample" in driver, driver[-1500:]
+    # the driver's log reaches this process through its pipe's reader thread: wait for it
+    drv = next(p for p in procs.children if p.name == "z_piezo_driver")
+    stopped = "run cancel-it02-soft stopped at sample"
+    wait_until(
+        lambda: any(stopped in ln for ln in list(drv.lines)),
+        30.0,
+        lambda: f"the driver never logged {stopped!r}:\n" + "\n".join(list(drv.lines)[-20:]),
+    )
     time.sleep(0.5)
     assert last_block["cancel-it02-soft"] == 0.0  # the cut-short run ended ramped to 0 V
     assert "cancel-it03-soft" not in last_block  # and learning did not go on

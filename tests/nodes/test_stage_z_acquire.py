@@ -183,7 +183,9 @@ def test_acquire_refusals(rate, n, expect, ros_context, executor, processes, tmp
 
 
 def test_move_refusals(ros_context, executor, processes, tmp_path) -> None:
-    _start(processes, tmp_path, PLANT, "move_timeout_s:=2.0")
+    # 10 s: the first select waits for sim_plant to follow (within move_timeout_s), which
+    # once took over 2 s on a loaded machine; the 50 s move below still exceeds it
+    _start(processes, tmp_path, PLANT, "move_timeout_s:=10.0")
     probe = Probe(ros_context, executor)
     r = probe.move("z", 1e-6)
     assert not r.success and "not known yet" in r.message, r.message
@@ -195,7 +197,7 @@ def test_move_refusals(ros_context, executor, processes, tmp_path) -> None:
         (dict(speed=0.0), "max_speed_m_per_s = 0.0 must be finite and > 0"),
         (dict(speed=math.nan), "max_speed_m_per_s = nan"),
         (dict(axes="xy", x=math.nan), "x_m = nan is not finite"),
-        (dict(z=50e-6, speed=1e-6), "takes 50 s, more than move_timeout_s = 2 s"),
+        (dict(z=50e-6, speed=1e-6), "takes 50 s, more than move_timeout_s = 10 s"),
     ]
     for kw, expect in cases:
         r = probe.move(**kw)
