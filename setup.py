@@ -30,8 +30,6 @@ setup(
     maintainer_email="maintainers@nbvs-ros.org",
     python_requires=">=3.11",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
-    # The Fast DDS profile (5 s discovery lease) is read by path: installed beside procs.py.
-    package_data={PACKAGE: ["fastdds_profile.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -47,7 +45,7 @@ setup(
         "daq": ["nidaqmx[grpc]==1.7.0"],
         "batch": ["dask==2026.8.0", "distributed==2026.8.0", "pyarrow==26.0.1"],
     },
-    zip_safe=False,
+    zip_safe=True,
     entry_points={
         "console_scripts": ["nbvs = nbvs_ros.cli:main"]
         + [f"{name} = {target}" for name, target in NODES.items()],

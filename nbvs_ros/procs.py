@@ -1,8 +1,7 @@
 """Child processes of a node graph: isolated DDS domains, log prefixing, guaranteed reaping.
 
 Used by the launcher (``nbvs launch``), the session commands and the tests.  ROS-free: it only
-sets the environment that rclpy reads (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE``, the
-Fast DDS profile file with the project's 5 s discovery lease).
+sets the environment that rclpy reads (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE``).
 """
 
 from __future__ import annotations
@@ -17,7 +16,7 @@ import subprocess
 import sys
 import tempfile
 import threading
-from collections.abc import Callable, Mapping, MutableMapping, Sequence
+from collections.abc import Callable, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -94,48 +93,15 @@ DISCOVERY_VAR = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 PARENT_PID_VAR = "NBVS_PARENT_PID"
 
 
-#: Fast DDS reads its XML profiles from the file these variables name (the first is Fast DDS
-#: 2.x's name, the one Jazzy's rmw_fastrtps uses; the second is 3.x's).
-DDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-#: The project's participant profile: a 5 s discovery lease instead of Fast DDS's 20 s.
-DDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
-#: Lease of the project's participants (s): a SIGKILLed node leaves every peer's graph view
-#: at most this long after it died (its goal status topics too, see ``nodes.busy``).
-DDS_LEASE_S = 5.0
-#: Fast DDS's own default lease (s), in force where another profile file is set.
-FASTDDS_DEFAULT_LEASE_S = 20.0
-
-
-def default_dds_profile(env: MutableMapping[str, str] | None = None) -> None:
-    """Point ``env`` (``os.environ`` when None) at the project's Fast DDS profile.
-
-    Kept as it is when the user names a profile file of their own.  Call it before the
-    first participant is made (Fast DDS reads the file once, at ``rclpy.init``).
-    """
-    target: MutableMapping[str, str] = os.environ if env is None else env
-    if not any(target.get(v) for v in DDS_PROFILE_VARS):
-        target[DDS_PROFILE_VARS[0]] = str(DDS_PROFILE)
-
-
-def dds_lease_s(env: Mapping[str, str] | None = None) -> float:
-    """The participant lease (s) of the graph's processes, as far as this process can tell:
-    ``DDS_LEASE_S`` when ``env`` names the project's profile, else Fast DDS's default."""
-    source = os.environ if env is None else env
-    named = [source[v] for v in DDS_PROFILE_VARS if source.get(v)]
-    return DDS_LEASE_S if named and Path(named[0]) == DDS_PROFILE else FASTDDS_DEFAULT_LEASE_S
-
-
 def default_discovery(env: dict[str, str] | None = None) -> str:
     """Default ``env`` (``os.environ`` when None) to localhost discovery; the range in force.
 
-    An explicit, non-empty ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is kept as it is.  The Fast DDS
-    profile (the 5 s lease) is defaulted too (:func:`default_dds_profile`).  Call it before
-    ``rclpy.init`` (rcl reads the variables there).
+    An explicit, non-empty ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is kept as it is.  Call it
+    before ``rclpy.init`` (rcl reads the variable there).
     """
     target: MutableMapping[str, str] = os.environ if env is None else env
     if not target.get(DISCOVERY_VAR):
         target[DISCOVERY_VAR] = DEFAULT_DISCOVERY_RANGE
-    default_dds_profile(target)
     return target[DISCOVERY_VAR]
 
 

@@ -18,16 +18,8 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from nbvs_ros.procs import (  # noqa: E402
-    ProcessGroup,
-    allocate_domain_id,
-    default_dds_profile,
-    ros_env,
-)
+from nbvs_ros.procs import ProcessGroup, allocate_domain_id, ros_env  # noqa: E402
 from tests.helpers.procscan import processes_with_env  # noqa: E402
-
-# ... and every participant (in-process and children) gets the project's 5 s DDS lease.
-default_dds_profile()
 
 pytest_plugins = ["tests.helpers.session_fixtures", "tests.helpers.cpu_profile"]
 

@@ -51,8 +51,7 @@ ALLOWED: dict[str, set[str]] = {
         "ids",
     },
     "launch": {"graph", "procs"},
-    # procs: the DDS lease the liveness checks wait out (procs.dds_lease_s)
-    "session": {"core", "graph", "stream", "msgconv", "waiting", "procs", "nodes", "ids"},
+    "session": {"core", "graph", "stream", "msgconv", "waiting", "nodes", "ids"},
     "commands": {"*"},
     "cli": {"*"},
 }

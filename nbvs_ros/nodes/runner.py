@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from ..procs import default_dds_profile, die_with_parent
+from ..procs import die_with_parent
 from .host import NodeHost
 from .params import ParameterError
 
@@ -64,7 +64,6 @@ def run_node(
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     die_with_parent()
-    default_dds_profile()  # the 5 s discovery lease, also under a plain `ros2 run`
     try:
         host = NodeHost(args=args, num_threads=num_threads, name="nbvs-node-spin")
     except Exception as exc:  # noqa: BLE001 - rcl's RCLError: a malformed --ros-args

@@ -25,18 +25,16 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from ..graph import LATCHED_QOS, REQUIRED_NODES, Topics
-from ..procs import dds_lease_s
 from ..waiting import WaitTimeout, wait_until
 from .host import spun_node
 from .options import NodeDied
 
 #: A required node absent from the graph this long (s) has left it.
 GONE_AFTER_S = 2.0
-#: Several listed nodes not answering: how long (s) beyond the DDS lease to wait for the
-#: ones merely shutting down to leave, so the one left listed is the one that died.  Longer
-#: than the lease (:func:`~nbvs_ros.procs.dds_lease_s`): if even the dead node's entry
-#: expires meanwhile, it is the last one to leave.
-SETTLE_MARGIN_S = 5.0
+#: Several listed nodes not answering: how long (s) to wait for the ones merely shutting
+#: down to leave, so the one left listed is the one that died.  Longer than a DDS lease
+#: (~20 s): if even the dead node's entry expires meanwhile, it is the last one to leave.
+SETTLE_S = 25.0
 
 
 class _Child(Protocol):
@@ -74,13 +72,11 @@ def graph_watch(holder: dict[str, Any], gone_after_s: float = GONE_AFTER_S) -> C
     until it is there the check passes.  ``nbvs launch`` latches a ``node_died`` event on
     /nbvs/graph/events before it stops the rest of the graph: when one arrives, that node is
     named.  Without it (another launcher): a node that exits cleanly leaves the graph at
-    once; a killed one stays listed until its DDS lease expires (5 s with the project's Fast DDS
-    profile, 20 s with Fast DDS's default).  ``nbvs launch``
+    once; a killed one stays listed until its DDS lease expires (~20 s).  ``nbvs launch``
     stops the whole graph when one node dies, so the survivors leave first and the dead node
     is the one still listed: when required nodes have been missing for ``gone_after_s`` (s),
     the ones still listed are probed (their parameter service); of those that do not answer,
-    the ones that leave the graph within the lease (+ ``SETTLE_MARGIN_S``) were only
-    shutting down, and the one
+    the ones that leave the graph within ``SETTLE_S`` were only shutting down, and the one
     that stays is named as the node that died.
     """
     seen: set[str] = set()
@@ -140,10 +136,10 @@ def _last_listed(node: Node, listed: list[str]) -> list[str]:
     """Of the ``listed`` nodes, those that do not answer and stay listed longest.
 
     A clean exit leaves the graph at once, a killed node only when its lease expires: the
-    candidates that leave first (within the lease + ``SETTLE_MARGIN_S``) were shutting down.
+    candidates that leave first (within ``SETTLE_S``) were shutting down.
     """
     dead = unanswering(node, listed)
-    deadline = time.monotonic() + dds_lease_s() + SETTLE_MARGIN_S
+    deadline = time.monotonic() + SETTLE_S
     while len(dead) > 1 and time.monotonic() < deadline:
         time.sleep(0.2)
         now_listed = set(node.get_node_names())
