@@ -233,11 +233,9 @@ def pytest_runtest_makereport(item, call):
 
 #: Markers of the graph tests: node processes over DDS, CPU-heavy simulators.
 GRAPH_MARKERS = ("ros", "daq")
-#: The xdist group of every user of a session-scoped fixture of ours (a whole ``nbvs demo``
-#: shared by its readers): one worker, so the fixture is built once.
-SESSION_GROUP = "graph-sessions"
-#: A graph module's xdist group is this prefix and its file.
-GRAPH_PREFIX = "graph:"
+#: The xdist group of every graph test and every user of a session-scoped fixture of ours
+#: (a whole ``nbvs demo`` shared by its readers): one worker runs them one after another.
+GRAPH_GROUP = "graph"
 
 
 def _uses_a_session_fixture_of_ours(item: pytest.Item) -> bool:
@@ -266,21 +264,21 @@ def _module_of(item: pytest.Item) -> str:
 
 
 def lane_of(item: pytest.Item) -> str:
-    """The xdist group of ``item``: ``SESSION_GROUP`` for a user of a session fixture of
-    ours, ``GRAPH_PREFIX + <file>`` for a graph test (marker ``ros`` or ``daq``), else its
-    file: a module's fixtures are built once, and a module's graph tests run one at a time."""
-    if _uses_a_session_fixture_of_ours(item):
-        return SESSION_GROUP
+    """The xdist group of ``item``: ``GRAPH_GROUP`` for a graph test (marker ``ros`` or
+    ``daq``) or a user of a session fixture of ours, else its file (a module's fixtures are
+    built once)."""
     if any(item.get_closest_marker(m) is not None for m in GRAPH_MARKERS):
-        return GRAPH_PREFIX + _module_of(item)
+        return GRAPH_GROUP
+    if _uses_a_session_fixture_of_ours(item):
+        return GRAPH_GROUP
     return _module_of(item)
 
 
 def hand_out_rank(item: pytest.Item, slow_modules: set[str]) -> int:
     """When ``item``'s group is handed out (``--no-loadscope-reorder`` keeps the collection
-    order): 0 the session fixtures' users (the costliest group), 1 a module with a ``slow``
-    test (graph or not: the colcon build is one), 2 the rest, which fill the gaps at the end."""
-    if lane_of(item) == SESSION_GROUP:
+    order): 0 the graph group (the longest), 1 a module with a ``slow`` test (the colcon
+    build is one), 2 the rest, which fill the gaps at the end."""
+    if lane_of(item) == GRAPH_GROUP:
         return 0
     return 1 if _module_of(item) in slow_modules else 2
 
@@ -289,13 +287,15 @@ def hand_out_rank(item: pytest.Item, slow_modules: set[str]) -> int:
 # the ``xdist_group`` markers into node ids; the markers must be on the items by then.
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Lanes for ``scripts/test`` (``-n 2 --dist loadgroup --no-loadscope-reorder``): each
-    group (:func:`lane_of`) runs on one worker, serially; groups are handed out costliest
-    first (:func:`hand_out_rank`, a stable sort of the items), so no long module is left for
-    the end.  Per-module graph groups let both workers run graph tests: one serial graph
-    lane took 1052 s while the other lane was done after 547 s (``scripts/cpu_table.py``).
-    Without ``--dist loadgroup`` (e.g. ``scripts/test tests/core``) nothing changes.  No
-    test is rerun: a flaky test is a bug to fix at its cause."""
+    """Two lanes on two cores (``scripts/test``: ``-n 2 --dist loadgroup
+    --no-loadscope-reorder``): the graph tests form one xdist group, which one worker runs
+    serially, while the other worker runs the rest module by module; groups are handed out
+    costliest first (:func:`hand_out_rank`, a stable sort of the items), so no long module
+    is left for the end.  Graph tests side by side (per-module groups, or three workers)
+    were tried: the cores were then saturated, the same work took more CPU, the run was no
+    faster and races surfaced.  Without ``--dist loadgroup`` (e.g. ``scripts/test
+    tests/core``) nothing changes.  No test is rerun: a flaky test is a bug to fix at its
+    cause."""
     if not getattr(config.option, "loadgroup", False):  # set in xdist workers only
         return
     slow = {_module_of(i) for i in items if i.get_closest_marker("slow") is not None}

@@ -1,5 +1,5 @@
-"""The test runner itself: the xdist lanes (a module's tests on one worker, the session
-fixtures' users on one, costliest groups first) and the fault ledger summed over the workers.
+"""The test runner itself: the two xdist lanes (graph tests on one worker, costliest groups
+first) and the fault ledger summed over the workers.
 
 A real ``pytest -n N --dist loadgroup`` runs in a scratch directory whose conftest loads
 ``tests/conftest.py`` as a plugin.  Truths: the counts written into the scratch test files
@@ -156,6 +156,8 @@ def test_lanes_group_tests_and_sum_the_fault_ledger(tmp_path: Path) -> None:
     where = {p.name: p.read_text() for p in log.iterdir() if p.name != "order"}
     assert len(where) == 10, where
     assert set(where.values()) == {"gw0", "gw1"}, where  # both lanes ran tests
+    graph = {where[n] for n in ("graph_a", "graph_b", "graph_session_user")}
+    assert len(graph) == 1, where  # every graph test on one worker
     alpha = {where[n] for n in ("alpha_clean0", "alpha_clean1", "alpha_not_clean")}
     assert len(alpha) == 1, where  # a module's tests stay together
     assert where["beta_one"] == where["beta_two"], where
@@ -193,9 +195,9 @@ def test_fault_ledger_sums_two_workers_that_each_ran_one_fault_module(tmp_path: 
 
 
 def test_groups_are_handed_out_costliest_first(tmp_path: Path) -> None:
-    """One worker runs the groups in the order they are handed out: the session fixture's
-    user first, then the modules with a slow test (graph or not) in file order, then the
-    rest in file order.  Truth: the order the tests noted themselves running in."""
+    """One worker runs the groups in the order they are handed out: the graph group first
+    (its tests in file order), then the modules with a slow test, then the rest in file
+    order.  Truth: the order the tests noted themselves running in."""
     root = _scratch_suite(tmp_path / "suite")
     log = tmp_path / "log"
     log.mkdir()
@@ -203,15 +205,15 @@ def test_groups_are_handed_out_costliest_first(tmp_path: Path) -> None:
     assert out.returncode == 1, (out.stdout + out.stderr)[-4000:]
     order = (log / "order").read_text().split()
     assert order == [
-        "graph_session_user",
         "graph_a",
+        "graph_b",
+        "graph_session_user",
         "plain_slow",
         "alpha_clean0",
         "alpha_clean1",
         "alpha_not_clean",
         "beta_one",
         "beta_two",
-        "graph_b",
         "plain",
     ], order
 
