@@ -359,3 +359,23 @@ def interrupt_on_termination() -> None:
         if sig != signal.SIGTERM and signal.getsignal(sig) is signal.SIG_IGN:
             continue  # started with it ignored (nohup, a shell's background job): keep that
         signal.signal(sig, handler)
+    _quiet_swallowed_interrupts()
+
+
+def _quiet_swallowed_interrupts() -> None:
+    """The KeyboardInterrupt our handler raises inside a ``__del__`` or GC callback cannot
+    propagate: Python would print it as "Exception ignored ... Traceback" (seen in
+    ``nbvs demo`` on Ctrl-C during the report).  It is not lost (:func:`check_interrupt`
+    re-raises it at the next safe point), so that one is not printed; every other
+    unraisable exception still goes to the previous hook."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_nbvs_quiet", False):
+        return
+
+    def hook(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and _FIRED:
+            return
+        previous(unraisable)
+
+    hook._nbvs_quiet = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook

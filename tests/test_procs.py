@@ -203,7 +203,7 @@ t = Thing()
 ref = weakref.ref(t, on_collect)
 del t
 gc.collect()
-print("carried on", flush=True)  # Python only printed the KeyboardInterrupt
+print("carried on", flush=True)  # the KeyboardInterrupt could not propagate
 try:
     check_interrupt()
 except KeyboardInterrupt as exc:
@@ -214,9 +214,10 @@ print("lost", flush=True)
 
 
 def test_a_sigint_swallowed_by_a_gc_callback_is_not_lost(tmp_path: Path) -> None:
-    """A KeyboardInterrupt raised inside a weakref callback is only printed by Python (seen
-    in ``nbvs demo``: Ctrl-C during the report, the command exited 0); check_interrupt()
-    at the next safe point still ends the program as interrupted."""
+    """A KeyboardInterrupt raised inside a weakref callback cannot propagate (seen in
+    ``nbvs demo``: Ctrl-C during the report, the command exited 0, and Python printed a
+    traceback); it is not printed, and check_interrupt() at the next safe point still ends
+    the program as interrupted."""
     script = tmp_path / "swallowed.py"
     script.write_text(_SWALLOWED)
     # at a terminal's default SIGINT, also when this run ignores SIGINT (a background job:
@@ -227,7 +228,9 @@ def test_a_sigint_swallowed_by_a_gc_callback_is_not_lost(tmp_path: Path) -> None
         text=True,
         timeout=60,
     )
-    assert "Exception ignored" in out.stderr and "KeyboardInterrupt" in out.stderr, out.stderr
+    # the interrupt raised inside the callback is not printed as a traceback (nbvs_ros.procs
+    # quiets exactly that unraisable one) and not lost
+    assert "Traceback" not in out.stderr and "Exception ignored" not in out.stderr, out.stderr
     assert "carried on" in out.stdout, out.stdout
     assert "interrupted: signal 2" in out.stdout and "lost" not in out.stdout, out.stdout
     assert out.returncode == 130, (out.returncode, out.stdout, out.stderr)
