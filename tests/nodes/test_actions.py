@@ -13,6 +13,7 @@ from nbvs_ros.launch import default_config_dir, node_argv
 from nbvs_ros.msgconv import to_float_array
 from nbvs_ros.session import SessionClient, SessionError, SessionOptions
 from nbvs_ros.waiting import wait_until
+from tests.helpers.services import lifecycle_transition
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -149,7 +150,6 @@ def test_deactivate_mid_run_ramps_down_paced(rig):
     """Deactivating the driver during a run stops it through the graceful branch: a paced
     ramp to 0 V within the slew limit, and the goal says why (not an emergency ramp)."""
     from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
     from nbvs_msgs.action import ExecuteWaveform
     from nbvs_msgs.msg import SignalBlock
 
@@ -183,10 +183,7 @@ def test_deactivate_mid_run_ramps_down_paced(rig):
     gh = wait_future(client.exec_client.send_goal_async(goal))
     assert gh.accepted
     assert started.wait(60.0), "the run never started"
-    change = node.create_client(ChangeState, "/z_piezo_driver/change_state")
-    req = ChangeState.Request()
-    req.transition.id = Transition.TRANSITION_DEACTIVATE
-    assert wait_future(change.call_async(req), 60.0).success
+    assert lifecycle_transition(node, "z_piezo_driver", Transition.TRANSITION_DEACTIVATE)
     res = wait_future(gh.get_result_async(), 60.0).result
     assert not res.success and "deactivated or shut down" in res.message, res.message
     time.sleep(0.5)

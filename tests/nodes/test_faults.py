@@ -16,6 +16,7 @@ from rclpy.node import Node
 
 from nbvs_ros.msgconv import trajectory_spec
 from nbvs_ros.session import SessionOptions
+from tests.helpers.services import call_answered, lifecycle_transition
 from tests.nodes.graph_helpers import Graph, run_session_in_thread
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
@@ -75,22 +76,17 @@ def test_invalid_lifecycle_transition_is_refused_not_fatal(
     """A second `configure` (state inactive) - what two sessions activating one fresh graph
     send - is answered success = false; the node keeps running and can still be activated."""
     from lifecycle_msgs.msg import State, Transition
-    from lifecycle_msgs.srv import ChangeState, GetState
+    from lifecycle_msgs.srv import GetState
 
     from nbvs_ros.launch import default_config_dir, node_argv
-    from nbvs_ros.waiting import wait_future
 
     processes.start(name, node_argv(name, default_config_dir()))
     node = Node("lifecycle_probe", context=ros_context)
     executor.add_node(node)
-    change = node.create_client(ChangeState, f"/{name}/change_state")
     get = node.create_client(GetState, f"/{name}/get_state")
-    assert change.wait_for_service(timeout_sec=30.0) and get.wait_for_service(timeout_sec=30.0)
 
     def transition(tid: int) -> bool:
-        req = ChangeState.Request()
-        req.transition.id = tid
-        return wait_future(change.call_async(req), 15.0, f"{name} change_state").success
+        return lifecycle_transition(node, name, tid)
 
     with fault_ledger.inject("hostile_request", f"{name} configure twice"):
         assert transition(Transition.TRANSITION_CONFIGURE)
@@ -98,5 +94,5 @@ def test_invalid_lifecycle_transition_is_refused_not_fatal(
         time.sleep(0.5)
         assert processes.first_dead() is None, processes.first_dead().lines[-10:]
         assert transition(Transition.TRANSITION_ACTIVATE)
-        state = wait_future(get.call_async(GetState.Request()), 15.0, "get_state")
+        state = call_answered(get, GetState.Request(), "get_state")
         assert state.current_state.id == State.PRIMARY_STATE_ACTIVE

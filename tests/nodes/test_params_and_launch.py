@@ -14,6 +14,7 @@ from nbvs_ros.launch import default_config_dir, node_argv
 from nbvs_ros.nodes.params import params_yaml
 from nbvs_ros.procs import ros_env
 from tests.helpers.launched import NBVS, Launched
+from tests.helpers.services import call_answered
 from tests.nodes.graph_helpers import pid_alive
 
 pytestmark = pytest.mark.ros
@@ -68,13 +69,12 @@ def test_invalid_runtime_set_is_refused(ros_context, executor, processes):
     node = Node("param_probe", context=ros_context)
     executor.add_node(node)
     cli = node.create_client(SetParameters, "/compliance_estimator/set_parameters")
-    assert cli.wait_for_service(timeout_sec=30)
     p = Parameter(
         name="tip_radius_m",
         value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0),
     )
-    resp = cli.call(SetParameters.Request(parameters=[p]), timeout_sec=10)
-    assert resp is not None and not resp.results[0].successful
+    resp = call_answered(cli, SetParameters.Request(parameters=[p]), "set tip_radius_m")
+    assert not resp.results[0].successful
     reason = resp.results[0].reason
     assert "tip_radius_m" in reason and "-1.0" in reason, reason
 

@@ -13,6 +13,7 @@ from nbvs_msgs.srv import GenerateTrajectory
 from nbvs_ros.graph import LAUNCHED_NODES, Topics
 from nbvs_ros.launch import default_config_dir, node_executable
 from nbvs_ros.procs import ros_env
+from tests.helpers.services import call_answered
 
 pytestmark = [pytest.mark.ros, pytest.mark.fault]
 
@@ -106,10 +107,9 @@ def set_param(node, executor_node_name: str, name: str, value):
     from rclpy.parameter import Parameter
 
     cli = node.create_client(SetParameters, f"/{executor_node_name}/set_parameters")
-    assert cli.wait_for_service(timeout_sec=30.0)
     req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-    resp = cli.call(req, timeout_sec=10.0)
-    assert resp is not None, "no answer from set_parameters"
+    resp = call_answered(cli, req, f"{executor_node_name} set_parameters")  # same answer twice
+    node.destroy_client(cli)
     return resp.results[0]
 
 

@@ -29,8 +29,6 @@ import numpy as np
 import pytest
 from action_msgs.msg import GoalInfo, GoalStatus, GoalStatusArray
 from geometry_msgs.msg import PointStamped
-from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState
 from nbvs_msgs.action import Approach, CalibrateSensitivity, ThermalTune, Withdraw
 from nbvs_msgs.msg import ForceCurve, SignalBlock
 from nbvs_msgs.srv import AcquireSignal, MoveStage, SelectSurface
@@ -47,6 +45,7 @@ from nbvs_ros.nodes.deflection_sensor import DeflectionSensor
 from nbvs_ros.nodes.probe_controller import ProbeController
 from nbvs_ros.nodes.sim_plant import SimPlant
 from nbvs_ros.nodes.xy_stage import XyStage
+from tests.helpers.services import call_answered, lifecycle_transition
 
 pytestmark = [pytest.mark.ros]
 
@@ -459,18 +458,14 @@ def _set(node, name: str, value: float, target: str = "deflection_sensor"):
         name=name,
         value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)),
     )
-    r = _wait(cli.call_async(SetParameters.Request(parameters=[p]))).results[0]
+    r = call_answered(cli, SetParameters.Request(parameters=[p]), f"set {name}").results[0]
     node.destroy_client(cli)
     return r
 
 
 def _lifecycle(node, target: str, *transitions: int) -> None:
-    cli = node.create_client(ChangeState, f"/{target}/change_state")
-    assert cli.wait_for_service(timeout_sec=60.0)
     for t in transitions:
-        r = _wait(cli.call_async(ChangeState.Request(transition=Transition(id=t))))
-        assert r.success, t
-    node.destroy_client(cli)
+        assert lifecycle_transition(node, target, t), t
 
 
 def _block(run_id: str, first: int, data, last: bool, index: int):
