@@ -33,7 +33,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
 
 from ..model.prony import PronySeries
 from .prony_weights import FitData, FitInputs, fit_inputs, model_error_floor
@@ -224,6 +223,9 @@ def _fit_order(
     warm: NDArray | None,
     n_starts: int,
 ) -> _OrderFit:
+    # scipy.optimize: 0.6 s of CPU that every CLI parser and node start would pay otherwise
+    from scipy.optimize import least_squares  # noqa: PLC0415
+
     prob = _Problem(data, parts, with_J0)
     lo, hi = bounds
     band_lo = -float(np.log(data.omega.max()))  # log tau at the band's corners
