@@ -236,6 +236,11 @@ GRAPH_MARKERS = ("ros", "daq")
 #: The xdist group of every graph test and every user of a session-scoped fixture of ours
 #: (a whole ``nbvs demo`` shared by its readers): one worker runs them one after another.
 GRAPH_GROUP = "graph"
+#: The second graph lane: graph modules marked ``late_lane`` (DAQ and stage tests, no session
+#: fixture), handed out last, so the worker that finishes the other modules first runs them
+#: beside the tail of the graph lane.  One graph lane left that worker idle for the last
+#: half of the run (fresh clone, NBVS_TEST_CPU: graph lane 1124 s+, the other 542 s).
+LATE_GRAPH_GROUP = "graph-late"
 
 
 def _uses_a_session_fixture_of_ours(item: pytest.Item) -> bool:
@@ -267,19 +272,22 @@ def lane_of(item: pytest.Item) -> str:
     """The xdist group of ``item``: ``GRAPH_GROUP`` for a graph test (marker ``ros`` or
     ``daq``) or a user of a session fixture of ours, else its file (a module's fixtures are
     built once)."""
-    if any(item.get_closest_marker(m) is not None for m in GRAPH_MARKERS):
-        return GRAPH_GROUP
     if _uses_a_session_fixture_of_ours(item):
         return GRAPH_GROUP
+    if any(item.get_closest_marker(m) is not None for m in GRAPH_MARKERS):
+        return GRAPH_GROUP if item.get_closest_marker("late_lane") is None else LATE_GRAPH_GROUP
     return _module_of(item)
 
 
 def hand_out_rank(item: pytest.Item, slow_modules: set[str]) -> int:
     """When ``item``'s group is handed out (``--no-loadscope-reorder`` keeps the collection
     order): 0 the graph group (the longest), 1 a module with a ``slow`` test (the colcon
-    build is one), 2 the rest, which fill the gaps at the end."""
-    if lane_of(item) == GRAPH_GROUP:
+    build is one), 2 the rest, 3 the late graph group, to whichever worker is free first."""
+    lane = lane_of(item)
+    if lane == GRAPH_GROUP:
         return 0
+    if lane == LATE_GRAPH_GROUP:
+        return 3
     return 1 if _module_of(item) in slow_modules else 2
 
 
@@ -289,13 +297,13 @@ def hand_out_rank(item: pytest.Item, slow_modules: set[str]) -> int:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Two lanes on two cores (``scripts/test``: ``-n 2 --dist loadgroup
     --no-loadscope-reorder``): the graph tests form one xdist group, which one worker runs
-    serially, while the other worker runs the rest module by module; groups are handed out
-    costliest first (:func:`hand_out_rank`, a stable sort of the items), so no long module
-    is left for the end.  Graph tests side by side (per-module groups, or three workers)
-    were tried: the cores were then saturated, the same work took more CPU, the run was no
-    faster and races surfaced.  Without ``--dist loadgroup`` (e.g. ``scripts/test
-    tests/core``) nothing changes.  No test is rerun: a flaky test is a bug to fix at its
-    cause."""
+    serially, while the other worker runs the rest module by module, then the late graph
+    group; groups are handed out costliest first (:func:`hand_out_rank`, a stable sort of
+    the items), so no long module is left for the end.  All graph tests side by side
+    (per-module groups, or three workers) were tried: the cores were then saturated, the
+    same work took more CPU, the run was no faster and races surfaced.  Without ``--dist
+    loadgroup`` (e.g. ``scripts/test tests/core``) nothing changes.  No test is rerun: a
+    flaky test is a bug to fix at its cause."""
     if not getattr(config.option, "loadgroup", False):  # set in xdist workers only
         return
     slow = {_module_of(i) for i in items if i.get_closest_marker("slow") is not None}

@@ -15,7 +15,7 @@ import pytest
 from tests.helpers.procscan import processes_with_env
 from tests.helpers.session_fixtures import run_cli
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.late_lane, pytest.mark.ros, pytest.mark.slow]
 
 #: Table II of the paper (the simulated sample: config/sim_plant.yaml, core.model.rig), 1/Pa and s.
 J0 = 9.11e-6

@@ -30,6 +30,7 @@ markers =
     slow: slow test
     ros: graph test
     daq: graph test
+    late_lane: second graph lane
     fault: injects a fault
 """
 
@@ -88,6 +89,20 @@ _FILES = {
 
         def test_session_user(shared):
             note("graph_session_user")
+        """,
+    # the late graph lane: its graph tests, and a session-fixture user that stays in the graph
+    # group (the fixture is built once per worker)
+    "test_graph_late.py": """
+        pytestmark = [pytest.mark.late_lane, pytest.mark.ros]
+
+        def test_late_one():
+            note("late_one")
+
+        def test_late_two():
+            note("late_two")
+
+        def test_late_session_user(shared):
+            note("late_session_user")
         """,
     "test_plain.py": """
         def test_plain():
@@ -151,13 +166,14 @@ def test_lanes_group_tests_and_sum_the_fault_ledger(tmp_path: Path) -> None:
     out = _pytest(root, *LANES, env=env, timeout_s=300)
     text = out.stdout + out.stderr
     assert out.returncode == 1, text[-4000:]  # exactly the one deliberate failure
-    assert "1 failed, 9 passed" in text, text[-4000:]
+    assert "1 failed, 12 passed" in text, text[-4000:]
 
     where = {p.name: p.read_text() for p in log.iterdir() if p.name != "order"}
-    assert len(where) == 10, where
+    assert len(where) == 13, where
     assert set(where.values()) == {"gw0", "gw1"}, where  # both lanes ran tests
-    graph = {where[n] for n in ("graph_a", "graph_b", "graph_session_user")}
-    assert len(graph) == 1, where  # every graph test on one worker
+    graph = {where[n] for n in ("graph_a", "graph_b", "graph_session_user", "late_session_user")}
+    assert len(graph) == 1, where  # every graph test of the graph group on one worker
+    assert where["late_one"] == where["late_two"], where  # the late group stays together
     alpha = {where[n] for n in ("alpha_clean0", "alpha_clean1", "alpha_not_clean")}
     assert len(alpha) == 1, where  # a module's tests stay together
     assert where["beta_one"] == where["beta_two"], where
@@ -197,7 +213,8 @@ def test_fault_ledger_sums_two_workers_that_each_ran_one_fault_module(tmp_path: 
 def test_groups_are_handed_out_costliest_first(tmp_path: Path) -> None:
     """One worker runs the groups in the order they are handed out: the graph group first
     (its tests in file order), then the modules with a slow test, then the rest in file
-    order.  Truth: the order the tests noted themselves running in."""
+    order, the late graph group last.  Truth: the order the tests noted themselves running
+    in."""
     root = _scratch_suite(tmp_path / "suite")
     log = tmp_path / "log"
     log.mkdir()
@@ -208,6 +225,7 @@ def test_groups_are_handed_out_costliest_first(tmp_path: Path) -> None:
         "graph_a",
         "graph_b",
         "graph_session_user",
+        "late_session_user",
         "plain_slow",
         "alpha_clean0",
         "alpha_clean1",
@@ -215,6 +233,8 @@ def test_groups_are_handed_out_costliest_first(tmp_path: Path) -> None:
         "beta_one",
         "beta_two",
         "plain",
+        "late_one",
+        "late_two",
     ], order
 
 
@@ -225,4 +245,4 @@ def test_without_loadgroup_no_group_is_added(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     ids = [line for line in out.stdout.splitlines() if "::" in line]
     assert "test_graph_a.py::test_a" in ids, out.stdout
-    assert len(ids) == 10 and not any("@" in i for i in ids), ids
+    assert len(ids) == 13 and not any("@" in i for i in ids), ids

@@ -27,7 +27,7 @@ from nbvs_ros.procs import with_default_sigint  # noqa: E402
 REPO = Path(__file__).resolve().parents[2]
 CLIENT = Path(__file__).with_name("nidaqmx_plain_client.py")
 PY = sys.executable
-pytestmark = pytest.mark.daq
+pytestmark = [pytest.mark.late_lane, pytest.mark.daq]
 
 
 def _env() -> dict:

@@ -27,7 +27,7 @@ from nbvs_ros.session.results import error_fields
 from tests.nodes.graph_helpers import DaqGraph, run_session_in_thread
 
 pytest.importorskip("nidaqmx")
-pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
+pytestmark = [pytest.mark.late_lane, pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
 
 #: A sample count (per channel, all tasks since the board started) inside the first learning
 #: run: before it come daq_rig's latency probe (~2 300 samples) and the soft hold run

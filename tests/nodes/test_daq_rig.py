@@ -22,6 +22,8 @@ from nbvs_ros.launch import default_config_dir, rig_nodes
 from nbvs_ros.procs import ros_env
 from tests.backends.simdaq_proc import start_sim_daq
 
+pytestmark = pytest.mark.late_lane
+
 pytest.importorskip("nidaqmx")
 
 GAIN = 15.0  # config/daq_rig.yaml amplifier_gain_v_per_v

@@ -17,7 +17,7 @@ from rclpy.node import Node
 
 from nbvs_ros.launch import default_config_dir, node_argv, write_overrides
 
-pytestmark = [pytest.mark.ros]
+pytestmark = [pytest.mark.late_lane, pytest.mark.ros]
 
 KB = 1.380649e-23  # J/K
 GAP = 1e-6  # the tip starts 1 um above the surface (surface_position_m)

@@ -18,7 +18,7 @@ from nbvs_ros.launch import default_config_dir, node_argv, write_overrides
 from nbvs_ros.procs import ros_env
 from tests.backends.simdaq_proc import start_sim_daq
 
-pytestmark = [pytest.mark.ros]
+pytestmark = [pytest.mark.late_lane, pytest.mark.ros]
 
 RATE_HZ = 50e3  # sim_plant's default sample rate
 G, C_T = 20e-9, 40e-9  # z gain (m/V), photodiode sensitivity (m/V)
