@@ -434,13 +434,28 @@ class SessionClient(GraphClient):
                 client.send_goal_async(Withdraw.Goal(session_id=session_id)), 3.0, "withdraw"
             )
             if gh.accepted:
-                res = wait_future(gh.get_result_async(), WITHDRAW_WAIT_S, "withdraw")
+                res = wait_future(
+                    gh.get_result_async(),
+                    WITHDRAW_WAIT_S,
+                    "withdraw",
+                    check=self._probe_controller_present,
+                    poll_s=0.25,
+                )
                 self.withdrawn = bool(res.result.success)
                 self.say(f"after the failure: {res.result.message}")
             else:
                 self.say("after the failure: probe_controller refused the withdraw goal")
         except Exception as why:  # noqa: BLE001 - the failure stands; the stage parks at exit
             self.say(f"after the failure: withdraw did not complete ({why})")
+
+    def _probe_controller_present(self) -> None:
+        """Raise once probe_controller has left the graph: ``nbvs launch`` stops every node
+        when one dies, and an accepted withdraw then never answers (the session used to wait
+        out WITHDRAW_WAIT_S for it).  A node stopped cleanly leaves the graph at once."""
+        if "probe_controller" not in self.node.get_node_names():
+            raise SessionError(
+                "probe_controller left the graph; the stage node parks z as it stops"
+            )
 
 
 #: How far off the approach's contact point the stage hands the loading to the piezo (m):

@@ -22,6 +22,7 @@ import json
 import os
 import signal
 import subprocess
+import time
 import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -245,7 +246,8 @@ def miscal_launch(tmp_path_factory) -> dict:
        is killed at its first iteration; ``nbvs launch`` then stops the graph.
 
     Returns {"work", "domain", "refused", "measure", "calibrate": CliRun, "killed": Cli,
-    "killed_rc", "launch_log": the launcher's output}.
+    "killed_rc", "killed_exit_s" (from the kill to the client's exit), "launch_log": the
+    launcher's output}.
     """
     work = tmp_path_factory.mktemp("miscal")
     with allocate_domain_id() as lease:
@@ -285,7 +287,9 @@ def miscal_launch(tmp_path_factory) -> dict:
             try:
                 killed.wait_for(r"iteration 1:", 240)
                 os.kill(node_pid(dom, "miic_learner"), signal.SIGKILL)
+                t_kill = time.monotonic()
                 out["killed_rc"] = killed.wait(90)
+                out["killed_exit_s"] = time.monotonic() - t_kill
             finally:
                 killed.close()
             launch.wait(60)
