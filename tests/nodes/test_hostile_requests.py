@@ -126,20 +126,8 @@ def test_same_soft_and_hard_run_is_refused_and_the_estimator_keeps_serving(inpro
     assert est.wait_for_service(timeout_sec=60.0)
     _publish_run(pub_force, pub_defl, "hostile-soft", "soft", np.random.default_rng(1))
 
-    # The run must have arrived, or the refusal below would be "never received" instead:
-    # an unknown pair of distinct ids is answered with exactly that.
-    def received() -> bool:
-        r = answer(est, EstimateCompliance.Request(soft_run_id="hostile-soft", hard_run_id="nope"))
-        return "'nope'" in r.message
-
-    deadline = threading.Event()
-    for _ in range(100):
-        if received():
-            break
-        deadline.wait(0.1)
-    else:
-        pytest.fail("the estimator never received the published run")
-
+    # The same-run refusal comes before any run is looked up (no wait for the record): it
+    # does not depend on the published run having arrived yet.
     same = EstimateCompliance.Request(
         session_id="hostile", soft_run_id="hostile-soft", hard_run_id="hostile-soft"
     )
