@@ -279,16 +279,16 @@ def lane_of(item: pytest.Item) -> str:
     return _module_of(item)
 
 
-def hand_out_rank(item: pytest.Item, slow_modules: set[str]) -> int:
-    """When ``item``'s group is handed out (``--no-loadscope-reorder`` keeps the collection
-    order): 0 the graph group (the longest), 1 a module with a ``slow`` test (the colcon
-    build is one), 2 the rest, 3 the late graph group, to whichever worker is free first."""
-    lane = lane_of(item)
+def hand_out_rank(lane: str, module: str, slow_modules: set[str]) -> int:
+    """When a test of group ``lane`` in file ``module`` is handed out (``--no-loadscope-reorder``
+    keeps the collection order): 0 the graph group (the longest), 1 a module with a ``slow``
+    test (the colcon build is one), 2 the rest, 3 the late graph group, to whichever worker
+    is free first."""
     if lane == GRAPH_GROUP:
         return 0
     if lane == LATE_GRAPH_GROUP:
         return 3
-    return 1 if _module_of(item) in slow_modules else 2
+    return 1 if module in slow_modules else 2
 
 
 # tryfirst: xdist's worker hook (registered after this conftest, so called before it) turns
@@ -307,7 +307,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     if not getattr(config.option, "loadgroup", False):  # set in xdist workers only
         return
     slow = {_module_of(i) for i in items if i.get_closest_marker("slow") is not None}
-    items.sort(key=lambda i: hand_out_rank(i, slow))
+    lanes = {i.nodeid: lane_of(i) for i in items}  # once per item: it walks the fixtures
+    items.sort(key=lambda i: hand_out_rank(lanes[i.nodeid], _module_of(i), slow))
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group(lane_of(item)))
+            item.add_marker(pytest.mark.xdist_group(lanes[item.nodeid]))
