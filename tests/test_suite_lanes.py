@@ -137,7 +137,9 @@ def _scratch_suite(root: Path) -> Path:
 
 
 def _env(**extra: str) -> dict[str, str]:
-    env = dict(os.environ, **extra)
+    env = dict(os.environ)
+    env.pop("NBVS_TEST_CPU", None)  # a profiled outer run must not get the scratch lines
+    env.update(extra)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     return env
 
@@ -246,3 +248,30 @@ def test_without_loadgroup_no_group_is_added(tmp_path: Path) -> None:
     ids = [line for line in out.stdout.splitlines() if "::" in line]
     assert "test_graph_a.py::test_a" in ids, out.stdout
     assert len(ids) == 13 and not any("@" in i for i in ids), ids
+
+
+def test_cpu_profile_writes_a_line_per_phase_and_marks_the_failure(tmp_path: Path) -> None:
+    """``NBVS_TEST_CPU=FILE``: three phases for each of the scratch suite's 13 tests, the one
+    deliberate failure marked as raised in its call, and ``scripts/cpu_table.py`` sums it."""
+    root = _scratch_suite(tmp_path / "suite")
+    log = tmp_path / "log"
+    log.mkdir()
+    prof = tmp_path / "cpu.jsonl"
+    out = _pytest(
+        root, *LANES, env=_env(LANES_LOG=str(log), NBVS_TEST_CPU=str(prof)), timeout_s=300
+    )
+    assert out.returncode == 1, (out.stdout + out.stderr)[-4000:]
+    lines = [json.loads(ln) for ln in prof.read_text().splitlines()]
+    assert len(lines) == 13 * 3, len(lines)
+    assert {ln["phase"] for ln in lines} == {"setup", "call", "teardown"}
+    raised = [(ln["test"].split("::")[-1], ln["phase"]) for ln in lines if ln["raised"]]
+    assert raised == [("test_not_clean", "call")], raised
+    assert {ln["worker"] for ln in lines} == {"gw0", "gw1"}
+    table = subprocess.run(
+        [sys.executable, str(REPO / "scripts" / "cpu_table.py"), str(prof)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert table.returncode == 0, table.stderr
+    assert "test_fault_alpha.py" in table.stdout, table.stdout

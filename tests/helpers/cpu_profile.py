@@ -1,7 +1,8 @@
 """Opt-in per-test CPU accounting, to balance the suite's lanes with numbers.
 
 ``NBVS_TEST_CPU=FILE scripts/test ...`` appends one JSON line per test phase to FILE: the
-test id, the phase (setup, call, teardown), its wall time and the CPU seconds it cost this
+test id, the phase (setup, call, teardown), when it started, whether it raised (a failure
+or an error), its wall time and the CPU seconds it cost this
 process (user + system) and the child processes reaped meanwhile (``RUSAGE_CHILDREN``: the
 node processes and commands a test starts and waits for).  ``scripts/cpu_table.py FILE``
 sums them per module.  Off (no hook work) without the variable.
@@ -13,8 +14,9 @@ import json
 import os
 import resource
 import time
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 
+import pluggy
 import pytest
 
 VAR = "NBVS_TEST_CPU"
@@ -26,18 +28,20 @@ def _cpu() -> tuple[float, float]:
     return me.ru_utime + me.ru_stime, kids.ru_utime + kids.ru_stime
 
 
-def _phase(item: pytest.Item, phase: str) -> Iterator[None]:
+def _phase(item: pytest.Item, phase: str) -> Generator[None, pluggy.Result[None], None]:
     path = os.environ.get(VAR)
     if not path:
         yield
         return
-    wall0, (me0, kids0) = time.monotonic(), _cpu()
-    yield
+    start, wall0, (me0, kids0) = time.time(), time.monotonic(), _cpu()
+    outcome = yield
     me1, kids1 = _cpu()
     line = {
         "test": item.nodeid,
         "phase": phase,
         "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"),
+        "start_unix_s": round(start, 3),
+        "raised": outcome.excinfo is not None,
         "wall_s": round(time.monotonic() - wall0, 3),
         "cpu_self_s": round(me1 - me0, 3),
         "cpu_children_s": round(kids1 - kids0, 3),
