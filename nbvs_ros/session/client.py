@@ -431,7 +431,11 @@ class SessionClient(GraphClient):
             client = self.probe.withdraw_client
 
             gh = wait_future(
-                client.send_goal_async(Withdraw.Goal(session_id=session_id)), 3.0, "withdraw"
+                client.send_goal_async(Withdraw.Goal(session_id=session_id)),
+                3.0,
+                "withdraw",
+                check=self._probe_controller_present,
+                poll_s=0.25,
             )
             if gh.accepted:
                 res = wait_future(

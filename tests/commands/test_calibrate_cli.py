@@ -84,7 +84,8 @@ def test_a_graph_stopped_after_a_death_parks_the_stage(miscal_launch) -> None:
     assert z_from > 0.9e-6 and z_to <= z_from - 0.9e-6, lifted
     # The session did not wait for a withdraw nobody could answer any more (it once waited
     # out its 30 s for it: "withdraw: no answer within 30 s"): the launcher stopped
-    # probe_controller with the rest, and the session noticed it leave.
+    # probe_controller with the rest, and the session noticed it leave (or, if the goal
+    # found nobody, gave up after its 3 s for the goal's acceptance).
     tail = m.stdout()[m.stdout().index("iteration 1:") :]
-    assert "no answer within" not in tail, tail
+    assert "no answer within 30 s" not in tail, tail
     assert miscal_launch["killed_exit_s"] < 20.0, (miscal_launch["killed_exit_s"], tail)
