@@ -239,7 +239,7 @@ GRAPH_GROUP = "graph"
 #: The second graph lane: graph modules marked ``late_lane`` (DAQ and stage tests, no session
 #: fixture), handed out last, so the worker that finishes the other modules first runs them
 #: beside the tail of the graph lane.  One graph lane left that worker idle for the last
-#: half of the run (fresh clone, NBVS_TEST_CPU: graph lane 1124 s+, the other 542 s).
+#: half of the run (fresh clone, NBVS_TEST_CPU: graph lane 1455 s of tests, the other 542 s).
 LATE_GRAPH_GROUP = "graph-late"
 
 
@@ -269,9 +269,9 @@ def _module_of(item: pytest.Item) -> str:
 
 
 def lane_of(item: pytest.Item) -> str:
-    """The xdist group of ``item``: ``GRAPH_GROUP`` for a graph test (marker ``ros`` or
-    ``daq``) or a user of a session fixture of ours, else its file (a module's fixtures are
-    built once)."""
+    """The xdist group of ``item``: ``GRAPH_GROUP`` for a user of a session fixture of ours
+    or a graph test (marker ``ros`` or ``daq``), ``LATE_GRAPH_GROUP`` for a graph test of a
+    ``late_lane`` module, else its file (a module's fixtures are built once)."""
     if _uses_a_session_fixture_of_ours(item):
         return GRAPH_GROUP
     if any(item.get_closest_marker(m) is not None for m in GRAPH_MARKERS):
@@ -299,7 +299,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     --no-loadscope-reorder``): the graph tests form one xdist group, which one worker runs
     serially, while the other worker runs the rest module by module, then the late graph
     group; groups are handed out costliest first (:func:`hand_out_rank`, a stable sort of
-    the items), so no long module is left for the end.  All graph tests side by side
+    the items), so no long module but the late graph group is left for the end.  All graph
+    tests side by side
     (per-module groups, or three workers) were tried: the cores were then saturated, the
     same work took more CPU, the run was no faster and races surfaced.  Without ``--dist
     loadgroup`` (e.g. ``scripts/test tests/core``) nothing changes.  No test is rerun: a

@@ -251,9 +251,14 @@ def test_without_loadgroup_no_group_is_added(tmp_path: Path) -> None:
 
 
 def test_cpu_profile_writes_a_line_per_phase_and_marks_the_failure(tmp_path: Path) -> None:
-    """``NBVS_TEST_CPU=FILE``: three phases for each of the scratch suite's 13 tests, the one
-    deliberate failure marked as raised in its call, and ``scripts/cpu_table.py`` sums it."""
+    """``NBVS_TEST_CPU=FILE``: three phases for each of the scratch suite's 13 tests and the
+    skip and the xfail added here, only the one deliberate failure marked as raised (in its
+    call), and ``scripts/cpu_table.py`` sums it."""
     root = _scratch_suite(tmp_path / "suite")
+    (root / "test_skips.py").write_text(
+        "import pytest\n\n\ndef test_skipped():\n    pytest.skip('not here')\n\n\n"
+        "@pytest.mark.xfail(strict=True)\ndef test_xfailed():\n    assert False\n"
+    )
     log = tmp_path / "log"
     log.mkdir()
     prof = tmp_path / "cpu.jsonl"
@@ -262,7 +267,7 @@ def test_cpu_profile_writes_a_line_per_phase_and_marks_the_failure(tmp_path: Pat
     )
     assert out.returncode == 1, (out.stdout + out.stderr)[-4000:]
     lines = [json.loads(ln) for ln in prof.read_text().splitlines()]
-    assert len(lines) == 13 * 3, len(lines)
+    assert len(lines) == 15 * 3, len(lines)
     assert {ln["phase"] for ln in lines} == {"setup", "call", "teardown"}
     raised = [(ln["test"].split("::")[-1], ln["phase"]) for ln in lines if ln["raised"]]
     assert raised == [("test_not_clean", "call")], raised

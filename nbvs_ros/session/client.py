@@ -27,7 +27,7 @@ from ..msgconv import trajectory_record
 from ..nodes.actions import SafeActionClient as ActionClient
 from ..waiting import wait_future, wait_until
 from .graph_client import GraphClient
-from .options import NodeDied, SessionError, SessionOptions
+from .options import GONE_AFTER_S, NodeDied, SessionError, SessionOptions
 from .probe import ProbeClient
 from .recording import RecorderLink
 from .results import error_fields, summary
@@ -429,20 +429,18 @@ class SessionClient(GraphClient):
             return
         try:
             client = self.probe.withdraw_client
-
+            gone = _gone_watch(self.node, "probe_controller")
+            sent = client.send_goal_async(Withdraw.Goal(session_id=session_id))
             gh = wait_future(
-                client.send_goal_async(Withdraw.Goal(session_id=session_id)),
-                3.0,
-                "withdraw",
-                check=self._probe_controller_present,
-                poll_s=0.25,
+                sent, 3.0, "withdraw", check=lambda: sent.done() or gone(), poll_s=0.25
             )
             if gh.accepted:
+                result = gh.get_result_async()
                 res = wait_future(
-                    gh.get_result_async(),
+                    result,
                     WITHDRAW_WAIT_S,
                     "withdraw",
-                    check=self._probe_controller_present,
+                    check=lambda: result.done() or gone(),
                     poll_s=0.25,
                 )
                 self.withdrawn = bool(res.result.success)
@@ -452,14 +450,34 @@ class SessionClient(GraphClient):
         except Exception as why:  # noqa: BLE001 - the failure stands; the stage parks at exit
             self.say(f"after the failure: withdraw did not complete ({why})")
 
-    def _probe_controller_present(self) -> None:
-        """Raise once probe_controller has left the graph: ``nbvs launch`` stops every node
-        when one dies, and an accepted withdraw then never answers (the session used to wait
-        out WITHDRAW_WAIT_S for it).  A node stopped cleanly leaves the graph at once."""
-        if "probe_controller" not in self.node.get_node_names():
+
+def _gone_watch(
+    node: Node,
+    name: str,
+    gone_after_s: float = GONE_AFTER_S,
+    clock: Callable[[], float] = time.monotonic,
+) -> Callable[[], None]:
+    """A check that raises once node ``name`` has been missing from the graph for
+    ``gone_after_s`` (s), as the session's liveness check counts a node gone.
+
+    ``nbvs launch`` stops every node when one dies; an accepted withdraw then never answers
+    (the session used to wait out WITHDRAW_WAIT_S for it).  A node stopped cleanly leaves
+    the graph at once; one missing for a single poll is not taken as gone."""
+    missing_since: list[float] = []
+
+    def check() -> None:
+        if name in node.get_node_names():
+            missing_since.clear()
+            return
+        if not missing_since:
+            missing_since.append(clock())
+        elif clock() - missing_since[0] >= gone_after_s:
             raise SessionError(
-                "probe_controller left the graph; the stage node parks z as it stops"
+                f"{name} left the graph; the tip stays where it is unless the stage node "
+                "parks it as it stops (nbvs launch stops it with the rest)"
             )
+
+    return check
 
 
 #: How far off the approach's contact point the stage hands the loading to the piezo (m):

@@ -27,10 +27,8 @@ from std_msgs.msg import String
 from ..graph import LATCHED_QOS, REQUIRED_NODES, Topics
 from ..waiting import WaitTimeout, wait_until
 from .host import spun_node
-from .options import NodeDied
+from .options import GONE_AFTER_S, NodeDied
 
-#: A required node absent from the graph this long (s) has left it.
-GONE_AFTER_S = 2.0
 #: Several listed nodes not answering: how long (s) to wait for the ones merely shutting
 #: down to leave, so the one left listed is the one that died.  Longer than a DDS lease
 #: (~20 s): if even the dead node's entry expires meanwhile, it is the last one to leave.

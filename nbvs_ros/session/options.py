@@ -9,6 +9,10 @@ from nbvs_msgs.msg import TrajectorySpec
 
 from ..errors import NbvsError
 
+#: A node absent from the graph this long (s) has left it (the liveness check; the
+#: session's wait for a withdraw after a failure).
+GONE_AFTER_S = 2.0
+
 
 class SessionError(NbvsError, RuntimeError):
     """The session cannot go on; the message names the step and the node."""

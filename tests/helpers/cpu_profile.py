@@ -28,6 +28,16 @@ def _cpu() -> tuple[float, float]:
     return me.ru_utime + me.ru_stime, kids.ru_utime + kids.ru_stime
 
 
+def _failed(
+    item: pytest.Item, excinfo: tuple[type[BaseException], BaseException, object] | None
+) -> bool:
+    """Whether a phase ended in a failure or an error: a skip raises too, and so does a
+    test marked xfail (its failure is the expected outcome)."""
+    if excinfo is None or item.get_closest_marker("xfail") is not None:
+        return False
+    return not issubclass(excinfo[0], (pytest.skip.Exception, pytest.xfail.Exception))
+
+
 def _phase(item: pytest.Item, phase: str) -> Generator[None, pluggy.Result[None], None]:
     path = os.environ.get(VAR)
     if not path:
@@ -41,7 +51,7 @@ def _phase(item: pytest.Item, phase: str) -> Generator[None, pluggy.Result[None]
         "phase": phase,
         "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"),
         "start_unix_s": round(start, 3),
-        "raised": outcome.excinfo is not None,
+        "raised": _failed(item, outcome.excinfo),
         "wall_s": round(time.monotonic() - wall0, 3),
         "cpu_self_s": round(me1 - me0, 3),
         "cpu_children_s": round(kids1 - kids0, 3),

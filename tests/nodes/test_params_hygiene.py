@@ -178,8 +178,7 @@ def test_runtime_tip_radius_applies_to_the_next_estimate(processes, probe):
         req = EstimateCompliance.Request(soft_run_id="soft", hard_run_id="hard", order=4)
         deadline = time.monotonic() + 30.0
         while True:  # the published blocks may still be on their way to the estimator
-            resp = cli.call(req, timeout_sec=120.0)
-            assert resp is not None, "no answer from estimate_compliance"
+            resp = call_answered(cli, req, "estimate_compliance", attempts=2, timeout_s=60.0)
             if "never received" not in resp.message or time.monotonic() > deadline:
                 break
             time.sleep(0.2)

@@ -18,6 +18,7 @@ from rclpy.node import Node
 from nbvs_ros.launch import default_config_dir, node_argv
 from nbvs_ros.msgconv import to_float_array
 from nbvs_ros.session import SessionClient, SessionError
+from tests.helpers.services import call_answered
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
 
@@ -161,12 +162,11 @@ def test_cancel_ramp_too_steep_for_the_slew_limit_is_refused(rig):
     client, probe = rig
     # A 1-sample ramp down from 150 V would slew at 7.5e6 V/s when the run ends or is cut.
     cli = client.node.create_client(SetParameters, "/z_piezo_driver/set_parameters")
-    assert cli.wait_for_service(timeout_sec=30.0)
     value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)
-    resp = wait_future(
-        cli.call_async(
-            SetParameters.Request(parameters=[Parameter(name="ramp_down_s", value=value)])
-        )
+    resp = call_answered(
+        cli,
+        SetParameters.Request(parameters=[Parameter(name="ramp_down_s", value=value)]),
+        "set ramp_down_s",
     )
     assert resp.results[0].successful, resp.results[0].reason
     res = execute(client, constant_goal("abrupt-end", 150.0, ramp_s=0.1))
