@@ -16,6 +16,7 @@ import pytest
 from rclpy.node import Node
 
 from nbvs_ros.launch import default_config_dir, node_argv, write_overrides
+from tests.helpers.services import call_answered
 
 pytestmark = [pytest.mark.late_lane, pytest.mark.ros]
 
@@ -83,9 +84,9 @@ class Probe:
         return _wait(self.move_cli.call_async(req))
 
     def acquire(self, rate: float, n: int, run_id: str = "acq"):
-        assert self.acq_cli.wait_for_service(timeout_sec=60.0)
+        # a read, safe to repeat: a fresh client's first answer can be lost (services.py)
         req = self.types[0].Request(run_id=run_id, sample_rate_hz=rate, n_samples=n)
-        return _wait(self.acq_cli.call_async(req))
+        return call_answered(self.acq_cli, req, "acquire", attempts=3, timeout_s=20.0)
 
 
 def _position(node):
