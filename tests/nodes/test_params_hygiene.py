@@ -15,7 +15,7 @@ from nbvs_ros.launch import default_config_dir, node_executable
 from nbvs_ros.procs import ros_env
 from tests.helpers.services import call_answered
 
-pytestmark = [pytest.mark.ros, pytest.mark.fault]
+pytestmark = [pytest.mark.late_lane, pytest.mark.ros, pytest.mark.fault]
 
 
 def start_with_params(name: str, params: Path, domain_id: int, timeout_s: float = 30.0):

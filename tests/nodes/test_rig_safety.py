@@ -20,7 +20,7 @@ from nbvs_ros.msgconv import to_float_array
 from nbvs_ros.session import SessionClient, SessionError
 from tests.helpers.services import call_answered
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
+pytestmark = [pytest.mark.late_lane, pytest.mark.ros, pytest.mark.slow, pytest.mark.fault]
 
 RATE_HZ = 50e3  # the driver's rate (config/z_piezo_driver.yaml)
 SLEW_LIMIT_V_PER_S = 5.0e6  # the driver's max_slew_v_per_s (config/z_piezo_driver.yaml)
