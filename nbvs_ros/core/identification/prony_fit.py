@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..model.prony import PronySeries
+from .multistart import best_run, problem_key
 from .prony_weights import FitData, FitInputs, fit_inputs, model_error_floor
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -223,35 +224,16 @@ def _fit_order(
     warm: NDArray | None,
     n_starts: int,
 ) -> _OrderFit:
-    # scipy.optimize: 0.6 s of CPU that every CLI parser and node start would pay otherwise
-    from scipy.optimize import least_squares  # noqa: PLC0415
-
     prob = _Problem(data, parts, with_J0)
     lo, hi = bounds
     band_lo = -float(np.log(data.omega.max()))  # log tau at the band's corners
     band_hi = -float(np.log(data.omega.min()))
     band_lo, band_hi = max(band_lo, lo), min(band_hi, hi)
-    best = None
     eps = 1e-9 * (hi - lo)
-    for x0 in _starts(n, band_lo, band_hi, warm)[: max(1, n_starts)]:
-        x0 = np.clip(x0, lo + eps, hi - eps)
-        try:
-            res = least_squares(
-                prob.residual,
-                x0,
-                jac=prob.jac,
-                bounds=(np.full(n, lo), np.full(n, hi)),
-                method="trf",
-                x_scale=1.0,
-                xtol=1e-13,
-                ftol=1e-14,
-                gtol=1e-14,
-                max_nfev=400,
-            )
-        except (np.linalg.LinAlgError, ValueError):
-            continue
-        if best is None or res.cost < best.cost:
-            best = res
+    starts = [np.clip(x0, lo + eps, hi - eps) for x0 in _starts(n, band_lo, band_hi, warm)]
+    d = data  # everything the residual depends on: a repeated run is looked up, not rerun
+    key = problem_key(d.omega, d.moments, d.y, d.w_re, d.w_im, parts, with_J0, lo, hi)
+    best = best_run(prob.residual, prob.jac, starts[: max(1, n_starts)], bounds, key)
     if best is None:
         raise RuntimeError(f"Prony fit of order {n} failed from every start")
     x = best.x
