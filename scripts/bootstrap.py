@@ -284,6 +284,8 @@ def ensure_interfaces(force: bool) -> None:
             f"-DPython3_EXECUTABLE={VPY}",
             "-DBUILD_TESTING=OFF",
             "-DCMAKE_BUILD_TYPE=Release",
+            # rclpy loads the C type supports only: the C++ ones unoptimised (CMakeLists.txt)
+            "-DNBVS_MSGS_UNOPTIMISED_CPP=ON",
         ],
         "configuring nbvs_msgs with cmake",
         "read the cmake output above; if a package is not found, rerun "
