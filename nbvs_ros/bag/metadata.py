@@ -86,6 +86,9 @@ class _Rosbag2Dumper(yaml.SafeDumper):
         style = super().choose_scalar_style()
         return '"' if style == "'" else style
 
+    def ignore_aliases(self, data: Any) -> bool:
+        return True  # yaml-cpp writes no anchors; a value shared by two topics is written twice
+
 
 _Rosbag2Dumper.add_implicit_resolver(
     "tag:yaml.org,2002:float",
@@ -194,11 +197,63 @@ def bag_info(
     }
 
 
-def write_metadata(path: Path, info: Mapping[str, Any]) -> None:
-    """Atomically (re)write ``path`` (a ``metadata.yaml``) with ``info``."""
+class MetadataText:
+    """The text :func:`dump_yaml` makes of a ``bag_info`` mapping, each topic entry dumped once.
+
+    A recording rewrites metadata.yaml several times a second and its topic entries are most
+    of the text (31 topics: 23 kB, 50 ms of PyYAML per dump, a fifth of the recorder's CPU),
+    while of an entry only the message count changes.  An entry is dumped the first time it
+    is seen (by its metadata), the count filled in after; the rest of the mapping is dumped
+    each time.  The text is the same as ``dump_yaml({ROOT_KEY: info})``; a mapping not shaped
+    like :func:`bag_info`'s is dumped whole.
+    """
+
+    _TOPICS = "topics_with_message_count"
+    _COUNT = "      message_count: "  # the last line of an entry, at its indentation
+
+    def __init__(self) -> None:
+        self._entries: dict[str, str] = {}  # repr(topic_metadata) -> entry text up to its count
+
+    def render(self, info: Mapping[str, Any]) -> str:
+        keys = list(info)
+        topics = info.get(self._TOPICS)
+        if not isinstance(topics, list) or not topics or keys[-1] == self._TOPICS:
+            return dump_yaml({ROOT_KEY: dict(info)})
+        entries = []
+        for e in topics:
+            text = self._entry(e)
+            if text is None:
+                return dump_yaml({ROOT_KEY: dict(info)})
+            entries.append(text)
+        at = keys.index(self._TOPICS)
+        head = dump_yaml({ROOT_KEY: {k: info[k] for k in keys[:at]}}) if at else f"{ROOT_KEY}:\n"
+        tail = dump_yaml({ROOT_KEY: {k: info[k] for k in keys[at + 1 :]}})
+        return "".join([head, f"  {self._TOPICS}:\n", *entries, tail.split("\n", 1)[1]])
+
+    def _entry(self, entry: Any) -> str | None:
+        if not isinstance(entry, dict) or list(entry) != ["topic_metadata", "message_count"]:
+            return None
+        count = entry["message_count"]
+        if type(count) is not int:
+            return None
+        key = repr(entry["topic_metadata"])
+        text = self._entries.get(key)
+        if text is None:
+            doc = {self._TOPICS: [{"topic_metadata": entry["topic_metadata"], "message_count": 0}]}
+            body = dump_yaml({ROOT_KEY: doc}).split("\n", 2)[2]
+            if not body.endswith(f"{self._COUNT}0\n"):
+                return None
+            text = self._entries[key] = body[: -len(f"{self._COUNT}0\n")]
+        return f"{text}{self._COUNT}{count}\n"
+
+
+def write_metadata(path: Path, info: Mapping[str, Any], text: MetadataText | None = None) -> None:
+    """Atomically (re)write ``path`` (a ``metadata.yaml``) with ``info`` (its text made by
+    ``text`` when given: a writer's repeated rewrites)."""
     tmp = path.with_name(".metadata.yaml.tmp")
+    body = text.render(info) if text is not None else dump_yaml({ROOT_KEY: dict(info)})
     try:
-        tmp.write_text(dump_yaml({ROOT_KEY: dict(info)}), encoding="utf-8")
+        tmp.write_text(body, encoding="utf-8")
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)  # a full disk must not leave a partial temporary file

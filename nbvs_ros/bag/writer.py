@@ -41,6 +41,7 @@ from .metadata import (
     PROGRESS_KEYS,
     STATE_KEY,
     UPDATED_KEY,
+    MetadataText,
     bag_info,
     dump_yaml,
     qos_text,
@@ -174,6 +175,7 @@ class BagWriter:
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
         self._custom: dict[str, str] = {}
+        self._metadata_text = MetadataText()  # its topic entries dumped once, not per rewrite
         self._start_ns: int | None = None
         self._end_ns = 0
         self._flush_interval = float(flush_interval_s)
@@ -411,5 +413,5 @@ class BagWriter:
         )
 
     def _write_metadata(self, final: bool) -> None:
-        write_metadata(self.metadata_path, self._bag_info(final))
+        write_metadata(self.metadata_path, self._bag_info(final), self._metadata_text)
         self._last_progress = time.monotonic()
