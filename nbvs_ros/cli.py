@@ -10,8 +10,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from collections.abc import Sequence
+from typing import Any
 
-from . import __version__
+import nbvs_ros
 
 #: Subcommand modules under nbvs_ros.commands, in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -30,6 +32,18 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}; see `{self.prog} --help`\n")
 
 
+class _Version(argparse.Action):
+    """``--version``: the version is looked up only when asked for (nbvs_ros.__version__)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        kwargs["nargs"] = 0
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_args: Any, **_kwargs: Any) -> None:
+        print(f"nbvs_ros {nbvs_ros.__version__}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="nbvs",
@@ -39,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
             "complex compliance and its Prony series."
         ),
     )
-    parser.add_argument("--version", action="version", version=f"nbvs_ros {__version__}")
+    parser.add_argument("--version", action=_Version, help="show the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"nbvs_ros.commands.{name}").register(sub)

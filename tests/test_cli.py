@@ -18,6 +18,22 @@ def test_version_and_help() -> None:
     assert out.returncode == 0 and "usage: nbvs" in out.stdout
 
 
+def test_the_version_is_package_xmls_and_looked_up_only_when_asked_for() -> None:
+    """``import nbvs_ros`` and building the CLI's parser do not look nbvs_ros's version up
+    (a scan of the installed distributions, ~40 ms at every node or command start);
+    ``__version__`` then reads package.xml's."""
+    code = (
+        "import importlib.metadata as m; asked = []; real = m.version\n"
+        "m.version = lambda name: asked.append(name) or real(name)\n"
+        "import nbvs_ros.cli; nbvs_ros.cli.build_parser(); print(asked)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "nbvs_ros" not in out.stdout, out.stdout  # (mcap asks for its own at import)
+    xml = (Path(__file__).resolve().parents[1] / "package.xml").read_text()
+    assert f"<version>{nbvs_ros.__version__}</version>" in xml
+
+
 def test_unknown_subcommand_fails() -> None:
     out = subprocess.run([str(NBVS), "frobnicate"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "invalid choice" in out.stderr

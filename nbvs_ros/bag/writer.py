@@ -33,7 +33,8 @@ from typing import Any
 
 from mcap.writer import CompressionType, Writer
 
-from .. import __version__
+import nbvs_ros
+
 from .errors import BagError
 from .lock import lock_writer
 from .metadata import (
@@ -67,7 +68,7 @@ def _mcap_library() -> str:
         mcap_version = importlib.metadata.version("mcap")
     except Exception:  # noqa: BLE001 - a version string is cosmetic
         mcap_version = "unknown"
-    return f"nbvs_ros {__version__} (python mcap {mcap_version})"
+    return f"nbvs_ros {nbvs_ros.__version__} (python mcap {mcap_version})"
 
 
 class _FdSink:
