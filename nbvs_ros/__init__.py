@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+#: The package version (package.xml's), looked up on first use by :func:`__getattr__`.
+__version__: str
+
 
 def __getattr__(name: str) -> str:
     """``nbvs_ros.__version__``, read from the installed metadata when first asked for.
