@@ -36,7 +36,7 @@ class _Version(argparse.Action):
     """``--version``: the version is looked up only when asked for (nbvs_ros.__version__)."""
 
     def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
-        kwargs["nargs"] = 0
+        kwargs.update(nargs=0, default=argparse.SUPPRESS)  # as argparse's own: no args.version
         super().__init__(option_strings, dest, **kwargs)
 
     def __call__(self, parser: argparse.ArgumentParser, *_args: Any, **_kwargs: Any) -> None:
@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
             "complex compliance and its Prony series."
         ),
     )
-    parser.add_argument("--version", action=_Version, help="show the version and exit")
+    parser.add_argument("--version", action=_Version, help="show program's version number and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"nbvs_ros.commands.{name}").register(sub)

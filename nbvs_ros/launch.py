@@ -23,7 +23,7 @@ from typing import Any
 import yaml
 
 from .graph import GRAPH_NODES, HARDWARE_NODES, RIG_NODES
-from .procs import ProcessGroup, ros_env
+from .procs import DUMP_STACKS_SIGNAL, ProcessGroup, ros_env
 
 
 def default_config_dir() -> Path:
@@ -195,10 +195,15 @@ def supervise(
         return "interrupted"
 
 
-def stop_graph(group: ProcessGroup) -> dict[str, int]:
+def stop_graph(group: ProcessGroup, nodes: bool = True) -> dict[str, int]:
     """Stop and reap ``group`` even if a first Ctrl-C lands in the middle (later ones are
-    ignored: :func:`~nbvs_ros.procs.interrupt_on_termination`); the exit status of each."""
+    ignored: :func:`~nbvs_ros.procs.interrupt_on_termination`); the exit status of each.
+
+    ``nodes``: the children are nodes, which write their threads' stacks on
+    :data:`~nbvs_ros.procs.DUMP_STACKS_SIGNAL`: one that does not stop is asked for them
+    before it is killed (a hang then shows where it hung in the node's log)."""
+    dump = DUMP_STACKS_SIGNAL if nodes else None
     try:
-        return group.stop()
+        return group.stop(dump_signal=dump)
     except KeyboardInterrupt:  # the first Ctrl-C came during the stop: finish it
-        return group.stop()
+        return group.stop(dump_signal=dump)

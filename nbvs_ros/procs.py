@@ -16,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Callable, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -181,6 +182,11 @@ class Child:
         return self.popen.poll()
 
 
+#: The signal on which a node writes every thread's stack to stderr (``nodes.runner``), sent
+#: by ``ProcessGroup.stop(dump_signal=...)`` to a child that would otherwise be SIGKILLed.
+DUMP_STACKS_SIGNAL = signal.SIGUSR1
+
+
 class ProcessGroup:
     """Start named processes, prefix their output, and always reap them.
 
@@ -250,19 +256,40 @@ class ProcessGroup:
                 self._sink(f"[{child.name}] {line}")
         child.popen.stdout.close()
 
+    def _note(self, child: Child, text: str) -> None:
+        """A line of the group's own about ``child``, where the child's output goes."""
+        child.lines.append(text)
+        if self._sink is not None:
+            self._sink(f"[{child.name}] {text}")
+
     def first_dead(self) -> Child | None:
         """The first child that has exited, or None while all run."""
         return next((c for c in self.children if c.returncode is not None), None)
 
-    def stop(self, grace_s: float = 15.0) -> dict[str, int]:
+    def stop(self, grace_s: float = 15.0, dump_signal: int | None = None) -> dict[str, int]:
         """Stop every child (SIGINT, SIGTERM, SIGKILL) and return their exit codes.
 
         ``grace_s`` per step is generous: a driver stopping mid-run ramps its output down first.
+        ``dump_signal``: sent to each child still alive before the SIGKILL, 1 s ahead, for
+        children that dump their threads' stacks on it (the nodes: SIGUSR1, see
+        ``nodes.runner.run_node``), so a hang leaves its cause in the child's output.
         """
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             alive = [c for c in self.children if c.returncode is None]
             if not alive:
                 break
+            if sig == signal.SIGKILL and dump_signal is not None:
+                for c in alive:
+                    self._note(
+                        c,
+                        f"did not stop within {2 * grace_s:g} s of SIGINT and SIGTERM: "
+                        "its threads' stacks follow, then SIGKILL",
+                    )
+                    try:
+                        os.kill(c.popen.pid, dump_signal)
+                    except ProcessLookupError:
+                        pass
+                time.sleep(1.0)  # the dump is written from the signal handler; let it be pumped
             for c in alive:
                 try:
                     os.killpg(c.popen.pid, sig)

@@ -207,4 +207,4 @@ def _session(
 def _stop_board(board: ProcessGroup | None) -> None:
     """Stop the demo's private sim-daq (after the graph: daq_rig ramps to 0 V through it)."""
     if board is not None:
-        stop_graph(board)
+        stop_graph(board, nodes=False)

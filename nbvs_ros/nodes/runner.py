@@ -10,13 +10,14 @@ as one line and the process exits with status 2.
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
-from ..procs import die_with_parent
+from ..procs import DUMP_STACKS_SIGNAL, die_with_parent
 from .host import NodeHost
 from .params import ParameterError
 
@@ -63,6 +64,9 @@ def run_node(
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    # SIGUSR1: every thread's stack to stderr, from the signal handler itself (works while the
+    # main thread is stuck in C); nbvs launch sends it to a node that does not stop in time.
+    faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
     die_with_parent()
     try:
         host = NodeHost(args=args, num_threads=num_threads, name="nbvs-node-spin")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.optimize
 
 from nbvs_ros.core.identification import multistart
 from nbvs_ros.core.identification.multistart import RunMemo, best_run, problem_key
@@ -82,12 +83,21 @@ def test_a_memoized_prony_fit_is_bit_identical_to_one_that_runs_everything(monke
     with monkeypatch.context() as m:  # no run is ever found: every start is run
         m.setattr(multistart.RUNS, "get", lambda key: None)
         fresh = fit_prony(spec, method="paper")
-    memoized = fit_prony(spec, method="paper")  # its weighting passes and orders all repeat
-    assert len(multistart.RUNS) > 0
-    for a, b in ((fresh.series, memoized.series), (fresh.real, memoized.real)):
+    ran: list[int] = []
+    real = scipy.optimize.least_squares
+    with monkeypatch.context() as m:  # every run of the same fit is found: none is run
+        m.setattr(scipy.optimize, "least_squares", lambda *a, **k: ran.append(1) or real(*a, **k))
+        memoized = fit_prony(spec, method="paper")
+    assert ran == [] and len(multistart.RUNS) > 0
+    pairs = ((fresh.series, memoized.series), (fresh.real, memoized.real))
+    for a, b in (*pairs, (fresh.imag, memoized.imag)):
         assert a is not None and b is not None
         np.testing.assert_array_equal(
             np.r_[a.J0_per_Pa, a.J_per_Pa, a.tau_s], np.r_[b.J0_per_Pa, b.J_per_Pa, b.tau_s]
         )
     assert fresh.criterion_values == memoized.criterion_values
-    assert fresh.order == memoized.order
+    assert (fresh.order, fresh.cost, fresh.rms_residual) == (
+        memoized.order,
+        memoized.cost,
+        memoized.rms_residual,
+    )

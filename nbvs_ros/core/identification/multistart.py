@@ -109,8 +109,9 @@ def best_run(
     bounds : (float, float)
         Lower and upper bound of every x_i.
     key : bytes
-        :func:`problem_key` of everything ``residual`` depends on; a run is memoized under it
-        and its start's bytes.
+        :func:`problem_key` of everything ``residual`` and ``jac`` depend on; a run is
+        memoized under it and its start's bytes.  It must be complete: a key two different
+        problems share hands one of them the other's runs.
     memo : RunMemo, optional
         Where repeated runs are looked up, :data:`RUNS` by default.
     """
